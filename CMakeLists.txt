@@ -1,0 +1,36 @@
+cmake_minimum_required(VERSION 3.16)
+project(handeyed VERSION 0.1.0 LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(HANDEYE_BUILD_TESTS "Build the Catch2 test suite" ON)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenCV 4 REQUIRED COMPONENTS core calib3d imgproc imgcodecs)
+find_package(VISP 3.5 REQUIRED COMPONENTS visp_core visp_vision)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(CLI11 REQUIRED)
+
+# Warnings live on an INTERFACE target so that every module opts in explicitly.
+add_library(handeye_warnings INTERFACE)
+target_compile_options(handeye_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+                                                  -Wnon-virtual-dtor -Wconversion -Wno-sign-conversion)
+add_library(handeye::warnings ALIAS handeye_warnings)
+
+add_subdirectory(src/core)
+
+if(HANDEYE_BUILD_TESTS)
+  find_package(Catch2 2.13 REQUIRED)
+  include(CTest)
+  include(Catch)
+  add_subdirectory(test)
+endif()
+
+install(FILES README.md DESTINATION share/doc/handeyed)
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_CONTACT "handeyed developers")
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+include(CPack)

@@ -1,0 +1,135 @@
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "handeye/core/kronecker_accumulator.h"
+#include "handeye/core/lie.h"
+
+namespace handeye::core {
+
+/// Which linear solution to compute from the accumulated blocks.
+enum class LinearMethod {
+  kTwoStep,  ///< paper §3.2: R_X from the rotation block alone (eq. 13, 15), then t_X (and scales)
+  kJoint,    ///< rotation and translation rows together, weighted; accurate for small rotations
+};
+
+/// What the accumulated motions can determine: the paper's Table 1, read off the spectra.
+enum class MotionCase {
+  kInsufficient,     ///< too little motion: nothing is determined
+  kPureTranslation,  ///< no rotation: R_X only (needs two independent translation directions)
+  kSingleAxis,       ///< every rotation about one axis: R_X, t_X up to t_perp + alpha n
+  kPureRotation,     ///< rotations about two or more axes, no hand translation: decoupled, full
+  kGeneral,          ///< rotations about two or more axes: everything
+};
+
+enum class TranslationObservability { kNone, kLine, kFull };
+
+struct Observability {
+  MotionCase motion_case = MotionCase::kInsufficient;
+  bool rotation = false;
+  TranslationObservability translation = TranslationObservability::kNone;
+  /// kLine: unit direction n along which t_X is free, in the frame X is expressed in
+  /// (ee for eye-in-hand, base for eye-to-hand). Zero otherwise.
+  Eigen::Vector3d free_axis = Eigen::Vector3d::Zero();
+  /// Unknown-scale mode: whether every segment's scale is determined. True in metric mode.
+  bool scale = true;
+};
+
+/// Spectral diagnostics returned with every solution.
+struct Conditioning {
+  /// Eigenvalues of the rotation block divided by the pair weight, ascending.
+  Vector9d rotation_eigenvalues = Vector9d::Zero();
+  /// Eigenvalues of sum (I - R_A)^T (I - R_A) divided by the pair weight, ascending: the
+  /// conditioning of t_X given R_X.
+  Eigen::Vector3d translation_eigenvalues = Eigen::Vector3d::Zero();
+  /// rotation_eigenvalues(1) - rotation_eigenvalues(0): how well the null vector is isolated.
+  double rotation_gap = 0.0;
+  /// RMS-equivalent rotation angle (rad) of the largest and second-smallest rotation
+  /// eigenvalues, used by the Table 1 thresholds (see SolverOptions).
+  double rotation_excitation_rad = 0.0;
+  double axis_spread_rad = 0.0;
+  /// Unobservable directions of the estimate on se(3) (rotation first), as unit 6-vectors.
+  std::vector<Vector6d> unobservable;
+};
+
+struct Residuals {
+  /// RMS-equivalent angle of R_A R_X vs R_X R_B over pairs, degrees.
+  double rotation_deg_rms = 0.0;
+  /// RMS of |R_X t_B + (I - R_A) t_X - t_A| over pairs, metres.
+  double translation_m_rms = 0.0;
+};
+
+/// Outcome of a solve (ceres-style summary): check status before using X.
+struct HandEyeSolution {
+  enum class Status {
+    kFull,          ///< X fully determined
+    kPartial,       ///< some of X determined (see observability); X holds the determined part
+    kInsufficient,  ///< nothing determined
+  };
+  Status status = Status::kInsufficient;
+  std::string message;
+  LinearMethod method = LinearMethod::kTwoStep;
+  /// T_ee_cam (eye-in-hand) or T_base_cam (eye-to-hand). For kLine translation this is
+  /// t_perp, the solution orthogonal to free_axis; identity rotation when rotation unknown.
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  /// Unknown-scale mode: metres per camera unit, one per segment (segment-id order).
+  std::vector<double> scales;
+  std::vector<int> scale_segments;
+  Observability observability;
+  Conditioning conditioning;
+  Residuals residuals;
+  /// Covariance of the right perturbation X Exp(d), d = [omega; v] (rad, m), from the
+  /// residuals and the normal matrices. Pairs are treated as independent, which is
+  /// optimistic for all-pairs data; unobservable directions get zero (see `unobservable`).
+  Matrix6d covariance = Matrix6d::Zero();
+  double pair_weight = 0.0;
+  bool usable() const { return status != Status::kInsufficient; }
+};
+
+struct SolverOptions {
+  LinearMethod method = LinearMethod::kTwoStep;
+  /// false: camera translations are known only up to one scale per segment (SfM mode).
+  bool known_scale = true;
+  /// Weight of translation rows relative to rotation rows in the joint solution, 1/m^2.
+  /// 0 selects 1 / mean(|t_A|^2), which makes the result independent of the length unit.
+  double translation_weight = 0.0;
+  /// Table 1 thresholds on the rotation spectrum (documented in README, "Observability").
+  /// Rotation is present when the RMS-equivalent angle of the largest eigenvalue exceeds
+  /// min_rotation_rad and that eigenvalue exceeds rotation_snr times the smallest.
+  double min_rotation_rad = 0.0175;  // 1 degree
+  double rotation_snr = 100.0;
+  /// Two or more axes when the second-smallest eigenvalue's RMS-equivalent angle exceeds
+  /// min_axis_spread_rad and it exceeds axis_snr times the smallest (the noise floor).
+  double min_axis_spread_rad = 0.0044;  // 0.25 degree
+  double axis_snr = 10.0;
+  /// Pure translations: the translation directions span a plane when the second
+  /// eigenvalue of sum t_B t_B^T exceeds this fraction of the largest.
+  double min_translation_spread = 1e-3;
+  /// Pure rotation label: RMS |t_A| below this fraction of RMS |t_B|.
+  double pure_rotation_ratio = 1e-3;
+  /// Throws std::invalid_argument naming the offending field.
+  void Validate() const;
+};
+
+/// Solves A X = X B from accumulated blocks: classifies the motions (Table 1), computes the
+/// requested linear solution for what is observable, and fills conditioning, residuals and
+/// covariance. Never throws on numerical outcomes; see HandEyeSolution::status.
+HandEyeSolution SolveHandEye(const KroneckerAccumulator& accumulator,
+                             const SolverOptions& options);
+
+/// Warm-started fast solve for the hot path: one step of inverse iteration on the rotation
+/// block from the previous R_X, polar projection, then the translation (and scales). Only X
+/// and scales are filled; status is copied from `previous`. Precondition: previous.usable().
+HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& accumulator,
+                                 const SolverOptions& options, const HandEyeSolution& previous);
+
+const char* ToString(MotionCase c);
+const char* ToString(TranslationObservability t);
+const char* ToString(HandEyeSolution::Status s);
+const char* ToString(LinearMethod m);
+
+}  // namespace handeye::core

@@ -1,0 +1,5 @@
+add_library(handeye_test_support INTERFACE)
+target_include_directories(handeye_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(handeye_test_support INTERFACE handeye::core Catch2::Catch2WithMain)
+
+add_subdirectory(core)
