@@ -3,6 +3,9 @@ add_library(handeye_core
   motion.cpp
   kronecker_accumulator.cpp
   screw_gate.cpp
+  hand_eye_solver.cpp
+  incremental_estimator.cpp
+  refinement.cpp
   synthetic.cpp
 )
 add_library(handeye::core ALIAS handeye_core)

@@ -29,6 +29,7 @@ void GateCounters::Count(GateVerdict v) {
     case GateVerdict::kNonFinite: ++non_finite; break;
     case GateVerdict::kAngleMismatch: ++angle_mismatch; break;
     case GateVerdict::kPitchMismatch: ++pitch_mismatch; break;
+    case GateVerdict::kSegmentLimit: ++segment_limit; break;
   }
 }
 
@@ -58,6 +59,7 @@ const char* ToString(GateVerdict v) {
     case GateVerdict::kNonFinite: return "non-finite";
     case GateVerdict::kAngleMismatch: return "angle mismatch";
     case GateVerdict::kPitchMismatch: return "pitch mismatch";
+    case GateVerdict::kSegmentLimit: return "segment limit";
   }
   return "unknown";
 }

@@ -109,8 +109,10 @@ struct SolverOptions {
   /// Pure translations: the translation directions span a plane when the second
   /// eigenvalue of sum t_B t_B^T exceeds this fraction of the largest.
   double min_translation_spread = 1e-3;
-  /// Pure rotation label: RMS |t_A| below this fraction of RMS |t_B|.
-  double pure_rotation_ratio = 1e-3;
+  /// Pure rotations: RMS hand translation |t_A| below this, metres (hand poses are metric in
+  /// both scale modes). Below it the hand translations carry no usable metric information:
+  /// with unknown scale, translation and scale are then reported undetermined.
+  double pure_rotation_max_translation_m = 0.005;
   /// Throws std::invalid_argument naming the offending field.
   void Validate() const;
 };

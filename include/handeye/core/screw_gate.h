@@ -12,6 +12,7 @@ enum class GateVerdict {
   kNonFinite,         ///< NaN or infinity in A or B
   kAngleMismatch,     ///< rotation angles of A and B differ (screw congruence, Chen 1991)
   kPitchMismatch,     ///< metric mode: translations along the screw axis differ
+  kSegmentLimit,      ///< passed the gate, but would open a scale segment beyond the limit
 };
 
 /// Screw-congruence gate. A X = X B implies that A and B are conjugate, so they share the
@@ -32,7 +33,8 @@ struct GateCounters {
   int64_t non_finite = 0;
   int64_t angle_mismatch = 0;
   int64_t pitch_mismatch = 0;
-  int64_t rejected() const { return non_finite + angle_mismatch + pitch_mismatch; }
+  int64_t segment_limit = 0;
+  int64_t rejected() const { return non_finite + angle_mismatch + pitch_mismatch + segment_limit; }
   void Count(GateVerdict v);
 };
 

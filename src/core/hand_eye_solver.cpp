@@ -1,0 +1,527 @@
+#include "handeye/core/hand_eye_solver.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+
+namespace handeye::core {
+
+namespace {
+
+using Matrix3x9d = Eigen::Matrix<double, 3, 9>;
+using Matrix9x3d = Eigen::Matrix<double, 9, 3>;
+
+// vec_c([w]x) = G w.
+Matrix9x3d HatVecJacobian() {
+  Matrix9x3d G = Matrix9x3d::Zero();
+  for (int k = 0; k < 3; ++k) {
+    Eigen::Vector3d e = Eigen::Vector3d::Zero();
+    e(k) = 1.0;
+    G.col(k) = VecC(Hat(e));
+  }
+  return G;
+}
+
+// Permutation with vec_c(M^T) = P vec_c(M).
+Matrix9d TransposePermutation() {
+  Matrix9d P = Matrix9d::Zero();
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) P(3 * i + j, 3 * j + i) = 1.0;
+  return P;
+}
+
+// The metric normalisation of eq. (15): scales V to unit determinant with positive sign.
+double Eq15Factor(const Eigen::Matrix3d& V) {
+  const double det = V.determinant();
+  if (!(std::abs(det) > 0.0) || !std::isfinite(det)) return 0.0;
+  return (det > 0.0 ? 1.0 : -1.0) / std::cbrt(std::abs(det));
+}
+
+// Sum of t_B t_B^T from the (t_B^T (x) I3)^T (t_B^T (x) I3) = (t_B t_B^T) (x) I3 block.
+Eigen::Matrix3d CameraTranslationGram(const Matrix13d& N_X) {
+  Eigen::Matrix3d S;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) S(a, b) = N_X(3 * a, 3 * b);
+  return S;
+}
+
+// Sum of t_A t_B^T, read off the constant column of N_X (its rows 0..8 hold -vec(sum t_A t_B^T)).
+Eigen::Matrix3d HandCameraCorrelation(const Matrix13d& N_X) {
+  return -UnvecC(N_X.block<9, 1>(0, 12));
+}
+
+// Translation (and scales) given R_X: minimises sum_k [lambda_k r; t; 1]^T N_k [..] over t in
+// span(t_basis) and, in unknown-scale mode, the lambda_k. Returns false when singular.
+struct TranslationFit {
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  std::vector<double> scales;
+  double cost = 0.0;  // sum of squared translation residuals (weighted by forgetting)
+  bool scale_observable = true;
+  bool ok = false;
+};
+
+TranslationFit FitTranslation(const Eigen::Matrix3d& R, const std::vector<SegmentBlocks>& segs,
+                              bool known_scale, const Eigen::MatrixXd& t_basis) {
+  TranslationFit fit;
+  const Vector9d r = VecC(R);
+  const int nb = static_cast<int>(t_basis.cols());
+  const int K = known_scale ? 0 : static_cast<int>(segs.size());
+  const int n = nb + K;
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
+  double c0 = 0.0;
+  for (int k = 0; k < static_cast<int>(segs.size()); ++k) {
+    const Matrix13d& N = segs[static_cast<size_t>(k)].N_X;
+    const Eigen::Matrix3d N_tt = N.block<3, 3>(9, 9);
+    const Eigen::Vector3d c = N.block<9, 3>(0, 9).transpose() * r;  // cross term r / t
+    const double a = r.dot(N.block<9, 9>(0, 0) * r);
+    const double b = r.dot(N.block<9, 1>(0, 12));
+    const Eigen::Vector3d n_t1 = N.block<3, 1>(9, 12);
+    H.topLeftCorner(nb, nb) += t_basis.transpose() * N_tt * t_basis;
+    if (known_scale) {
+      // lambda = 1: the r-terms become constants.
+      g.head(nb) += t_basis.transpose() * (c + n_t1);
+      c0 += a + 2.0 * b + N(12, 12);
+    } else {
+      H.block(0, nb + k, nb, 1) += t_basis.transpose() * c;
+      H.block(nb + k, 0, 1, nb) += (t_basis.transpose() * c).transpose();
+      H(nb + k, nb + k) += a;
+      g.head(nb) += t_basis.transpose() * n_t1;
+      g(nb + k) += b;
+      c0 += N(12, 12);
+    }
+  }
+  if (n == 0) {
+    fit.cost = c0;
+    fit.ok = true;
+    return fit;
+  }
+  // Jacobi scaling makes the rank test independent of units and of the scales' magnitude.
+  Eigen::VectorXd d = H.diagonal().cwiseMax(0.0).cwiseSqrt();
+  for (int i = 0; i < n; ++i) {
+    if (!(d(i) > 0.0)) return fit;
+  }
+  const Eigen::MatrixXd Hs = d.cwiseInverse().asDiagonal() * H * d.cwiseInverse().asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Hs);
+  if (es.info() != Eigen::Success || !(es.eigenvalues()(0) > 1e-12 * es.eigenvalues()(n - 1))) {
+    fit.scale_observable = false;
+    if (known_scale) return fit;
+  }
+  const Eigen::VectorXd x = -(d.cwiseInverse().asDiagonal() *
+                              Hs.ldlt().solve(d.cwiseInverse().asDiagonal() * g));
+  if (!x.allFinite()) return fit;
+  fit.t = t_basis * x.head(nb);
+  for (int k = 0; k < K; ++k) fit.scales.push_back(x(nb + k));
+  fit.cost = std::max(0.0, c0 + x.dot(g));  // min of x^T H x + 2 g^T x + c0 is c0 + g^T x*
+  fit.ok = true;
+  return fit;
+}
+
+Eigen::Vector3d SmallestEigenvector(const Eigen::Matrix3d& S, double* value = nullptr) {
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(S);
+  if (value != nullptr) *value = es.eigenvalues()(0);
+  return es.eigenvectors().col(0);
+}
+
+// Rotation for motions sharing one axis (paper's planar case, eqs. 16-19): R_X = R_psi(n_A) R_0
+// with R_0 n_B = n_A; psi (and a scale per segment) follow linearly from the translation rows,
+// in the parameters (cos psi, sin psi) of R_psi = n n^T + cos psi (I - n n^T) + sin psi [n]x.
+bool SingleAxisRotation(const KroneckerAccumulator& acc, const std::vector<SegmentBlocks>& segs,
+                        const SegmentBlocks& total, bool known_scale, const Eigen::Vector3d& n_A,
+                        Eigen::Matrix3d* R_X) {
+  Eigen::Vector3d n_B = SmallestEigenvector(total.N_Y.block<3, 3>(9, 9));
+  if (n_A.dot(acc.AxisCorrelation() * n_B) < 0.0) n_B = -n_B;
+  const Eigen::Matrix3d R_0 = Eigen::Quaterniond::FromTwoVectors(n_B, n_A).toRotationMatrix();
+  // vec_c(R_psi R_0) = (R_0^T (x) I3) vec_c(R_psi).
+  Matrix9d L = Matrix9d::Zero();
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) L.block<3, 3>(3 * a, 3 * b) = R_0(b, a) * Eigen::Matrix3d::Identity();
+  const Eigen::Matrix3d nn = n_A * n_A.transpose();
+  const Vector9d a0 = L * VecC(nn);
+  const Vector9d a1 = L * VecC(Eigen::Matrix3d::Identity() - nn);
+  const Vector9d a2 = L * VecC(Hat(n_A));
+  // t restricted to the plane orthogonal to n_A (its axial part is unobservable).
+  Eigen::Matrix<double, 3, 2> P;
+  {
+    Eigen::Vector3d u = n_A.unitOrthogonal();
+    P.col(0) = u;
+    P.col(1) = n_A.cross(u);
+  }
+  // Unknowns: metric [c, s, t(2)]; unknown scale [per segment (alpha, beta, gamma) =
+  // lambda (1, c, s)], then t(2).
+  const int K = known_scale ? 0 : static_cast<int>(segs.size());
+  const int n = known_scale ? 4 : 3 * K + 2;
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
+  for (int k = 0; k < static_cast<int>(segs.size()); ++k) {
+    const Matrix13d& N = segs[static_cast<size_t>(k)].N_X;
+    // z = G q + z0 with z = [vecR-part; t; 1].
+    Eigen::Matrix<double, 13, Eigen::Dynamic> G = Eigen::Matrix<double, 13, Eigen::Dynamic>::Zero(13, n);
+    Eigen::Matrix<double, 13, 1> z0 = Eigen::Matrix<double, 13, 1>::Zero();
+    z0(12) = 1.0;
+    if (known_scale) {
+      G.block<9, 1>(0, 0) = a1;
+      G.block<9, 1>(0, 1) = a2;
+      G.block<3, 2>(9, 2) = P;
+      z0.head<9>() = a0;
+    } else {
+      G.block<9, 1>(0, 3 * k) = a0;
+      G.block<9, 1>(0, 3 * k + 1) = a1;
+      G.block<9, 1>(0, 3 * k + 2) = a2;
+      G.block<3, 2>(9, 3 * K) = P;
+    }
+    H += G.transpose() * N * G;
+    g += G.transpose() * N * z0;
+  }
+  Eigen::VectorXd d = H.diagonal().cwiseMax(0.0).cwiseSqrt();
+  if (!(d.minCoeff() > 0.0)) return false;
+  const Eigen::MatrixXd Hs = d.cwiseInverse().asDiagonal() * H * d.cwiseInverse().asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Hs);
+  if (es.info() != Eigen::Success || !(es.eigenvalues()(0) > 1e-10 * es.eigenvalues()(n - 1))) {
+    return false;
+  }
+  const Eigen::VectorXd q = -(d.cwiseInverse().asDiagonal() *
+                              Hs.ldlt().solve(d.cwiseInverse().asDiagonal() * g));
+  double c = 0.0;
+  double s = 0.0;
+  if (known_scale) {
+    c = q(0);
+    s = q(1);
+  } else {
+    for (int k = 0; k < K; ++k) {
+      const double sign = q(3 * k) >= 0.0 ? 1.0 : -1.0;  // scales are positive
+      c += sign * q(3 * k + 1);
+      s += sign * q(3 * k + 2);
+    }
+  }
+  if (!(std::hypot(c, s) > 0.0)) return false;
+  const double psi = std::atan2(s, c);
+  *R_X = ExpSO3(psi * n_A) * R_0;
+  return true;
+}
+
+// Homogeneous joint solution in the paper's orientation (eq. 21): smallest eigenvector of the
+// weighted rotation and translation rows over [vec(R_Y); t_Y; lambda_1..K] (lambda = 1 in
+// metric mode is one more unknown, fixed afterwards by eq. 15's normalisation).
+bool JointRotation(const KroneckerAccumulator& acc, const std::vector<SegmentBlocks>& segs,
+                   const SegmentBlocks& total, bool known_scale, double w_t,
+                   Eigen::Matrix3d* R_X) {
+  const std::vector<SegmentBlocks> metric_view{total};
+  const std::vector<SegmentBlocks>& blocks = known_scale ? metric_view : segs;
+  const int K = static_cast<int>(blocks.size());
+  const int n = 12 + K;
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(n, n);
+  const Matrix9d P = TransposePermutation();
+  S.topLeftCorner<9, 9>() = P * acc.RotationBlock() * P;
+  for (int k = 0; k < K; ++k) {
+    const Matrix13d& N = blocks[static_cast<size_t>(k)].N_Y;
+    S.topLeftCorner<12, 12>() += w_t * N.topLeftCorner<12, 12>();
+    S.block<12, 1>(0, 12 + k) += w_t * N.block<12, 1>(0, 12);
+    S.block<1, 12>(12 + k, 0) += w_t * N.block<1, 12>(12, 0);
+    S(12 + k, 12 + k) += w_t * N(12, 12);
+  }
+  // Measure t_Y in units of the weighting length L = 1 / sqrt(w_t): every row and column is
+  // then dimensionless, so the unit-norm constraint of the eigenvector, like the weighting,
+  // does not depend on the length unit.
+  const double L = 1.0 / std::sqrt(w_t);
+  S.block(9, 0, 3, n) *= L;
+  S.block(0, 9, n, 3) *= L;
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(S);
+  if (es.info() != Eigen::Success) return false;
+  const Vector9d v = es.eigenvectors().col(0).head<9>();
+  const Eigen::Matrix3d V = UnvecC(v);
+  const double f = Eq15Factor(V);
+  if (f == 0.0) return false;
+  *R_X = ProjectToSO3(f * V).transpose();
+  return true;
+}
+
+double EquivalentAngle(double eigenvalue) { return std::sqrt(std::max(eigenvalue, 0.0) / 4.0); }
+
+}  // namespace
+
+void SolverOptions::Validate() const {
+  auto positive = [](double v, const char* name) {
+    if (!(v > 0.0) || !std::isfinite(v)) {
+      throw std::invalid_argument(std::string("solver.") + name + " must be > 0, got " +
+                                  std::to_string(v));
+    }
+  };
+  if (!(translation_weight >= 0.0) || !std::isfinite(translation_weight)) {
+    throw std::invalid_argument("solver.translation_weight must be >= 0 (0 = automatic), got " +
+                                std::to_string(translation_weight));
+  }
+  positive(min_rotation_rad, "min_rotation_rad");
+  positive(rotation_snr, "rotation_snr");
+  positive(min_axis_spread_rad, "min_axis_spread_rad");
+  positive(axis_snr, "axis_snr");
+  positive(min_translation_spread, "min_translation_spread");
+  positive(pure_rotation_max_translation_m, "pure_rotation_max_translation_m");
+}
+
+HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOptions& options) {
+  HandEyeSolution sol;
+  sol.method = options.method;
+  sol.pair_weight = acc.Weight();
+  const double W = acc.Weight();
+  if (!(W > 0.0)) {
+    sol.message = "no motion pairs";
+    return sol;
+  }
+  const std::vector<SegmentBlocks> segs = acc.Segments();
+  const SegmentBlocks total = acc.Total();
+
+  // --- Spectra and the Table 1 classification.
+  Eigen::SelfAdjointEigenSolver<Matrix9d> rot_es(acc.RotationBlock() / W);
+  const Vector9d e = rot_es.eigenvalues().cwiseMax(0.0);
+  Conditioning& cond = sol.conditioning;
+  cond.rotation_eigenvalues = e;
+  cond.rotation_gap = e(1) - e(0);
+  cond.rotation_excitation_rad = EquivalentAngle(e(8));
+  cond.axis_spread_rad = EquivalentAngle(e(1));
+  const Eigen::Matrix3d G_A = total.N_X.block<3, 3>(9, 9) / W;  // sum (I - R_A)^T (I - R_A)
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> t_es(G_A);
+  cond.translation_eigenvalues = t_es.eigenvalues();
+
+  const bool has_rotation = cond.rotation_excitation_rad >= options.min_rotation_rad &&
+                            e(8) >= options.rotation_snr * e(0);
+  const bool multi_axis = has_rotation && cond.axis_spread_rad >= options.min_axis_spread_rad &&
+                          e(1) >= options.axis_snr * e(0);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> tb_es(CameraTranslationGram(total.N_X));
+  const Eigen::Vector3d tb = tb_es.eigenvalues();
+  const bool translation_spread = tb(2) > 0.0 && tb(1) >= options.min_translation_spread * tb(2);
+  const double hand_t2 = total.N_X(12, 12);
+
+  Observability& obs = sol.observability;
+  Eigen::Matrix3d R_X = Eigen::Matrix3d::Identity();
+  Eigen::MatrixXd t_basis = Eigen::Matrix3d::Identity();
+  if (multi_axis) {
+    const bool pure_rotation = hand_t2 <= W * options.pure_rotation_max_translation_m *
+                                              options.pure_rotation_max_translation_m;
+    obs.motion_case = pure_rotation ? MotionCase::kPureRotation : MotionCase::kGeneral;
+    obs.rotation = true;
+    obs.translation = TranslationObservability::kFull;
+    bool ok = false;
+    if (options.method == LinearMethod::kTwoStep) {
+      const Eigen::Matrix3d V = UnvecC(rot_es.eigenvectors().col(0));
+      const double f = Eq15Factor(V);
+      ok = f != 0.0;
+      if (ok) R_X = ProjectToSO3(f * V);
+    } else {
+      const double w_t = options.translation_weight > 0.0
+                             ? options.translation_weight
+                             : (hand_t2 > 0.0 ? W / hand_t2 : 1.0);
+      ok = JointRotation(acc, segs, total, options.known_scale, w_t, &R_X);
+    }
+    if (!ok) {
+      sol.message = "rotation null vector is degenerate (det = 0)";
+      return sol;
+    }
+  } else if (has_rotation) {
+    obs.motion_case = MotionCase::kSingleAxis;
+    const Eigen::Vector3d n_A = t_es.eigenvectors().col(0);
+    if (!SingleAxisRotation(acc, segs, total, options.known_scale, n_A, &R_X)) {
+      obs.motion_case = MotionCase::kInsufficient;
+      sol.message =
+          "rotations share one axis and the translations do not fix the rotation about it";
+      return sol;
+    }
+    obs.rotation = true;
+    obs.translation = TranslationObservability::kLine;
+    obs.free_axis = n_A;
+    Eigen::Matrix<double, 3, 2> P;
+    P.col(0) = n_A.unitOrthogonal();
+    P.col(1) = n_A.cross(P.col(0));
+    t_basis = P;
+  } else if (translation_spread) {
+    obs.motion_case = MotionCase::kPureTranslation;
+    obs.rotation = true;
+    obs.translation = TranslationObservability::kNone;
+    R_X = ProjectToSO3(HandCameraCorrelation(total.N_X));
+    t_basis = Eigen::MatrixXd(3, 0);
+  } else {
+    obs.motion_case = MotionCase::kInsufficient;
+    sol.message = has_rotation ? "insufficient motion"
+                               : "too little motion: no rotation, and translations along fewer "
+                                 "than two directions";
+    return sol;
+  }
+
+  // --- Translation and scales given R_X.
+  const TranslationFit fit = FitTranslation(R_X, options.known_scale ? std::vector<SegmentBlocks>{total} : segs,
+                                            options.known_scale, t_basis);
+  if (!fit.ok) {
+    sol.message = "translation normal equations are singular";
+    obs.translation = TranslationObservability::kNone;
+    return sol;
+  }
+  obs.scale = options.known_scale || fit.scale_observable;
+  if (!options.known_scale && obs.motion_case == MotionCase::kPureRotation) {
+    // Without hand translation nothing metric enters: lambda R_X u_B + (I - R_A) t_X = 0 is
+    // homogeneous in (t_X, lambda), so neither is determined.
+    obs.scale = false;
+  }
+  if (!obs.scale) obs.translation = TranslationObservability::kNone;
+  sol.X.linear() = R_X;
+  sol.X.translation() = fit.t;
+  if (!obs.scale) {
+    sol.X.translation().setZero();
+  } else if (!options.known_scale) {
+    sol.scales = fit.scales;
+    for (const SegmentBlocks& s : segs) sol.scale_segments.push_back(s.segment);
+  }
+
+  // --- Residuals (per pair, forgetting-weighted RMS).
+  const Vector9d r = VecC(R_X);
+  const double rot_sq = std::max(0.0, r.dot(acc.RotationBlock() * r)) / W;
+  sol.residuals.rotation_deg_rms =
+      2.0 * std::asin(std::min(1.0, std::sqrt(rot_sq / 8.0))) * 180.0 / M_PI;
+  sol.residuals.translation_m_rms = std::sqrt(fit.cost / W);
+
+  // --- Covariance of X Exp(d) on the observable subspace.
+  const Matrix9x3d G = HatVecJacobian();
+  Matrix9d IkronR = Matrix9d::Zero();
+  for (int b = 0; b < 3; ++b) IkronR.block<3, 3>(3 * b, 3 * b) = R_X;
+  const Matrix9x3d D_r = IkronR * G;  // d vec(R Exp(w)) / dw
+  const int K = options.known_scale ? 0 : static_cast<int>(segs.size());
+  const int np = 6 + K;
+  const double dof_r = std::max(1.0, 6.0 * W - 3.0);
+  const double dof_t = std::max(1.0, 3.0 * W - 3.0 - K);
+  const double var_r = std::max(rot_sq * W / dof_r, 1e-300);
+  const double var_t = std::max(fit.cost / dof_t, 1e-300);
+  Eigen::MatrixXd info = Eigen::MatrixXd::Zero(np, np);
+  info.topLeftCorner<3, 3>() = D_r.transpose() * acc.RotationBlock() * D_r / var_r;
+  const std::vector<SegmentBlocks> metric_view{total};
+  const std::vector<SegmentBlocks>& tblocks = options.known_scale ? metric_view : segs;
+  for (int k = 0; k < static_cast<int>(tblocks.size()); ++k) {
+    const double lambda = options.known_scale ? 1.0 : fit.scales[static_cast<size_t>(k)];
+    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(12, np);
+    E.block<9, 3>(0, 0) = lambda * D_r;
+    E.block<3, 3>(9, 3) = R_X;
+    if (!options.known_scale) E.block<9, 1>(0, 6 + k) = r;
+    info += E.transpose() * tblocks[static_cast<size_t>(k)].N_X.topLeftCorner<12, 12>() * E / var_t;
+  }
+  // Observable subspace: everything but the directions Table 1 says are free.
+  Eigen::MatrixXd basis = Eigen::MatrixXd::Identity(np, np);
+  if (obs.translation != TranslationObservability::kFull) {
+    Eigen::MatrixXd free = Eigen::MatrixXd::Zero(np, obs.translation == TranslationObservability::kLine ? 1 : 3);
+    if (obs.translation == TranslationObservability::kLine) {
+      free.block<3, 1>(3, 0) = R_X.transpose() * obs.free_axis;  // v is in the camera frame
+    } else {
+      free.block<3, 3>(3, 0) = Eigen::Matrix3d::Identity();
+    }
+    for (int c = 0; c < free.cols(); ++c) {
+      Vector6d u = free.block<6, 1>(0, c);
+      cond.unobservable.push_back(u.normalized());
+    }
+    // Orthonormal complement of the free directions.
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(free, Eigen::ComputeFullU);
+    basis = svd.matrixU().rightCols(np - free.cols());
+  }
+  const Eigen::MatrixXd reduced = basis.transpose() * info * basis;
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> info_es(reduced);
+  if (info_es.info() == Eigen::Success && info_es.eigenvalues()(0) > 0.0) {
+    const Eigen::MatrixXd cov = basis * reduced.inverse() * basis.transpose();
+    sol.covariance = cov.topLeftCorner<6, 6>();
+  }
+
+  sol.status = obs.translation == TranslationObservability::kFull && obs.scale
+                   ? HandEyeSolution::Status::kFull
+                   : HandEyeSolution::Status::kPartial;
+  switch (obs.motion_case) {
+    case MotionCase::kGeneral: sol.message = "general motion: rotation and translation determined"; break;
+    case MotionCase::kPureRotation: sol.message = "pure rotations: decoupled full solution"; break;
+    case MotionCase::kSingleAxis: sol.message = "rotations about one axis: translation known up to a line along the free axis"; break;
+    case MotionCase::kPureTranslation: sol.message = "pure translations: rotation only"; break;
+    case MotionCase::kInsufficient: break;
+  }
+  if (!obs.scale) sol.message += "; scale not determined";
+  return sol;
+}
+
+HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& acc, const SolverOptions& options,
+                                 const HandEyeSolution& previous) {
+  HandEyeSolution sol = previous;
+  const double W = acc.Weight();
+  if (!(W > 0.0) || !previous.usable()) return SolveHandEye(acc, options);
+  Eigen::Matrix3d R_X = previous.X.linear();
+  if (previous.observability.motion_case == MotionCase::kGeneral ||
+      previous.observability.motion_case == MotionCase::kPureRotation) {
+    // One step of inverse iteration converges to the null vector at the ratio e0 / e1 of the
+    // two smallest eigenvalues, which a good gap makes tiny. The shift keeps the factorisation
+    // regular when the data are exact.
+    Matrix9d Q = acc.RotationBlock() / W;
+    Q.diagonal().array() += 1e-14 * Q.trace();
+    const Vector9d v = Q.llt().solve(VecC(R_X));
+    const Eigen::Matrix3d V = UnvecC(v);
+    const double f = Eq15Factor(V);
+    if (f == 0.0) return SolveHandEye(acc, options);
+    // Polar factor by Newton's iteration X <- (X + X^-T) / 2: quadratic, a few steps suffice.
+    Eigen::Matrix3d Y = f * V;
+    for (int i = 0; i < 4; ++i) Y = 0.5 * (Y + Y.inverse().transpose());
+    R_X = Y;
+  }
+  const SegmentBlocks total = acc.Total();
+  Eigen::MatrixXd t_basis = Eigen::Matrix3d::Identity();
+  if (previous.observability.translation == TranslationObservability::kLine) {
+    const Eigen::Vector3d n = previous.observability.free_axis;
+    Eigen::Matrix<double, 3, 2> P;
+    P.col(0) = n.unitOrthogonal();
+    P.col(1) = n.cross(P.col(0));
+    t_basis = P;
+  } else if (previous.observability.translation == TranslationObservability::kNone) {
+    t_basis = Eigen::MatrixXd(3, 0);
+  }
+  const TranslationFit fit =
+      FitTranslation(R_X, options.known_scale ? std::vector<SegmentBlocks>{total} : acc.Segments(),
+                     options.known_scale, t_basis);
+  if (!fit.ok) return SolveHandEye(acc, options);
+  sol.X.linear() = R_X;
+  sol.X.translation() = fit.t;
+  sol.scales = fit.scales;
+  sol.pair_weight = W;
+  return sol;
+}
+
+const char* ToString(MotionCase c) {
+  switch (c) {
+    case MotionCase::kInsufficient: return "insufficient";
+    case MotionCase::kPureTranslation: return "pure-translation";
+    case MotionCase::kSingleAxis: return "single-axis";
+    case MotionCase::kPureRotation: return "pure-rotation";
+    case MotionCase::kGeneral: return "general";
+  }
+  return "unknown";
+}
+
+const char* ToString(TranslationObservability t) {
+  switch (t) {
+    case TranslationObservability::kNone: return "none";
+    case TranslationObservability::kLine: return "line";
+    case TranslationObservability::kFull: return "full";
+  }
+  return "unknown";
+}
+
+const char* ToString(HandEyeSolution::Status s) {
+  switch (s) {
+    case HandEyeSolution::Status::kFull: return "full";
+    case HandEyeSolution::Status::kPartial: return "partial";
+    case HandEyeSolution::Status::kInsufficient: return "insufficient";
+  }
+  return "unknown";
+}
+
+const char* ToString(LinearMethod m) {
+  switch (m) {
+    case LinearMethod::kTwoStep: return "two-step";
+    case LinearMethod::kJoint: return "joint";
+  }
+  return "unknown";
+}
+
+}  // namespace handeye::core

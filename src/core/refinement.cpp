@@ -1,0 +1,616 @@
+#include "handeye/core/refinement.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+
+namespace handeye::core {
+
+namespace {
+
+// Parameter block layout of the normal equations: [omega_X, v_X, omega_Z, v_Z, scales...].
+constexpr int kPoseParams = 12;
+
+using Matrix6x12d = Eigen::Matrix<double, 6, kPoseParams>;
+
+// Jacobi-scaled normal matrices whose smallest eigenvalue is below this are rank deficient:
+// an unobservable direction leaves only rounding there (~1e-16), while weakly excited but
+// real directions of noisy data stay orders of magnitude above.
+constexpr double kRankTol = 1e-12;
+
+// Levenberg-Marquardt damping: initial value, relative to the diagonal of the normal matrix,
+// and the value beyond which no step can make progress.
+constexpr double kInitialDamping = 1e-4;
+constexpr double kMaxDamping = 1e16;
+
+// Floor on the Newton curvature of a robust loss along a station's whitened residual, as a
+// fraction of its IRLS weight (see Problem::Linearize).
+constexpr double kMinTailCurvature = 0.1;
+
+// A station whose robust weight falls below this is counted as an outlier.
+constexpr double kOutlierWeight = 0.5;
+
+// What does not change between iterations.
+struct StationData {
+  Eigen::Matrix3d R_H;  // hand pose H = HandPose(setup, T_base_ee)
+  Eigen::Vector3d t_H;
+  Eigen::Matrix3d R_m;  // measured T_cam_ref; translation in camera units
+  Eigen::Vector3d t_m;
+  // Perturbation of H, (R_H Exp(h), t_H + h_t), per perturbation of the measured T_base_ee.
+  Matrix6d J_H_robot;
+  int scale_index = -1;  // -1 in metric mode
+};
+
+StationData MakeStationData(const Station& station, Setup setup) {
+  StationData d;
+  const Eigen::Isometry3d H = HandPose(setup, station.T_base_ee);
+  d.R_H = H.linear();
+  d.t_H = H.translation();
+  d.R_m = station.T_cam_ref.linear();
+  d.t_m = station.T_cam_ref.translation();
+  d.J_H_robot.setIdentity();
+  if (setup == Setup::kEyeToHand) {
+    // H = B^-1 with B = T_base_ee perturbed as (R_B Exp(m), t_B + m_t):
+    // R_H' = R_H Exp(-R_B m) and t_H' = t_H + [t_H]x m - R_H m_t to first order.
+    const Eigen::Matrix3d R_B = station.T_base_ee.linear();
+    d.J_H_robot.block<3, 3>(0, 0) = -R_B;
+    d.J_H_robot.block<3, 3>(3, 0) = Hat(d.t_H);
+    d.J_H_robot.block<3, 3>(3, 3) = -d.R_H;
+  }
+  return d;
+}
+
+// The predicted camera pose C = X^-1 H^-1 Z and the residual against the measurement.
+struct Prediction {
+  Eigen::Matrix3d R_C;
+  Eigen::Vector3d t_C;
+  Eigen::Vector3d u;  // R_H^T (t_Z - t_H): the ref origin seen from the hand, hand frame
+  Vector6d r;
+};
+
+void Predict(const StationData& d, const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+             double scale, Prediction* p) {
+  const Eigen::Matrix3d R_Xt_R_Ht = X.linear().transpose() * d.R_H.transpose();
+  p->u = d.R_H.transpose() * (Z.translation() - d.t_H);
+  p->R_C = R_Xt_R_Ht * Z.linear();
+  p->t_C = X.linear().transpose() * (p->u - X.translation());
+  p->r.head<3>() = LogSO3(p->R_C.transpose() * d.R_m);
+  p->r.tail<3>() = scale * d.t_m - p->t_C;
+}
+
+// Noise variances: rotation in rad^2, translation in m^2.
+struct NoiseVariances {
+  double robot_rot;
+  double robot_trans;
+  double camera_rot;
+  double camera_trans;
+};
+
+NoiseVariances Variances(const PoseNoise& n) {
+  return {n.robot_rot_rad * n.robot_rot_rad, n.robot_trans_m * n.robot_trans_m,
+          n.camera_rot_rad * n.camera_rot_rad, n.camera_trans_m * n.camera_trans_m};
+}
+
+// Residual, Jacobians and covariance at (X, Z, scale). Derivation, with E = R_C^T R_m,
+// r_R = Log(E) and Jri = RightJacobianInverseSO3(r_R), using Log(E Exp(e)) ~ r_R + Jri e:
+//   X -> (R_X Exp(a), t_X + R_X b): E -> E Exp(R_m^T a),   t_C -> t_C - b + [t_C]x a
+//   Z -> (R_Z Exp(c), t_Z + R_Z d): E -> E Exp(-E^T c),    t_C -> t_C + R_C d
+//   H -> (R_H Exp(h), t_H + h_t):   E -> E Exp(R_m^T R_X^T h),
+//                                   t_C -> t_C + R_X^T [u]x h - R_X^T R_H^T h_t
+//   C_meas -> (R_m Exp(n), t_m + n_t): E -> E Exp(n),      r_t -> r_t + scale n_t
+void LinearizeStation(const StationData& d, const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+               double scale, const NoiseVariances& var, StationResidual* out) {
+  Prediction p;
+  Predict(d, X, Z, scale, &p);
+  const Eigen::Matrix3d Jri = RightJacobianInverseSO3(p.r.head<3>());
+  const Eigen::Matrix3d R_Xt = X.linear().transpose();
+  out->residual = p.r;
+
+  Matrix6d& J_X = out->J_X;
+  J_X.block<3, 3>(0, 0) = Jri * d.R_m.transpose();
+  J_X.block<3, 3>(0, 3).setZero();
+  J_X.block<3, 3>(3, 0) = -Hat(p.t_C);
+  J_X.block<3, 3>(3, 3).setIdentity();
+
+  Matrix6d& J_Z = out->J_Z;
+  J_Z.block<3, 3>(0, 0) = -Jri * (d.R_m.transpose() * p.R_C);
+  J_Z.block<3, 3>(0, 3).setZero();
+  J_Z.block<3, 3>(3, 0).setZero();
+  J_Z.block<3, 3>(3, 3) = -p.R_C;
+
+  out->J_scale.head<3>().setZero();
+  out->J_scale.tail<3>() = d.t_m;
+
+  Matrix6d J_H;
+  J_H.block<3, 3>(0, 0) = Jri * d.R_m.transpose() * R_Xt;
+  J_H.block<3, 3>(0, 3).setZero();
+  J_H.block<3, 3>(3, 0) = -R_Xt * Hat(p.u);
+  J_H.block<3, 3>(3, 3) = R_Xt * d.R_H.transpose();
+  out->J_robot.noalias() = J_H * d.J_H_robot;
+
+  out->J_camera.setZero();
+  out->J_camera.block<3, 3>(0, 0) = Jri;
+  out->J_camera.block<3, 3>(3, 3) = scale * Eigen::Matrix3d::Identity();
+
+  // Isotropic noise per block, so J S J^T splits into two Gram products per pose; the camera
+  // translation sigma in camera units is camera_trans_m / scale, hence plain camera_trans.
+  const Eigen::Matrix<double, 6, 3> J_rob_rot = out->J_robot.leftCols<3>();
+  const Eigen::Matrix<double, 6, 3> J_rob_trans = out->J_robot.rightCols<3>();
+  Matrix6d& S = out->covariance;
+  S.noalias() = var.robot_rot * J_rob_rot * J_rob_rot.transpose();
+  S.noalias() += var.robot_trans * J_rob_trans * J_rob_trans.transpose();
+  S.block<3, 3>(0, 0).noalias() += var.camera_rot * Jri * Jri.transpose();
+  S.block<3, 3>(3, 3).diagonal().array() += var.camera_trans;
+}
+
+// Robust loss rho(s) on the squared whitened norm s and its derivative (the IRLS weight).
+// The threshold c = 6 loss_scale^2 puts loss_scale on the RMS component of the 6-vector.
+struct Loss {
+  RefinementOptions::Loss kind;
+  double c;
+
+  double Rho(double s) const {
+    switch (kind) {
+      case RefinementOptions::Loss::kNone: return s;
+      case RefinementOptions::Loss::kHuber: return s <= c ? s : 2.0 * std::sqrt(c * s) - c;
+      case RefinementOptions::Loss::kCauchy: return c * std::log1p(s / c);
+    }
+    return s;
+  }
+  double Weight(double s) const {
+    switch (kind) {
+      case RefinementOptions::Loss::kNone: return 1.0;
+      case RefinementOptions::Loss::kHuber: return s <= c ? 1.0 : std::sqrt(c / s);
+      case RefinementOptions::Loss::kCauchy: return 1.0 / (1.0 + s / c);
+    }
+    return 1.0;
+  }
+  // rho''(s): zero for least squares and in Huber's quadratic core, negative in the tails.
+  double Curvature(double s) const {
+    switch (kind) {
+      case RefinementOptions::Loss::kNone: return 0.0;
+      case RefinementOptions::Loss::kHuber: return s <= c ? 0.0 : -0.5 * std::sqrt(c) / (s * std::sqrt(s));
+      case RefinementOptions::Loss::kCauchy: {
+        const double a = 1.0 + s / c;
+        return -1.0 / (c * a * a);
+      }
+    }
+    return 0.0;
+  }
+};
+
+// The refinement problem: station data, the current estimate and its linearisation, with
+// every buffer sized once so that iterations do not allocate.
+class Problem {
+ public:
+  Problem(std::vector<StationData> data, int num_scales, const RefinementOptions& options)
+      : data_(std::move(data)),
+        dim_(kPoseParams + num_scales),
+        var_(Variances(options.noise)),
+        loss_{options.loss, 6.0 * options.loss_scale * options.loss_scale},
+        information_(data_.size()),
+        weights_(data_.size()),
+        squared_norms_(data_.size()),
+        normal_(dim_, dim_),
+        step_normal_(dim_, dim_),
+        gradient_(dim_),
+        damped_(dim_, dim_),
+        step_(dim_),
+        llt_(dim_) {}
+
+  int Dim() const { return dim_; }
+
+  double Scale(const std::vector<double>& scales, const StationData& d) const {
+    return d.scale_index < 0 ? 1.0 : scales[static_cast<size_t>(d.scale_index)];
+  }
+
+  // Linearises at (X, Z, scales): per-station information matrices and robust weights, the
+  // normal matrices and the gradient. Returns the cost, or NaN when a station covariance is
+  // not positive definite.
+  //
+  // With s_i = r_i^T W_i r_i, the cost sum rho(s_i) has gradient 2 sum rho' J^T W r and
+  // Gauss-Newton Hessian 2 sum J^T (rho' W + 2 rho'' W r r^T W) J. normal_ keeps the IRLS
+  // part (rho' only: the covariance and the rank test); step_normal_ adds the rank-one
+  // rho'' terms, which make robust losses converge as fast as least squares when many
+  // stations sit in the tail. Along the whitened residual that term would leave curvature
+  // rho' + 2 rho'' s (zero for Huber, negative for Cauchy beyond c), so it is clamped to keep
+  // kMinTailCurvature rho'.
+  double Linearize(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+                   const std::vector<double>& scales) {
+    normal_.setZero();
+    step_normal_.setZero();
+    gradient_.setZero();
+    double cost = 0.0;
+    StationResidual sr;
+    for (size_t i = 0; i < data_.size(); ++i) {
+      const StationData& d = data_[i];
+      LinearizeStation(d, X, Z, Scale(scales, d), var_, &sr);
+      const Eigen::LLT<Matrix6d> llt(sr.covariance);
+      if (llt.info() != Eigen::Success) return std::nan("");
+      information_[i] = llt.solve(Matrix6d::Identity());
+      const double s = sr.residual.dot(information_[i] * sr.residual);
+      const double w = loss_.Weight(s);
+      squared_norms_[i] = s;
+      weights_[i] = w;
+      cost += loss_.Rho(s);
+      double gamma = 2.0 * loss_.Curvature(s);
+      if (s > 0.0 && w + gamma * s < kMinTailCurvature * w) {
+        gamma = (kMinTailCurvature - 1.0) * w / s;
+      }
+
+      Matrix6x12d J;
+      J.leftCols<6>() = sr.J_X;
+      J.rightCols<6>() = sr.J_Z;
+      const Eigen::Matrix<double, kPoseParams, 6> JtW = J.transpose() * information_[i];
+      const Eigen::Matrix<double, kPoseParams, 1> q = JtW * sr.residual;
+      auto N_pp = normal_.topLeftCorner<kPoseParams, kPoseParams>();
+      auto S_pp = step_normal_.topLeftCorner<kPoseParams, kPoseParams>();
+      N_pp.noalias() += w * JtW * J;
+      S_pp.noalias() += w * JtW * J;
+      S_pp.noalias() += gamma * q * q.transpose();
+      gradient_.head<kPoseParams>() += w * q;
+      if (d.scale_index >= 0) {
+        const int k = kPoseParams + d.scale_index;
+        const Vector6d WJs = information_[i] * sr.J_scale;
+        const double q_s = WJs.dot(sr.residual);
+        const Eigen::Matrix<double, kPoseParams, 1> N_ps = w * J.transpose() * WJs;
+        const double N_ss = w * sr.J_scale.dot(WJs);
+        normal_.block<kPoseParams, 1>(0, k) += N_ps;
+        normal_(k, k) += N_ss;
+        step_normal_.block<kPoseParams, 1>(0, k) += N_ps + gamma * q_s * q;
+        step_normal_(k, k) += N_ss + gamma * q_s * q_s;
+        gradient_(k) += w * q_s;
+      }
+    }
+    for (int k = kPoseParams; k < dim_; ++k) {
+      normal_.block(k, 0, 1, kPoseParams) = normal_.block(0, k, kPoseParams, 1).transpose();
+      step_normal_.block(k, 0, 1, kPoseParams) =
+          step_normal_.block(0, k, kPoseParams, 1).transpose();
+    }
+    return cost;
+  }
+
+  // Cost at (X, Z, scales) with the information matrices of the last linearisation held
+  // fixed, so that a trial step is compared with the current point on the same terms.
+  double Cost(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+              const std::vector<double>& scales) const {
+    double cost = 0.0;
+    Prediction p;
+    for (size_t i = 0; i < data_.size(); ++i) {
+      Predict(data_[i], X, Z, Scale(scales, data_[i]), &p);
+      cost += loss_.Rho(p.r.dot(information_[i] * p.r));
+    }
+    return cost;
+  }
+
+  // Solves (N_step + lambda diag(N)) step = -g, N the IRLS normal matrix. Returns false when
+  // the damped matrix is not positive definite.
+  bool SolveDamped(double lambda) {
+    damped_ = step_normal_;
+    const double floor = 1e-12 * std::max(normal_.diagonal().maxCoeff(), 1e-300);
+    for (int k = 0; k < dim_; ++k) {
+      damped_(k, k) += lambda * std::max(normal_(k, k), floor);
+    }
+    llt_.compute(damped_);
+    if (llt_.info() != Eigen::Success) return false;
+    step_ = -gradient_;
+    llt_.solveInPlace(step_);
+    return step_.allFinite();
+  }
+
+  // Decrease of the quadratic model for the last step: -(2 g^T d + d^T N_step d).
+  double PredictedDecrease() const {
+    return -(2.0 * gradient_.dot(step_) + step_.dot(step_normal_ * step_));
+  }
+
+  const Eigen::VectorXd& step() const { return step_; }
+  const Eigen::MatrixXd& normal() const { return normal_; }
+  const Eigen::VectorXd& gradient() const { return gradient_; }
+
+  // Smallest eigenvalue of the Jacobi-scaled normal matrix (unit diagonal).
+  double ScaledMinEigenvalue() const {
+    const Eigen::VectorXd d = normal_.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+    const Eigen::MatrixXd scaled = d.asDiagonal() * normal_ * d.asDiagonal();
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(scaled, Eigen::EigenvaluesOnly);
+    if (es.info() != Eigen::Success) return 0.0;
+    return es.eigenvalues()(0);
+  }
+
+  // Variance factor and residual statistics at the last linearisation.
+  double WeightedSquaredSum() const {
+    double sum = 0.0;
+    for (size_t i = 0; i < data_.size(); ++i) sum += weights_[i] * squared_norms_[i];
+    return sum;
+  }
+  int Outliers() const {
+    return static_cast<int>(std::count_if(weights_.begin(), weights_.end(),
+                                          [](double w) { return w < kOutlierWeight; }));
+  }
+  void RmsResiduals(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+                    const std::vector<double>& scales, double* rot_rad, double* trans_m) const {
+    double rot = 0.0;
+    double trans = 0.0;
+    Prediction p;
+    for (const StationData& d : data_) {
+      Predict(d, X, Z, Scale(scales, d), &p);
+      rot += p.r.head<3>().squaredNorm();
+      trans += p.r.tail<3>().squaredNorm();
+    }
+    const double n = static_cast<double>(data_.size());
+    *rot_rad = std::sqrt(rot / n);
+    *trans_m = std::sqrt(trans / n);
+  }
+
+  const std::vector<StationData>& data() const { return data_; }
+
+ private:
+  std::vector<StationData> data_;
+  int dim_;
+  NoiseVariances var_;
+  Loss loss_;
+  std::vector<Matrix6d, Eigen::aligned_allocator<Matrix6d>> information_;
+  std::vector<double> weights_;
+  std::vector<double> squared_norms_;
+  Eigen::MatrixXd normal_;
+  Eigen::MatrixXd step_normal_;
+  Eigen::VectorXd gradient_;
+  Eigen::MatrixXd damped_;
+  Eigen::VectorXd step_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
+};
+
+// X (R Exp(a), t + R b), Z (R Exp(c), t + R d) and scales + e.
+void ApplyStep(const Eigen::VectorXd& step, Eigen::Isometry3d* X, Eigen::Isometry3d* Z,
+               std::vector<double>* scales) {
+  X->translation() += X->linear() * step.segment<3>(3);
+  X->linear() = X->linear() * ExpSO3(step.segment<3>(0));
+  Z->translation() += Z->linear() * step.segment<3>(9);
+  Z->linear() = Z->linear() * ExpSO3(step.segment<3>(6));
+  for (size_t k = 0; k < scales->size(); ++k) {
+    (*scales)[k] += step(kPoseParams + static_cast<int>(k));
+  }
+}
+
+// Z0 from X0: the chordal mean of H_i X0 C_i (projection of the summed rotations) and the
+// mean of the translations.
+Eigen::Isometry3d InitialZ(const std::vector<StationData>& data, const Eigen::Isometry3d& X0,
+                           const std::vector<double>& scales) {
+  Eigen::Matrix3d R_sum = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d t_sum = Eigen::Vector3d::Zero();
+  for (const StationData& d : data) {
+    const double s = d.scale_index < 0 ? 1.0 : scales[static_cast<size_t>(d.scale_index)];
+    const Eigen::Matrix3d R_HX = d.R_H * X0.linear();
+    R_sum += R_HX * d.R_m;
+    t_sum += R_HX * (s * d.t_m) + d.R_H * X0.translation() + d.t_H;
+  }
+  Eigen::Isometry3d Z = Eigen::Isometry3d::Identity();
+  Z.linear() = ProjectToSO3(R_sum);
+  Z.translation() = t_sum / static_cast<double>(data.size());
+  return Z;
+}
+
+std::string Describe(const char* what, size_t index, const Station& s) {
+  std::ostringstream os;
+  os << "station " << index << " (utime " << s.utime << "): " << what
+     << " is not a finite rigid transform";
+  return os.str();
+}
+
+RefinementResult Fail(RefinementResult result, std::string message) {
+  result.status = RefinementResult::Status::kFailed;
+  result.message = std::move(message);
+  return result;
+}
+
+}  // namespace
+
+void RefinementOptions::Validate() const {
+  std::vector<std::string> problems;
+  auto require = [&problems](bool ok, const char* field, double value, const char* rule) {
+    if (ok) return;
+    std::ostringstream os;
+    os << "refinement." << field << " " << rule << ", got " << value;
+    problems.push_back(os.str());
+  };
+  auto finite = [](double v) { return std::isfinite(v); };
+  require(finite(loss_scale) && loss_scale > 0.0, "loss_scale", loss_scale, "must be > 0");
+  require(max_iterations >= 1, "max_iterations", max_iterations, "must be >= 1");
+  require(finite(tolerance) && tolerance > 0.0, "tolerance", tolerance, "must be > 0");
+  require(finite(noise.robot_rot_rad) && noise.robot_rot_rad >= 0.0, "noise.robot_rot_rad",
+          noise.robot_rot_rad, "must be >= 0");
+  require(finite(noise.robot_trans_m) && noise.robot_trans_m >= 0.0, "noise.robot_trans_m",
+          noise.robot_trans_m, "must be >= 0");
+  require(finite(noise.camera_rot_rad) && noise.camera_rot_rad >= 0.0, "noise.camera_rot_rad",
+          noise.camera_rot_rad, "must be >= 0");
+  require(finite(noise.camera_trans_m) && noise.camera_trans_m >= 0.0, "noise.camera_trans_m",
+          noise.camera_trans_m, "must be >= 0");
+  // A station covariance is positive definite only if some noise reaches each block.
+  require(noise.camera_rot_rad > 0.0 || noise.robot_rot_rad > 0.0, "noise.camera_rot_rad",
+          noise.camera_rot_rad, "must be > 0 when noise.robot_rot_rad is 0");
+  require(noise.camera_trans_m > 0.0 || noise.robot_trans_m > 0.0, "noise.camera_trans_m",
+          noise.camera_trans_m, "must be > 0 when noise.robot_trans_m is 0");
+  if (problems.empty()) return;
+  std::string message = problems.front();
+  for (size_t k = 1; k < problems.size(); ++k) message += "; " + problems[k];
+  throw std::invalid_argument(message);
+}
+
+StationResidual EvaluateStationResidual(const Station& station, Setup setup,
+                                        const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+                                        double scale, const PoseNoise& noise) {
+  StationResidual out;
+  LinearizeStation(MakeStationData(station, setup), X, Z, scale, Variances(noise), &out);
+  return out;
+}
+
+RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup,
+                               const Eigen::Isometry3d& X0, const std::vector<double>& scales0,
+                               const RefinementOptions& options) {
+  options.Validate();
+  RefinementResult result;
+  result.X = X0;
+  result.scales = scales0;
+
+  const size_t n = stations.size();
+  if (n < 3) {
+    return Fail(result, "refinement needs at least 3 stations, got " + std::to_string(n));
+  }
+  if (!IsValidRigid(X0)) return Fail(result, "X0 is not a finite rigid transform");
+  for (size_t i = 0; i < n; ++i) {
+    if (!IsValidRigid(stations[i].T_base_ee)) {
+      return Fail(result, Describe("T_base_ee", i, stations[i]));
+    }
+    if (!IsValidRigid(stations[i].T_cam_ref)) {
+      return Fail(result, Describe("T_cam_ref", i, stations[i]));
+    }
+  }
+
+  // Unknown-scale mode: scale k belongs to the k-th smallest segment id.
+  std::vector<int> segment_ids;
+  const bool unknown_scale = !scales0.empty();
+  if (unknown_scale) {
+    for (const Station& s : stations) segment_ids.push_back(s.segment);
+    std::sort(segment_ids.begin(), segment_ids.end());
+    segment_ids.erase(std::unique(segment_ids.begin(), segment_ids.end()), segment_ids.end());
+    if (segment_ids.size() != scales0.size()) {
+      return Fail(result, "scales0 has " + std::to_string(scales0.size()) +
+                              " entries but the stations have " +
+                              std::to_string(segment_ids.size()) + " segments");
+    }
+    for (size_t k = 0; k < scales0.size(); ++k) {
+      if (!(std::isfinite(scales0[k]) && scales0[k] > 0.0)) {
+        return Fail(result, "scales0[" + std::to_string(k) + "] must be finite and > 0, got " +
+                                std::to_string(scales0[k]));
+      }
+    }
+  }
+  std::vector<StationData> data;
+  data.reserve(n);
+  for (const Station& s : stations) {
+    data.push_back(MakeStationData(s, setup));
+    if (unknown_scale) {
+      data.back().scale_index = static_cast<int>(
+          std::lower_bound(segment_ids.begin(), segment_ids.end(), s.segment) -
+          segment_ids.begin());
+    }
+  }
+
+  const int num_scales = static_cast<int>(scales0.size());
+  Problem problem(std::move(data), num_scales, options);
+  Eigen::Isometry3d X = X0;
+  Eigen::Isometry3d Z = InitialZ(problem.data(), X0, scales0);
+  std::vector<double> scales = scales0;
+  result.Z = Z;
+
+  double cost = problem.Linearize(X, Z, scales);
+  if (!std::isfinite(cost)) {
+    return Fail(result, "the station covariance is not positive definite at the seed");
+  }
+  result.initial_cost = cost;
+  if (problem.ScaledMinEigenvalue() < kRankTol) {
+    return Fail(result,
+                "the normal matrix is singular at the seed: the stations do not determine X "
+                "(too little rotation, or all rotations about one axis)");
+  }
+
+  Eigen::Isometry3d X_trial = X;
+  Eigen::Isometry3d Z_trial = Z;
+  std::vector<double> scales_trial = scales;
+  double lambda = kInitialDamping;
+  double nu = 2.0;
+  bool converged = false;
+  int iterations = 0;
+  while (iterations < options.max_iterations && !converged) {
+    if (cost == 0.0 || problem.gradient().lpNorm<Eigen::Infinity>() == 0.0) {
+      converged = true;
+      break;
+    }
+    ++iterations;
+    if (!problem.SolveDamped(lambda)) {
+      lambda *= nu;
+      nu *= 2.0;
+      if (lambda > kMaxDamping) break;
+      continue;
+    }
+    const double step_norm = problem.step().lpNorm<Eigen::Infinity>();
+    X_trial = X;
+    Z_trial = Z;
+    scales_trial = scales;
+    ApplyStep(problem.step(), &X_trial, &Z_trial, &scales_trial);
+    const double trial_cost = problem.Cost(X_trial, Z_trial, scales_trial);
+    const double decrease = cost - trial_cost;
+    if (std::isfinite(trial_cost) && decrease > 0.0) {
+      const double gain = decrease / std::max(problem.PredictedDecrease(), 1e-300);
+      lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * gain - 1.0, 3));
+      nu = 2.0;
+      X = X_trial;
+      Z = Z_trial;
+      scales = scales_trial;
+      const bool small = decrease <= options.tolerance * cost && step_norm <= options.tolerance;
+      cost = problem.Linearize(X, Z, scales);
+      if (!std::isfinite(cost)) {
+        return Fail(result, "a station covariance became not positive definite");
+      }
+      converged = small;
+    } else {
+      // No decrease: either the step is already below the tolerance (the cost is at its
+      // rounding floor) or the model is poor and the damping grows.
+      if (step_norm <= options.tolerance) {
+        converged = true;
+        break;
+      }
+      lambda *= nu;
+      nu *= 2.0;
+      if (lambda > kMaxDamping) {
+        converged = true;
+        break;
+      }
+    }
+  }
+
+  result.X = X;
+  result.Z = Z;
+  result.scales = scales;
+  result.iterations = iterations;
+  result.final_cost = cost;
+  result.outliers = problem.Outliers();
+  double rot_rad = 0.0;
+  problem.RmsResiduals(X, Z, scales, &rot_rad, &result.translation_m_rms);
+  result.rotation_deg_rms = rot_rad * 180.0 / M_PI;
+
+  if (problem.ScaledMinEigenvalue() < kRankTol) {
+    return Fail(result, "the normal matrix is singular at the solution: X is not determined");
+  }
+  const Eigen::LLT<Eigen::MatrixXd> llt(problem.normal());
+  if (llt.info() != Eigen::Success) {
+    return Fail(result, "the normal matrix is not positive definite at the solution");
+  }
+  const int dof = 6 * static_cast<int>(n) - kPoseParams - num_scales;
+  const double variance_factor = problem.WeightedSquaredSum() / static_cast<double>(dof);
+  const Eigen::MatrixXd inverse_cols =
+      llt.solve(Eigen::MatrixXd::Identity(problem.Dim(), problem.Dim()).leftCols(6));
+  result.covariance = variance_factor * inverse_cols.topRows(6);
+  result.covariance = 0.5 * (result.covariance + result.covariance.transpose()).eval();
+
+  std::ostringstream os;
+  if (converged) {
+    result.status = RefinementResult::Status::kConverged;
+    os << "converged after " << iterations << " iterations";
+  } else {
+    result.status = RefinementResult::Status::kMaxIterations;
+    os << "stopped after max_iterations = " << options.max_iterations
+       << " before the tolerance was met";
+  }
+  os << "; cost " << result.initial_cost << " -> " << result.final_cost << ", " << result.outliers
+     << " outlier station(s)";
+  result.message = os.str();
+  return result;
+}
+
+}  // namespace handeye::core
