@@ -24,8 +24,8 @@ Eigen::Vector3d RandomUnit(uint64_t* state) {
   return v.normalized();
 }
 
-/// A constant twist: angular velocity omega (rad/s) about a fixed axis through a constant
-/// initial orientation, and a constant linear velocity (m/s).
+// A constant twist: angular velocity omega (rad/s) about a fixed axis through a constant
+// initial orientation, and a constant linear velocity (m/s).
 struct ConstantTwist {
   Eigen::Matrix3d R_start;
   Eigen::Vector3d axis;
@@ -52,7 +52,9 @@ ConstantTwist RandomTwist(uint64_t* state) {
 }
 
 RobotSample Robot(int64_t utime, const Eigen::Isometry3d& T) { return {utime, T}; }
-CameraSample Camera(int64_t utime) { return {utime, core::MakeIsometry({0.1, 0.2, 0.3}, {1, 2, 3})}; }
+CameraSample Camera(int64_t utime) {
+  return {utime, core::MakeIsometry({0.1, 0.2, 0.3}, {1, 2, 3})};
+}
 
 TEST_CASE("InterpolatePose is exact for a constant twist", "[interpolation]") {
   const int seed = GENERATE(range(0, 20));
