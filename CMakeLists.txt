@@ -21,6 +21,7 @@ target_compile_options(handeye_warnings INTERFACE -Wall -Wextra -Wpedantic -Wsha
 add_library(handeye::warnings ALIAS handeye_warnings)
 
 add_subdirectory(src/core)
+add_subdirectory(src/vision)
 add_subdirectory(src/robot)
 
 if(HANDEYE_BUILD_TESTS)

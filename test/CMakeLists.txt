@@ -3,4 +3,5 @@ target_include_directories(handeye_test_support INTERFACE ${CMAKE_CURRENT_SOURCE
 target_link_libraries(handeye_test_support INTERFACE handeye::core Catch2::Catch2WithMain)
 
 add_subdirectory(core)
+add_subdirectory(vision)
 add_subdirectory(robot)

@@ -1,0 +1,10 @@
+add_executable(handeye_vision_tests
+  peer_solvers_test.cpp
+)
+target_link_libraries(handeye_vision_tests PRIVATE handeye::vision handeye_test_support
+                                                   handeye::warnings)
+# The PyPI OpenCV harness test runs only when scripts/bench_env.sh has made its venv; it is
+# looked up at run time (HANDEYE_BENCH_VENV, else <source>/build/bench-venv), never created.
+target_compile_definitions(handeye_vision_tests PRIVATE
+  HANDEYE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+catch_discover_tests(handeye_vision_tests TEST_PREFIX "vision/")
