@@ -23,6 +23,7 @@ add_library(handeye::warnings ALIAS handeye_warnings)
 add_subdirectory(src/core)
 add_subdirectory(src/vision)
 add_subdirectory(src/robot)
+add_subdirectory(src/io)
 
 if(HANDEYE_BUILD_TESTS)
   find_package(Catch2 2.13 REQUIRED)

@@ -5,3 +5,4 @@ target_link_libraries(handeye_test_support INTERFACE handeye::core Catch2::Catch
 add_subdirectory(core)
 add_subdirectory(vision)
 add_subdirectory(robot)
+add_subdirectory(io)
