@@ -29,10 +29,6 @@ constexpr double kRankTol = 1e-12;
 constexpr double kInitialDamping = 1e-4;
 constexpr double kMaxDamping = 1e16;
 
-// Floor on the Newton curvature of a robust loss along a station's whitened residual, as a
-// fraction of its IRLS weight (see Problem::Linearize).
-constexpr double kMinTailCurvature = 0.1;
-
 // A station whose robust weight falls below this is counted as an outlier.
 constexpr double kOutlierWeight = 0.5;
 
@@ -171,18 +167,6 @@ struct Loss {
     }
     return 1.0;
   }
-  // rho''(s): zero for least squares and in Huber's quadratic core, negative in the tails.
-  double Curvature(double s) const {
-    switch (kind) {
-      case RefinementOptions::Loss::kNone: return 0.0;
-      case RefinementOptions::Loss::kHuber: return s <= c ? 0.0 : -0.5 * std::sqrt(c) / (s * std::sqrt(s));
-      case RefinementOptions::Loss::kCauchy: {
-        const double a = 1.0 + s / c;
-        return -1.0 / (c * a * a);
-      }
-    }
-    return 0.0;
-  }
 };
 
 // The refinement problem: station data, the current estimate and its linearisation, with
@@ -198,7 +182,6 @@ class Problem {
         weights_(data_.size()),
         squared_norms_(data_.size()),
         normal_(dim_, dim_),
-        step_normal_(dim_, dim_),
         gradient_(dim_),
         damped_(dim_, dim_),
         step_(dim_),
@@ -210,21 +193,17 @@ class Problem {
     return d.scale_index < 0 ? 1.0 : scales[static_cast<size_t>(d.scale_index)];
   }
 
-  // Linearises at (X, Z, scales): per-station information matrices and robust weights, the
-  // normal matrices and the gradient. Returns the cost, or NaN when a station covariance is
-  // not positive definite.
+  // Linearises at (X, Z, scales): per-station information matrices W_i and robust weights,
+  // the normal matrix and the gradient. Returns the cost, or NaN when a station covariance
+  // is not positive definite.
   //
-  // With s_i = r_i^T W_i r_i, the cost sum rho(s_i) has gradient 2 sum rho' J^T W r and
-  // Gauss-Newton Hessian 2 sum J^T (rho' W + 2 rho'' W r r^T W) J. normal_ keeps the IRLS
-  // part (rho' only: the covariance and the rank test); step_normal_ adds the rank-one
-  // rho'' terms, which make robust losses converge as fast as least squares when many
-  // stations sit in the tail. Along the whitened residual that term would leave curvature
-  // rho' + 2 rho'' s (zero for Huber, negative for Cauchy beyond c), so it is clamped to keep
-  // kMinTailCurvature rho'.
+  // With s_i = r_i^T W_i r_i the cost sum rho(s_i) has gradient 2 sum rho' J^T W r; the
+  // normal matrix keeps only the IRLS part sum rho' J^T W J. The rank-one rho'' terms of the
+  // exact Hessian would speed up convergence near the optimum but make the first steps from
+  // a far seed overshoot (rho'' < 0 in the tails), as Ceres also avoids.
   double Linearize(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
                    const std::vector<double>& scales) {
     normal_.setZero();
-    step_normal_.setZero();
     gradient_.setZero();
     double cost = 0.0;
     StationResidual sr;
@@ -239,39 +218,23 @@ class Problem {
       squared_norms_[i] = s;
       weights_[i] = w;
       cost += loss_.Rho(s);
-      double gamma = 2.0 * loss_.Curvature(s);
-      if (s > 0.0 && w + gamma * s < kMinTailCurvature * w) {
-        gamma = (kMinTailCurvature - 1.0) * w / s;
-      }
 
       Matrix6x12d J;
       J.leftCols<6>() = sr.J_X;
       J.rightCols<6>() = sr.J_Z;
-      const Eigen::Matrix<double, kPoseParams, 6> JtW = J.transpose() * information_[i];
-      const Eigen::Matrix<double, kPoseParams, 1> q = JtW * sr.residual;
-      auto N_pp = normal_.topLeftCorner<kPoseParams, kPoseParams>();
-      auto S_pp = step_normal_.topLeftCorner<kPoseParams, kPoseParams>();
-      N_pp.noalias() += w * JtW * J;
-      S_pp.noalias() += w * JtW * J;
-      S_pp.noalias() += gamma * q * q.transpose();
-      gradient_.head<kPoseParams>() += w * q;
+      const Eigen::Matrix<double, kPoseParams, 6> JtW = w * J.transpose() * information_[i];
+      normal_.topLeftCorner<kPoseParams, kPoseParams>().noalias() += JtW * J;
+      gradient_.head<kPoseParams>().noalias() += JtW * sr.residual;
       if (d.scale_index >= 0) {
         const int k = kPoseParams + d.scale_index;
-        const Vector6d WJs = information_[i] * sr.J_scale;
-        const double q_s = WJs.dot(sr.residual);
-        const Eigen::Matrix<double, kPoseParams, 1> N_ps = w * J.transpose() * WJs;
-        const double N_ss = w * sr.J_scale.dot(WJs);
-        normal_.block<kPoseParams, 1>(0, k) += N_ps;
-        normal_(k, k) += N_ss;
-        step_normal_.block<kPoseParams, 1>(0, k) += N_ps + gamma * q_s * q;
-        step_normal_(k, k) += N_ss + gamma * q_s * q_s;
-        gradient_(k) += w * q_s;
+        const Vector6d WJs = w * information_[i] * sr.J_scale;
+        normal_.block<kPoseParams, 1>(0, k).noalias() += J.transpose() * WJs;
+        normal_(k, k) += sr.J_scale.dot(WJs);
+        gradient_(k) += WJs.dot(sr.residual);
       }
     }
     for (int k = kPoseParams; k < dim_; ++k) {
       normal_.block(k, 0, 1, kPoseParams) = normal_.block(0, k, kPoseParams, 1).transpose();
-      step_normal_.block(k, 0, 1, kPoseParams) =
-          step_normal_.block(0, k, kPoseParams, 1).transpose();
     }
     return cost;
   }
@@ -289,10 +252,10 @@ class Problem {
     return cost;
   }
 
-  // Solves (N_step + lambda diag(N)) step = -g, N the IRLS normal matrix. Returns false when
-  // the damped matrix is not positive definite.
+  // Solves (N + lambda diag(N)) step = -g. Returns false when the damped matrix is not
+  // positive definite.
   bool SolveDamped(double lambda) {
-    damped_ = step_normal_;
+    damped_ = normal_;
     const double floor = 1e-12 * std::max(normal_.diagonal().maxCoeff(), 1e-300);
     for (int k = 0; k < dim_; ++k) {
       damped_(k, k) += lambda * std::max(normal_(k, k), floor);
@@ -304,9 +267,9 @@ class Problem {
     return step_.allFinite();
   }
 
-  // Decrease of the quadratic model for the last step: -(2 g^T d + d^T N_step d).
+  // Decrease of the IRLS quadratic model for the last step: -(2 g^T d + d^T N d).
   double PredictedDecrease() const {
-    return -(2.0 * gradient_.dot(step_) + step_.dot(step_normal_ * step_));
+    return -(2.0 * gradient_.dot(step_) + step_.dot(normal_ * step_));
   }
 
   const Eigen::VectorXd& step() const { return step_; }
@@ -358,7 +321,6 @@ class Problem {
   std::vector<double> weights_;
   std::vector<double> squared_norms_;
   Eigen::MatrixXd normal_;
-  Eigen::MatrixXd step_normal_;
   Eigen::VectorXd gradient_;
   Eigen::MatrixXd damped_;
   Eigen::VectorXd step_;

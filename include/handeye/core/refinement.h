@@ -11,9 +11,13 @@
 
 namespace handeye::core {
 
-/// Per-pose measurement noise (1 sigma), used to weight the station residuals. Only the
-/// ratios between the four numbers matter for the estimate; the overall level is re-estimated
-/// from the residuals for the covariance.
+/// Per-pose measurement noise (1 sigma), used to weight the station residuals. Rotation noise
+/// is modelled as isotropic in the tangent space (R Exp(n), n ~ N(0, sigma^2 I)); noise added
+/// to Rodrigues components, as in the OpenCV protocol, is close to that for angles well below
+/// pi. Translation noise is isotropic in the pose's parent frame; camera_trans_m is in metres
+/// also in unknown-scale mode. With kNone only the ratios between the four numbers matter for
+/// the estimate; the absolute level also places the robust-loss threshold (loss_scale). The
+/// overall level is re-estimated from the residuals for the covariance.
 struct PoseNoise {
   double robot_rot_rad = 0.001;
   double robot_trans_m = 0.001;
@@ -24,7 +28,8 @@ struct PoseNoise {
 struct RefinementOptions {
   enum class Loss { kNone, kHuber, kCauchy };
   Loss loss = Loss::kHuber;
-  /// Robust-loss threshold on the whitened residual norm (in sigmas).
+  /// Robust-loss threshold in sigmas on the RMS component of the whitened 6-vector residual,
+  /// sqrt(|r_w|^2 / 6): the loss departs from least squares where |r_w|^2 > 6 loss_scale^2.
   double loss_scale = 3.0;
   int max_iterations = 50;
   /// Stops when the relative cost decrease and the step norm fall below this.
@@ -51,22 +56,50 @@ struct RefinementResult {
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d Z = Eigen::Isometry3d::Identity();
   std::vector<double> scales;  ///< per segment (segment-id order); empty in metric mode
-  /// Covariance of X's right perturbation X Exp(d), d = [omega; v] (rad, m).
+  /// Covariance of X's right perturbation X Exp(d), d = [omega; v] (rad, m): the X block of
+  /// the inverse normal matrix over (X, Z, scales), times the variance factor
+  /// sum(w_i |r_w,i|^2) / (6 n - 12 - n_scales).
   Matrix6d covariance = Matrix6d::Zero();
   double rotation_deg_rms = 0.0;    ///< camera-pose rotation residual over stations
   double translation_m_rms = 0.0;   ///< camera-pose translation residual over stations, metres
   int iterations = 0;
   int outliers = 0;  ///< stations whose robust weight fell below 0.5
+  /// sum_i rho(|r_w,i|^2) at the seed and at the solution (rho: the robust loss, identity for
+  /// kNone); about 6 n - 12 - n_scales when the stated noise is right.
   double initial_cost = 0.0;
   double final_cost = 0.0;
   bool usable() const { return status != Status::kFailed; }
 };
 
 /// Refines X from `stations`, starting at X0 (and scales0 per segment in unknown-scale mode;
-/// pass an empty vector in metric mode). Needs at least 3 stations. Never throws on numerical
-/// outcomes; a failure is reported in the result.
+/// pass an empty vector in metric mode). Z starts at the chordal mean of H_i X0 C_i. Needs at
+/// least 3 stations. Never throws on numerical outcomes; a failure (too few stations,
+/// non-finite input, scales0 not matching the segments, singular normal matrix) is reported
+/// in the result. Throws std::invalid_argument when options.Validate() does.
 RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup,
                                const Eigen::Isometry3d& X0, const std::vector<double>& scales0,
                                const RefinementOptions& options);
+
+/// One station's residual with its Jacobians and covariance exactly as RefineHandEye uses
+/// them; for tests and per-station diagnostics. Perturbations: X and Z on the right,
+/// (R Exp(w), t + R v), which is X Exp(d) to first order; the measured poses as
+/// (R Exp(w), t + v), translation in the parent frame (camera units for T_cam_ref).
+struct StationResidual {
+  /// [Log(R_C^T R_meas) (rad); scale * t_meas - t_C (m)] with C = X^-1 H^-1 Z predicted.
+  Vector6d residual = Vector6d::Zero();
+  Matrix6d J_X = Matrix6d::Zero();
+  Matrix6d J_Z = Matrix6d::Zero();
+  Vector6d J_scale = Vector6d::Zero();
+  Matrix6d J_robot = Matrix6d::Zero();   ///< wrt the measured T_base_ee
+  Matrix6d J_camera = Matrix6d::Zero();  ///< wrt the measured T_cam_ref
+  /// J_robot S_robot J_robot^T + J_camera S_camera J_camera^T with S diagonal from `noise`
+  /// (camera translation sigma camera_trans_m / scale in camera units).
+  Matrix6d covariance = Matrix6d::Zero();
+};
+
+/// Evaluates StationResidual at (X, Z, scale); scale is 1 in metric mode.
+StationResidual EvaluateStationResidual(const Station& station, Setup setup,
+                                        const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+                                        double scale, const PoseNoise& noise);
 
 }  // namespace handeye::core
