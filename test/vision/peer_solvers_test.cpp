@@ -90,6 +90,22 @@ core::SyntheticDataset Protocol(core::Setup setup, uint64_t seed, double noise_s
   return core::MakeProtocolDataset(o, seed);
 }
 
+// The protocol with hand rotations up to 170 degrees instead of 45, so that many relative
+// motions turn by more than 120 degrees: where a rotation's quaternion can come out with a
+// negative real part, which OpenCV before its 2024 fix (PR 24897) did not normalise.
+core::SyntheticDataset WideProtocol(uint64_t seed) {
+  core::ProtocolOptions o;
+  o.noise_scale = 0.0;
+  o.gripper_max_angle_rad = 170.0 * M_PI / 180.0;
+  return core::MakeProtocolDataset(o, seed);
+}
+
+// Methods whose result on WideProtocol is exact in every OpenCV version; Debian's 4.6 gets
+// Tsai (median 3 degrees off over 200 seeds) and Daniilidis (2 degrees, metres in
+// translation, sometimes NaN) wrong on such exact data, which the PyPI release fixes.
+constexpr std::array<PeerMethod, 4> kSignSafeMethods = {PeerMethod::kPark, PeerMethod::kHoraud,
+                                                        PeerMethod::kAndreff, PeerMethod::kVisp};
+
 // A failure is fine on degenerate data, as long as it says why and is one line.
 void CheckOneLineMessage(const PeerResult& r) {
   CHECK_FALSE(r.message.empty());
@@ -134,6 +150,27 @@ TEST_CASE("Three stations are enough for every peer on exact data", "[peer]") {
   }
 }
 
+TEST_CASE("Rotations beyond 120 degrees: the sign-safe peers stay exact", "[peer]") {
+  const int seed = GENERATE(range(0, 10));
+  const core::SyntheticDataset data = WideProtocol(static_cast<uint64_t>(seed));
+  for (const PeerMethod m : kAllMethods) {
+    INFO("method " << ToString(m) << ", seed " << seed);
+    const PeerResult r = SolveWithPeer(m, data.setup, data.stations);
+    const bool sign_safe = std::find(kSignSafeMethods.begin(), kSignSafeMethods.end(), m) !=
+                           kSignSafeMethods.end();
+    if (sign_safe) {
+      REQUIRE(r.ok);
+      const ExactTolerance tol = ToleranceOf(m);
+      CHECK_THAT(r.X, IsometryNear(data.X, tol.rot_rad, tol.trans_m));
+    } else if (r.ok) {
+      // Debian's Tsai and Daniilidis: a valid transform, not necessarily the right one.
+      CHECK(core::IsValidRigid(r.X));
+    } else {
+      CheckOneLineMessage(r);
+    }
+  }
+}
+
 TEST_CASE("Every peer stays within the OpenCV protocol bounds on noisy data", "[peer]") {
   const int seed = GENERATE(range(0, 20));
   const core::Setup setup = GENERATE(core::Setup::kEyeInHand, core::Setup::kEyeToHand);
@@ -158,7 +195,7 @@ TEST_CASE("Peer errors shrink with more stations", "[peer]") {
     std::vector<double> rot_few, rot_many, trans_few, trans_many;
     for (int seed = 0; seed < kSeeds; ++seed) {
       const auto few = Protocol(core::Setup::kEyeInHand, static_cast<uint64_t>(seed), 1.0, 5);
-      const auto many = Protocol(core::Setup::kEyeInHand, static_cast<uint64_t>(seed), 1.0, 40);
+      const auto many = Protocol(core::Setup::kEyeInHand, static_cast<uint64_t>(seed), 1.0, 20);
       const PeerResult a = SolveWithPeer(m, few.setup, few.stations);
       const PeerResult b = SolveWithPeer(m, many.setup, many.stations);
       REQUIRE(a.ok);
@@ -454,6 +491,11 @@ TEST_CASE("The PyPI OpenCV harness recovers X from exact data", "[peer][harness]
     const core::Setup setup = seed % 2 == 0 ? core::Setup::kEyeInHand : core::Setup::kEyeToHand;
     data.push_back(Protocol(setup, static_cast<uint64_t>(seed), 0.0));
     trials.push_back({"seed" + std::to_string(seed), setup, data.back().stations});
+  }
+  // The data Debian's Tsai and Daniilidis get wrong: the current release is exact on it.
+  for (int seed = 0; seed < 4; ++seed) {
+    data.push_back(WideProtocol(static_cast<uint64_t>(seed)));
+    trials.push_back({"wide" + std::to_string(seed), data.back().setup, data.back().stations});
   }
   const PeerHarnessRun run =
       RunPeerHarness({python, std::string(HANDEYE_SOURCE_DIR) + "/scripts/peer_opencv.py"}, trials);
