@@ -240,6 +240,12 @@ bool JointRotation(const KroneckerAccumulator& acc, const std::vector<SegmentBlo
   return true;
 }
 
+// Translation-row weight of the joint solution, 1/m^2: the option, or 1 / mean |t_A|^2.
+double JointTranslationWeight(const SolverOptions& options, double W, double hand_t2) {
+  if (options.translation_weight > 0.0) return options.translation_weight;
+  return hand_t2 > 0.0 ? W / hand_t2 : 1.0;
+}
+
 double EquivalentAngle(double eigenvalue) { return std::sqrt(std::max(eigenvalue, 0.0) / 4.0); }
 
 }  // namespace
@@ -312,10 +318,8 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
       ok = f != 0.0;
       if (ok) R_X = ProjectToSO3(f * V);
     } else {
-      const double w_t = options.translation_weight > 0.0
-                             ? options.translation_weight
-                             : (hand_t2 > 0.0 ? W / hand_t2 : 1.0);
-      ok = JointRotation(acc, segs, total, options.known_scale, w_t, &R_X);
+      ok = JointRotation(acc, segs, total, options.known_scale,
+                         JointTranslationWeight(options, W, hand_t2), &R_X);
     }
     if (!ok) {
       sol.message = "rotation null vector is degenerate (det = 0)";
@@ -389,12 +393,16 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   const Matrix9x3d D_r = IkronR * G;  // d vec(R Exp(w)) / dw
   const int K = options.known_scale ? 0 : static_cast<int>(segs.size());
   const int np = 6 + K;
-  const double dof_r = std::max(1.0, 6.0 * W - 3.0);
+  // A pair's rotation residual R_X - R_A R_X R_B^T is, to first order, a rotation error: three
+  // degrees of freedom in its nine rows, with |E|_F^2 = 2 |delta|^2 spread over them.
+  const double dof_r = std::max(1.0, 3.0 * W - 3.0);
   const double dof_t = std::max(1.0, 3.0 * W - 3.0 - K);
   const double var_r = std::max(rot_sq * W / dof_r, 1e-300);
   const double var_t = std::max(fit.cost / dof_t, 1e-300);
-  Eigen::MatrixXd info = Eigen::MatrixXd::Zero(np, np);
-  info.topLeftCorner<3, 3>() = D_r.transpose() * acc.RotationBlock() * D_r / var_r;
+  // Information of the rotation rows (on omega) and of the translation rows (on all).
+  Eigen::MatrixXd info_r = Eigen::MatrixXd::Zero(np, np);
+  info_r.topLeftCorner<3, 3>() = D_r.transpose() * acc.RotationBlock() * D_r / var_r;
+  Eigen::MatrixXd info_t = Eigen::MatrixXd::Zero(np, np);
   const std::vector<SegmentBlocks> metric_view{total};
   const std::vector<SegmentBlocks>& tblocks = options.known_scale ? metric_view : segs;
   for (int k = 0; k < static_cast<int>(tblocks.size()); ++k) {
@@ -403,30 +411,76 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
     E.block<9, 3>(0, 0) = lambda * D_r;
     E.block<3, 3>(9, 3) = R_X;
     if (!options.known_scale) E.block<9, 1>(0, 6 + k) = r;
-    info += E.transpose() * tblocks[static_cast<size_t>(k)].N_X.topLeftCorner<12, 12>() * E / var_t;
+    info_t += E.transpose() * tblocks[static_cast<size_t>(k)].N_X.topLeftCorner<12, 12>() * E / var_t;
   }
-  // Observable subspace: everything but the directions Table 1 says are free.
-  Eigen::MatrixXd basis = Eigen::MatrixXd::Identity(np, np);
+  // Observable subspace of the translation-like parameters (v, scales): all but the
+  // directions Table 1 says are free.
+  const int nv = np - 3;
+  Eigen::MatrixXd basis = Eigen::MatrixXd::Identity(nv, nv);
   if (obs.translation != TranslationObservability::kFull) {
-    Eigen::MatrixXd free = Eigen::MatrixXd::Zero(np, obs.translation == TranslationObservability::kLine ? 1 : 3);
-    if (obs.translation == TranslationObservability::kLine) {
-      free.block<3, 1>(3, 0) = R_X.transpose() * obs.free_axis;  // v is in the camera frame
+    const int n_free = obs.translation == TranslationObservability::kLine ? 1 : 3;
+    Eigen::MatrixXd free = Eigen::MatrixXd::Zero(nv, n_free);
+    if (n_free == 1) {
+      free.block<3, 1>(0, 0) = R_X.transpose() * obs.free_axis;  // v is in the camera frame
     } else {
-      free.block<3, 3>(3, 0) = Eigen::Matrix3d::Identity();
+      free.block<3, 3>(0, 0) = Eigen::Matrix3d::Identity();
     }
-    for (int c = 0; c < free.cols(); ++c) {
-      Vector6d u = free.block<6, 1>(0, c);
-      cond.unobservable.push_back(u.normalized());
+    for (int c = 0; c < n_free; ++c) {
+      Vector6d u = Vector6d::Zero();
+      u.tail<3>() = free.block<3, 1>(0, c).normalized();
+      cond.unobservable.push_back(u);
     }
-    // Orthonormal complement of the free directions.
     Eigen::JacobiSVD<Eigen::MatrixXd> svd(free, Eigen::ComputeFullU);
-    basis = svd.matrixU().rightCols(np - free.cols());
+    basis = svd.matrixU().rightCols(nv - n_free);
   }
-  const Eigen::MatrixXd reduced = basis.transpose() * info * basis;
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> info_es(reduced);
-  if (info_es.info() == Eigen::Success && info_es.eigenvalues()(0) > 0.0) {
-    const Eigen::MatrixXd cov = basis * reduced.inverse() * basis.transpose();
-    sol.covariance = cov.topLeftCorner<6, 6>();
+  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(np, 3 + basis.cols());
+  T.topLeftCorner<3, 3>().setIdentity();
+  T.bottomRightCorner(nv, basis.cols()) = basis;
+  const Eigen::MatrixXd Ir = T.transpose() * info_r * T;
+  const Eigen::MatrixXd It = T.transpose() * info_t * T;
+  // omega's covariance: two-step takes it from the rotation rows alone; the joint solution
+  // minimises rotation rows + w_t translation rows, whose sandwich covariance is
+  // H^-1 (I_r + w_t^2 var_t^2 I_t ...) H^-1 written in information form below. Then the
+  // translation-like parameters p minimise the translation rows given omega, so
+  // dp = -I_pp^-1 I_pw domega + noise, for both methods.
+  Eigen::MatrixXd cov;
+  const int m = static_cast<int>(T.cols()) - 3;
+  const Eigen::Matrix3d Ir_w = Ir.topLeftCorner<3, 3>();
+  Eigen::Matrix3d Sw = Eigen::Matrix3d::Zero();
+  bool ok_w = false;
+  if (options.method == LinearMethod::kJoint) {
+    // Unscaled normal matrices A = I * var; the estimator's Hessian is A_r + w A_t.
+    const double w = JointTranslationWeight(options, W, hand_t2);
+    const Eigen::MatrixXd A_r = Ir * var_r;
+    const Eigen::MatrixXd A_t = It * var_t;
+    const Eigen::MatrixXd H = A_r + w * A_t;
+    Eigen::FullPivLU<Eigen::MatrixXd> lu(H);
+    if (lu.isInvertible()) {
+      const Eigen::MatrixXd H_inv = lu.inverse();
+      const Eigen::MatrixXd C = H_inv * (var_r * A_r + w * w * var_t * A_t) * H_inv;
+      Sw = C.topLeftCorner<3, 3>();
+      ok_w = true;
+    }
+  } else if (Ir_w.determinant() > 0.0) {
+    Sw = Ir_w.inverse();
+    ok_w = true;
+  }
+  const Eigen::MatrixXd Ipp = It.bottomRightCorner(m, m);
+  const Eigen::MatrixXd Ipw = It.bottomLeftCorner(m, 3);
+  if (ok_w && (m == 0 || Ipp.determinant() > 0.0)) {
+    cov = Eigen::MatrixXd::Zero(3 + m, 3 + m);
+    cov.topLeftCorner<3, 3>() = Sw;
+    if (m > 0) {
+      const Eigen::MatrixXd Ipp_inv = Ipp.inverse();
+      const Eigen::MatrixXd J = -Ipp_inv * Ipw;
+      cov.bottomLeftCorner(m, 3) = J * Sw;
+      cov.topRightCorner(3, m) = (J * Sw).transpose();
+      cov.bottomRightCorner(m, m) = J * Sw * J.transpose() + Ipp_inv;
+    }
+  }
+  if (cov.size() > 0) {
+    const Eigen::MatrixXd full = T * cov * T.transpose();
+    sol.covariance = full.topLeftCorner<6, 6>();
   }
 
   sol.status = obs.translation == TranslationObservability::kFull && obs.scale
@@ -451,12 +505,14 @@ HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& acc, const SolverOp
   Eigen::Matrix3d R_X = previous.X.linear();
   if (previous.observability.motion_case == MotionCase::kGeneral ||
       previous.observability.motion_case == MotionCase::kPureRotation) {
-    // One step of inverse iteration converges to the null vector at the ratio e0 / e1 of the
-    // two smallest eigenvalues, which a good gap makes tiny. The shift keeps the factorisation
-    // regular when the data are exact.
+    // Each step of inverse iteration shrinks the error of the null vector by the ratio
+    // e0 / e1 of the two smallest eigenvalues, which a good gap makes small; two steps reuse
+    // one factorisation. The shift keeps the factorisation regular when the data are exact.
     Matrix9d Q = acc.RotationBlock() / W;
     Q.diagonal().array() += 1e-14 * Q.trace();
-    const Vector9d v = Q.llt().solve(VecC(R_X));
+    const Eigen::LLT<Matrix9d> llt(Q);
+    Vector9d v = llt.solve(VecC(R_X));
+    v = llt.solve(v / v.norm());
     const Eigen::Matrix3d V = UnvecC(v);
     const double f = Eq15Factor(V);
     if (f == 0.0) return SolveHandEye(acc, options);

@@ -46,7 +46,12 @@ GateVerdict CheckScrewCongruence(const MotionPair& pair, bool metric,
   if (metric && std::min(theta_A, theta_B) >= options.min_angle_for_pitch_rad) {
     const double pitch_A = w_A.dot(pair.A.translation()) / theta_A;
     const double pitch_B = w_B.dot(pair.B.translation()) / theta_B;
-    if (std::abs(pitch_A - pitch_B) > options.max_pitch_error_m) {
+    // An angle error of max_angle_error_rad tilts the estimated axis by up to about
+    // max_angle_error_rad / theta, which moves the pitch of a long translation: allow it.
+    const double theta = std::min(theta_A, theta_B);
+    const double t_norm = std::max(pair.A.translation().norm(), pair.B.translation().norm());
+    const double tolerance = options.max_pitch_error_m + options.max_angle_error_rad / theta * t_norm;
+    if (std::abs(pitch_A - pitch_B) > tolerance) {
       return GateVerdict::kPitchMismatch;
     }
   }

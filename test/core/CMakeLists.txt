@@ -2,6 +2,7 @@ add_executable(handeye_core_tests
   lie_test.cpp
   kronecker_accumulator_test.cpp
   refinement_test.cpp
+  hand_eye_solver_test.cpp
 )
 target_link_libraries(handeye_core_tests PRIVATE handeye_test_support handeye::warnings)
 catch_discover_tests(handeye_core_tests TEST_PREFIX "core/")

@@ -275,18 +275,26 @@ TEST_CASE("With noise the error shrinks as stations are added", "[solver]") {
 }
 
 TEST_CASE("Covariance is consistent with the actual error on independent pairs", "[solver]") {
-  // Consecutive pairs of stations are nearly independent; the mean squared Mahalanobis
-  // error of a 6-dof estimate should be near 6. Linearisation and the estimated variance
-  // make it approximate: accept [3, 12].
+  // Disjoint station pairs (0,1), (2,3), ... are independent, as the covariance assumes
+  // (consecutive and all-pairs data share stations, which makes it optimistic). The mean
+  // squared Mahalanobis error of a 6-dof estimate should then be near 6; linearisation and
+  // the variance estimated from 20 pairs make it approximate: accept [4, 9].
+  const LinearMethod m = GENERATE(LinearMethod::kTwoStep, LinearMethod::kJoint);
   double sum = 0.0;
-  const int trials = 200;
+  const int trials = 300;
   for (int seed = 0; seed < trials; ++seed) {
     FamilyOptions fo;
     fo.stations = 40;
     fo.rot_noise_rad = 2e-3;
     fo.trans_noise_m = 2e-3;
     const SyntheticDataset data = MakeFamilyDataset(fo, static_cast<uint64_t>(seed));
-    const HandEyeSolution sol = SolveDataset(data, PairPolicy::kConsecutive, SolverOptions());
+    KroneckerAccumulator acc;
+    for (size_t i = 0; i + 1 < data.stations.size(); i += 2) {
+      acc.Add(MakePair(data.setup, data.stations[i], data.stations[i + 1]));
+    }
+    SolverOptions so;
+    so.method = m;
+    const HandEyeSolution sol = SolveHandEye(acc, so);
     REQUIRE(sol.status == HandEyeSolution::Status::kFull);
     Vector6d d;
     d.head<3>() = LogSO3(data.X.linear().transpose() * sol.X.linear());
@@ -294,9 +302,9 @@ TEST_CASE("Covariance is consistent with the actual error on independent pairs",
     sum += d.dot(sol.covariance.inverse() * d);
   }
   const double mean = sum / trials;
-  INFO("mean squared Mahalanobis error " << mean);
-  CHECK(mean > 3.0);
-  CHECK(mean < 12.0);
+  INFO(ToString(m) << ": mean squared Mahalanobis error " << mean);
+  CHECK(mean > 4.0);
+  CHECK(mean < 9.0);
 }
 
 // --- Gate and estimator -------------------------------------------------------------------
@@ -318,8 +326,8 @@ TEST_CASE("The screw-congruence gate rejects injected outlier pairs", "[solver][
       p.B.linear() = ExpSO3(w * (1.0 + 0.26 / w.norm()));
       ++injected_angle;
     } else if (k % 4 == 3) {
-      // The camera moved 30 cm more along its screw axis than the hand.
-      p.B.translation() += 0.3 * LogSO3(p.B.linear()).normalized();
+      // The camera moved 1.5 m more along its screw axis than the hand.
+      p.B.translation() += 1.5 * LogSO3(p.B.linear()).normalized();
       ++injected_pitch;
     }
     est.AddPair(p);
@@ -353,9 +361,11 @@ TEST_CASE("Warm-started solve matches the full solve", "[solver]") {
       continue;
     }
     const HandEyeSolution warm = est.SolveWarm(previous);
-    // One inverse-iteration step from the previous estimate lands within a small fraction of
-    // the noise-level change between updates.
-    CHECK_THAT(warm.X, IsometryNear(full.X, 1e-6, 1e-5));
+    // The warm solve must differ from the full one by a small fraction of the estimate's own
+    // standard deviation: 5% of it.
+    const double sigma_rot = std::sqrt(full.covariance.topLeftCorner<3, 3>().trace());
+    const double sigma_trans = std::sqrt(full.covariance.bottomRightCorner<3, 3>().trace());
+    CHECK_THAT(warm.X, IsometryNear(full.X, 0.05 * sigma_rot, 0.05 * sigma_trans));
     previous = warm;
   }
 }

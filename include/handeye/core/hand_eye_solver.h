@@ -123,7 +123,7 @@ struct SolverOptions {
 HandEyeSolution SolveHandEye(const KroneckerAccumulator& accumulator,
                              const SolverOptions& options);
 
-/// Warm-started fast solve for the hot path: one step of inverse iteration on the rotation
+/// Warm-started fast solve for the hot path: two steps of inverse iteration on the rotation
 /// block from the previous R_X, polar projection, then the translation (and scales). Only X
 /// and scales are filled; status is copied from `previous`. Precondition: previous.usable().
 HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& accumulator,

@@ -20,7 +20,9 @@ enum class GateVerdict {
 /// (n_A . t_A = n_B . t_B, since R_X n_B = n_A and n_A^T (I - R_A) = 0).
 struct ScrewGateOptions {
   double max_angle_error_rad = 0.035;  ///< |theta_A - theta_B| above this is refused (2 deg)
-  double max_pitch_error_m = 0.05;     ///< |n_A.t_A - n_B.t_B| above this is refused
+  /// |n_A.t_A - n_B.t_B| above this plus max_angle_error_rad / theta * |t| (the pitch change
+  /// an axis tilted by the angle tolerance would cause) is refused.
+  double max_pitch_error_m = 0.05;
   /// The axial test needs a defined axis: it is skipped below this rotation angle.
   double min_angle_for_pitch_rad = 0.05;
   /// Throws std::invalid_argument naming the offending field.
