@@ -100,8 +100,9 @@ NoiseVariances Variances(const PoseNoise& n) {
 //   H -> (R_H Exp(h), t_H + h_t):   E -> E Exp(R_m^T R_X^T h),
 //                                   t_C -> t_C + R_X^T [u]x h - R_X^T R_H^T h_t
 //   C_meas -> (R_m Exp(n), t_m + n_t): E -> E Exp(n),      r_t -> r_t + scale n_t
-void LinearizeStation(const StationData& d, const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
-               double scale, const NoiseVariances& var, StationResidual* out) {
+void LinearizeStation(const StationData& d, const Eigen::Isometry3d& X,
+                      const Eigen::Isometry3d& Z, double scale, const NoiseVariances& var,
+                      StationResidual* out) {
   Prediction p;
   Predict(d, X, Z, scale, &p);
   const Eigen::Matrix3d Jri = RightJacobianInverseSO3(p.r.head<3>());
@@ -185,6 +186,7 @@ class Problem {
         gradient_(dim_),
         damped_(dim_, dim_),
         step_(dim_),
+        normal_step_(dim_),
         llt_(dim_) {}
 
   int Dim() const { return dim_; }
@@ -268,8 +270,9 @@ class Problem {
   }
 
   // Decrease of the IRLS quadratic model for the last step: -(2 g^T d + d^T N d).
-  double PredictedDecrease() const {
-    return -(2.0 * gradient_.dot(step_) + step_.dot(normal_ * step_));
+  double PredictedDecrease() {
+    normal_step_.noalias() = normal_ * step_;
+    return -(2.0 * gradient_.dot(step_) + step_.dot(normal_step_));
   }
 
   const Eigen::VectorXd& step() const { return step_; }
@@ -324,6 +327,7 @@ class Problem {
   Eigen::VectorXd gradient_;
   Eigen::MatrixXd damped_;
   Eigen::VectorXd step_;
+  Eigen::VectorXd normal_step_;
   Eigen::LLT<Eigen::MatrixXd> llt_;
 };
 
@@ -357,7 +361,7 @@ Eigen::Isometry3d InitialZ(const std::vector<StationData>& data, const Eigen::Is
   return Z;
 }
 
-std::string Describe(const char* what, size_t index, const Station& s) {
+std::string NonFiniteStationMessage(const char* what, size_t index, const Station& s) {
   std::ostringstream os;
   os << "station " << index << " (utime " << s.utime << "): " << what
      << " is not a finite rigid transform";
@@ -426,10 +430,10 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   if (!IsValidRigid(X0)) return Fail(result, "X0 is not a finite rigid transform");
   for (size_t i = 0; i < n; ++i) {
     if (!IsValidRigid(stations[i].T_base_ee)) {
-      return Fail(result, Describe("T_base_ee", i, stations[i]));
+      return Fail(result, NonFiniteStationMessage("T_base_ee", i, stations[i]));
     }
     if (!IsValidRigid(stations[i].T_cam_ref)) {
-      return Fail(result, Describe("T_cam_ref", i, stations[i]));
+      return Fail(result, NonFiniteStationMessage("T_cam_ref", i, stations[i]));
     }
   }
 
@@ -490,14 +494,16 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   int iterations = 0;
   while (iterations < options.max_iterations && !converged) {
     if (cost == 0.0 || problem.gradient().lpNorm<Eigen::Infinity>() == 0.0) {
-      converged = true;
+      converged = true;  // exactly at the optimum: nothing to solve
       break;
     }
     ++iterations;
     if (!problem.SolveDamped(lambda)) {
       lambda *= nu;
       nu *= 2.0;
-      if (lambda > kMaxDamping) break;
+      if (lambda > kMaxDamping) {
+        return Fail(result, "the damped normal equations have no solution");
+      }
       continue;
     }
     const double step_norm = problem.step().lpNorm<Eigen::Infinity>();
@@ -521,18 +527,11 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
       }
       converged = small;
     } else {
-      // No decrease: either the step is already below the tolerance (the cost is at its
-      // rounding floor) or the model is poor and the damping grows.
-      if (step_norm <= options.tolerance) {
-        converged = true;
-        break;
-      }
+      // No decrease: either the step is already below the tolerance or no step decreases
+      // the cost (it is at its rounding floor), or the model is poor and the damping grows.
       lambda *= nu;
       nu *= 2.0;
-      if (lambda > kMaxDamping) {
-        converged = true;
-        break;
-      }
+      converged = step_norm <= options.tolerance || lambda > kMaxDamping;
     }
   }
 

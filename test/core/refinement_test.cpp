@@ -322,6 +322,34 @@ TEST_CASE("Noisy protocol: the covariance of X is consistent with its error", "[
   CHECK(Mean(variance_factor) == Approx(1.0).margin(kVarianceFactorTol));
 }
 
+// Unknown scale: 12 stations in two segments with their own camera units, seeded 3 deg and
+// 5 cm off. dof = 72 - 12 - 2 = 58, so the mean is 6 * 58 / 56 = 6.21 with the same
+// standard error (~0.23 over 300 seeds) and tolerance as above.
+TEST_CASE("Noisy protocol, unknown scale: the marginal covariance of X is consistent",
+          "[refinement]") {
+  ProtocolOptions po;
+  po.stations = 12;
+  const double units_m[2] = {0.3, 0.1};
+  std::vector<double> mahalanobis;
+  for (int seed = 0; seed < kConsistencySeeds; ++seed) {
+    SyntheticDataset data = MakeProtocolDataset(po, static_cast<uint64_t>(seed) + 9000);
+    for (size_t i = 0; i < data.stations.size(); ++i) {
+      data.stations[i].segment = static_cast<int>(i % 2);
+      data.stations[i].T_cam_ref.translation() /= units_m[i % 2];
+    }
+    uint64_t state = static_cast<uint64_t>(seed);
+    const Eigen::Isometry3d X0 = Perturb(data.X, 3.0 * kDeg, 0.05, &state);
+    const RefinementResult r = RefineHandEye(data.stations, Setup::kEyeInHand, X0,
+                                             {1.05 * units_m[0], 0.95 * units_m[1]}, {});
+    INFO("seed " << seed << ": " << r.message);
+    REQUIRE(r.status == RefinementResult::Status::kConverged);
+    const Vector6d e = RightError(r.X, data.X);
+    mahalanobis.push_back(e.dot(r.covariance.ldlt().solve(e)));
+  }
+  INFO("mean squared Mahalanobis error " << Mean(mahalanobis));
+  CHECK(Mean(mahalanobis) == Approx(6.0 * 58.0 / 56.0).margin(kMahalanobisTol));
+}
+
 // Two stations whose camera pose is off by 20 deg and 0.5 m. Measured over these seeds: the
 // least-squares fit is 1.6-6.2 deg off, Huber stays within 0.52 deg / 51 mm (a gross outlier
 // still pulls with the bounded force of a ~7-sigma residual), Cauchy within 0.22 deg / 32 mm.

@@ -45,10 +45,15 @@ struct RefinementOptions {
 /// unknown-scale mode one scale per segment (metres per camera unit). Model, per station i
 /// with hand pose H_i = HandPose(setup, T_base_ee(i)) and camera pose C_i = T_cam_ref(i):
 /// C_i = X^-1 H_i^-1 Z, with C_i's translation multiplied by the segment's scale. The
-/// residual of station i is the camera-pose error on SO(3) x R^3, whitened by the camera
+/// residual of station i is the camera-pose error on SO(3) x R^3,
+/// r_i = [Log(R_C^T R_meas); scale t_meas - t_C], whitened by its covariance S_i = camera
 /// noise plus the robot noise propagated through the chain (the linearised marginal of the
-/// robot pose), and passed through the robust loss. Gauss-Newton / Levenberg-Marquardt with
-/// analytic Jacobians, seeded by a linear solution.
+/// robot pose; with the target metres away, robot rotation noise dominates the camera
+/// translation error), and passed through the robust loss: cost = sum_i rho(r_i^T S_i^-1 r_i).
+/// Levenberg-Marquardt with analytic Jacobians and IRLS weights; S_i is re-evaluated at every
+/// accepted step and held fixed within a step (its derivative, the log-det term of the exact
+/// likelihood, is neglected). X and Z are updated on the right, (R Exp(w), t + R v).
+/// Per iteration O(n) with fixed-size blocks and no heap allocation.
 struct RefinementResult {
   enum class Status { kConverged, kMaxIterations, kFailed };
   Status status = Status::kFailed;
