@@ -24,6 +24,7 @@ add_subdirectory(src/core)
 add_subdirectory(src/vision)
 add_subdirectory(src/robot)
 add_subdirectory(src/io)
+add_subdirectory(src/app)
 
 if(HANDEYE_BUILD_TESTS)
   find_package(Catch2 2.13 REQUIRED)

@@ -269,6 +269,135 @@ void SolverOptions::Validate() const {
   positive(pure_rotation_max_translation_m, "pure_rotation_max_translation_m");
 }
 
+void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& options,
+                       HandEyeSolution* solution) {
+  HandEyeSolution& sol = *solution;
+  const Observability& obs = sol.observability;
+  Conditioning& cond = sol.conditioning;
+  cond.unobservable.clear();
+  sol.covariance.setZero();
+  const double W = acc.Weight();
+  if (!(W > 0.0)) return;
+  const std::vector<SegmentBlocks> segs = acc.Segments();
+  const SegmentBlocks total = acc.Total();
+  const Eigen::Matrix3d R_X = sol.X.linear();
+  const double hand_t2 = total.N_X(12, 12);
+  // Scales per segment; 1 in metric mode, and where the solution carries none.
+  std::vector<double> scales(segs.size(), 1.0);
+  if (!options.known_scale && sol.scales.size() == segs.size()) scales = sol.scales;
+  const std::vector<SegmentBlocks> metric_view{total};
+  const std::vector<SegmentBlocks>& tblocks = options.known_scale ? metric_view : segs;
+  double translation_cost = 0.0;
+  for (size_t k = 0; k < tblocks.size(); ++k) {
+    Eigen::Matrix<double, 13, 1> z;
+    z << (options.known_scale ? 1.0 : scales[k]) * VecC(R_X), sol.X.translation(), 1.0;
+    translation_cost += std::max(0.0, z.dot(tblocks[k].N_X * z));
+  }
+
+  // Residuals (per pair, forgetting-weighted RMS).
+  const Vector9d r = VecC(R_X);
+  const double rot_sq = std::max(0.0, r.dot(acc.RotationBlock() * r)) / W;
+  sol.residuals.rotation_deg_rms =
+      2.0 * std::asin(std::min(1.0, std::sqrt(rot_sq / 8.0))) * 180.0 / M_PI;
+  sol.residuals.translation_m_rms = std::sqrt(translation_cost / W);
+
+  // --- Covariance of X Exp(d) on the observable subspace.
+  const Matrix9x3d G = HatVecJacobian();
+  Matrix9d IkronR = Matrix9d::Zero();
+  for (int b = 0; b < 3; ++b) IkronR.block<3, 3>(3 * b, 3 * b) = R_X;
+  const Matrix9x3d D_r = IkronR * G;  // d vec(R Exp(w)) / dw
+  const int K = options.known_scale ? 0 : static_cast<int>(segs.size());
+  const int np = 6 + K;
+  // A pair's rotation residual R_X - R_A R_X R_B^T is, to first order, a rotation error: three
+  // degrees of freedom in its nine rows, with |E|_F^2 = 2 |delta|^2 spread over them.
+  const double dof_r = std::max(1.0, 3.0 * W - 3.0);
+  const double dof_t = std::max(1.0, 3.0 * W - 3.0 - K);
+  const double var_r = std::max(rot_sq * W / dof_r, 1e-300);
+  const double var_t = std::max(translation_cost / dof_t, 1e-300);
+  // Information of the rotation rows (on omega) and of the translation rows (on all).
+  Eigen::MatrixXd info_r = Eigen::MatrixXd::Zero(np, np);
+  info_r.topLeftCorner<3, 3>() = D_r.transpose() * acc.RotationBlock() * D_r / var_r;
+  Eigen::MatrixXd info_t = Eigen::MatrixXd::Zero(np, np);
+  for (int k = 0; k < static_cast<int>(tblocks.size()); ++k) {
+    const double lambda = options.known_scale ? 1.0 : scales[static_cast<size_t>(k)];
+    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(12, np);
+    E.block<9, 3>(0, 0) = lambda * D_r;
+    E.block<3, 3>(9, 3) = R_X;
+    if (!options.known_scale) E.block<9, 1>(0, 6 + k) = r;
+    info_t += E.transpose() * tblocks[static_cast<size_t>(k)].N_X.topLeftCorner<12, 12>() * E / var_t;
+  }
+  // Observable subspace of the translation-like parameters (v, scales): all but the
+  // directions Table 1 says are free.
+  const int nv = np - 3;
+  Eigen::MatrixXd basis = Eigen::MatrixXd::Identity(nv, nv);
+  if (obs.translation != TranslationObservability::kFull) {
+    const int n_free = obs.translation == TranslationObservability::kLine ? 1 : 3;
+    Eigen::MatrixXd free = Eigen::MatrixXd::Zero(nv, n_free);
+    if (n_free == 1) {
+      free.block<3, 1>(0, 0) = R_X.transpose() * obs.free_axis;  // v is in the camera frame
+    } else {
+      free.block<3, 3>(0, 0) = Eigen::Matrix3d::Identity();
+    }
+    for (int c = 0; c < n_free; ++c) {
+      Vector6d u = Vector6d::Zero();
+      u.tail<3>() = free.block<3, 1>(0, c).normalized();
+      cond.unobservable.push_back(u);
+    }
+    Eigen::JacobiSVD<Eigen::MatrixXd> svd(free, Eigen::ComputeFullU);
+    basis = svd.matrixU().rightCols(nv - n_free);
+  }
+  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(np, 3 + basis.cols());
+  T.topLeftCorner<3, 3>().setIdentity();
+  T.bottomRightCorner(nv, basis.cols()) = basis;
+  const Eigen::MatrixXd Ir = T.transpose() * info_r * T;
+  const Eigen::MatrixXd It = T.transpose() * info_t * T;
+  // omega's covariance: two-step takes it from the rotation rows alone; the joint solution
+  // minimises rotation rows + w_t translation rows, whose sandwich covariance is
+  // H^-1 (I_r + w_t^2 var_t^2 I_t ...) H^-1 written in information form below. Then the
+  // translation-like parameters p minimise the translation rows given omega, so
+  // dp = -I_pp^-1 I_pw domega + noise, for both methods.
+  Eigen::MatrixXd cov;
+  const int m = static_cast<int>(T.cols()) - 3;
+  const Eigen::Matrix3d Ir_w = Ir.topLeftCorner<3, 3>();
+  Eigen::Matrix3d Sw = Eigen::Matrix3d::Zero();
+  bool ok_w = false;
+  if (options.method == LinearMethod::kJoint) {
+    // Unscaled normal matrices A = I * var; the estimator's Hessian is A_r + w A_t.
+    const double w = JointTranslationWeight(options, W, hand_t2);
+    const Eigen::MatrixXd A_r = Ir * var_r;
+    const Eigen::MatrixXd A_t = It * var_t;
+    const Eigen::MatrixXd H = A_r + w * A_t;
+    Eigen::FullPivLU<Eigen::MatrixXd> lu(H);
+    if (lu.isInvertible()) {
+      const Eigen::MatrixXd H_inv = lu.inverse();
+      const Eigen::MatrixXd C = H_inv * (var_r * A_r + w * w * var_t * A_t) * H_inv;
+      Sw = C.topLeftCorner<3, 3>();
+      ok_w = true;
+    }
+  } else if (Ir_w.determinant() > 0.0) {
+    Sw = Ir_w.inverse();
+    ok_w = true;
+  }
+  const Eigen::MatrixXd Ipp = It.bottomRightCorner(m, m);
+  const Eigen::MatrixXd Ipw = It.bottomLeftCorner(m, 3);
+  if (ok_w && (m == 0 || Ipp.determinant() > 0.0)) {
+    cov = Eigen::MatrixXd::Zero(3 + m, 3 + m);
+    cov.topLeftCorner<3, 3>() = Sw;
+    if (m > 0) {
+      const Eigen::MatrixXd Ipp_inv = Ipp.inverse();
+      const Eigen::MatrixXd J = -Ipp_inv * Ipw;
+      cov.bottomLeftCorner(m, 3) = J * Sw;
+      cov.topRightCorner(3, m) = (J * Sw).transpose();
+      cov.bottomRightCorner(m, m) = J * Sw * J.transpose() + Ipp_inv;
+    }
+  }
+  if (cov.size() > 0) {
+    const Eigen::MatrixXd full = T * cov * T.transpose();
+    sol.covariance = full.topLeftCorner<6, 6>();
+  }
+
+}
+
 HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOptions& options) {
   HandEyeSolution sol;
   sol.method = options.method;
@@ -379,109 +508,7 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
     for (const SegmentBlocks& s : segs) sol.scale_segments.push_back(s.segment);
   }
 
-  // --- Residuals (per pair, forgetting-weighted RMS).
-  const Vector9d r = VecC(R_X);
-  const double rot_sq = std::max(0.0, r.dot(acc.RotationBlock() * r)) / W;
-  sol.residuals.rotation_deg_rms =
-      2.0 * std::asin(std::min(1.0, std::sqrt(rot_sq / 8.0))) * 180.0 / M_PI;
-  sol.residuals.translation_m_rms = std::sqrt(fit.cost / W);
-
-  // --- Covariance of X Exp(d) on the observable subspace.
-  const Matrix9x3d G = HatVecJacobian();
-  Matrix9d IkronR = Matrix9d::Zero();
-  for (int b = 0; b < 3; ++b) IkronR.block<3, 3>(3 * b, 3 * b) = R_X;
-  const Matrix9x3d D_r = IkronR * G;  // d vec(R Exp(w)) / dw
-  const int K = options.known_scale ? 0 : static_cast<int>(segs.size());
-  const int np = 6 + K;
-  // A pair's rotation residual R_X - R_A R_X R_B^T is, to first order, a rotation error: three
-  // degrees of freedom in its nine rows, with |E|_F^2 = 2 |delta|^2 spread over them.
-  const double dof_r = std::max(1.0, 3.0 * W - 3.0);
-  const double dof_t = std::max(1.0, 3.0 * W - 3.0 - K);
-  const double var_r = std::max(rot_sq * W / dof_r, 1e-300);
-  const double var_t = std::max(fit.cost / dof_t, 1e-300);
-  // Information of the rotation rows (on omega) and of the translation rows (on all).
-  Eigen::MatrixXd info_r = Eigen::MatrixXd::Zero(np, np);
-  info_r.topLeftCorner<3, 3>() = D_r.transpose() * acc.RotationBlock() * D_r / var_r;
-  Eigen::MatrixXd info_t = Eigen::MatrixXd::Zero(np, np);
-  const std::vector<SegmentBlocks> metric_view{total};
-  const std::vector<SegmentBlocks>& tblocks = options.known_scale ? metric_view : segs;
-  for (int k = 0; k < static_cast<int>(tblocks.size()); ++k) {
-    const double lambda = options.known_scale ? 1.0 : fit.scales[static_cast<size_t>(k)];
-    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(12, np);
-    E.block<9, 3>(0, 0) = lambda * D_r;
-    E.block<3, 3>(9, 3) = R_X;
-    if (!options.known_scale) E.block<9, 1>(0, 6 + k) = r;
-    info_t += E.transpose() * tblocks[static_cast<size_t>(k)].N_X.topLeftCorner<12, 12>() * E / var_t;
-  }
-  // Observable subspace of the translation-like parameters (v, scales): all but the
-  // directions Table 1 says are free.
-  const int nv = np - 3;
-  Eigen::MatrixXd basis = Eigen::MatrixXd::Identity(nv, nv);
-  if (obs.translation != TranslationObservability::kFull) {
-    const int n_free = obs.translation == TranslationObservability::kLine ? 1 : 3;
-    Eigen::MatrixXd free = Eigen::MatrixXd::Zero(nv, n_free);
-    if (n_free == 1) {
-      free.block<3, 1>(0, 0) = R_X.transpose() * obs.free_axis;  // v is in the camera frame
-    } else {
-      free.block<3, 3>(0, 0) = Eigen::Matrix3d::Identity();
-    }
-    for (int c = 0; c < n_free; ++c) {
-      Vector6d u = Vector6d::Zero();
-      u.tail<3>() = free.block<3, 1>(0, c).normalized();
-      cond.unobservable.push_back(u);
-    }
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(free, Eigen::ComputeFullU);
-    basis = svd.matrixU().rightCols(nv - n_free);
-  }
-  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(np, 3 + basis.cols());
-  T.topLeftCorner<3, 3>().setIdentity();
-  T.bottomRightCorner(nv, basis.cols()) = basis;
-  const Eigen::MatrixXd Ir = T.transpose() * info_r * T;
-  const Eigen::MatrixXd It = T.transpose() * info_t * T;
-  // omega's covariance: two-step takes it from the rotation rows alone; the joint solution
-  // minimises rotation rows + w_t translation rows, whose sandwich covariance is
-  // H^-1 (I_r + w_t^2 var_t^2 I_t ...) H^-1 written in information form below. Then the
-  // translation-like parameters p minimise the translation rows given omega, so
-  // dp = -I_pp^-1 I_pw domega + noise, for both methods.
-  Eigen::MatrixXd cov;
-  const int m = static_cast<int>(T.cols()) - 3;
-  const Eigen::Matrix3d Ir_w = Ir.topLeftCorner<3, 3>();
-  Eigen::Matrix3d Sw = Eigen::Matrix3d::Zero();
-  bool ok_w = false;
-  if (options.method == LinearMethod::kJoint) {
-    // Unscaled normal matrices A = I * var; the estimator's Hessian is A_r + w A_t.
-    const double w = JointTranslationWeight(options, W, hand_t2);
-    const Eigen::MatrixXd A_r = Ir * var_r;
-    const Eigen::MatrixXd A_t = It * var_t;
-    const Eigen::MatrixXd H = A_r + w * A_t;
-    Eigen::FullPivLU<Eigen::MatrixXd> lu(H);
-    if (lu.isInvertible()) {
-      const Eigen::MatrixXd H_inv = lu.inverse();
-      const Eigen::MatrixXd C = H_inv * (var_r * A_r + w * w * var_t * A_t) * H_inv;
-      Sw = C.topLeftCorner<3, 3>();
-      ok_w = true;
-    }
-  } else if (Ir_w.determinant() > 0.0) {
-    Sw = Ir_w.inverse();
-    ok_w = true;
-  }
-  const Eigen::MatrixXd Ipp = It.bottomRightCorner(m, m);
-  const Eigen::MatrixXd Ipw = It.bottomLeftCorner(m, 3);
-  if (ok_w && (m == 0 || Ipp.determinant() > 0.0)) {
-    cov = Eigen::MatrixXd::Zero(3 + m, 3 + m);
-    cov.topLeftCorner<3, 3>() = Sw;
-    if (m > 0) {
-      const Eigen::MatrixXd Ipp_inv = Ipp.inverse();
-      const Eigen::MatrixXd J = -Ipp_inv * Ipw;
-      cov.bottomLeftCorner(m, 3) = J * Sw;
-      cov.topRightCorner(3, m) = (J * Sw).transpose();
-      cov.bottomRightCorner(m, m) = J * Sw * J.transpose() + Ipp_inv;
-    }
-  }
-  if (cov.size() > 0) {
-    const Eigen::MatrixXd full = T * cov * T.transpose();
-    sol.covariance = full.topLeftCorner<6, 6>();
-  }
+  UpdateDiagnostics(acc, options, &sol);
 
   sol.status = obs.translation == TranslationObservability::kFull && obs.scale
                    ? HandEyeSolution::Status::kFull

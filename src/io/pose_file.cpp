@@ -4,6 +4,8 @@
 #include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -451,6 +453,22 @@ std::vector<StampedPose> ReadPoseFile(const std::string& path, PoseFormat format
   if (format == PoseFormat::kAuto) format = DetectPoseFormat(path);
   if (format == PoseFormat::kVispYaml) return ReadVispPoses(path);
   return ReadTextPoses(path, format);
+}
+
+std::string FormatTum(const std::vector<StampedPose>& poses, const std::string& comment) {
+  std::string out = "# " + comment + "\n# timestamp tx ty tz qx qy qz qw\n";
+  char line[512];
+  for (const StampedPose& p : poses) {
+    const Eigen::Quaterniond q(p.T.linear());
+    const Eigen::Vector3d t = p.T.translation();
+    const long long sec = static_cast<long long>(p.utime / 1000000);
+    const long long usec = static_cast<long long>(p.utime % 1000000);
+    std::snprintf(line, sizeof(line), "%s%lld.%06lld %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n",
+                  p.utime < 0 ? "-" : "", std::llabs(sec), std::llabs(usec), t.x(), t.y(), t.z(),
+                  q.x(), q.y(), q.z(), q.w());
+    out += line;
+  }
+  return out;
 }
 
 }  // namespace handeye::io

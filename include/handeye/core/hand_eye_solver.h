@@ -123,6 +123,12 @@ struct SolverOptions {
 HandEyeSolution SolveHandEye(const KroneckerAccumulator& accumulator,
                              const SolverOptions& options);
 
+/// Recomputes residuals, covariance and unobservable directions of `solution` at its X (and
+/// scales), keeping its classification: for a transform that came from elsewhere (a peer
+/// solver, the refinement) judged on the same accumulated pairs.
+void UpdateDiagnostics(const KroneckerAccumulator& accumulator, const SolverOptions& options,
+                       HandEyeSolution* solution);
+
 /// Warm-started fast solve for the hot path: two steps of inverse iteration on the rotation
 /// block from the previous R_X, polar projection, then the translation (and scales). Only X
 /// and scales are filled; status is copied from `previous`. Precondition: previous.usable().

@@ -79,4 +79,9 @@ PoseFormat DetectPoseFormat(const std::string& path);
 std::vector<StampedPose> ReadPoseFile(const std::string& path,
                                       PoseFormat format = PoseFormat::kAuto);
 
+/// TUM text of `poses` ("timestamp tx ty tz qx qy qz qw", seconds with microsecond digits,
+/// metres, 17 significant digits so that ReadPoseFile restores them to the last bit of the
+/// translation and within 1e-16 of the rotation), with a leading # comment line.
+std::string FormatTum(const std::vector<StampedPose>& poses, const std::string& comment);
+
 }  // namespace handeye::io

@@ -1,0 +1,301 @@
+// `handeye calibrate`: the offline calibration from pose files, through the same estimator
+// the daemon runs (gate, Kronecker accumulator, Table 1 classification, refinement).
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "commands.h"
+#include "handeye/core/incremental_estimator.h"
+#include "handeye/core/refinement.h"
+#include "handeye/io/atomic_file.h"
+#include "handeye/io/calibration_json.h"
+#include "handeye/io/pose_file.h"
+#include "handeye/robot/pose_interpolation.h"
+#include "handeye/vision/peer_solvers.h"
+
+namespace handeye::app {
+
+namespace {
+
+struct CalibrateArgs {
+  std::string base_T_ee;
+  std::string ee_T_base;
+  std::string cam_T_target;
+  std::string target_T_cam;
+  std::string robot_format = "auto";
+  std::string camera_format = "auto";
+  std::string setup = "eye-in-hand";
+  std::string scale = "known";
+  std::string pairs = "all";
+  double max_dt_s = 0.02;
+  double time_offset_s = 0.0;
+  std::string output;
+  std::string method = "refined";
+  core::PoseNoise noise;
+};
+
+// A user mistake in the options: reported like a bad file, exit 2.
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+std::vector<io::StampedPose> ReadPoses(const std::string& path, const std::string& format,
+                                       bool invert, std::vector<io::InputProblem>* problems) {
+  try {
+    std::vector<io::StampedPose> poses = io::ReadPoseFile(path, io::ParsePoseFormat(format));
+    if (invert) {
+      for (io::StampedPose& p : poses) p.T = p.T.inverse();
+    }
+    return poses;
+  } catch (const io::InputError& e) {
+    problems->insert(problems->end(), e.problems().begin(), e.problems().end());
+  } catch (const std::invalid_argument& e) {
+    problems->push_back({path, 0, e.what()});
+  }
+  return {};
+}
+
+std::string Fixed(double v, int digits) {
+  std::ostringstream os;
+  os.setf(std::ios::fixed);
+  os.precision(digits);
+  os << v;
+  return os.str();
+}
+
+std::string Vec3(const Eigen::Vector3d& v, int digits) {
+  return "[" + Fixed(v.x(), digits) + ", " + Fixed(v.y(), digits) + ", " + Fixed(v.z(), digits) + "]";
+}
+
+void PrintSummary(const io::CalibrationReport& r, size_t stations, int64_t camera_dropped,
+                  std::ostream& os) {
+  const char* name = r.setup == core::Setup::kEyeInHand ? "T_ee_cam" : "T_base_cam";
+  os << "handeye calibrate: " << (r.setup == core::Setup::kEyeInHand ? "eye-in-hand" : "eye-to-hand")
+     << ", " << stations << " stations (" << camera_dropped << " camera samples dropped), "
+     << r.motions_used << " motion pairs used, " << r.motions_rejected << " rejected by the gate\n";
+  os << "  motions:     " << core::ToString(r.observability.motion_case) << ": " << r.message << "\n";
+  os << "  status:      " << core::ToString(r.status) << " (method " << r.method << ")\n";
+  if (r.status == core::HandEyeSolution::Status::kInsufficient) return;
+  const Eigen::Quaterniond q(r.X.linear());
+  const Eigen::Vector4d xyzw = q.w() < 0 ? Eigen::Vector4d(-q.x(), -q.y(), -q.z(), -q.w())
+                                         : Eigen::Vector4d(q.x(), q.y(), q.z(), q.w());
+  os << "  " << name << " translation [m]:  " << Vec3(r.X.translation(), 6) << "\n";
+  os << "  " << name << " quaternion xyzw:  [" << Fixed(xyzw(0), 6) << ", " << Fixed(xyzw(1), 6)
+     << ", " << Fixed(xyzw(2), 6) << ", " << Fixed(xyzw(3), 6) << "]\n";
+  if (r.observability.translation == core::TranslationObservability::kLine) {
+    os << "  translation known up to t + alpha * " << Vec3(r.observability.free_axis, 4)
+       << " (free axis); shown: the component orthogonal to it\n";
+  } else if (r.observability.translation == core::TranslationObservability::kNone) {
+    os << "  translation not determined by these motions\n";
+  }
+  if (r.scale) os << "  scale [m per camera unit]: " << *r.scale << "\n";
+  const double sigma_rot = std::sqrt(std::max(0.0, r.covariance.topLeftCorner<3, 3>().trace()));
+  const double sigma_t = std::sqrt(std::max(0.0, r.covariance.bottomRightCorner<3, 3>().trace()));
+  os << "  1-sigma:     rotation " << Fixed(sigma_rot * 180.0 / M_PI, 4) << " deg, translation "
+     << Fixed(sigma_t * 1000.0, 3) << " mm\n";
+  os << "  residuals:   rotation " << Fixed(r.residuals.rotation_deg_rms, 4)
+     << " deg rms, translation " << Fixed(r.residuals.translation_m_rms * 1000.0, 3)
+     << " mm rms (AX vs XB over pairs)\n";
+}
+
+int RunCalibrate(const CalibrateArgs& args) {
+  // --- Options.
+  core::Setup setup = core::Setup::kEyeInHand;
+  if (args.setup == "eye-to-hand") {
+    setup = core::Setup::kEyeToHand;
+  } else if (args.setup != "eye-in-hand") {
+    throw UsageError("--setup must be eye-in-hand or eye-to-hand, got '" + args.setup + "'");
+  }
+  if (args.scale != "known" && args.scale != "unknown") {
+    throw UsageError("--scale must be known or unknown, got '" + args.scale + "'");
+  }
+  const bool known_scale = args.scale == "known";
+  if (args.pairs != "all" && args.pairs != "consecutive") {
+    throw UsageError("--pairs must be all or consecutive, got '" + args.pairs + "'");
+  }
+  const core::PairPolicy policy =
+      args.pairs == "all" ? core::PairPolicy::kAll : core::PairPolicy::kConsecutive;
+  const bool refined = args.method == "refined";
+  const bool ours = refined || args.method == "two-step" || args.method == "joint";
+  std::unique_ptr<vision::PeerMethod> peer;
+  if (!ours) {
+    try {
+      peer = std::make_unique<vision::PeerMethod>(vision::ParsePeerMethod(args.method));
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string("--method: ") + e.what() + " (or refined, two-step, joint)");
+    }
+    if (!known_scale) {
+      throw UsageError("--method " + args.method +
+                       " needs metric camera poses; with --scale unknown use refined, two-step "
+                       "or joint");
+    }
+  }
+  if (!(args.max_dt_s >= 0.0) || !std::isfinite(args.max_dt_s)) {
+    throw UsageError("--max-dt must be a non-negative number of seconds");
+  }
+  if (!std::isfinite(args.time_offset_s)) throw UsageError("--time-offset must be finite");
+
+  // --- Inputs, every problem of both files at once.
+  std::vector<io::InputProblem> problems;
+  const bool robot_inverse = args.base_T_ee.empty();
+  const bool camera_inverse = args.cam_T_target.empty();
+  const std::vector<io::StampedPose> robot_poses =
+      ReadPoses(robot_inverse ? args.ee_T_base : args.base_T_ee, args.robot_format, robot_inverse,
+                &problems);
+  const std::vector<io::StampedPose> camera_poses =
+      ReadPoses(camera_inverse ? args.target_T_cam : args.cam_T_target, args.camera_format,
+                camera_inverse, &problems);
+  if (!problems.empty()) throw io::InputError(problems);
+
+  std::vector<robot::RobotSample> robot_samples;
+  for (const io::StampedPose& p : robot_poses) robot_samples.push_back({p.utime, p.T});
+  std::vector<robot::CameraSample> camera_samples;
+  for (const io::StampedPose& p : camera_poses) camera_samples.push_back({p.utime, p.T});
+  robot::AssociationOptions assoc;
+  assoc.max_dt_us = std::llround(args.max_dt_s * 1e6);
+  assoc.time_offset_us = std::llround(args.time_offset_s * 1e6);
+  const robot::AssociationResult matched =
+      robot::AssociateByTime(robot_samples, camera_samples, assoc);
+  if (matched.stations.size() < 3) {
+    std::ostringstream os;
+    os << "too few stations: " << matched.stations.size() << " of " << camera_samples.size()
+       << " camera samples matched a robot pose (need at least 3; dropped "
+       << matched.dropped_before_first << " before the first robot sample, "
+       << matched.dropped_after_last << " after the last, " << matched.dropped_gap
+       << " in robot gaps longer than --max-dt)";
+    throw UsageError(os.str());
+  }
+  const std::vector<core::Station>& stations = matched.stations;
+
+  // --- Linear solution through the on-line estimator.
+  core::EstimatorOptions eo;
+  eo.solver.known_scale = known_scale;
+  eo.solver.method = args.method == "two-step" || peer ? core::LinearMethod::kTwoStep
+                                                       : core::LinearMethod::kJoint;
+  core::IncrementalEstimator estimator(eo);
+  for (const core::MotionPair& p : core::MakePairs(setup, stations, policy)) estimator.AddPair(p);
+  core::HandEyeSolution sol = estimator.Solve();
+  std::string method = core::ToString(eo.solver.method);
+
+  if (refined && sol.status == core::HandEyeSolution::Status::kFull) {
+    core::RefinementOptions ro;
+    ro.noise = args.noise;
+    const core::RefinementResult r = core::RefineHandEye(stations, setup, sol.X, sol.scales, ro);
+    if (r.usable()) {
+      sol.X = r.X;
+      sol.scales = r.scales;
+      core::UpdateDiagnostics(estimator.accumulator(), eo.solver, &sol);
+      sol.covariance = r.covariance;
+      method = "refined";
+    } else {
+      std::cerr << "handeye calibrate: warning: refinement failed (" << r.message
+                << "); reporting the joint linear solution\n";
+      sol.message += "; refinement failed: " + r.message;
+    }
+  } else if (refined) {
+    sol.message += "; not refined (the motions do not determine X fully)";
+  }
+  if (peer) {
+    const vision::PeerResult pr = vision::SolveWithPeer(*peer, setup, stations);
+    if (!pr.ok) {
+      std::cerr << "handeye calibrate: " << args.method << " failed: " << pr.message << "\n";
+      return kExitInternal;
+    }
+    sol.X = pr.X;
+    core::UpdateDiagnostics(estimator.accumulator(), eo.solver, &sol);
+    method = std::string(vision::ToString(*peer)) +
+             (*peer == vision::PeerMethod::kVisp ? " (ViSP)" : " (OpenCV)");
+  }
+
+  // --- Output: JSON written atomically, then the summary.
+  io::CalibrationReport report;
+  report.setup = setup;
+  report.status = sol.status;
+  report.message = sol.message;
+  report.X = sol.X;
+  if (!known_scale && !sol.scales.empty()) report.scale = sol.scales.front();
+  report.observability = sol.observability;
+  report.conditioning = sol.conditioning;
+  report.residuals = sol.residuals;
+  report.covariance = sol.covariance;
+  report.motions_used = estimator.counters().accepted;
+  report.motions_rejected = estimator.counters().rejected();
+  report.method = method;
+  if (!args.output.empty()) io::WriteFileAtomically(args.output, io::ToJson(report));
+  PrintSummary(report, stations.size(), matched.dropped(), std::cout);
+  return sol.status == core::HandEyeSolution::Status::kFull ? kExitFull : kExitPartial;
+}
+
+}  // namespace
+
+void AddCalibrateCommand(CLI::App& app, int* exit_code) {
+  auto args = std::make_shared<CalibrateArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "calibrate",
+      "Hand-eye calibration from robot poses and camera poses (files). Exit status: 0 full, "
+      "3 partial (the JSON says what is observable), 2 bad input, 1 internal error.");
+  auto* robot = cmd->add_option_group("robot poses", "exactly one of");
+  robot->add_option("--base-T-ee", args->base_T_ee, "flange poses in the robot base (T_base_ee)");
+  robot->add_option("--ee-T-base", args->ee_T_base, "the inverse: base in the flange (T_ee_base)");
+  robot->require_option(1);
+  auto* camera = cmd->add_option_group("camera poses", "exactly one of");
+  camera->add_option("--cam-T-target", args->cam_T_target,
+                     "target (or SfM world) poses in the camera (T_cam_target)");
+  camera->add_option("--target-T-cam", args->target_T_cam,
+                     "the inverse: camera poses in the target or SfM world (T_target_cam)");
+  camera->require_option(1);
+  cmd->add_option("--robot-format", args->robot_format,
+                  "auto, tum, csv or visp-yaml (a printf pattern such as pose_fPe_%d.yaml)")
+      ->capture_default_str();
+  cmd->add_option("--camera-format", args->camera_format, "auto, tum, csv or visp-yaml")
+      ->capture_default_str();
+  cmd->add_option("--setup", args->setup, "eye-in-hand or eye-to-hand")->capture_default_str();
+  cmd->add_option("--scale", args->scale,
+                  "known, or unknown: camera translations known up to one scale (SfM)")
+      ->capture_default_str();
+  cmd->add_option("--pairs", args->pairs, "all or consecutive station pairs")->capture_default_str();
+  cmd->add_option("--max-dt", args->max_dt_s,
+                  "seconds: a camera sample farther than this from the robot samples on either "
+                  "side is dropped")
+      ->capture_default_str();
+  cmd->add_option("--time-offset", args->time_offset_s, "seconds added to camera stamps")
+      ->capture_default_str();
+  cmd->add_option("--output", args->output, "write the result as JSON to this file (atomically)");
+  cmd->add_option("--method", args->method,
+                  "refined, two-step, joint, or a reference method: tsai, park, horaud, "
+                  "andreff, daniilidis (OpenCV), visp")
+      ->capture_default_str();
+  cmd->add_option("--robot-rot-noise", args->noise.robot_rot_rad,
+                  "refinement noise model: robot rotation, rad (1 sigma)")
+      ->capture_default_str();
+  cmd->add_option("--robot-trans-noise", args->noise.robot_trans_m,
+                  "refinement noise model: robot translation, m")
+      ->capture_default_str();
+  cmd->add_option("--camera-rot-noise", args->noise.camera_rot_rad,
+                  "refinement noise model: camera rotation, rad")
+      ->capture_default_str();
+  cmd->add_option("--camera-trans-noise", args->noise.camera_trans_m,
+                  "refinement noise model: camera translation, m")
+      ->capture_default_str();
+  cmd->callback([args, exit_code]() {
+    try {
+      *exit_code = RunCalibrate(*args);
+    } catch (const io::InputError& e) {
+      std::cerr << "handeye calibrate: bad input:\n" << e.what() << "\n";
+      *exit_code = kExitBadInput;
+    } catch (const UsageError& e) {
+      std::cerr << "handeye calibrate: " << e.what() << "\n";
+      *exit_code = kExitBadInput;
+    } catch (const io::IoError& e) {
+      std::cerr << "handeye calibrate: cannot write output: " << e.what() << "\n";
+      *exit_code = kExitBadInput;
+    }
+  });
+}
+
+}  // namespace handeye::app
