@@ -13,41 +13,18 @@
 
 #include <catch2/catch.hpp>
 
+#include "support/temp_dir.h"
+
 namespace handeye::io {
 namespace {
+
+using test::TempDir;
+using test::Slurp;
 
 namespace fs = std::filesystem;
 using Catch::Matchers::Contains;
 
-// A fresh directory under the system temp directory, removed with its content at scope exit.
-class ScratchDir {
- public:
-  ScratchDir() {
-    static int counter = 0;
-    path_ = fs::temp_directory_path() /
-            ("handeye_atomic_file_test_" + std::to_string(::getpid()) + "_" +
-             std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ScratchDir(const ScratchDir&) = delete;
-  ScratchDir& operator=(const ScratchDir&) = delete;
-  ~ScratchDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  const fs::path& path() const { return path_; }
 
- private:
-  fs::path path_;
-};
-
-std::string Slurp(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream content;
-  content << in.rdbuf();
-  return content.str();
-}
 
 std::vector<std::string> Entries(const fs::path& directory) {
   std::vector<std::string> names;
@@ -60,7 +37,7 @@ std::vector<std::string> Entries(const fs::path& directory) {
 
 TEST_CASE("WriteFileAtomically creates and then replaces a file, leaving no temp files",
           "[atomic_file]") {
-  ScratchDir dir;
+  TempDir dir;
   const std::string path = (dir.path() / "calibration.json").string();
   WriteFileAtomically(path, "first\n");
   CHECK(Slurp(path) == "first\n");
@@ -76,7 +53,7 @@ TEST_CASE("WriteFileAtomically creates and then replaces a file, leaving no temp
 
 TEST_CASE("WriteFileAtomically keeps the permission bits of the file it replaces",
           "[atomic_file]") {
-  ScratchDir dir;
+  TempDir dir;
   const std::string path = (dir.path() / "state.bin").string();
   WriteFileAtomically(path, "old");
   REQUIRE(::chmod(path.c_str(), 0640) == 0);
@@ -89,7 +66,7 @@ TEST_CASE("WriteFileAtomically keeps the permission bits of the file it replaces
 
 TEST_CASE("WriteFileAtomically into a missing directory throws IoError naming it",
           "[atomic_file]") {
-  ScratchDir dir;
+  TempDir dir;
   const std::string path = (dir.path() / "missing" / "out.json").string();
   try {
     WriteFileAtomically(path, "x");
@@ -105,7 +82,7 @@ TEST_CASE("WriteFileAtomically into a missing directory throws IoError naming it
 
 TEST_CASE("WriteFileAtomically over a directory fails and removes its temp file",
           "[atomic_file]") {
-  ScratchDir dir;
+  TempDir dir;
   const fs::path target = dir.path() / "occupied";
   fs::create_directories(target / "child");
   try {
@@ -120,7 +97,7 @@ TEST_CASE("WriteFileAtomically over a directory fails and removes its temp file"
 }
 
 TEST_CASE("WriteFileAtomically rejects a path without a file name", "[atomic_file]") {
-  ScratchDir dir;
+  TempDir dir;
   const std::string path = dir.path().string() + "/";
   CHECK_THROWS_AS(WriteFileAtomically(path, "x"), IoError);
   CHECK(Entries(dir.path()).empty());

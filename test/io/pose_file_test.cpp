@@ -8,11 +8,15 @@
 
 #include <catch2/catch.hpp>
 
+#include "support/temp_dir.h"
+
 #include "handeye/core/lie.h"
 #include "support/matchers.h"
 
 namespace handeye::io {
 namespace {
+
+using test::TempDir;
 
 namespace fs = std::filesystem;
 using Catch::Matchers::Contains;
@@ -25,33 +29,6 @@ constexpr double kParseTransTol = 1e-12;
 // only conversion error remains.
 constexpr double kVispRotTol = 1e-12;
 
-// A fresh directory under the system temp directory, removed with its content at scope exit.
-class TempDir {
- public:
-  TempDir() {
-    static int counter = 0;
-    path_ = fs::temp_directory_path() /
-            ("handeye_pose_file_test_" + std::to_string(::getpid()) + "_" +
-             std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string Path(const std::string& name) const { return (path_ / name).string(); }
-  std::string Write(const std::string& name, const std::string& content) const {
-    const std::string path = Path(name);
-    std::ofstream(path, std::ios::binary) << content;
-    return path;
-  }
-
- private:
-  fs::path path_;
-};
 
 Eigen::Isometry3d Pose(const Eigen::Vector3d& t, const Eigen::Quaterniond& q) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();

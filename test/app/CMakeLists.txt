@@ -1,0 +1,5 @@
+add_executable(handeye_app_tests calibrate_command_test.cpp)
+target_link_libraries(handeye_app_tests PRIVATE handeye_test_support handeye::io handeye::warnings)
+target_compile_definitions(handeye_app_tests PRIVATE HANDEYE_BINARY="$<TARGET_FILE:handeye>")
+add_dependencies(handeye_app_tests handeye)
+catch_discover_tests(handeye_app_tests TEST_PREFIX "app/")
