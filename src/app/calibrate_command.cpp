@@ -3,8 +3,10 @@
 
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -36,6 +38,7 @@ struct CalibrateArgs {
   double time_offset_s = 0.0;
   std::string output;
   std::string method = "refined";
+  std::string truth;
   core::PoseNoise noise;
 };
 
@@ -103,6 +106,14 @@ void PrintSummary(const io::CalibrationReport& r, size_t stations, int64_t camer
      << " mm rms (AX vs XB over pairs)\n";
 }
 
+std::string ReadTextFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw io::InputError({{path, 0, "cannot open for reading"}});
+  std::ostringstream content;
+  content << in.rdbuf();
+  return content.str();
+}
+
 int RunCalibrate(const CalibrateArgs& args) {
   // --- Options.
   core::Setup setup = core::Setup::kEyeInHand;
@@ -150,6 +161,14 @@ int RunCalibrate(const CalibrateArgs& args) {
   const std::vector<io::StampedPose> camera_poses =
       ReadPoses(camera_inverse ? args.target_T_cam : args.cam_T_target, args.camera_format,
                 camera_inverse, &problems);
+  std::optional<Eigen::Isometry3d> truth;
+  if (!args.truth.empty()) {
+    try {
+      truth = io::ParseCalibrationJson(ReadTextFile(args.truth), args.truth).X;
+    } catch (const io::InputError& e) {
+      problems.insert(problems.end(), e.problems().begin(), e.problems().end());
+    }
+  }
   if (!problems.empty()) throw io::InputError(problems);
 
   std::vector<robot::RobotSample> robot_samples;
@@ -228,6 +247,13 @@ int RunCalibrate(const CalibrateArgs& args) {
   report.method = method;
   if (!args.output.empty()) io::WriteFileAtomically(args.output, io::ToJson(report));
   PrintSummary(report, stations.size(), matched.dropped(), std::cout);
+  if (truth) {
+    const double rot_err = core::RotationAngle(truth->linear().transpose() * report.X.linear());
+    const double trans_err = (truth->translation() - report.X.translation()).norm();
+    std::cout << "  vs truth:    rotation error " << Fixed(rot_err * 180.0 / M_PI, 4)
+              << " deg, translation error " << Fixed(trans_err * 1000.0, 3) << " mm ("
+              << args.truth << ")\n";
+  }
   return sol.status == core::HandEyeSolution::Status::kFull ? kExitFull : kExitPartial;
 }
 
@@ -270,6 +296,8 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
                   "refined, two-step, joint, or a reference method: tsai, park, horaud, "
                   "andreff, daniilidis (OpenCV), visp")
       ->capture_default_str();
+  cmd->add_option("--truth", args->truth,
+                  "a ground-truth JSON (as `handeye generate` writes): print the error against it");
   cmd->add_option("--robot-rot-noise", args->noise.robot_rot_rad,
                   "refinement noise model: robot rotation, rad (1 sigma)")
       ->capture_default_str();

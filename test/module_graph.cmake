@@ -1,0 +1,45 @@
+cmake_minimum_required(VERSION 3.16)
+# Checks the module graph of DESIGN.md §2 on the sources: which project modules and which
+# third-party headers each module may include. <lcm/...>, <visp3/...> and <opencv2/...> are on
+# the default include path, so only this test stops `core` from including them.
+# Run: cmake -DSOURCE_DIR=<repo> -P module_graph.cmake
+set(allowed_core "")
+set(allowed_robot "core")
+set(allowed_vision "core")
+set(allowed_io "core;robot;vision")
+set(allowed_app "core;robot;vision;io;app")
+set(forbidden_core "lcm/;visp;opencv2/;CLI/;nlohmann/;yaml-cpp/;urdf")
+set(forbidden_robot "lcm/;visp;opencv2/;CLI/")
+set(forbidden_vision "lcm/;CLI/")
+set(forbidden_io "visp;opencv2/;CLI/")
+set(forbidden_app "")
+
+set(violations "")
+foreach(module core robot vision io app)
+  file(GLOB_RECURSE files
+       "${SOURCE_DIR}/src/${module}/*.cpp" "${SOURCE_DIR}/src/${module}/*.h"
+       "${SOURCE_DIR}/include/handeye/${module}/*.h")
+  foreach(f ${files})
+    file(STRINGS "${f}" includes REGEX "^[ \t]*#[ \t]*include")
+    foreach(line ${includes})
+      if(line MATCHES "handeye/([a-z]+)/")
+        set(dep "${CMAKE_MATCH_1}")
+        if(NOT dep STREQUAL module AND NOT dep IN_LIST allowed_${module})
+          list(APPEND violations "${f}: module ${module} may not include ${dep}: ${line}")
+        endif()
+      endif()
+      foreach(bad ${forbidden_${module}})
+        string(FIND "${line}" "<${bad}" pos)
+        if(NOT pos EQUAL -1)
+          list(APPEND violations "${f}: module ${module} may not include ${bad}: ${line}")
+        endif()
+      endforeach()
+    endforeach()
+  endforeach()
+endforeach()
+
+if(violations)
+  string(REPLACE ";" "\n" text "${violations}")
+  message(FATAL_ERROR "module graph violated (DESIGN.md §2):\n${text}")
+endif()
+message(STATUS "module graph of DESIGN.md §2 holds")
