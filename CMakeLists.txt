@@ -9,7 +9,6 @@ option(HANDEYE_BUILD_TESTS "Build the Catch2 test suite" ON)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core calib3d imgproc imgcodecs)
-find_package(VISP 3.5 REQUIRED COMPONENTS visp_core visp_vision)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(CLI11 REQUIRED)

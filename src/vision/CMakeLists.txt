@@ -1,3 +1,7 @@
+# ViSP's package file appends to CMAKE_CXX_FLAGS (-fopenmp, -fPIC): found here, in this
+# directory's scope, it cannot leak into the other modules.
+find_package(VISP 3.5 REQUIRED COMPONENTS visp_core visp_vision)
+
 add_library(handeye_vision
   peer_solvers.cpp
 )

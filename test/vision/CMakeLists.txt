@@ -1,5 +1,6 @@
 add_executable(handeye_vision_tests
   peer_solvers_test.cpp
+  peer_agreement_test.cpp
 )
 target_link_libraries(handeye_vision_tests PRIVATE handeye::vision handeye_test_support
                                                    handeye::warnings)
