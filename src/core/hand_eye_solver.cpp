@@ -12,8 +12,30 @@ namespace handeye::core {
 
 namespace {
 
-using Matrix3x9d = Eigen::Matrix<double, 3, 9>;
 using Matrix9x3d = Eigen::Matrix<double, 9, 3>;
+// Bounded dynamic sizes: every solver matrix fits 12 unknowns plus a scale per segment, so
+// solves never touch the heap.
+constexpr int kMaxDim = 12 + kMaxSegments;
+using MatB = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDim, kMaxDim>;
+using VecB = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDim, 1>;
+using TBasis = Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, 3>;
+
+// The translation blocks a solve reads: their total in metric mode (one scale, fixed at 1),
+// each segment with its own scale otherwise.
+class BlockView {
+ public:
+  BlockView(const KroneckerAccumulator& acc, bool metric)
+      : acc_(acc), metric_(metric), total_(acc.Total()) {}
+  bool metric() const { return metric_; }
+  int size() const { return metric_ ? 1 : acc_.SegmentCount(); }
+  SegmentBlocks at(int k) const { return metric_ ? total_ : acc_.SegmentAt(k); }
+  const SegmentBlocks& total() const { return total_; }
+
+ private:
+  const KroneckerAccumulator& acc_;
+  bool metric_;
+  SegmentBlocks total_;
+};
 
 // vec_c([w]x) = G w.
 Matrix9x3d HatVecJacobian() {
@@ -64,18 +86,20 @@ struct TranslationFit {
   bool ok = false;
 };
 
-TranslationFit FitTranslation(const Eigen::Matrix3d& R, const std::vector<SegmentBlocks>& segs,
-                              bool known_scale, const Eigen::MatrixXd& t_basis) {
+TranslationFit FitTranslation(const Eigen::Matrix3d& R, const BlockView& blocks,
+                              const TBasis& t_basis) {
   TranslationFit fit;
+  const bool known_scale = blocks.metric();
   const Vector9d r = VecC(R);
   const int nb = static_cast<int>(t_basis.cols());
-  const int K = known_scale ? 0 : static_cast<int>(segs.size());
+  const int K = known_scale ? 0 : blocks.size();
   const int n = nb + K;
-  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(n, n);
-  Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
+  MatB H = MatB::Zero(n, n);
+  VecB g = VecB::Zero(n);
   double c0 = 0.0;
-  for (int k = 0; k < static_cast<int>(segs.size()); ++k) {
-    const Matrix13d& N = segs[static_cast<size_t>(k)].N_X;
+  for (int k = 0; k < blocks.size(); ++k) {
+    const SegmentBlocks seg = blocks.at(k);
+    const Matrix13d& N = seg.N_X;
     const Eigen::Matrix3d N_tt = N.block<3, 3>(9, 9);
     const Eigen::Vector3d c = N.block<9, 3>(0, 9).transpose() * r;  // cross term r / t
     const double a = r.dot(N.block<9, 9>(0, 0) * r);
@@ -101,18 +125,31 @@ TranslationFit FitTranslation(const Eigen::Matrix3d& R, const std::vector<Segmen
     return fit;
   }
   // Jacobi scaling makes the rank test independent of units and of the scales' magnitude.
-  Eigen::VectorXd d = H.diagonal().cwiseMax(0.0).cwiseSqrt();
+  const VecB d = H.diagonal().cwiseMax(0.0).cwiseSqrt();
   for (int i = 0; i < n; ++i) {
     if (!(d(i) > 0.0)) return fit;
   }
-  const Eigen::MatrixXd Hs = d.cwiseInverse().asDiagonal() * H * d.cwiseInverse().asDiagonal();
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Hs);
-  if (es.info() != Eigen::Success || !(es.eigenvalues()(0) > 1e-12 * es.eigenvalues()(n - 1))) {
+  const MatB Hs = d.cwiseInverse().asDiagonal() * H * d.cwiseInverse().asDiagonal();
+  double min_eig = 0.0;
+  double max_eig = 0.0;
+  if (n == 3) {
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es;
+    es.computeDirect(Eigen::Matrix3d(Hs), Eigen::EigenvaluesOnly);
+    min_eig = es.eigenvalues()(0);
+    max_eig = es.eigenvalues()(2);
+  } else {
+    Eigen::SelfAdjointEigenSolver<MatB> es(Hs, Eigen::EigenvaluesOnly);
+    if (es.info() == Eigen::Success) {
+      min_eig = es.eigenvalues()(0);
+      max_eig = es.eigenvalues()(n - 1);
+    }
+  }
+  if (!(min_eig > 1e-12 * max_eig)) {
     fit.scale_observable = false;
     if (known_scale) return fit;
   }
-  const Eigen::VectorXd x = -(d.cwiseInverse().asDiagonal() *
-                              Hs.ldlt().solve(d.cwiseInverse().asDiagonal() * g));
+  const VecB x = -(d.cwiseInverse().asDiagonal() *
+                   Hs.ldlt().solve(VecB(d.cwiseInverse().asDiagonal() * g)));
   if (!x.allFinite()) return fit;
   fit.t = t_basis * x.head(nb);
   for (int k = 0; k < K; ++k) fit.scales.push_back(x(nb + k));
@@ -130,10 +167,10 @@ Eigen::Vector3d SmallestEigenvector(const Eigen::Matrix3d& S, double* value = nu
 // Rotation for motions sharing one axis (paper's planar case, eqs. 16-19): R_X = R_psi(n_A) R_0
 // with R_0 n_B = n_A; psi (and a scale per segment) follow linearly from the translation rows,
 // in the parameters (cos psi, sin psi) of R_psi = n n^T + cos psi (I - n n^T) + sin psi [n]x.
-bool SingleAxisRotation(const KroneckerAccumulator& acc, const std::vector<SegmentBlocks>& segs,
-                        const SegmentBlocks& total, bool known_scale, const Eigen::Vector3d& n_A,
-                        Eigen::Matrix3d* R_X) {
-  Eigen::Vector3d n_B = SmallestEigenvector(total.N_Y.block<3, 3>(9, 9));
+bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks,
+                        const Eigen::Vector3d& n_A, Eigen::Matrix3d* R_X) {
+  const bool known_scale = blocks.metric();
+  Eigen::Vector3d n_B = SmallestEigenvector(blocks.total().N_Y.block<3, 3>(9, 9));
   if (n_A.dot(acc.AxisCorrelation() * n_B) < 0.0) n_B = -n_B;
   const Eigen::Matrix3d R_0 = Eigen::Quaterniond::FromTwoVectors(n_B, n_A).toRotationMatrix();
   // vec_c(R_psi R_0) = (R_0^T (x) I3) vec_c(R_psi).
@@ -153,12 +190,13 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const std::vector<Segme
   }
   // Unknowns: metric [c, s, t(2)]; unknown scale [per segment (alpha, beta, gamma) =
   // lambda (1, c, s)], then t(2).
-  const int K = known_scale ? 0 : static_cast<int>(segs.size());
+  const int K = known_scale ? 0 : blocks.size();
   const int n = known_scale ? 4 : 3 * K + 2;
   Eigen::MatrixXd H = Eigen::MatrixXd::Zero(n, n);
   Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
-  for (int k = 0; k < static_cast<int>(segs.size()); ++k) {
-    const Matrix13d& N = segs[static_cast<size_t>(k)].N_X;
+  for (int k = 0; k < blocks.size(); ++k) {
+    const SegmentBlocks seg = blocks.at(k);
+    const Matrix13d& N = seg.N_X;
     // z = G q + z0 with z = [vecR-part; t; 1].
     Eigen::Matrix<double, 13, Eigen::Dynamic> G = Eigen::Matrix<double, 13, Eigen::Dynamic>::Zero(13, n);
     Eigen::Matrix<double, 13, 1> z0 = Eigen::Matrix<double, 13, 1>::Zero();
@@ -207,18 +245,16 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const std::vector<Segme
 // Homogeneous joint solution in the paper's orientation (eq. 21): smallest eigenvector of the
 // weighted rotation and translation rows over [vec(R_Y); t_Y; lambda_1..K] (lambda = 1 in
 // metric mode is one more unknown, fixed afterwards by eq. 15's normalisation).
-bool JointRotation(const KroneckerAccumulator& acc, const std::vector<SegmentBlocks>& segs,
-                   const SegmentBlocks& total, bool known_scale, double w_t,
+bool JointRotation(const KroneckerAccumulator& acc, const BlockView& blocks, double w_t,
                    Eigen::Matrix3d* R_X) {
-  const std::vector<SegmentBlocks> metric_view{total};
-  const std::vector<SegmentBlocks>& blocks = known_scale ? metric_view : segs;
-  const int K = static_cast<int>(blocks.size());
+  const int K = blocks.size();
   const int n = 12 + K;
-  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(n, n);
+  MatB S = MatB::Zero(n, n);
   const Matrix9d P = TransposePermutation();
   S.topLeftCorner<9, 9>() = P * acc.RotationBlock() * P;
   for (int k = 0; k < K; ++k) {
-    const Matrix13d& N = blocks[static_cast<size_t>(k)].N_Y;
+    const SegmentBlocks seg = blocks.at(k);
+    const Matrix13d& N = seg.N_Y;
     S.topLeftCorner<12, 12>() += w_t * N.topLeftCorner<12, 12>();
     S.block<12, 1>(0, 12 + k) += w_t * N.block<12, 1>(0, 12);
     S.block<1, 12>(12 + k, 0) += w_t * N.block<1, 12>(12, 0);
@@ -230,7 +266,7 @@ bool JointRotation(const KroneckerAccumulator& acc, const std::vector<SegmentBlo
   const double L = 1.0 / std::sqrt(w_t);
   S.block(9, 0, 3, n) *= L;
   S.block(0, 9, n, 3) *= L;
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(S);
+  Eigen::SelfAdjointEigenSolver<MatB> es(S);
   if (es.info() != Eigen::Success) return false;
   const Vector9d v = es.eigenvectors().col(0).head<9>();
   const Eigen::Matrix3d V = UnvecC(v);
@@ -278,20 +314,17 @@ void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& opt
   sol.covariance.setZero();
   const double W = acc.Weight();
   if (!(W > 0.0)) return;
-  const std::vector<SegmentBlocks> segs = acc.Segments();
-  const SegmentBlocks total = acc.Total();
+  const BlockView blocks(acc, options.known_scale);
   const Eigen::Matrix3d R_X = sol.X.linear();
-  const double hand_t2 = total.N_X(12, 12);
-  // Scales per segment; 1 in metric mode, and where the solution carries none.
-  std::vector<double> scales(segs.size(), 1.0);
-  if (!options.known_scale && sol.scales.size() == segs.size()) scales = sol.scales;
-  const std::vector<SegmentBlocks> metric_view{total};
-  const std::vector<SegmentBlocks>& tblocks = options.known_scale ? metric_view : segs;
+  const double hand_t2 = blocks.total().N_X(12, 12);
+  // Scale of block k: 1 in metric mode, and where the solution carries none.
+  const bool has_scales = !options.known_scale && static_cast<int>(sol.scales.size()) == blocks.size();
+  auto scale = [&](int k) { return has_scales ? sol.scales[static_cast<size_t>(k)] : 1.0; };
   double translation_cost = 0.0;
-  for (size_t k = 0; k < tblocks.size(); ++k) {
+  for (int k = 0; k < blocks.size(); ++k) {
     Eigen::Matrix<double, 13, 1> z;
-    z << (options.known_scale ? 1.0 : scales[k]) * VecC(R_X), sol.X.translation(), 1.0;
-    translation_cost += std::max(0.0, z.dot(tblocks[k].N_X * z));
+    z << scale(k) * VecC(R_X), sol.X.translation(), 1.0;
+    translation_cost += std::max(0.0, z.dot(blocks.at(k).N_X * z));
   }
 
   // Residuals (per pair, forgetting-weighted RMS).
@@ -306,7 +339,7 @@ void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& opt
   Matrix9d IkronR = Matrix9d::Zero();
   for (int b = 0; b < 3; ++b) IkronR.block<3, 3>(3 * b, 3 * b) = R_X;
   const Matrix9x3d D_r = IkronR * G;  // d vec(R Exp(w)) / dw
-  const int K = options.known_scale ? 0 : static_cast<int>(segs.size());
+  const int K = options.known_scale ? 0 : blocks.size();
   const int np = 6 + K;
   // A pair's rotation residual R_X - R_A R_X R_B^T is, to first order, a rotation error: three
   // degrees of freedom in its nine rows, with |E|_F^2 = 2 |delta|^2 spread over them.
@@ -315,24 +348,24 @@ void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& opt
   const double var_r = std::max(rot_sq * W / dof_r, 1e-300);
   const double var_t = std::max(translation_cost / dof_t, 1e-300);
   // Information of the rotation rows (on omega) and of the translation rows (on all).
-  Eigen::MatrixXd info_r = Eigen::MatrixXd::Zero(np, np);
+  MatB info_r = MatB::Zero(np, np);
   info_r.topLeftCorner<3, 3>() = D_r.transpose() * acc.RotationBlock() * D_r / var_r;
-  Eigen::MatrixXd info_t = Eigen::MatrixXd::Zero(np, np);
-  for (int k = 0; k < static_cast<int>(tblocks.size()); ++k) {
-    const double lambda = options.known_scale ? 1.0 : scales[static_cast<size_t>(k)];
-    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(12, np);
+  MatB info_t = MatB::Zero(np, np);
+  for (int k = 0; k < blocks.size(); ++k) {
+    const double lambda = scale(k);
+    MatB E = MatB::Zero(12, np);
     E.block<9, 3>(0, 0) = lambda * D_r;
     E.block<3, 3>(9, 3) = R_X;
     if (!options.known_scale) E.block<9, 1>(0, 6 + k) = r;
-    info_t += E.transpose() * tblocks[static_cast<size_t>(k)].N_X.topLeftCorner<12, 12>() * E / var_t;
+    info_t += E.transpose() * blocks.at(k).N_X.topLeftCorner<12, 12>() * E / var_t;
   }
   // Observable subspace of the translation-like parameters (v, scales): all but the
   // directions Table 1 says are free.
   const int nv = np - 3;
-  Eigen::MatrixXd basis = Eigen::MatrixXd::Identity(nv, nv);
+  MatB basis = MatB::Identity(nv, nv);
   if (obs.translation != TranslationObservability::kFull) {
     const int n_free = obs.translation == TranslationObservability::kLine ? 1 : 3;
-    Eigen::MatrixXd free = Eigen::MatrixXd::Zero(nv, n_free);
+    MatB free = MatB::Zero(nv, n_free);
     if (n_free == 1) {
       free.block<3, 1>(0, 0) = R_X.transpose() * obs.free_axis;  // v is in the camera frame
     } else {
@@ -343,20 +376,20 @@ void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& opt
       u.tail<3>() = free.block<3, 1>(0, c).normalized();
       cond.unobservable.push_back(u);
     }
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(free, Eigen::ComputeFullU);
+    Eigen::JacobiSVD<MatB> svd(free, Eigen::ComputeFullU);
     basis = svd.matrixU().rightCols(nv - n_free);
   }
-  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(np, 3 + basis.cols());
+  MatB T = MatB::Zero(np, 3 + basis.cols());
   T.topLeftCorner<3, 3>().setIdentity();
   T.bottomRightCorner(nv, basis.cols()) = basis;
-  const Eigen::MatrixXd Ir = T.transpose() * info_r * T;
-  const Eigen::MatrixXd It = T.transpose() * info_t * T;
+  const MatB Ir = T.transpose() * info_r * T;
+  const MatB It = T.transpose() * info_t * T;
   // omega's covariance: two-step takes it from the rotation rows alone; the joint solution
   // minimises rotation rows + w_t translation rows, whose sandwich covariance is
   // H^-1 (I_r + w_t^2 var_t^2 I_t ...) H^-1 written in information form below. Then the
   // translation-like parameters p minimise the translation rows given omega, so
   // dp = -I_pp^-1 I_pw domega + noise, for both methods.
-  Eigen::MatrixXd cov;
+  MatB cov;
   const int m = static_cast<int>(T.cols()) - 3;
   const Eigen::Matrix3d Ir_w = Ir.topLeftCorner<3, 3>();
   Eigen::Matrix3d Sw = Eigen::Matrix3d::Zero();
@@ -364,13 +397,13 @@ void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& opt
   if (options.method == LinearMethod::kJoint) {
     // Unscaled normal matrices A = I * var; the estimator's Hessian is A_r + w A_t.
     const double w = JointTranslationWeight(options, W, hand_t2);
-    const Eigen::MatrixXd A_r = Ir * var_r;
-    const Eigen::MatrixXd A_t = It * var_t;
-    const Eigen::MatrixXd H = A_r + w * A_t;
-    Eigen::FullPivLU<Eigen::MatrixXd> lu(H);
+    const MatB A_r = Ir * var_r;
+    const MatB A_t = It * var_t;
+    const MatB H = A_r + w * A_t;
+    Eigen::FullPivLU<MatB> lu(H);
     if (lu.isInvertible()) {
-      const Eigen::MatrixXd H_inv = lu.inverse();
-      const Eigen::MatrixXd C = H_inv * (var_r * A_r + w * w * var_t * A_t) * H_inv;
+      const MatB H_inv = lu.inverse();
+      const MatB C = H_inv * (var_r * A_r + w * w * var_t * A_t) * H_inv;
       Sw = C.topLeftCorner<3, 3>();
       ok_w = true;
     }
@@ -378,21 +411,21 @@ void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& opt
     Sw = Ir_w.inverse();
     ok_w = true;
   }
-  const Eigen::MatrixXd Ipp = It.bottomRightCorner(m, m);
-  const Eigen::MatrixXd Ipw = It.bottomLeftCorner(m, 3);
+  const MatB Ipp = It.bottomRightCorner(m, m);
+  const MatB Ipw = It.bottomLeftCorner(m, 3);
   if (ok_w && (m == 0 || Ipp.determinant() > 0.0)) {
-    cov = Eigen::MatrixXd::Zero(3 + m, 3 + m);
+    cov = MatB::Zero(3 + m, 3 + m);
     cov.topLeftCorner<3, 3>() = Sw;
     if (m > 0) {
-      const Eigen::MatrixXd Ipp_inv = Ipp.inverse();
-      const Eigen::MatrixXd J = -Ipp_inv * Ipw;
+      const MatB Ipp_inv = Ipp.inverse();
+      const MatB J = -Ipp_inv * Ipw;
       cov.bottomLeftCorner(m, 3) = J * Sw;
       cov.topRightCorner(3, m) = (J * Sw).transpose();
       cov.bottomRightCorner(m, m) = J * Sw * J.transpose() + Ipp_inv;
     }
   }
   if (cov.size() > 0) {
-    const Eigen::MatrixXd full = T * cov * T.transpose();
+    const MatB full = T * cov * T.transpose();
     sol.covariance = full.topLeftCorner<6, 6>();
   }
 
@@ -407,8 +440,8 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
     sol.message = "no motion pairs";
     return sol;
   }
-  const std::vector<SegmentBlocks> segs = acc.Segments();
-  const SegmentBlocks total = acc.Total();
+  const BlockView blocks(acc, options.known_scale);
+  const SegmentBlocks& total = blocks.total();
 
   // --- Spectra and the Table 1 classification.
   Eigen::SelfAdjointEigenSolver<Matrix9d> rot_es(acc.RotationBlock() / W);
@@ -433,7 +466,7 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
 
   Observability& obs = sol.observability;
   Eigen::Matrix3d R_X = Eigen::Matrix3d::Identity();
-  Eigen::MatrixXd t_basis = Eigen::Matrix3d::Identity();
+  TBasis t_basis = Eigen::Matrix3d::Identity();
   if (multi_axis) {
     const bool pure_rotation = hand_t2 <= W * options.pure_rotation_max_translation_m *
                                               options.pure_rotation_max_translation_m;
@@ -447,8 +480,7 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
       ok = f != 0.0;
       if (ok) R_X = ProjectToSO3(f * V);
     } else {
-      ok = JointRotation(acc, segs, total, options.known_scale,
-                         JointTranslationWeight(options, W, hand_t2), &R_X);
+      ok = JointRotation(acc, blocks, JointTranslationWeight(options, W, hand_t2), &R_X);
     }
     if (!ok) {
       sol.message = "rotation null vector is degenerate (det = 0)";
@@ -457,7 +489,7 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   } else if (has_rotation) {
     obs.motion_case = MotionCase::kSingleAxis;
     const Eigen::Vector3d n_A = t_es.eigenvectors().col(0);
-    if (!SingleAxisRotation(acc, segs, total, options.known_scale, n_A, &R_X)) {
+    if (!SingleAxisRotation(acc, blocks, n_A, &R_X)) {
       obs.motion_case = MotionCase::kInsufficient;
       sol.message =
           "rotations share one axis and the translations do not fix the rotation about it";
@@ -475,7 +507,7 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
     obs.rotation = true;
     obs.translation = TranslationObservability::kNone;
     R_X = ProjectToSO3(HandCameraCorrelation(total.N_X));
-    t_basis = Eigen::MatrixXd(3, 0);
+    t_basis = TBasis(3, 0);
   } else {
     obs.motion_case = MotionCase::kInsufficient;
     sol.message = has_rotation ? "insufficient motion"
@@ -485,8 +517,7 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   }
 
   // --- Translation and scales given R_X.
-  const TranslationFit fit = FitTranslation(R_X, options.known_scale ? std::vector<SegmentBlocks>{total} : segs,
-                                            options.known_scale, t_basis);
+  const TranslationFit fit = FitTranslation(R_X, blocks, t_basis);
   if (!fit.ok) {
     sol.message = "translation normal equations are singular";
     obs.translation = TranslationObservability::kNone;
@@ -505,7 +536,7 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
     sol.X.translation().setZero();
   } else if (!options.known_scale) {
     sol.scales = fit.scales;
-    for (const SegmentBlocks& s : segs) sol.scale_segments.push_back(s.segment);
+    for (int k = 0; k < acc.SegmentCount(); ++k) sol.scale_segments.push_back(acc.SegmentAt(k).segment);
   }
 
   UpdateDiagnostics(acc, options, &sol);
@@ -548,8 +579,7 @@ HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& acc, const SolverOp
     for (int i = 0; i < 4; ++i) Y = 0.5 * (Y + Y.inverse().transpose());
     R_X = Y;
   }
-  const SegmentBlocks total = acc.Total();
-  Eigen::MatrixXd t_basis = Eigen::Matrix3d::Identity();
+  TBasis t_basis = Eigen::Matrix3d::Identity();
   if (previous.observability.translation == TranslationObservability::kLine) {
     const Eigen::Vector3d n = previous.observability.free_axis;
     Eigen::Matrix<double, 3, 2> P;
@@ -557,11 +587,9 @@ HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& acc, const SolverOp
     P.col(1) = n.cross(P.col(0));
     t_basis = P;
   } else if (previous.observability.translation == TranslationObservability::kNone) {
-    t_basis = Eigen::MatrixXd(3, 0);
+    t_basis = TBasis(3, 0);
   }
-  const TranslationFit fit =
-      FitTranslation(R_X, options.known_scale ? std::vector<SegmentBlocks>{total} : acc.Segments(),
-                     options.known_scale, t_basis);
+  const TranslationFit fit = FitTranslation(R_X, BlockView(acc, options.known_scale), t_basis);
   if (!fit.ok) return SolveHandEye(acc, options);
   sol.X.linear() = R_X;
   sol.X.translation() = fit.t;

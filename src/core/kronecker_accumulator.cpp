@@ -100,8 +100,9 @@ void KroneckerAccumulator::Options::Validate() const {
   if (!(forgetting > 0.0 && forgetting <= 1.0)) {
     throw std::invalid_argument("forgetting must be in (0, 1], got " + std::to_string(forgetting));
   }
-  if (max_segments < 1) {
-    throw std::invalid_argument("max_segments must be >= 1, got " + std::to_string(max_segments));
+  if (max_segments < 1 || max_segments > kMaxSegments) {
+    throw std::invalid_argument("max_segments must be in [1, " + std::to_string(kMaxSegments) +
+                                "], got " + std::to_string(max_segments));
   }
 }
 
@@ -161,27 +162,31 @@ bool KroneckerAccumulator::Add(const MotionPair& pair) {
 
 void KroneckerAccumulator::Reset() { *this = KroneckerAccumulator(options_); }
 
+SegmentBlocks KroneckerAccumulator::SegmentAt(int k) const {
+  const Segment& s = segments_[static_cast<size_t>(k)];
+  const double decay = DecayTo(s.epoch);
+  SegmentBlocks b;
+  b.segment = s.id;
+  b.weight = decay * s.weight;
+  b.N_X = decay * s.N_X;
+  b.N_Y = decay * s.N_Y;
+  return b;
+}
+
 std::vector<SegmentBlocks> KroneckerAccumulator::Segments() const {
   std::vector<SegmentBlocks> out;
   out.reserve(segments_.size());
-  for (const Segment& s : segments_) {
-    const double decay = DecayTo(s.epoch);
-    SegmentBlocks b;
-    b.segment = s.id;
-    b.weight = decay * s.weight;
-    b.N_X = decay * s.N_X;
-    b.N_Y = decay * s.N_Y;
-    out.push_back(b);
-  }
+  for (int k = 0; k < SegmentCount(); ++k) out.push_back(SegmentAt(k));
   return out;
 }
 
 SegmentBlocks KroneckerAccumulator::Total() const {
   SegmentBlocks total;
-  for (const SegmentBlocks& b : Segments()) {
-    total.weight += b.weight;
-    total.N_X += b.N_X;
-    total.N_Y += b.N_Y;
+  for (const Segment& s : segments_) {
+    const double decay = DecayTo(s.epoch);
+    total.weight += decay * s.weight;
+    total.N_X += decay * s.N_X;
+    total.N_Y += decay * s.N_Y;
   }
   return total;
 }

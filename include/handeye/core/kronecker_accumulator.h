@@ -14,6 +14,10 @@ using Matrix9d = Eigen::Matrix<double, 9, 9>;
 using Vector9d = Eigen::Matrix<double, 9, 1>;
 using Matrix13d = Eigen::Matrix<double, 13, 13>;
 
+/// Most scale segments an accumulator holds: it bounds every solver matrix, so that solves
+/// run on the stack without heap allocation.
+inline constexpr int kMaxSegments = 16;
+
 /// Normal-equation blocks of one scale segment, brought up to the current forgetting epoch.
 struct SegmentBlocks {
   int segment = 0;
@@ -44,8 +48,9 @@ class KroneckerAccumulator {
   struct Options {
     /// Exponential forgetting factor gamma in (0, 1]; 1 keeps every pair forever.
     double forgetting = 1.0;
-    /// Scale segments kept at once; a pair of a new segment beyond this is refused.
-    int max_segments = 16;
+    /// Scale segments kept at once, 1 to kMaxSegments; a pair of a new segment beyond this is
+    /// refused.
+    int max_segments = kMaxSegments;
     /// Throws std::invalid_argument naming the offending field.
     void Validate() const;
   };
@@ -69,6 +74,10 @@ class KroneckerAccumulator {
   std::vector<SegmentBlocks> Segments() const;
   /// Sum of the segments' blocks (the metric, single-scale view).
   SegmentBlocks Total() const;
+  /// Number of live segments, and segment k of them (0 <= k < SegmentCount(), segment-id
+  /// order) brought to the current epoch: Segments() without the vector.
+  int SegmentCount() const { return static_cast<int>(segments_.size()); }
+  SegmentBlocks SegmentAt(int k) const;
 
   /// Sum of forgetting weights of all pairs (equals PairCount() without forgetting).
   double Weight() const { return weight_; }
