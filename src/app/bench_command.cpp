@@ -1,0 +1,258 @@
+// `handeye bench`: the accuracy sweeps and the update timing of the issue, against OpenCV
+// (Debian's 4.6 in process, the current PyPI release through scripts/peer_opencv.py) and ViSP.
+// Prints a markdown report on stdout and draws a PNG figure.
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <tuple>
+#include <vector>
+
+#include "bench_accuracy.h"
+#include "bench_plot.h"
+#include "bench_report.h"
+#include "bench_timing.h"
+#include "bench_workers.h"
+#include "commands.h"
+#include "handeye/io/atomic_file.h"
+
+// The source tree, for the defaults of --pypi-python and the harness script (set by CMake).
+#ifndef HANDEYE_SOURCE_DIR
+#define HANDEYE_SOURCE_DIR ""
+#endif
+
+namespace handeye::app {
+namespace {
+
+constexpr int kDefaultTrials = 200;
+constexpr int kQuickTrials = 20;
+
+struct BenchArgs {
+  int trials = kDefaultTrials;
+  uint64_t seed = 1;
+  std::string plot = "bench.png";
+  std::string markdown;
+  std::string pypi_python;
+  bool quick = false;
+  /// Internal: `--visp-worker IN OUT` runs one ViSP worker process (see VispWorkers).
+  std::vector<std::string> visp_worker;
+};
+
+std::string SourcePath(const std::string& relative) {
+  const std::string root = HANDEYE_SOURCE_DIR;
+  return root.empty() ? std::string() : root + "/" + relative;
+}
+
+std::string DefaultPython() {
+  const std::string python = SourcePath("build/bench-venv/bin/python");
+  std::error_code error;
+  return !python.empty() && std::filesystem::exists(python, error) ? python : std::string();
+}
+
+// A directory that must exist for `path` to be written; empty when that is the current one.
+std::string ParentOf(const std::string& path) {
+  return std::filesystem::path(path).parent_path().string();
+}
+
+// Bad output paths, all of them, before any work is done.
+std::vector<std::string> CheckOutputs(const BenchArgs& args) {
+  std::vector<std::string> problems;
+  for (const auto& [option, path] : {std::pair<std::string, std::string>{"--plot", args.plot},
+                                     {"--markdown", args.markdown}}) {
+    if (path.empty()) continue;
+    const std::string parent = ParentOf(path);
+    std::error_code error;
+    if (!parent.empty() && !std::filesystem::is_directory(parent, error)) {
+      problems.push_back(option + " " + path + ": directory '" + parent + "' does not exist");
+    }
+    if (std::filesystem::is_directory(path, error)) {
+      problems.push_back(option + " " + path + ": is a directory");
+    }
+  }
+  if (!args.pypi_python.empty()) {
+    std::error_code error;
+    if (!std::filesystem::exists(args.pypi_python, error)) {
+      problems.push_back("--pypi-python " + args.pypi_python + ": no such file");
+    }
+  }
+  return problems;
+}
+
+std::string CommandLine(const BenchArgs& args) {
+  std::ostringstream os;
+  os << "handeye bench";
+  if (args.quick) os << " --quick";
+  os << " --trials " << args.trials << " --seed " << args.seed << " --plot " << args.plot;
+  if (!args.markdown.empty()) os << " --markdown " << args.markdown;
+  if (!args.pypi_python.empty()) os << " --pypi-python " << args.pypi_python;
+  return os.str();
+}
+
+// The three load averages of /proc/loadavg, empty when it cannot be read.
+std::string LoadAverage() {
+  std::ifstream in("/proc/loadavg");
+  std::string one, five, fifteen;
+  if (!(in >> one >> five >> fifteen)) return std::string();
+  return one + ", " + five + ", " + fifteen;
+}
+
+double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// The distinct scenarios of the three sweeps and the sweeps over them; the protocol scenario
+// (s = 45, n = 10, x1) is in all three and computed once.
+void DefineSweeps(BenchRun* run, std::vector<BenchScenario>* scenarios) {
+  std::map<std::tuple<double, int, double>, int> index;
+  auto add = [&](double spread, int stations, double noise) {
+    const auto key = std::make_tuple(spread, stations, noise);
+    const auto found = index.find(key);
+    if (found != index.end()) return found->second;
+    const int k = static_cast<int>(scenarios->size());
+    scenarios->push_back(MakeBenchScenario(spread, stations, noise));
+    index.emplace(key, k);
+    return k;
+  };
+  const BenchScenario protocol = MakeBenchScenario(45.0, 10, 1.0);
+  run->protocol_scenario = add(protocol.spread_deg, protocol.stations, protocol.noise_scale);
+  BenchSweep spread{"rotation spread", "s (deg), gripper angle U(s/9, s)", {}, {}};
+  for (const double s : {2.0, 5.0, 10.0, 20.0, 45.0, 90.0}) {
+    spread.values.push_back(s);
+    spread.scenarios.push_back(add(s, protocol.stations, protocol.noise_scale));
+  }
+  BenchSweep count{"station count", "stations n (all pairs)", {}, {}};
+  for (const int n : {3, 5, 10, 20, 30, 100}) {
+    count.values.push_back(n);
+    count.scenarios.push_back(add(protocol.spread_deg, n, protocol.noise_scale));
+  }
+  BenchSweep noise{"noise", "noise scale (x protocol sigmas)", {}, {}};
+  for (const double k : {0.25, 0.5, 1.0, 2.0, 4.0}) {
+    noise.values.push_back(k);
+    noise.scenarios.push_back(add(protocol.spread_deg, protocol.stations, k));
+  }
+  run->sweeps = {spread, count, noise};
+}
+
+int RunBench(const BenchArgs& args) {
+  const std::vector<std::string> problems = CheckOutputs(args);
+  if (!problems.empty()) {
+    for (const std::string& p : problems) std::cerr << "handeye bench: " << p << "\n";
+    return kExitBadInput;
+  }
+
+  BenchRun run;
+  run.command = CommandLine(args);
+  run.trials = args.trials;
+  run.seed = args.seed;
+  run.pypi_python = args.pypi_python;
+  run.plot_path = args.plot;
+  std::vector<BenchScenario> scenarios;
+  DefineSweeps(&run, &scenarios);
+
+  AccuracyOptions accuracy;
+  accuracy.trials = args.trials;
+  accuracy.seed = args.seed;
+  accuracy.visp_workers = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (!args.pypi_python.empty()) {
+    accuracy.pypi.python = args.pypi_python;
+    accuracy.pypi.script = SourcePath("scripts/peer_opencv.py");
+  } else {
+    std::cerr << "handeye bench: PyPI OpenCV harness unavailable (no --pypi-python and no "
+                 "build/bench-venv in the source tree; scripts/bench_env.sh creates it): "
+                 "comparing against OpenCV 4.6 and ViSP only\n";
+  }
+
+  const auto accuracy_start = std::chrono::steady_clock::now();
+  for (size_t k = 0; k < scenarios.size(); ++k) {
+    ScenarioResult result = RunScenario(scenarios[k], accuracy);
+    std::fprintf(stderr, "handeye bench: [%zu/%zu] %s: %.1f s\n", k + 1, scenarios.size(),
+                 scenarios[k].label.c_str(), result.seconds);
+    if (!accuracy.pypi.python.empty() && !result.pypi_ran) {
+      // One clear line, then no further attempts: the rest of the run is 4.6 only.
+      std::cerr << "handeye bench: PyPI OpenCV harness unavailable: " << result.pypi_message
+                << "; continuing with OpenCV 4.6 and ViSP only\n";
+      accuracy.pypi.python.clear();
+    }
+    if (!accuracy.pypi.python.empty() && result.pypi_message.empty() && k == 0) {
+      std::cerr << "handeye bench: PyPI OpenCV " << result.pypi_version << " through "
+                << accuracy.pypi.python << "\n";
+    }
+    if (!result.visp_note.empty()) std::cerr << "handeye bench: " << result.visp_note << "\n";
+    run.scenarios.push_back(std::move(result));
+  }
+  run.accuracy_seconds = SecondsSince(accuracy_start);
+
+  TimingOptions timing;
+  timing.seed = args.seed;
+  if (args.quick) {
+    timing.streams = 5;
+    timing.repetitions = 100;
+    timing.max_batch_repetitions = 3;
+    timing.min_batch_repetitions = 1;
+  }
+  run.load_before_timing = LoadAverage();
+  run.hardware_threads = std::thread::hardware_concurrency();
+  const auto timing_start = std::chrono::steady_clock::now();
+  std::cerr << "handeye bench: timing updates and batch recomputation\n";
+  run.timing = RunTiming(timing);
+  run.timing_seconds = SecondsSince(timing_start);
+
+  const std::string report = FormatBenchReport(run);
+  try {
+    if (!args.markdown.empty()) io::WriteFileAtomically(args.markdown, report);
+    WriteBenchPlot(run, args.plot);
+  } catch (const io::IoError& e) {
+    std::cout << report;
+    std::cerr << "handeye bench: " << e.what() << "\n";
+    return kExitBadInput;
+  }
+  std::cout << report;
+  std::cerr << "handeye bench: plot written to " << args.plot << "\n";
+  return kExitFull;
+}
+
+}  // namespace
+
+void AddBenchCommand(CLI::App& app, int* exit_code) {
+  auto args = std::make_shared<BenchArgs>();
+  args->pypi_python = DefaultPython();
+  CLI::App* bench = app.add_subcommand(
+      "bench",
+      "Accuracy and timing benchmark against OpenCV (Debian 4.6 and PyPI) and ViSP on the "
+      "OpenCV calibrateHandEye regression protocol; markdown report on stdout, PNG plot");
+  CLI::Option* trials = bench->add_option("--trials", args->trials, "Seeded trials per scenario")
+                            ->check(CLI::Range(1, 1000000))
+                            ->capture_default_str();
+  bench->add_option("--seed", args->seed, "Seed of the trials")->capture_default_str();
+  bench->add_option("--plot", args->plot, "PNG file for the figure")->capture_default_str();
+  bench->add_option("--markdown", args->markdown, "Also write the report to this file");
+  bench->add_option("--pypi-python", args->pypi_python,
+                    "Python with the PyPI opencv-python-headless (scripts/bench_env.sh); "
+                    "default: build/bench-venv/bin/python of the source tree when it exists")
+      ->capture_default_str();
+  bench->add_flag("--quick", args->quick,
+                  "Smoke run: " + std::to_string(kQuickTrials) +
+                      " trials per scenario (unless --trials is given) and short timing");
+  bench->add_option("--visp-worker", args->visp_worker, "Internal: one ViSP worker process")
+      ->expected(2)
+      ->group("");
+  bench->callback([args, trials, exit_code] {
+    if (!args->visp_worker.empty()) {
+      *exit_code = RunVispWorker(args->visp_worker[0], args->visp_worker[1]);
+      return;
+    }
+    if (args->quick && trials->count() == 0) args->trials = kQuickTrials;
+    *exit_code = RunBench(*args);
+  });
+}
+
+}  // namespace handeye::app
