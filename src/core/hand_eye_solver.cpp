@@ -127,7 +127,8 @@ TranslationFit FitTranslation(const Eigen::Matrix3d& R, const BlockView& blocks,
   // Jacobi scaling makes the rank test independent of units and of the scales' magnitude.
   const VecB d = H.diagonal().cwiseMax(0.0).cwiseSqrt();
   for (int i = 0; i < n; ++i) {
-    if (!(d(i) > 0.0)) return fit;
+    // A roundoff-level diagonal would be blown up to 1 by the scaling: treat it as zero.
+    if (!(d(i) > 1e-9 * d.maxCoeff())) return fit;
   }
   const MatB Hs = d.cwiseInverse().asDiagonal() * H * d.cwiseInverse().asDiagonal();
   double min_eig = 0.0;
@@ -152,7 +153,11 @@ TranslationFit FitTranslation(const Eigen::Matrix3d& R, const BlockView& blocks,
                    Hs.ldlt().solve(VecB(d.cwiseInverse().asDiagonal() * g)));
   if (!x.allFinite()) return fit;
   fit.t = t_basis * x.head(nb);
-  for (int k = 0; k < K; ++k) fit.scales.push_back(x(nb + k));
+  for (int k = 0; k < K; ++k) {
+    fit.scales.push_back(x(nb + k));
+    // Metres per camera unit is positive; a fit that says otherwise has no scale information.
+    if (!(x(nb + k) > 0.0)) fit.scale_observable = false;
+  }
   fit.cost = std::max(0.0, c0 + x.dot(g));  // min of x^T H x + 2 g^T x + c0 is c0 + g^T x*
   fit.ok = true;
   return fit;
@@ -215,8 +220,15 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
     H += G.transpose() * N * G;
     g += G.transpose() * N * z0;
   }
+  if (!known_scale) {
+    // alpha_k = lambda_k multiplies only the axial part of R_X u_B: truly planar motion
+    // leaves it undetermined. A tiny ridge pins it there without touching it otherwise
+    // (lambda is re-solved with R_X fixed afterwards).
+    const double ridge = 1e-9 * H.diagonal().maxCoeff();
+    for (int k = 0; k < K; ++k) H(3 * k, 3 * k) += ridge;
+  }
   Eigen::VectorXd d = H.diagonal().cwiseMax(0.0).cwiseSqrt();
-  if (!(d.minCoeff() > 0.0)) return false;
+  if (!(d.minCoeff() > 1e-9 * d.maxCoeff())) return false;
   const Eigen::MatrixXd Hs = d.cwiseInverse().asDiagonal() * H * d.cwiseInverse().asDiagonal();
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Hs);
   if (es.info() != Eigen::Success || !(es.eigenvalues()(0) > 1e-10 * es.eigenvalues()(n - 1))) {
@@ -230,10 +242,10 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
     c = q(0);
     s = q(1);
   } else {
+    // (beta, gamma) = lambda (cos psi, sin psi) with lambda > 0: their sum keeps psi.
     for (int k = 0; k < K; ++k) {
-      const double sign = q(3 * k) >= 0.0 ? 1.0 : -1.0;  // scales are positive
-      c += sign * q(3 * k + 1);
-      s += sign * q(3 * k + 2);
+      c += q(3 * k + 1);
+      s += q(3 * k + 2);
     }
   }
   if (!(std::hypot(c, s) > 0.0)) return false;
@@ -266,6 +278,17 @@ bool JointRotation(const KroneckerAccumulator& acc, const BlockView& blocks, dou
   const double L = 1.0 / std::sqrt(w_t);
   S.block(9, 0, 3, n) *= L;
   S.block(0, 9, n, 3) *= L;
+  // Likewise each lambda_k, whose column -t_B is in camera units: measure it against the RMS
+  // camera translation of its block, so that the camera unit does not matter either.
+  for (int k = 0; k < K; ++k) {
+    const SegmentBlocks seg = blocks.at(k);
+    const double rms_b = std::sqrt(seg.N_Y(12, 12) / std::max(seg.weight, 1e-300));
+    if (rms_b > 0.0) {
+      const double f = L / rms_b;
+      S.row(12 + k) *= f;
+      S.col(12 + k) *= f;
+    }
+  }
   Eigen::SelfAdjointEigenSolver<MatB> es(S);
   if (es.info() != Eigen::Success) return false;
   const Vector9d v = es.eigenvectors().col(0).head<9>();
@@ -394,7 +417,16 @@ void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& opt
   const Eigen::Matrix3d Ir_w = Ir.topLeftCorner<3, 3>();
   Eigen::Matrix3d Sw = Eigen::Matrix3d::Zero();
   bool ok_w = false;
-  if (options.method == LinearMethod::kJoint) {
+  if (obs.motion_case == MotionCase::kSingleAxis ||
+      obs.motion_case == MotionCase::kPureTranslation) {
+    // The rotation about the common axis (all of it, without rotation) comes from the
+    // translation rows: both row sets inform omega, whichever method ran.
+    Eigen::FullPivLU<MatB> lu(MatB(Ir + It));
+    if (lu.isInvertible()) {
+      Sw = lu.inverse().topLeftCorner<3, 3>();
+      ok_w = true;
+    }
+  } else if (options.method == LinearMethod::kJoint) {
     // Unscaled normal matrices A = I * var; the estimator's Hessian is A_r + w A_t.
     const double w = JointTranslationWeight(options, W, hand_t2);
     const MatB A_r = Ir * var_r;
@@ -455,10 +487,15 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> t_es(G_A);
   cond.translation_eigenvalues = t_es.eigenvalues();
 
+  // The noise floor is e0 (the null vector's eigenvalue), kept above roundoff of e8. The
+  // axis test needs a larger margin with few pairs, where the three noise eigenvalues of a
+  // one-axis spectrum scatter more.
+  const double floor = std::max(e(0), 1e-12 * e(8));
   const bool has_rotation = cond.rotation_excitation_rad >= options.min_rotation_rad &&
-                            e(8) >= options.rotation_snr * e(0);
+                            e(8) >= options.rotation_snr * floor;
+  const double axis_snr = options.axis_snr * (1.0 + 30.0 / W);
   const bool multi_axis = has_rotation && cond.axis_spread_rad >= options.min_axis_spread_rad &&
-                          e(1) >= options.axis_snr * e(0);
+                          e(1) >= axis_snr * floor;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> tb_es(CameraTranslationGram(total.N_X));
   const Eigen::Vector3d tb = tb_es.eigenvalues();
   const bool translation_spread = tb(2) > 0.0 && tb(1) >= options.min_translation_spread * tb(2);

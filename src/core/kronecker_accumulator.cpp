@@ -262,6 +262,17 @@ bool KroneckerAccumulator::Deserialize(const std::string& bytes, std::string* er
     if (!s.N_X.allFinite() || !s.N_Y.allFinite() || !std::isfinite(s.weight)) {
       return fail("non-finite value in segment " + std::to_string(s.id));
     }
+    if (s.epoch < 0 || s.epoch > restored.pair_count_ || s.weight < 0.0) {
+      return fail("segment " + std::to_string(s.id) + " has epoch " + std::to_string(s.epoch) +
+                  " and weight " + std::to_string(s.weight) + " (pair count " +
+                  std::to_string(restored.pair_count_) + ")");
+    }
+    if (&s != &restored.segments_.front() && (&s - 1)->id >= s.id) {
+      return fail("segment ids not strictly increasing at " + std::to_string(s.id));
+    }
+  }
+  if (restored.pair_count_ < 0 || restored.weight_ < 0.0) {
+    return fail("negative pair count or weight");
   }
   if (!r.AtEnd()) return fail("trailing bytes");
   if (!restored.rotation_.allFinite() || !restored.axis_correlation_.allFinite() ||

@@ -51,7 +51,11 @@ GateVerdict CheckScrewCongruence(const MotionPair& pair, bool metric,
     const double theta = std::min(theta_A, theta_B);
     const double t_norm = std::max(pair.A.translation().norm(), pair.B.translation().norm());
     const double tolerance = options.max_pitch_error_m + options.max_angle_error_rad / theta * t_norm;
-    if (std::abs(pitch_A - pitch_B) > tolerance) {
+    // Near pi the axis sign is ambiguous (noise can flip one of the two): compare magnitudes.
+    const bool near_pi = M_PI - std::max(theta_A, theta_B) < options.max_angle_error_rad;
+    const double pitch_error =
+        near_pi ? std::abs(std::abs(pitch_A) - std::abs(pitch_B)) : std::abs(pitch_A - pitch_B);
+    if (pitch_error > tolerance) {
       return GateVerdict::kPitchMismatch;
     }
   }

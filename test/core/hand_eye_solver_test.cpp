@@ -372,3 +372,57 @@ TEST_CASE("Warm-started solve matches the full solve", "[solver]") {
 
 }  // namespace
 }  // namespace handeye::core
+
+namespace handeye::core {
+namespace {
+
+TEST_CASE("Truly planar motion (no axial translation) with unknown scale", "[solver][table1]") {
+  // The axial part of the camera translation is what carries lambda in the one-axis
+  // parametrisation; without it the rotation about the axis must still come out, and lambda
+  // from the in-plane rows.
+  const int seed = GENERATE(range(0, 10));
+  uint64_t state = static_cast<uint64_t>(seed) + 77;
+  const Eigen::Isometry3d X = RandomProtocolPose(&state, 0.2, 0.9, 0.05, 0.3);
+  const Eigen::Isometry3d Z = RandomProtocolPose(&state, 0.2, 0.9, 0.5, 1.5);
+  const double unit = 0.3;
+  std::vector<Station> stations;
+  for (int i = 0; i < 6; ++i) {
+    const double angle = 1.6 * (Uniform01(&state) - 0.5);
+    const Eigen::Vector3d t(Uniform01(&state) - 0.5, Uniform01(&state) - 0.5, 0.0);
+    Station s;
+    s.T_base_ee = MakeIsometry(angle * Eigen::Vector3d::UnitZ(), t);
+    s.T_cam_ref = X.inverse() * s.T_base_ee.inverse() * Z;
+    s.T_cam_ref.translation() /= unit;
+    stations.push_back(s);
+  }
+  KroneckerAccumulator acc;
+  for (const MotionPair& p : MakePairs(Setup::kEyeInHand, stations, PairPolicy::kAll)) acc.Add(p);
+  SolverOptions so;
+  so.known_scale = false;
+  const HandEyeSolution sol = SolveHandEye(acc, so);
+  INFO(sol.message);
+  REQUIRE(sol.observability.motion_case == MotionCase::kSingleAxis);
+  CHECK(RotationError(sol.X, X) < kExactTol);
+  REQUIRE(sol.scales.size() == 1);
+  CHECK(sol.scales[0] == Approx(unit).epsilon(kExactTol));
+}
+
+TEST_CASE("The pitch test compares magnitudes near pi, where the axis sign is ambiguous",
+          "[solver][gate]") {
+  // B is A conjugated by X, with its angle pushed just past pi by noise: LogSO3 then returns
+  // the opposite axis, so the signed pitches disagree although the motion is consistent.
+  const Eigen::Isometry3d X = MakeIsometry(Eigen::Vector3d(0.2, -0.3, 0.4), Eigen::Vector3d(0.1, 0.0, 0.05));
+  const Eigen::Vector3d n = Eigen::Vector3d(1.0, 2.0, -0.5).normalized();
+  MotionPair p;
+  p.A = MakeIsometry((M_PI - 2e-3) * n, 0.2 * n + Eigen::Vector3d(0.0, 0.05, 0.1));
+  p.B = X.inverse() * p.A * X;
+  const Eigen::Vector3d n_B = LogSO3(p.B.linear()).normalized();
+  p.B.linear() = ExpSO3((M_PI + 2e-3) * n_B);  // 4 mrad of angle noise across pi
+  CHECK(CheckScrewCongruence(p, true, ScrewGateOptions()) == GateVerdict::kAccepted);
+  // A real axial mismatch near pi is still caught.
+  p.B.translation() += 1.0 * n_B;
+  CHECK(CheckScrewCongruence(p, true, ScrewGateOptions()) == GateVerdict::kPitchMismatch);
+}
+
+}  // namespace
+}  // namespace handeye::core

@@ -1,5 +1,7 @@
 #include "handeye/core/kronecker_accumulator.h"
 
+#include <cstring>
+
 #include <catch2/catch.hpp>
 
 #include "handeye/core/lie.h"
@@ -111,6 +113,29 @@ TEST_CASE("Serialise and restore is bit-exact; corruption is refused", "[accumul
     CHECK_THAT(error, Catch::Contains("checksum") || Catch::Contains("truncated"));
     CHECK_FALSE(target.Deserialize(image.substr(0, 6), &error));
     CHECK_THAT(error, Catch::Contains("truncated"));
+  }
+  SECTION("a checksum-valid image with an impossible epoch is refused") {
+    KroneckerAccumulator one;
+    MotionPair p;
+    p.A = MakeIsometry(Eigen::Vector3d(0.1, 0.2, 0.3), Eigen::Vector3d(0.1, 0, 0));
+    p.B = p.A;
+    one.Add(p);
+    std::string forged = one.Serialize();
+    // Segment epoch sits after: magic, version, forgetting, max_segments, weight, pair count,
+    // 81 + 9 doubles, segment count, segment id.
+    const size_t epoch_at = 4 + 4 + 8 + 4 + 8 + 8 + 90 * 8 + 4 + 4;
+    const int64_t bad_epoch = -1000;
+    std::memcpy(&forged[epoch_at], &bad_epoch, sizeof(bad_epoch));
+    // Re-seal with a valid checksum so that only the content check can catch it.
+    uint64_t h = 1469598103934665603ull;
+    for (size_t i = 0; i + 8 < forged.size(); ++i) {
+      h ^= static_cast<unsigned char>(forged[i]);
+      h *= 1099511628211ull;
+    }
+    std::memcpy(&forged[forged.size() - 8], &h, sizeof(h));
+    KroneckerAccumulator target;
+    CHECK_FALSE(target.Deserialize(forged, &error));
+    CHECK_THAT(error, Catch::Contains("epoch -1000"));
   }
   SECTION("a foreign file is refused by its magic") {
     KroneckerAccumulator target;

@@ -97,18 +97,20 @@ struct SolverOptions {
   /// Weight of translation rows relative to rotation rows in the joint solution, 1/m^2.
   /// 0 selects 1 / mean(|t_A|^2), which makes the result independent of the length unit.
   double translation_weight = 0.0;
-  /// Table 1 thresholds on the rotation spectrum (documented in README, "Observability").
-  /// Rotation is present when the RMS-equivalent angle of the largest eigenvalue exceeds
-  /// min_rotation_rad and that eigenvalue exceeds rotation_snr times the smallest.
-  double min_rotation_rad = 0.0175;  // 1 degree
+  /// Table 1 thresholds on the rotation spectrum e0 <= ... <= e8 (divided by the pair weight W;
+  /// an eigenvalue e reads as the RMS-equivalent angle sqrt(e / 4)); the noise floor is
+  /// max(e0, 1e-12 e8). Rotation is present when angle(e8) >= min_rotation_rad and
+  /// e8 >= rotation_snr * floor.
+  double min_rotation_rad = 1e-3;
   double rotation_snr = 100.0;
-  /// Two or more axes when the second-smallest eigenvalue's RMS-equivalent angle exceeds
-  /// min_axis_spread_rad and it exceeds axis_snr times the smallest (the noise floor).
-  double min_axis_spread_rad = 0.0044;  // 0.25 degree
+  /// Two or more axes when angle(e1) >= min_axis_spread_rad and
+  /// e1 >= axis_snr * (1 + 30 / W) * floor: the margin grows for few pairs, whose noise
+  /// eigenvalues scatter more.
+  double min_axis_spread_rad = 1e-4;
   double axis_snr = 10.0;
   /// Pure translations: the translation directions span a plane when the second
   /// eigenvalue of sum t_B t_B^T exceeds this fraction of the largest.
-  double min_translation_spread = 1e-3;
+  double min_translation_spread = 1e-2;
   /// Pure rotations: RMS hand translation |t_A| below this, metres (hand poses are metric in
   /// both scale modes). Below it the hand translations carry no usable metric information:
   /// with unknown scale, translation and scale are then reported undetermined.
