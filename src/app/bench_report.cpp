@@ -340,7 +340,8 @@ std::string FormatBenchReport(const BenchRun& run) {
         "eigen-decomposition, Table 1 classification, conditioning, covariance) or SolveWarm "
         "(two inverse-iteration steps from the previous full solution). steady_clock around "
         "each update; the estimator is copied from its state after N - 1 stations before each "
-        "timed update (not timed). The batch columns are OpenCV "
+        "timed update (not timed); rounds visit every N in turn, so that load from other "
+        "processes falls on all N alike. The batch columns are OpenCV "
      << CV_VERSION
      << " calibrateHandEye (in process, through SolveWithPeer) on all N stations, which forms "
         "all N (N - 1) / 2 pairs: the cost of recomputing from scratch when a station "

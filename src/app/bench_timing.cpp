@@ -39,50 +39,65 @@ double BatchMedianUs(vision::PeerMethod method, const std::vector<core::Station>
 }  // namespace
 
 std::vector<TimingRow> RunTiming(const TimingOptions& options) {
-  std::vector<TimingRow> rows;
-  for (const int n : options.stations) {
-    TimingRow row;
-    row.stations = n;
-    std::vector<double> add_us, full_us, warm_us;
-    std::vector<core::Station> batch_stations;
+  // The estimator as it stands after N - 1 stations of a consecutive stream, with the full
+  // solution of that moment; the timed update brings in the N-th station.
+  struct State {
+    core::IncrementalEstimator before;
+    core::HandEyeSolution previous;
+    core::MotionPair newest;
+  };
+  const size_t count = options.stations.size();
+  std::vector<TimingRow> rows(count);
+  std::vector<std::vector<State>> states(count);
+  std::vector<std::vector<core::Station>> batch_stations(count);
+  for (size_t i = 0; i < count; ++i) {
+    rows[i].stations = options.stations[i];
     for (int stream = 0; stream < options.streams; ++stream) {
       core::ProtocolOptions protocol;
-      protocol.stations = n;
+      protocol.stations = options.stations[i];
       const core::SyntheticDataset data = core::MakeProtocolDataset(
           protocol, options.seed * 7919u + static_cast<uint64_t>(stream) * 104729u + 17u);
-      if (stream == 0) batch_stations = data.stations;
+      if (stream == 0) batch_stations[i] = data.stations;
       const std::vector<core::MotionPair> pairs =
           core::MakePairs(data.setup, data.stations, core::PairPolicy::kConsecutive);
-      // The estimator as it stands after N - 1 stations of a consecutive stream, with the full
-      // solution of that moment; the timed update brings in the N-th station.
-      core::IncrementalEstimator before;
-      for (size_t k = 0; k + 1 < pairs.size(); ++k) before.AddPair(pairs[k]);
-      const core::HandEyeSolution previous = before.Solve();
-      const core::MotionPair& newest = pairs.back();
-      for (int r = 0; r < options.repetitions; ++r) {
+      State state;
+      for (size_t k = 0; k + 1 < pairs.size(); ++k) state.before.AddPair(pairs[k]);
+      state.previous = state.before.Solve();
+      state.newest = pairs.back();
+      states[i].push_back(std::move(state));
+    }
+  }
+
+  // Rounds visit every station count in turn, so that a burst of load from other processes
+  // lands on all of them alike rather than on one.
+  std::vector<std::vector<double>> add_us(count), full_us(count), warm_us(count);
+  for (int r = 0; r < options.repetitions; ++r) {
+    for (size_t i = 0; i < count; ++i) {
+      for (const State& state : states[i]) {
         {
-          core::IncrementalEstimator estimator = before;
+          core::IncrementalEstimator estimator = state.before;
           const Clock::time_point start = Clock::now();
-          estimator.AddPair(newest);
-          add_us.push_back(MicrosecondsSince(start));
+          estimator.AddPair(state.newest);
+          add_us[i].push_back(MicrosecondsSince(start));
           g_sink = g_sink + estimator.accumulator().Weight();
         }
         core::HandEyeSolution full, warm;
         {
-          core::IncrementalEstimator estimator = before;
+          core::IncrementalEstimator estimator = state.before;
           const Clock::time_point start = Clock::now();
-          estimator.AddPair(newest);
+          estimator.AddPair(state.newest);
           full = estimator.Solve();
-          full_us.push_back(MicrosecondsSince(start));
+          full_us[i].push_back(MicrosecondsSince(start));
         }
         {
-          core::IncrementalEstimator estimator = before;
+          core::IncrementalEstimator estimator = state.before;
           const Clock::time_point start = Clock::now();
-          estimator.AddPair(newest);
-          warm = estimator.SolveWarm(previous);
-          warm_us.push_back(MicrosecondsSince(start));
+          estimator.AddPair(state.newest);
+          warm = estimator.SolveWarm(state.previous);
+          warm_us[i].push_back(MicrosecondsSince(start));
         }
         if (r == 0 && full.usable() && warm.usable()) {
+          TimingRow& row = rows[i];
           const double rot = core::RotationAngle(warm.X.linear().transpose() * full.X.linear()) *
                              180.0 / M_PI;
           const double trans = (warm.X.translation() - full.X.translation()).norm() * 1000.0;
@@ -91,12 +106,17 @@ std::vector<TimingRow> RunTiming(const TimingOptions& options) {
         }
       }
     }
-    row.samples = static_cast<int>(full_us.size());
-    row.add_median_us = Quantile(&add_us, 0.5);
-    row.full_median_us = Quantile(&full_us, 0.5);
-    row.full_p99_us = Quantile(&full_us, 0.99);
-    row.warm_median_us = Quantile(&warm_us, 0.5);
-    row.warm_p99_us = Quantile(&warm_us, 0.99);
+  }
+
+  for (size_t i = 0; i < count; ++i) {
+    TimingRow& row = rows[i];
+    const int n = row.stations;
+    row.samples = static_cast<int>(full_us[i].size());
+    row.add_median_us = Quantile(&add_us[i], 0.5);
+    row.full_median_us = Quantile(&full_us[i], 0.5);
+    row.full_p99_us = Quantile(&full_us[i], 0.99);
+    row.warm_median_us = Quantile(&warm_us[i], 0.5);
+    row.warm_p99_us = Quantile(&warm_us[i], 0.99);
 
     // Batch cost grows as N^2 (all pairs): fewer repetitions for large N.
     const double scale = std::max(1.0, static_cast<double>(n) / 30.0);
@@ -104,9 +124,10 @@ std::vector<TimingRow> RunTiming(const TimingOptions& options) {
         options.min_batch_repetitions,
         static_cast<int>(std::lround(options.max_batch_repetitions / (scale * scale))));
     row.batch_repetitions = std::min(row.batch_repetitions, options.max_batch_repetitions);
-    row.tsai_median_us = BatchMedianUs(vision::PeerMethod::kTsai, batch_stations, row.batch_repetitions);
-    row.park_median_us = BatchMedianUs(vision::PeerMethod::kPark, batch_stations, row.batch_repetitions);
-    rows.push_back(row);
+    row.tsai_median_us =
+        BatchMedianUs(vision::PeerMethod::kTsai, batch_stations[i], row.batch_repetitions);
+    row.park_median_us =
+        BatchMedianUs(vision::PeerMethod::kPark, batch_stations[i], row.batch_repetitions);
   }
   return rows;
 }
