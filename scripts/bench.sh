@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Builds handeyed, prepares the PyPI OpenCV venv (scripts/bench_env.sh) and runs the benchmark
 # with its default arguments: 200 trials per scenario, seed 1, the report on stdout and in
-# build/bench.md, the figure in build/bench.png. Extra arguments go to `handeye bench`
-# (e.g. --quick for a smoke run). Takes a quarter of an hour on 2 cores, most of it ViSP on
-# 100 stations.
+# build/bench.md, the figure in build/bench.png. Extra arguments go to `handeye bench` and
+# override these (e.g. --quick for a smoke run, --seed 2). Takes about ten minutes on 2 cores,
+# most of it ViSP on 100 stations (about 5 s per calibration).
 #
 #   HANDEYE_BUILD_DIR   build directory (default: <repo>/build), as for scripts/build.sh
 #
@@ -13,7 +13,8 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build="${HANDEYE_BUILD_DIR:-$root/build}"
 
-"$root/scripts/build.sh"
+# The build log goes to stderr: stdout is the report.
+"$root/scripts/build.sh" >&2
 
 python_args=()
 if env_out=$("$root/scripts/bench_env.sh"); then

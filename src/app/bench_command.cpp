@@ -229,6 +229,9 @@ void AddBenchCommand(CLI::App& app, int* exit_code) {
       "bench",
       "Accuracy and timing benchmark against OpenCV (Debian 4.6 and PyPI) and ViSP on the "
       "OpenCV calibrateHandEye regression protocol; markdown report on stdout, PNG plot");
+  // A repeated option takes its last value, so that scripts/bench.sh's defaults can be
+  // overridden by arguments appended to them.
+  bench->option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   CLI::Option* trials = bench->add_option("--trials", args->trials, "Seeded trials per scenario")
                             ->check(CLI::Range(1, 1000000))
                             ->capture_default_str();
@@ -244,6 +247,7 @@ void AddBenchCommand(CLI::App& app, int* exit_code) {
                       " trials per scenario (unless --trials is given) and short timing");
   bench->add_option("--visp-worker", args->visp_worker, "Internal: one ViSP worker process")
       ->expected(2)
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll)
       ->group("");
   bench->callback([args, trials, exit_code] {
     if (!args->visp_worker.empty()) {
