@@ -305,6 +305,37 @@ double JointTranslationWeight(const SolverOptions& options, double W, double han
   return hand_t2 > 0.0 ? W / hand_t2 : 1.0;
 }
 
+// The joint cost over SO(3) x R^3 in metric mode: sum of rotation rows^2 + w_t translation
+// rows^2, z^T H z with z = [vec(R); t; 1]. The eigen solution treats vec(R) as nine free
+// numbers and projects afterwards; a few Gauss-Newton steps on R Exp(omega), t + v from there
+// minimise the same quadratic over rotations. O(1): it reads only the accumulated blocks.
+void RefineJointOnSO3(const KroneckerAccumulator& acc, const SegmentBlocks& total, double w_t,
+                      Eigen::Matrix3d* R_X) {
+  Matrix13d H = w_t * total.N_X;
+  H.topLeftCorner<9, 9>() += acc.RotationBlock();
+  const Matrix9x3d G = HatVecJacobian();
+  Eigen::Matrix3d R = *R_X;
+  // t minimising the quadratic given R.
+  auto best_t = [&H](const Vector9d& r) -> Eigen::Vector3d {
+    return -H.block<3, 3>(9, 9).ldlt().solve(H.block<3, 9>(9, 0) * r + H.block<3, 1>(9, 12));
+  };
+  for (int iteration = 0; iteration < 3; ++iteration) {
+    Eigen::Matrix<double, 13, 1> z;
+    z << VecC(R), best_t(VecC(R)), 1.0;
+    Eigen::Matrix<double, 13, 6> E = Eigen::Matrix<double, 13, 6>::Zero();
+    Matrix9d IkronR = Matrix9d::Zero();
+    for (int b = 0; b < 3; ++b) IkronR.block<3, 3>(3 * b, 3 * b) = R;
+    E.block<9, 3>(0, 0) = IkronR * G;
+    E.block<3, 3>(9, 3).setIdentity();
+    const Matrix6d A = E.transpose() * H * E;
+    const Vector6d step = -A.ldlt().solve(E.transpose() * H * z);
+    if (!step.allFinite()) return;
+    R = R * ExpSO3(step.head<3>());
+    if (step.head<3>().norm() < 1e-9) break;
+  }
+  *R_X = ProjectToSO3(R);
+}
+
 double EquivalentAngle(double eigenvalue) { return std::sqrt(std::max(eigenvalue, 0.0) / 4.0); }
 
 }  // namespace
@@ -428,7 +459,8 @@ void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& opt
     }
   } else if (options.method == LinearMethod::kJoint) {
     // Unscaled normal matrices A = I * var; the estimator's Hessian is A_r + w A_t.
-    const double w = JointTranslationWeight(options, W, hand_t2);
+    const double w = sol.translation_weight > 0.0 ? sol.translation_weight
+                                                  : JointTranslationWeight(options, W, hand_t2);
     const MatB A_r = Ir * var_r;
     const MatB A_t = It * var_t;
     const MatB H = A_r + w * A_t;
@@ -510,14 +542,42 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
     obs.motion_case = pure_rotation ? MotionCase::kPureRotation : MotionCase::kGeneral;
     obs.rotation = true;
     obs.translation = TranslationObservability::kFull;
-    bool ok = false;
-    if (options.method == LinearMethod::kTwoStep) {
-      const Eigen::Matrix3d V = UnvecC(rot_es.eigenvectors().col(0));
-      const double f = Eq15Factor(V);
-      ok = f != 0.0;
-      if (ok) R_X = ProjectToSO3(f * V);
-    } else {
-      ok = JointRotation(acc, blocks, JointTranslationWeight(options, W, hand_t2), &R_X);
+    // Pure rotations decouple (paper §3.2): the rotation rows alone give R_X, and the joint
+    // system would have a second null vector (t_A = 0 leaves vec(R) out of the translation
+    // rows), so both methods take the two-step rotation there.
+    const Eigen::Matrix3d V = UnvecC(rot_es.eigenvectors().col(0));
+    const double f = Eq15Factor(V);
+    bool ok = f != 0.0;
+    if (ok) R_X = ProjectToSO3(f * V);
+    if (ok && options.method == LinearMethod::kJoint && !pure_rotation) {
+      double w_t = JointTranslationWeight(options, W, hand_t2);
+      if (options.known_scale) {
+        // Metric: minimise the joint quadratic over SO(3) x R^3 from the two-step rotation.
+        RefineJointOnSO3(acc, total, w_t, &R_X);
+      } else {
+        ok = JointRotation(acc, blocks, w_t, &R_X);
+      }
+      if (ok && options.translation_weight == 0.0) {
+        // Second pass with the maximum-likelihood weight: the ratio of the two row sets'
+        // residual variances at the first solution (per pair, a rotation residual spreads
+        // 2 |delta|^2 over three dimensions, a translation residual sigma_t^2 over three), so
+        // w_t = rotation cost / translation cost. Still free of the length unit.
+        const TranslationFit first = FitTranslation(R_X, blocks, Eigen::Matrix3d::Identity());
+        const Vector9d r = VecC(R_X);
+        const double rot_cost = r.dot(acc.RotationBlock() * r);
+        if (first.ok && first.cost > 0.0 && rot_cost > 0.0) {
+          Eigen::Matrix3d R_second = R_X;
+          if (options.known_scale) {
+            RefineJointOnSO3(acc, total, rot_cost / first.cost, &R_second);
+            w_t = rot_cost / first.cost;
+            R_X = R_second;
+          } else if (JointRotation(acc, blocks, rot_cost / first.cost, &R_second)) {
+            w_t = rot_cost / first.cost;
+            R_X = R_second;
+          }
+        }
+      }
+      sol.translation_weight = w_t;
     }
     if (!ok) {
       sol.message = "rotation null vector is degenerate (det = 0)";
@@ -632,6 +692,7 @@ HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& acc, const SolverOp
   sol.X.translation() = fit.t;
   sol.scales = fit.scales;
   sol.pair_weight = W;
+  sol.method = LinearMethod::kTwoStep;  // the null vector of the rotation block, refined
   return sol;
 }
 

@@ -351,7 +351,10 @@ TEST_CASE("Warm-started solve matches the full solve", "[solver]") {
   ProtocolOptions po;
   po.stations = 30;
   const SyntheticDataset data = MakeProtocolDataset(po, static_cast<uint64_t>(seed));
-  IncrementalEstimator est;
+  // The warm solve refines the two-step null vector: compare it with the full two-step.
+  EstimatorOptions eo;
+  eo.solver.method = LinearMethod::kTwoStep;
+  IncrementalEstimator est(eo);
   HandEyeSolution previous;
   for (const MotionPair& p : MakePairs(data.setup, data.stations, PairPolicy::kConsecutive)) {
     est.AddPair(p);

@@ -87,15 +87,21 @@ struct HandEyeSolution {
   /// optimistic for all-pairs data; unobservable directions get zero (see `unobservable`).
   Matrix6d covariance = Matrix6d::Zero();
   double pair_weight = 0.0;
+  /// Joint solution: the translation-row weight it used, 1/m^2 (see SolverOptions).
+  double translation_weight = 0.0;
   bool usable() const { return status != Status::kInsufficient; }
 };
 
 struct SolverOptions {
-  LinearMethod method = LinearMethod::kTwoStep;
+  /// The joint solution is the default: as accurate as two-step for large rotations and far
+  /// better for small ones (README, benchmark).
+  LinearMethod method = LinearMethod::kJoint;
   /// false: camera translations are known only up to one scale per segment (SfM mode).
   bool known_scale = true;
   /// Weight of translation rows relative to rotation rows in the joint solution, 1/m^2.
-  /// 0 selects 1 / mean(|t_A|^2), which makes the result independent of the length unit.
+  /// 0 (automatic): a first solve with 1 / mean(|t_A|^2), then a second with the
+  /// maximum-likelihood weight, the ratio of the residual variances of the two row sets;
+  /// both are independent of the length unit.
   double translation_weight = 0.0;
   /// Table 1 thresholds on the rotation spectrum e0 <= ... <= e8 (divided by the pair weight W;
   /// an eigenvalue e reads as the RMS-equivalent angle sqrt(e / 4)); the noise floor is
@@ -133,7 +139,9 @@ void UpdateDiagnostics(const KroneckerAccumulator& accumulator, const SolverOpti
 
 /// Warm-started fast solve for the hot path: two steps of inverse iteration on the rotation
 /// block from the previous R_X, polar projection, then the translation (and scales). Only X
-/// and scales are filled; status is copied from `previous`. Precondition: previous.usable().
+/// and scales are filled; status is copied from `previous`. It refines the two-step null
+/// vector whatever options.method says, and reports method kTwoStep. Falls back to a full
+/// solve when `previous` is not usable.
 HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& accumulator,
                                  const SolverOptions& options, const HandEyeSolution& previous);
 
