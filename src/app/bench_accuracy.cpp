@@ -204,7 +204,10 @@ ScenarioResult RunScenario(const BenchScenario& scenario, const AccuracyOptions&
     result.pairs += estimator.counters().accepted + estimator.counters().rejected();
     result.gate_rejected += estimator.counters().rejected();
 
-    const core::HandEyeSolution two_step = estimator.Solve();
+    core::SolverOptions two_step_options = estimator.options().solver;
+    two_step_options.method = core::LinearMethod::kTwoStep;
+    const core::HandEyeSolution two_step =
+        core::SolveHandEye(estimator.accumulator(), two_step_options);
     core::SolverOptions joint_options = estimator.options().solver;
     joint_options.method = core::LinearMethod::kJoint;
     const core::HandEyeSolution joint = core::SolveHandEye(estimator.accumulator(), joint_options);

@@ -232,8 +232,8 @@ std::string FormatBenchReport(const BenchRun& run) {
      << run.scenarios.size() << " distinct scenarios.\n\n"
      << "Solutions compared, all on the same noisy stations:\n\n"
      << "- **two-step**, **joint**: the IncrementalEstimator with default options (screw "
-        "gate on) fed all pairs, solved with LinearMethod::kTwoStep (the default of "
-        "SolverOptions) and kJoint.\n"
+        "gate on) fed all pairs, solved with LinearMethod::kTwoStep (the paper's) and "
+        "kJoint (the default of SolverOptions).\n"
      << "- **refined**: RefineHandEye seeded by the joint solution, default RefinementOptions "
         "except that it is told the scenario's noise (the protocol's four sigmas times the "
         "noise scale). **refined (default noise)**: the same with the default PoseNoise "
@@ -336,8 +336,8 @@ std::string FormatBenchReport(const BenchRun& run) {
   // Timing.
   os << "## Timing: one on-line update vs batch recomputation\n\n"
      << "A stream of protocol stations; the update at N is IncrementalEstimator::AddPair of "
-        "the newest consecutive pair (N-1, N), gate included, plus Solve (full: "
-        "eigen-decomposition, Table 1 classification, conditioning, covariance) or SolveWarm "
+        "the newest consecutive pair (N-1, N), gate included, plus Solve (full two-step: "
+        "9x9 eigen-decomposition, Table 1 classification, conditioning, covariance) or SolveWarm "
         "(two inverse-iteration steps from the previous full solution). steady_clock around "
         "each update; the estimator is copied from its state after N - 1 stations before each "
         "timed update (not timed); rounds visit every N in turn, so that load from other "
@@ -405,13 +405,13 @@ std::string FormatBenchReport(const BenchRun& run) {
              kRefinedMaxRatio);
   geo_line("refined rotation, geometric mean of refined / best peer <= 0.8", geo_refined_rot);
   geo_line("refined translation, geometric mean of refined / best peer <= 0.8", geo_refined_trans);
-  ratio_line("linear (two-step, the documented default) rotation <= 1.1x best peer", two_rot,
+  ratio_line("linear (two-step, the paper's) rotation <= 1.1x best peer", two_rot,
              kLinearMaxRatio);
-  ratio_line("linear (two-step, the documented default) translation <= 1.1x best peer", two_trans,
+  ratio_line("linear (two-step, the paper's) translation <= 1.1x best peer", two_trans,
              kLinearMaxRatio);
-  ratio_line("linear (joint, not the default) rotation <= 1.1x best peer", joint_rot,
+  ratio_line("linear (joint, the default) rotation <= 1.1x best peer", joint_rot,
              kLinearMaxRatio);
-  ratio_line("linear (joint, not the default) translation <= 1.1x best peer", joint_trans,
+  ratio_line("linear (joint, the default) translation <= 1.1x best peer", joint_trans,
              kLinearMaxRatio);
   os << "- no failure of ours in non-degenerate trials: **" << Verdict(ours_failures == 0)
      << "** — " << ours_failures << " failures over " << n * static_cast<size_t>(run.trials)

@@ -41,7 +41,12 @@ double BatchMedianUs(vision::PeerMethod method, const std::vector<core::Station>
 std::vector<TimingRow> RunTiming(const TimingOptions& options) {
   // The estimator as it stands after N - 1 stations of a consecutive stream, with the full
   // solution of that moment; the timed update brings in the N-th station.
+  // The full solve timed is the two-step one: the 9x9 eigen-decomposition of the rotation
+  // block with the Table 1 classification, conditioning and covariance.
+  core::EstimatorOptions two_step;
+  two_step.solver.method = core::LinearMethod::kTwoStep;
   struct State {
+    explicit State(const core::EstimatorOptions& o) : before(o) {}
     core::IncrementalEstimator before;
     core::HandEyeSolution previous;
     core::MotionPair newest;
@@ -60,7 +65,7 @@ std::vector<TimingRow> RunTiming(const TimingOptions& options) {
       if (stream == 0) batch_stations[i] = data.stations;
       const std::vector<core::MotionPair> pairs =
           core::MakePairs(data.setup, data.stations, core::PairPolicy::kConsecutive);
-      State state;
+      State state(two_step);
       for (size_t k = 0; k + 1 < pairs.size(); ++k) state.before.AddPair(pairs[k]);
       state.previous = state.before.Solve();
       state.newest = pairs.back();
