@@ -149,8 +149,11 @@ bool KroneckerAccumulator::Add(const MotionPair& pair) {
   }
   it->epoch = pair_count_;
 
-  const Matrix9d M = RotationRows(R_A, R_B);
-  rotation_.noalias() += M.transpose() * M;
+  // M = I - K with K = R_B (x) R_A orthogonal (a Kronecker product of rotations), so
+  // M^T M = 2 I - K - K^T: 81 additions instead of a 9x9x9 product.
+  const Matrix9d K = Matrix9d::Identity() - RotationRows(R_A, R_B);
+  rotation_ -= K + K.transpose();
+  rotation_.diagonal().array() += 2.0;
   axis_correlation_.noalias() += LogSO3(R_A) * LogSO3(R_B).transpose();
   const Matrix3x13d K_X = TranslationRows(t_B, R_A, t_A);
   const Matrix3x13d K_Y = TranslationRows(t_A, R_B, t_B);
