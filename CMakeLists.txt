@@ -19,6 +19,21 @@ target_compile_options(handeye_warnings INTERFACE -Wall -Wextra -Wpedantic -Wsha
                                                   -Wnon-virtual-dtor -Wconversion -Wno-sign-conversion)
 add_library(handeye::warnings ALIAS handeye_warnings)
 
+# handeye_module(<name> SOURCES ... [PUBLIC_LIBS ...] [PRIVATE_LIBS ...]): the library of one
+# module of DESIGN.md §2, target handeye_<name> with alias handeye::<name>, public headers in
+# include/handeye/<name>/, C++17, the project warnings.
+function(handeye_module name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_LIBS;PRIVATE_LIBS" ${ARGN})
+  add_library(handeye_${name} ${ARG_SOURCES})
+  add_library(handeye::${name} ALIAS handeye_${name})
+  target_include_directories(handeye_${name} PUBLIC
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>)
+  target_compile_features(handeye_${name} PUBLIC cxx_std_17)
+  target_link_libraries(handeye_${name} PUBLIC ${ARG_PUBLIC_LIBS}
+                                        PRIVATE ${ARG_PRIVATE_LIBS} handeye::warnings)
+  set_target_properties(handeye_${name} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+endfunction()
+
 add_subdirectory(src/core)
 add_subdirectory(src/vision)
 add_subdirectory(src/robot)
