@@ -163,10 +163,27 @@ TranslationFit FitTranslation(const Eigen::Matrix3d& R, const BlockView& blocks,
   return fit;
 }
 
-Eigen::Vector3d SmallestEigenvector(const Eigen::Matrix3d& S, double* value = nullptr) {
+Eigen::Vector3d SmallestEigenvector(const Eigen::Matrix3d& S) {
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(S);
-  if (value != nullptr) *value = es.eigenvalues()(0);
   return es.eigenvectors().col(0);
+}
+
+// An orthonormal basis of the plane orthogonal to the unit vector n.
+Eigen::Matrix<double, 3, 2> PlaneBasis(const Eigen::Vector3d& n) {
+  Eigen::Matrix<double, 3, 2> P;
+  P.col(0) = n.unitOrthogonal();
+  P.col(1) = n.cross(P.col(0));
+  return P;
+}
+
+// The subspace t_X is solved in: all of R^3, the plane orthogonal to the free axis, or none.
+TBasis TranslationBasis(const Observability& obs) {
+  switch (obs.translation) {
+    case TranslationObservability::kFull: return Eigen::Matrix3d::Identity();
+    case TranslationObservability::kLine: return PlaneBasis(obs.free_axis);
+    case TranslationObservability::kNone: break;
+  }
+  return TBasis(3, 0);
 }
 
 // Rotation for motions sharing one axis (paper's planar case, eqs. 16-19): R_X = R_psi(n_A) R_0
@@ -187,12 +204,7 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
   const Vector9d a1 = L * VecC(Eigen::Matrix3d::Identity() - nn);
   const Vector9d a2 = L * VecC(Hat(n_A));
   // t restricted to the plane orthogonal to n_A (its axial part is unobservable).
-  Eigen::Matrix<double, 3, 2> P;
-  {
-    Eigen::Vector3d u = n_A.unitOrthogonal();
-    P.col(0) = u;
-    P.col(1) = n_A.cross(u);
-  }
+  const Eigen::Matrix<double, 3, 2> P = PlaneBasis(n_A);
   // Unknowns: metric [c, s, t(2)]; unknown scale [per segment (alpha, beta, gamma) =
   // lambda (1, c, s)], then t(2).
   const int K = known_scale ? 0 : blocks.size();
@@ -535,7 +547,6 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
 
   Observability& obs = sol.observability;
   Eigen::Matrix3d R_X = Eigen::Matrix3d::Identity();
-  TBasis t_basis = Eigen::Matrix3d::Identity();
   if (multi_axis) {
     const bool pure_rotation = hand_t2 <= W * options.pure_rotation_max_translation_m *
                                               options.pure_rotation_max_translation_m;
@@ -595,16 +606,11 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
     obs.rotation = true;
     obs.translation = TranslationObservability::kLine;
     obs.free_axis = n_A;
-    Eigen::Matrix<double, 3, 2> P;
-    P.col(0) = n_A.unitOrthogonal();
-    P.col(1) = n_A.cross(P.col(0));
-    t_basis = P;
   } else if (translation_spread) {
     obs.motion_case = MotionCase::kPureTranslation;
     obs.rotation = true;
     obs.translation = TranslationObservability::kNone;
     R_X = ProjectToSO3(HandCameraCorrelation(total.N_X));
-    t_basis = TBasis(3, 0);
   } else {
     obs.motion_case = MotionCase::kInsufficient;
     sol.message = has_rotation ? "insufficient motion"
@@ -614,7 +620,7 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   }
 
   // --- Translation and scales given R_X.
-  const TranslationFit fit = FitTranslation(R_X, blocks, t_basis);
+  const TranslationFit fit = FitTranslation(R_X, blocks, TranslationBasis(obs));
   if (!fit.ok) {
     sol.message = "translation normal equations are singular";
     obs.translation = TranslationObservability::kNone;
@@ -676,16 +682,7 @@ HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& acc, const SolverOp
     for (int i = 0; i < 4; ++i) Y = 0.5 * (Y + Y.inverse().transpose());
     R_X = Y;
   }
-  TBasis t_basis = Eigen::Matrix3d::Identity();
-  if (previous.observability.translation == TranslationObservability::kLine) {
-    const Eigen::Vector3d n = previous.observability.free_axis;
-    Eigen::Matrix<double, 3, 2> P;
-    P.col(0) = n.unitOrthogonal();
-    P.col(1) = n.cross(P.col(0));
-    t_basis = P;
-  } else if (previous.observability.translation == TranslationObservability::kNone) {
-    t_basis = TBasis(3, 0);
-  }
+  const TBasis t_basis = TranslationBasis(previous.observability);
   const TranslationFit fit = FitTranslation(R_X, BlockView(acc, options.known_scale), t_basis);
   if (!fit.ok) return SolveHandEye(acc, options);
   sol.X.linear() = R_X;

@@ -3,6 +3,7 @@
 
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -134,11 +135,9 @@ TEST_CASE("Eye-to-hand, unknown scale, consecutive pairs and inverse files", "[c
     std::vector<io::StampedPose> camera = io::ReadPoseFile(dir.Path("cam_T_target.tum"));
     for (auto& p : robot) p.T = p.T.inverse();
     for (auto& p : camera) p.T = p.T.inverse();
-    dir.Write("ee_T_base.csv", "time,tx,ty,tz,qx,qy,qz,qw\n");
-    std::string csv = "time,tx,ty,tz,qx,qy,qz,qw\n";
-    for (const std::string& line : {io::FormatTum(robot, "x")}) {
-      for (size_t i = 0; i < line.size(); ++i) csv += line[i] == ' ' ? ',' : line[i];
-    }
+    // The robot file as CSV with a header line: the TUM text with commas.
+    std::string csv = "time,tx,ty,tz,qx,qy,qz,qw\n" + io::FormatTum(robot, "inverse");
+    std::replace(csv.begin(), csv.end(), ' ', ',');
     dir.Write("ee_T_base.csv", csv);
     dir.Write("target_T_cam.tum", io::FormatTum(camera, "inverse"));
     const RunResult r = Handeye("calibrate --ee-T-base " + dir.Path("ee_T_base.csv") + " --target-T-cam " +
