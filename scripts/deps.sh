@@ -6,7 +6,8 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build pkg-config
   libeigen3-dev libopencv-dev libvisp-dev liblcm-dev liblcm-bin
-  catch2 libyaml-cpp-dev nlohmann-json3-dev libcli11-dev
+  catch2 libyaml-cpp-dev nlohmann-json3-dev libcli11-dev liburdfdom-dev
+  python3 iproute2
 )
 
 missing=()
