@@ -37,6 +37,7 @@ endfunction()
 add_subdirectory(src/core)
 add_subdirectory(src/vision)
 add_subdirectory(src/robot)
+add_subdirectory(lcmtypes)
 add_subdirectory(src/io)
 add_subdirectory(src/app)
 

@@ -1,0 +1,67 @@
+# LCM message types (DESIGN.md §6): lcm-gen runs at build time and writes C++ headers into
+# ${CMAKE_BINARY_DIR}/lcmtypes/cpp and Python packages into ${CMAKE_BINARY_DIR}/lcmtypes/python.
+# LCM 1.3.1 ships no CMake helpers, hence pkg-config and find_program.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LCM REQUIRED lcm)
+find_program(LCM_GEN lcm-gen REQUIRED)
+
+# One struct per file: <package>_<name>.lcm generates <package>/<name>.hpp and .py.
+set(lcm_types
+  bot_core/joint_state_t
+  bot_core/image_metadata_t
+  bot_core/image_t
+  handeye/estimate_t
+  handeye/conditioning_t
+  handeye/command_t
+  handeye/status_t)
+set(lcm_packages bot_core handeye)
+
+set(cpp_dir ${CMAKE_CURRENT_BINARY_DIR}/cpp)
+set(python_dir ${CMAKE_CURRENT_BINARY_DIR}/python)
+set(lcm_sources "")
+set(cpp_headers "")
+set(python_modules "")
+foreach(type ${lcm_types})
+  string(REPLACE "/" "_" stem "${type}")
+  list(APPEND lcm_sources ${CMAKE_CURRENT_SOURCE_DIR}/${stem}.lcm)
+  list(APPEND cpp_headers ${cpp_dir}/${type}.hpp)
+  list(APPEND python_modules ${python_dir}/${type}.py)
+endforeach()
+foreach(package ${lcm_packages})
+  list(APPEND python_modules ${python_dir}/${package}/__init__.py)
+endforeach()
+
+# lcm-gen adds to an existing __init__.py, so the Python tree is generated afresh each time: a
+# type removed from the list above cannot linger in its package.
+add_custom_command(
+  OUTPUT ${cpp_headers} ${python_modules}
+  COMMAND ${CMAKE_COMMAND} -E remove_directory ${python_dir}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${cpp_dir} ${python_dir}
+  COMMAND ${LCM_GEN} --cpp --cpp-std c++11 --cpp-hpath ${cpp_dir}
+                     --python --ppath ${python_dir} ${lcm_sources}
+  DEPENDS ${lcm_sources}
+  COMMENT "lcm-gen: C++ and Python bindings of lcmtypes/"
+  VERBATIM)
+add_custom_target(handeye_lcmtypes_generate DEPENDS ${cpp_headers} ${python_modules})
+
+# The generated headers and LCM's compile and link flags. SYSTEM: the generated code is not
+# ours to warn about. Only src/io may link this (test/module_graph.cmake).
+add_library(handeye_lcmtypes INTERFACE)
+add_library(handeye::lcmtypes ALIAS handeye_lcmtypes)
+add_dependencies(handeye_lcmtypes handeye_lcmtypes_generate)
+target_include_directories(handeye_lcmtypes SYSTEM INTERFACE
+  $<BUILD_INTERFACE:${cpp_dir}> $<INSTALL_INTERFACE:include/handeye/lcmtypes>)
+target_include_directories(handeye_lcmtypes SYSTEM INTERFACE ${LCM_INCLUDE_DIRS})
+target_link_libraries(handeye_lcmtypes INTERFACE ${LCM_LINK_LIBRARIES})
+target_compile_options(handeye_lcmtypes INTERFACE ${LCM_CFLAGS_OTHER})
+
+# For tests and tools that run the generated Python (PYTHONPATH).
+set(HANDEYE_LCMTYPES_PYTHON_DIR ${python_dir} CACHE INTERNAL "generated LCM Python packages")
+
+foreach(package ${lcm_packages})
+  install(DIRECTORY ${cpp_dir}/${package} DESTINATION include/handeye/lcmtypes
+          FILES_MATCHING PATTERN "*.hpp")
+  install(DIRECTORY ${python_dir}/${package} DESTINATION lib/python3/dist-packages
+          FILES_MATCHING PATTERN "*.py")
+endforeach()
+install(FILES ${lcm_sources} DESTINATION share/handeyed/lcmtypes)
