@@ -1,0 +1,114 @@
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "handeye/vision/image.h"
+
+namespace handeye::vision {
+
+/// One level of a texture's mip pyramid: level L has texels of 2^L x 2^L base texels, each the
+/// mean of the four texels below it (clamped at odd edges), in grey levels 0..255.
+struct MipLevel {
+  int width = 0;
+  int height = 0;
+  std::vector<float> texels;  ///< row-major, texels[y * width + x]
+};
+
+/// Texture on a planar rectangle: texel (u, v) covers [u, u+1) x [v, v+1) and maps linearly to
+/// the rectangle [0, size_x_m] x [0, size_y_m] of the quad's own frame (z = 0 plane).
+struct Texture {
+  GrayImage image;
+  /// mips[0] is `image` as floats; empty means the renderer builds them on every Render.
+  std::vector<MipLevel> mips;
+};
+
+/// A texture with its mip pyramid built. Throws std::invalid_argument on an empty image or a
+/// pixel count that does not match width x height.
+Texture MakeTexture(GrayImage image);
+
+/// A planar textured rectangle. Its own frame `quad`: the texture's u along +x, v along +y, on
+/// the z = 0 plane; seen from the -z side the texture appears as in its image (the OpenCV
+/// convention of the target frames). Both sides are rendered.
+struct TexturedQuad {
+  Eigen::Isometry3d T_ref_quad = Eigen::Isometry3d::Identity();
+  double size_x_m = 0.0;  ///< metres along x, covered by the texture's width
+  double size_y_m = 0.0;  ///< metres along y, covered by the texture's height
+  std::shared_ptr<const Texture> texture;
+};
+
+/// The world to render: quads in the frame `ref`, and a uniform background (grey level) where
+/// no quad is hit.
+struct Scene {
+  std::vector<TexturedQuad> quads;
+  uint8_t background = 128;
+
+  /// Adds the six faces of a box centred at the origin of T_ref_box with side lengths size_m
+  /// (metres, along the box's x, y, z); each face shows `texture` unmirrored from outside.
+  void AddBox(const Eigen::Isometry3d& T_ref_box, const Eigen::Vector3d& size_m,
+              std::shared_ptr<const Texture> texture);
+};
+
+/// Chessboard geometry: inner_cols x inner_rows inner corners, square_m side. The target frame
+/// `ref`: origin at the first inner corner, x along a row, y down the columns, z into the board
+/// (OpenCV's convention), so that InnerCorners() lists corners in the order
+/// cv::findChessboardCorners reports for an unrotated view. The square beyond corner 0
+/// (at x, y < 0) is black; a white margin of margin_squares surrounds the squares.
+struct ChessboardTarget {
+  int inner_cols = 9;
+  int inner_rows = 6;
+  double square_m = 0.03;        ///< metres
+  double margin_squares = 1.0;   ///< white margin on every side, in squares
+
+  /// Throws std::invalid_argument naming the field: fewer than 2 corners along an axis,
+  /// non-positive sizes, or a symmetric board (inner_cols + inner_rows even: its 180 degree
+  /// rotation looks the same, so corner 0 would be ambiguous).
+  void Validate() const;
+  /// Corner (i, j) at index j * inner_cols + i is (i, j, 0) * square_m, metres in `ref`.
+  std::vector<Eigen::Vector3d> InnerCorners() const;
+  /// Squares along x and y including the margins.
+  double TotalSquaresX() const { return inner_cols + 1 + 2.0 * margin_squares; }
+  double TotalSquaresY() const { return inner_rows + 1 + 2.0 * margin_squares; }
+  /// The quad of a texture from MakeChessboardTexture(*this, ...), T_ref_quad placed so that
+  /// the texture's corners land on InnerCorners().
+  TexturedQuad Quad(std::shared_ptr<const Texture> texture) const;
+};
+
+/// Square (i, j) of the (inner_cols + 1) x (inner_rows + 1) squares is black when i + j is
+/// even; `pixels_per_square` texels per square. Throws std::invalid_argument for an invalid
+/// target or when margin_squares * pixels_per_square is not a whole number of texels.
+Texture MakeChessboardTexture(const ChessboardTarget& target, int pixels_per_square);
+
+/// White bits around the black border of a rendered AprilTag (the tag's quiet zone).
+constexpr int kAprilTagWhiteBorderBits = 2;
+/// Bits across the black square of a tag36h11: 6 data bits and a 1-bit black border each side.
+constexpr int kAprilTagBlackBits = 8;
+
+/// An AprilTag 36h11 target. Frame `ref`: origin at the tag centre, x right, y down, z into the
+/// tag (as seen in the texture image).
+struct AprilTagTarget {
+  int id = 0;
+  double size_m = 0.1;  ///< side of the black square, metres
+
+  /// Corners of the black square, metres in `ref`, in cv::aruco's order: top-left, top-right,
+  /// bottom-right, bottom-left of the texture image.
+  std::array<Eigen::Vector3d, 4> Corners() const;
+  /// The quad of a texture from MakeAprilTagTexture(id, ...), white border included.
+  TexturedQuad Quad(std::shared_ptr<const Texture> texture) const;
+};
+
+/// Tag `tag_id` of tag36h11 (cv::aruco DICT_APRILTAG_36h11) with kAprilTagWhiteBorderBits of
+/// white border, pixels_per_bit texels per bit. Throws std::invalid_argument for an id outside
+/// the dictionary or pixels_per_bit < 1.
+Texture MakeAprilTagTexture(int tag_id, int pixels_per_bit);
+
+/// Multi-scale random texture for KLT: layers of rectangles and discs of random grey levels
+/// from large to small, so that it has strong corners at every scale. Deterministic in `seed`.
+/// Throws std::invalid_argument for a size below 8 x 8.
+Texture MakeRandomTexture(int width, int height, uint64_t seed);
+
+}  // namespace handeye::vision

@@ -1,0 +1,125 @@
+#include "handeye/vision/image_codec.h"
+
+#include <cstdlib>
+#include <string>
+
+#include <catch2/catch.hpp>
+
+#include "handeye/core/synthetic.h"
+
+namespace handeye::vision {
+namespace {
+
+// A smooth test image at quality 95: baseline JPEG keeps it within a few grey levels.
+constexpr int kJpegMaxErrorGrey = 6;
+constexpr double kJpegMeanErrorGrey = 1.5;
+
+GrayImage TestImage(int width, int height, uint64_t seed) {
+  GrayImage image;
+  image.width = width;
+  image.height = height;
+  uint64_t state = seed;
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      // A smooth gradient plus a little seeded texture.
+      const double v = 40.0 + 0.3 * x + 0.4 * y + 4.0 * core::Uniform01(&state);
+      image.pixels.push_back(static_cast<uint8_t>(std::min(255.0, v)));
+    }
+  }
+  return image;
+}
+
+TEST_CASE("Raw formats round trip exactly", "[image_codec]") {
+  const GrayImage image = TestImage(37, 23, 5);
+  for (const PixelFormat format : {PixelFormat::kGray, PixelFormat::kRgb, PixelFormat::kBgr}) {
+    const EncodedImage encoded = Encode(image, format, 1234567);
+    CHECK(encoded.utime == 1234567);
+    CHECK(encoded.format == format);
+    CHECK(encoded.row_stride == (format == PixelFormat::kGray ? 37 : 3 * 37));
+    const GrayImage decoded = Decode(encoded);
+    CHECK(decoded.width == image.width);
+    CHECK(decoded.height == image.height);
+    CHECK(decoded.pixels == image.pixels);
+  }
+}
+
+TEST_CASE("Padded rows and colour decode to grey", "[image_codec]") {
+  EncodedImage encoded;
+  encoded.width = 2;
+  encoded.height = 2;
+  encoded.row_stride = 8;  // 6 bytes of RGB and 2 of padding
+  encoded.format = PixelFormat::kRgb;
+  encoded.data = {255, 0, 0, 0, 255, 0, 9, 9,  //
+                  0, 0, 255, 100, 100, 100, 9, 9};
+  const GrayImage rgb = Decode(encoded);
+  // OpenCV's weights: 0.299 R + 0.587 G + 0.114 B.
+  CHECK(rgb.pixels == std::vector<uint8_t>{76, 150, 29, 100});
+  encoded.format = PixelFormat::kBgr;
+  const GrayImage bgr = Decode(encoded);
+  CHECK(bgr.pixels == std::vector<uint8_t>{29, 150, 76, 100});
+}
+
+TEST_CASE("MJPEG round trip within a few grey levels", "[image_codec]") {
+  const GrayImage image = TestImage(64, 48, 9);
+  const EncodedImage encoded = Encode(image, PixelFormat::kMjpeg, 7, 95);
+  CHECK(encoded.row_stride == 0);
+  CHECK(encoded.data.size() < image.pixels.size());
+  const GrayImage decoded = Decode(encoded);
+  REQUIRE(decoded.pixels.size() == image.pixels.size());
+  int max_error = 0;
+  double sum = 0.0;
+  for (size_t k = 0; k < image.pixels.size(); ++k) {
+    const int e = std::abs(int(decoded.pixels[k]) - int(image.pixels[k]));
+    max_error = std::max(max_error, e);
+    sum += e;
+  }
+  CHECK(max_error <= kJpegMaxErrorGrey);
+  CHECK(sum / static_cast<double>(image.pixels.size()) <= kJpegMeanErrorGrey);
+}
+
+TEST_CASE("Malformed images give ImageDecodeError naming the problem", "[image_codec]") {
+  const EncodedImage good = Encode(TestImage(8, 4, 1), PixelFormat::kGray, 0);
+  auto expect = [](const EncodedImage& e, const std::string& text) {
+    CHECK_THROWS_AS(Decode(e), ImageDecodeError);
+    CHECK_THROWS_WITH(Decode(e), Catch::Contains(text));
+  };
+  EncodedImage e = good;
+  e.row_stride = 7;
+  expect(e, "row_stride 7");
+  e = good;
+  e.data.pop_back();
+  expect(e, "data size 31");
+  e = good;
+  e.width = 0;
+  expect(e, "width 0");
+  e = good;
+  e.height = -3;
+  expect(e, "height -3");
+  e = good;
+  e.format = static_cast<PixelFormat>(0x56595559);  // "YUYV"
+  expect(e, "unsupported pixel format");
+  e = Encode(TestImage(8, 4, 1), PixelFormat::kRgb, 0);
+  e.row_stride = 16;  // less than 3 x 8
+  expect(e, "row_stride 16");
+  EncodedImage jpeg = Encode(TestImage(16, 16, 2), PixelFormat::kMjpeg, 0);
+  e = jpeg;
+  e.data = {1, 2, 3, 4, 5, 6, 7, 8, 9};
+  expect(e, "corrupt JPEG");
+  e = jpeg;
+  e.data.clear();
+  expect(e, "empty JPEG");
+  e = jpeg;
+  e.width = 15;
+  expect(e, "JPEG is 16 x 16");
+}
+
+TEST_CASE("Encode refuses bad input", "[image_codec]") {
+  GrayImage image = TestImage(4, 4, 3);
+  image.pixels.pop_back();
+  CHECK_THROWS_WITH(Encode(image, PixelFormat::kGray, 0), Catch::Contains("15 pixels"));
+  CHECK_THROWS_WITH(Encode(TestImage(4, 4, 3), PixelFormat::kMjpeg, 0, 101),
+                    Catch::Contains("jpeg_quality 101"));
+}
+
+}  // namespace
+}  // namespace handeye::vision
