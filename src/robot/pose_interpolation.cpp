@@ -1,28 +1,13 @@
 #include "handeye/robot/pose_interpolation.h"
 
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
 #include <stdexcept>
 #include <string>
 
 #include "handeye/core/lie.h"
+#include "demand.h"
 
 namespace handeye::robot {
-namespace {
-
-// Always-on precondition check (STYLE.md, "Errors"): a caller bug, not bad user input.
-void Demand(bool condition, const char* expression, const char* file, int line,
-            const char* message) {
-  if (condition) return;
-  std::fprintf(stderr, "%s:%d: precondition failed: %s: %s\n", file, line, expression, message);
-  std::abort();
-}
-
-#define HANDEYE_ROBOT_DEMAND(condition, message) \
-  Demand((condition), #condition, __FILE__, __LINE__, (message))
-
-}  // namespace
 
 Eigen::Isometry3d InterpolatePose(const Eigen::Isometry3d& T0, const Eigen::Isometry3d& T1,
                                   double alpha) {
