@@ -8,6 +8,7 @@ add_library(handeye_app_commands STATIC
   bench_report.cpp
   bench_plot.cpp
   bench_workers.cpp
+  bench_render.cpp
 )
 target_include_directories(handeye_app_commands PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(handeye_app_commands PUBLIC cxx_std_17)

@@ -19,6 +19,7 @@
 
 #include "bench_accuracy.h"
 #include "bench_plot.h"
+#include "bench_render.h"
 #include "bench_report.h"
 #include "bench_timing.h"
 #include "bench_workers.h"
@@ -43,6 +44,9 @@ struct BenchArgs {
   std::string markdown;
   std::string pypi_python;
   bool quick = false;
+  /// `--render`: time the synthetic-scene renderer instead (bench_render.h).
+  bool render = false;
+  RenderBenchOptions render_options;
   /// Internal: `--visp-worker IN OUT` runs one ViSP worker process (see VispWorkers).
   std::vector<std::string> visp_worker;
 };
@@ -140,6 +144,21 @@ void DefineSweeps(BenchRun* run, std::vector<BenchScenario>* scenarios) {
     noise.scenarios.push_back(add(protocol.spread_deg, protocol.stations, k));
   }
   run->sweeps = {spread, count, noise};
+}
+
+int RunRenderBenchCommand(const BenchArgs& args) {
+  RenderBenchOptions options = args.render_options;
+  options.seed = args.seed;
+  if (args.quick) options.frames = std::min(options.frames, 30);
+  try {
+    options.Validate();
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "handeye bench --render: " << e.what() << "\n";
+    return kExitBadInput;
+  }
+  const RenderBenchResult result = RunRenderBench(options);
+  std::cout << FormatRenderBench(options, result);
+  return kExitFull;
 }
 
 int RunBench(const BenchArgs& args) {
@@ -245,6 +264,16 @@ void AddBenchCommand(CLI::App& app, int* exit_code) {
   bench->add_flag("--quick", args->quick,
                   "Smoke run: " + std::to_string(kQuickTrials) +
                       " trials per scenario (unless --trials is given) and short timing");
+  bench->add_flag("--render", args->render,
+                  "Instead: time the synthetic-scene renderer (640 x 480, one thread; ms per "
+                  "frame, median and p95) on a chessboard and textured boxes");
+  bench->add_option("--frames", args->render_options.frames, "With --render: timed frames")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  bench->add_option("--supersampling", args->render_options.supersampling,
+                    "With --render: sub-samples per pixel and axis")
+      ->check(CLI::Range(1, 8))
+      ->capture_default_str();
   bench->add_option("--visp-worker", args->visp_worker, "Internal: one ViSP worker process")
       ->expected(2)
       ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll)
@@ -252,6 +281,10 @@ void AddBenchCommand(CLI::App& app, int* exit_code) {
   bench->callback([args, trials, exit_code] {
     if (!args->visp_worker.empty()) {
       *exit_code = RunVispWorker(args->visp_worker[0], args->visp_worker[1]);
+      return;
+    }
+    if (args->render) {
+      *exit_code = RunRenderBenchCommand(*args);
       return;
     }
     if (args->quick && trials->count() == 0) args->trials = kQuickTrials;

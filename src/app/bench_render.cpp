@@ -1,0 +1,152 @@
+#include "bench_render.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+#include "handeye/core/synthetic.h"
+#include "handeye/vision/renderer.h"
+#include "handeye/vision/scene.h"
+
+namespace handeye::app {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double MsSince(Clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+// The scene of the "typical" case: the chessboard in the middle, boxes around and in
+// front of it at several depths, a textured wall behind, all in the board frame `ref`.
+vision::Scene BenchScene(uint64_t seed, const vision::ChessboardTarget& board) {
+  vision::Scene scene;
+  scene.quads.push_back(
+      board.Quad(std::make_shared<vision::Texture>(vision::MakeChessboardTexture(board, 32))));
+  auto wall = std::make_shared<vision::Texture>(vision::MakeRandomTexture(512, 512, seed));
+  vision::TexturedQuad back{Eigen::Isometry3d::Identity(), 2.4, 1.8, wall};
+  back.T_ref_quad.translation() = Eigen::Vector3d(-1.08, -0.82, 0.4);
+  scene.quads.push_back(back);
+  const Eigen::Vector3d centres[] = {
+      {-0.20, -0.10, 0.05}, {0.42, 0.05, 0.02}, {0.10, 0.30, -0.05}, {-0.15, 0.28, 0.1}};
+  uint64_t state = seed + 1;
+  for (int k = 0; k < 4; ++k) {
+    Eigen::Isometry3d T_ref_box = Eigen::Isometry3d::Identity();
+    T_ref_box.linear() = (Eigen::AngleAxisd(core::Uniform01(&state), Eigen::Vector3d::UnitX()) *
+                          Eigen::AngleAxisd(core::Uniform01(&state), Eigen::Vector3d::UnitY()))
+                             .toRotationMatrix();
+    T_ref_box.translation() = centres[k];
+    scene.AddBox(T_ref_box, Eigen::Vector3d(0.12, 0.10, 0.08),
+                 std::make_shared<vision::Texture>(
+                     vision::MakeRandomTexture(256, 256, seed + 10 + static_cast<uint64_t>(k))));
+  }
+  return scene;
+}
+
+// Camera k of the path: 0.6 m from the board centre, swinging +-25 degrees.
+Eigen::Isometry3d CameraPose(const Eigen::Vector3d& centre_ref, int k) {
+  const double phase = 0.05 * k;
+  const Eigen::Matrix3d R = (Eigen::AngleAxisd(0.3 * std::sin(phase), Eigen::Vector3d::UnitX()) *
+                             Eigen::AngleAxisd(0.45 * std::sin(0.7 * phase), Eigen::Vector3d::UnitY()) *
+                             Eigen::AngleAxisd(0.2 * std::sin(0.3 * phase), Eigen::Vector3d::UnitZ()))
+                                .toRotationMatrix();
+  Eigen::Isometry3d T_cam_ref = Eigen::Isometry3d::Identity();
+  T_cam_ref.linear() = R;
+  T_cam_ref.translation() = Eigen::Vector3d(0.0, 0.0, 0.6 + 0.1 * std::sin(phase)) - R * centre_ref;
+  return T_cam_ref;
+}
+
+double Percentile(std::vector<double> sorted, double fraction) {
+  std::sort(sorted.begin(), sorted.end());
+  const size_t index = static_cast<size_t>(std::ceil(fraction * static_cast<double>(sorted.size()))) - 1;
+  return sorted[std::min(index, sorted.size() - 1)];
+}
+
+}  // namespace
+
+void RenderBenchOptions::Validate() const {
+  if (frames < 1) throw std::invalid_argument("--frames " + std::to_string(frames) + " < 1");
+  if (warmup_frames < 0) {
+    throw std::invalid_argument("warmup_frames " + std::to_string(warmup_frames) + " < 0");
+  }
+  vision::RenderOptions render;
+  render.supersampling = supersampling;
+  render.Validate();
+}
+
+RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
+  options.Validate();
+  vision::CameraModel camera;
+  camera.fx = 610.0;
+  camera.fy = 605.0;
+  camera.cx = 322.3;
+  camera.cy = 236.8;
+  camera.distortion << -0.12, 0.05, 0.0008, -0.0005, 0.0;
+  vision::RenderOptions render;
+  render.supersampling = options.supersampling;
+  const vision::ChessboardTarget board;
+  const vision::Scene scene = BenchScene(options.seed, board);
+  const Eigen::Vector3d centre(0.5 * (board.inner_cols - 1) * board.square_m,
+                               0.5 * (board.inner_rows - 1) * board.square_m, 0.0);
+
+  RenderBenchResult result;
+  const auto setup_start = Clock::now();
+  const vision::Renderer renderer(camera, render);
+  result.setup_ms = MsSince(setup_start);
+  result.width = camera.width;
+  result.height = camera.height;
+  result.supersampling = render.supersampling;
+  result.quads = static_cast<int>(scene.quads.size());
+
+  std::vector<double> times;
+  double coverage = 0.0;
+  for (int k = 0; k < options.warmup_frames + options.frames; ++k) {
+    const Eigen::Isometry3d T_cam_ref = CameraPose(centre, k);
+    const auto start = Clock::now();
+    const vision::GrayImage image = renderer.Render(scene, T_cam_ref, options.seed + k);
+    const double ms = MsSince(start);
+    if (k < options.warmup_frames) continue;
+    times.push_back(ms);
+    // Coverage from a noise-free twin would double the work; count pixels far from the
+    // background grey instead (noise sigma 2 rarely moves a pixel by 6).
+    int covered = 0;
+    for (const uint8_t v : image.pixels) covered += std::abs(int(v) - int(scene.background)) > 6;
+    coverage += static_cast<double>(covered) / static_cast<double>(image.pixels.size());
+  }
+  result.frames = options.frames;
+  result.median_ms = Percentile(times, 0.5);
+  result.p95_ms = Percentile(times, 0.95);
+  result.min_ms = *std::min_element(times.begin(), times.end());
+  result.max_ms = *std::max_element(times.begin(), times.end());
+  result.mean_coverage = coverage / options.frames;
+  return result;
+}
+
+std::string FormatRenderBench(const RenderBenchOptions& options, const RenderBenchResult& r) {
+  std::ostringstream os;
+  os.setf(std::ios::fixed);
+  os.precision(2);
+  os << "# handeye bench --render\n\n"
+     << "vision::Renderer, one thread, " << r.width << " x " << r.height << ", supersampling "
+     << r.supersampling << " x " << r.supersampling << " (" << r.width * r.height * r.supersampling * r.supersampling
+     << " rays per frame), noise sigma 2, lens distortion; scene: 9 x 6 chessboard, 4 textured "
+        "boxes, textured wall ("
+     << r.quads << " quads), a new camera pose every frame; about " << 100.0 * r.mean_coverage
+     << " % of the pixels non-background. " << r.frames << " timed frames after "
+     << options.warmup_frames << " warm-up frames, seed " << options.seed << ".\n\n"
+     << "| figure | ms |\n|---|---|\n"
+     << "| median per frame | " << r.median_ms << " |\n"
+     << "| p95 per frame | " << r.p95_ms << " |\n"
+     << "| min / max per frame | " << r.min_ms << " / " << r.max_ms << " |\n"
+     << "| real-time budget at 30 fps | 33.33 |\n"
+     << "| Renderer construction (once per camera) | " << r.setup_ms << " |\n\n"
+     << (r.p95_ms < 1000.0 / 30.0 ? "Faster than real time at 30 fps (p95 under 33.3 ms).\n"
+                                  : "NOT real time at 30 fps (p95 over 33.3 ms).\n");
+  return os.str();
+}
+
+}  // namespace handeye::app

@@ -1,0 +1,34 @@
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace handeye::app {
+
+/// `handeye bench --render`: single-threaded timing of vision::Renderer on a typical scene
+/// (a 9 x 6 chessboard, four textured boxes and a textured wall) seen by a 640 x 480 camera
+/// with lens distortion, from a pose that changes every frame.
+struct RenderBenchOptions {
+  int frames = 300;        ///< timed frames
+  int warmup_frames = 10;  ///< untimed frames first (caches, page faults)
+  uint64_t seed = 1;       ///< textures, noise and the camera path
+  int supersampling = 3;   ///< vision::RenderOptions::supersampling
+  /// Throws std::invalid_argument naming the field.
+  void Validate() const;
+};
+
+/// Per-frame render times, milliseconds.
+struct RenderBenchResult {
+  int frames = 0;
+  int width = 0, height = 0, supersampling = 0, quads = 0;
+  double setup_ms = 0.0;  ///< Renderer construction (ray precomputation), once per camera
+  double median_ms = 0.0, p95_ms = 0.0, min_ms = 0.0, max_ms = 0.0;
+  double mean_coverage = 0.0;  ///< fraction of pixels that are not background, mean over frames
+};
+
+RenderBenchResult RunRenderBench(const RenderBenchOptions& options);
+
+/// A markdown report with the figures and what they were measured on.
+std::string FormatRenderBench(const RenderBenchOptions& options, const RenderBenchResult& result);
+
+}  // namespace handeye::app
