@@ -2,6 +2,10 @@ handeye_module(io
   SOURCES
     atomic_file.cpp
     calibration_json.cpp
+    lcm_bus.cpp
+    lcm_log.cpp
+    lcm_messages.cpp
     pose_file.cpp
-  PUBLIC_LIBS handeye::core handeye::robot
-  PRIVATE_LIBS nlohmann_json::nlohmann_json yaml-cpp)
+    scenario_file.cpp
+  PUBLIC_LIBS handeye::core handeye::robot handeye::vision
+  PRIVATE_LIBS nlohmann_json::nlohmann_json yaml-cpp handeye::lcmtypes)

@@ -1,0 +1,149 @@
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <regex>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "handeye/io/lcm_log.h"
+
+namespace lcm {
+class LCM;
+}
+
+namespace handeye::io {
+
+/// The production bus: UDP multicast that never leaves the host (ttl=0).
+constexpr const char* kDefaultLcmUrl = "udpm://239.255.76.67:7667?ttl=0";
+
+/// The bus cannot be set up or used; what() names the URL or log.
+class BusError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// One received message, valid only during the handler call.
+struct BusMessage {
+  const std::string& channel;
+  const uint8_t* data;
+  size_t size;
+  int64_t utime;  ///< microseconds: receive time (LcmBus) or the log event's utime (replay)
+};
+
+/// Publish/subscribe of raw LCM payloads, behind which the daemon is tested without sockets
+/// (DESIGN.md §6). Single-threaded: handlers run inside HandleOne() on the calling thread.
+/// A handler that throws is caught and counted (handler_failures()), never passed to LCM.
+class Bus {
+ public:
+  using Handler = std::function<void(const BusMessage&)>;
+
+  virtual ~Bus() = default;
+  /// Sends `size` bytes on `channel`. `utime` (microseconds) is the stamp a record log gets.
+  /// Throws BusError when the transport refuses.
+  virtual void Publish(const std::string& channel, const uint8_t* data, size_t size,
+                       int64_t utime) = 0;
+  /// Calls `handler` for every message whose channel matches `channel_regex` as a whole (LCM's
+  /// convention: "JOINT.*" matches "JOINT_STATE", "JOINT" does not match "JOINT_STATE").
+  virtual void Subscribe(const std::string& channel_regex, Handler handler) = 0;
+  /// Waits at most `timeout_ms` for one message and dispatches it. Returns the number of
+  /// messages handled (1), 0 on timeout, -1 when a replay is exhausted.
+  virtual int HandleOne(int timeout_ms) = 0;
+  /// The bus clock, microseconds: wall clock for LcmBus, the current event's utime in replay.
+  virtual int64_t NowUtime() const = 0;
+
+  /// Handler calls that threw, and what the last one said.
+  int64_t handler_failures() const { return handler_failures_; }
+  const std::string& last_handler_error() const { return last_handler_error_; }
+
+ protected:
+  /// Calls `handler`, catching and counting whatever it throws.
+  void Dispatch(const Handler& handler, const BusMessage& message);
+
+ private:
+  int64_t handler_failures_ = 0;
+  std::string last_handler_error_;
+};
+
+/// lcm::LCM on a URL (udpm://..., memq://). No fallback: a URL LCM cannot open is an error.
+class LcmBus final : public Bus {
+ public:
+  /// Throws BusError naming `url` when LCM cannot be set up on it.
+  explicit LcmBus(const std::string& url = kDefaultLcmUrl);
+  ~LcmBus() override;
+  LcmBus(const LcmBus&) = delete;
+  LcmBus& operator=(const LcmBus&) = delete;
+
+  void Publish(const std::string& channel, const uint8_t* data, size_t size,
+               int64_t utime) override;
+  void Subscribe(const std::string& channel_regex, Handler handler) override;
+  /// Never returns -1; throws BusError when LCM reports an error.
+  int HandleOne(int timeout_ms) override;
+  int64_t NowUtime() const override;
+  const std::string& url() const { return url_; }
+
+ private:
+  struct Subscription;
+  std::string url_;
+  std::unique_ptr<lcm::LCM> lcm_;
+  std::vector<std::unique_ptr<Subscription>> subscriptions_;
+};
+
+/// Options of LogReplayBus; Validate() is called by its constructor.
+struct LogReplayOptions {
+  /// When non-empty, everything published is also written to this log (LogWriter).
+  std::string record_path;
+  /// Throws std::invalid_argument naming the option when invalid.
+  void Validate() const;
+};
+
+/// Replays a log deterministically with no wall clock: HandleOne() delivers the log's events
+/// in time order (LogReader), skipping those no subscriber wants, and the clock is the utime of
+/// the last delivered event (before the first: the first event's utime; 0 for an empty log).
+/// Publish() records to the optional log and queues the message for this bus's subscribers;
+/// queued messages are delivered before the next log event, in publish order. Timeouts are
+/// ignored: the next event is always available at once.
+class LogReplayBus final : public Bus {
+ public:
+  /// Throws IoError naming the path when the log cannot be read or the record log created.
+  explicit LogReplayBus(const std::string& log_path, const LogReplayOptions& options = {});
+  ~LogReplayBus() override;
+
+  void Publish(const std::string& channel, const uint8_t* data, size_t size,
+               int64_t utime) override;
+  void Subscribe(const std::string& channel_regex, Handler handler) override;
+  int HandleOne(int timeout_ms) override;
+  int64_t NowUtime() const override { return now_utime_; }
+
+  /// The replayed log, for its defects.
+  const LogReader& reader() const { return reader_; }
+  /// Flushes and closes the record log, reporting errors (IoError). Idempotent.
+  void CloseRecord();
+
+ private:
+  struct Subscription {
+    std::regex pattern;
+    Handler handler;
+  };
+  struct Pending {
+    std::string channel;
+    std::vector<uint8_t> data;
+    int64_t utime;
+  };
+  // Calls every matching handler; returns how many matched.
+  int Deliver(const std::string& channel, const uint8_t* data, size_t size, int64_t utime);
+
+  LogReader reader_;
+  std::unique_ptr<LogWriter> record_;
+  std::deque<Subscription> subscriptions_;  // deque: a handler may subscribe mid-delivery
+  std::deque<Pending> pending_;
+  size_t next_event_ = 0;
+  int64_t now_utime_ = 0;
+  LogEvent event_;  // payload buffer reused across events
+};
+
+}  // namespace handeye::io

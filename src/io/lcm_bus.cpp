@@ -1,0 +1,148 @@
+#include "handeye/io/lcm_bus.h"
+
+#include <sys/time.h>
+
+#include <exception>
+#include <limits>
+#include <string>
+#include <utility>
+
+#include <lcm/lcm-cpp.hpp>
+
+namespace handeye::io {
+
+void Bus::Dispatch(const Handler& handler, const BusMessage& message) {
+  try {
+    handler(message);
+  } catch (const std::exception& e) {
+    ++handler_failures_;
+    last_handler_error_ = "handler on '" + message.channel + "' threw: " + e.what();
+  } catch (...) {
+    ++handler_failures_;
+    last_handler_error_ = "handler on '" + message.channel + "' threw a non-exception";
+  }
+}
+
+// Owned by LcmBus, so that the pointer handed to LCM as context stays valid.
+struct LcmBus::Subscription {
+  LcmBus* bus;
+  Handler handler;
+
+  static void OnMessage(const lcm::ReceiveBuffer* buffer, const std::string& channel,
+                        Subscription* self) {
+    const BusMessage message{channel, static_cast<const uint8_t*>(buffer->data),
+                             static_cast<size_t>(buffer->data_size), buffer->recv_utime};
+    self->bus->Dispatch(self->handler, message);
+  }
+};
+
+LcmBus::LcmBus(const std::string& url) : url_(url), lcm_(std::make_unique<lcm::LCM>(url)) {
+  if (!lcm_->good()) throw BusError("LCM cannot be set up on URL '" + url + "'");
+}
+
+LcmBus::~LcmBus() = default;
+
+void LcmBus::Publish(const std::string& channel, const uint8_t* data, size_t size,
+                     int64_t /*utime: LCM stamps on receipt*/) {
+  if (size > std::numeric_limits<unsigned int>::max() ||
+      lcm_->publish(channel, data, static_cast<unsigned int>(size)) != 0) {
+    throw BusError("LCM on '" + url_ + "' failed to publish " + std::to_string(size) +
+                   " bytes on '" + channel + "'");
+  }
+}
+
+void LcmBus::Subscribe(const std::string& channel_regex, Handler handler) {
+  subscriptions_.push_back(std::make_unique<Subscription>(Subscription{this, std::move(handler)}));
+  if (lcm_->subscribeFunction(channel_regex, &Subscription::OnMessage,
+                              subscriptions_.back().get()) == nullptr) {
+    subscriptions_.pop_back();
+    throw BusError("LCM on '" + url_ + "' cannot subscribe to '" + channel_regex + "'");
+  }
+}
+
+int LcmBus::HandleOne(int timeout_ms) {
+  const int result = lcm_->handleTimeout(timeout_ms);
+  if (result < 0) throw BusError("LCM on '" + url_ + "' failed while handling a message");
+  return result > 0 ? 1 : 0;
+}
+
+int64_t LcmBus::NowUtime() const {
+  timeval tv{};
+  ::gettimeofday(&tv, nullptr);
+  return int64_t{tv.tv_sec} * 1000000 + tv.tv_usec;
+}
+
+void LogReplayOptions::Validate() const {
+  if (record_path.find('\0') != std::string::npos) {
+    throw std::invalid_argument("LogReplayOptions.record_path holds a NUL byte");
+  }
+}
+
+LogReplayBus::LogReplayBus(const std::string& log_path, const LogReplayOptions& options)
+    : reader_(log_path) {
+  options.Validate();
+  if (!options.record_path.empty()) record_ = std::make_unique<LogWriter>(options.record_path);
+  if (reader_.size() > 0) now_utime_ = reader_.Info(0).utime;
+}
+
+LogReplayBus::~LogReplayBus() = default;
+
+void LogReplayBus::CloseRecord() {
+  if (record_) record_->Close();
+}
+
+void LogReplayBus::Publish(const std::string& channel, const uint8_t* data, size_t size,
+                           int64_t utime) {
+  if (record_) record_->Write(utime, channel, data, size);
+  pending_.push_back(Pending{channel, std::vector<uint8_t>(data, data + size), utime});
+}
+
+void LogReplayBus::Subscribe(const std::string& channel_regex, Handler handler) {
+  try {
+    subscriptions_.push_back(Subscription{std::regex(channel_regex), std::move(handler)});
+  } catch (const std::regex_error& e) {
+    throw BusError("log replay of '" + reader_.path() + "': channel regex '" + channel_regex +
+                   "' is invalid: " + e.what());
+  }
+}
+
+int LogReplayBus::Deliver(const std::string& channel, const uint8_t* data, size_t size,
+                          int64_t utime) {
+  int matched = 0;
+  const BusMessage message{channel, data, size, utime};
+  // By index: a handler may subscribe (the deque keeps earlier elements in place).
+  for (size_t i = 0; i < subscriptions_.size(); ++i) {
+    if (!std::regex_match(channel, subscriptions_[i].pattern)) continue;
+    ++matched;
+    Dispatch(subscriptions_[i].handler, message);
+  }
+  return matched;
+}
+
+int LogReplayBus::HandleOne(int /*timeout_ms: replay never waits*/) {
+  while (!pending_.empty()) {
+    // Moved out first: a handler may publish, which appends to pending_.
+    Pending message = std::move(pending_.front());
+    pending_.pop_front();
+    if (Deliver(message.channel, message.data.data(), message.data.size(), message.utime) > 0) {
+      return 1;
+    }
+  }
+  while (next_event_ < reader_.size()) {
+    const LogEventInfo& info = reader_.Info(next_event_);
+    const size_t index = next_event_++;
+    now_utime_ = info.utime;
+    bool wanted = false;
+    for (const Subscription& s : subscriptions_) {
+      if (std::regex_match(info.channel, s.pattern)) wanted = true;
+    }
+    if (!wanted) continue;
+    reader_.ReadData(index, &event_.data);
+    event_.channel = info.channel;
+    Deliver(event_.channel, event_.data.data(), event_.data.size(), info.utime);
+    return 1;
+  }
+  return -1;
+}
+
+}  // namespace handeye::io
