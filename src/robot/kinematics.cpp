@@ -441,6 +441,9 @@ IkResult SerialChain::InverseKinematics(const Eigen::Isometry3d& T_base_ee,
   return result;
 }
 
+static_assert(static_cast<int>(JointRejection::kTimeNotIncreasing) + 1 == kJointRejectionCount,
+              "kJointRejectionCount counts every JointRejection");
+
 const char* ToString(JointRejection rejection) {
   switch (rejection) {
     case JointRejection::kNone: return "none";

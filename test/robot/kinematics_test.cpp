@@ -356,6 +356,28 @@ TEST_CASE("IK reports failure for an unreachable pose", "[kinematics][ik]") {
         Approx((ur5e.Forward(result.q).translation() - target.translation()).norm()));
 }
 
+TEST_CASE("IK keeps to the joint limits unless told not to", "[kinematics][ik]") {
+  // Shoulder pan limited to [-0.5, 0.5] rad; the target needs 1.0 rad (the other IK branches
+  // of a UR arm turn the shoulder by about pi, also outside).
+  DhTable table = Ur5eStandard();
+  table.joints[0].lower = -0.5;
+  table.joints[0].upper = 0.5;
+  const SerialChain ur5e = SerialChain::FromDh(table);
+  const Eigen::VectorXd q_true = Q({1.0, -1.2, 1.4, -0.9, 1.1, 0.4});
+  const Eigen::Isometry3d target = ur5e.Forward(q_true);
+  const Eigen::VectorXd q_seed = q_true + Eigen::VectorXd::Constant(6, 0.1);
+  const IkResult limited = ur5e.InverseKinematics(target, q_seed);
+  CHECK_FALSE(limited.converged);
+  CHECK(limited.q[0] <= 0.5);
+  CHECK(limited.translation_error_m > 1e-3);
+  IkOptions options;
+  options.respect_limits = false;
+  const IkResult free = ur5e.InverseKinematics(target, q_seed, options);
+  INFO(free.message);
+  CHECK(free.converged);
+  CHECK_THAT(ur5e.Forward(free.q), IsometryNear(target, kIkTol, kIkTol));
+}
+
 TEST_CASE("IkOptions::Validate names the field", "[kinematics][ik]") {
   IkOptions options;
   CHECK_NOTHROW(options.Validate());
