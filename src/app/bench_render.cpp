@@ -2,10 +2,13 @@
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cmath>
+#include <fstream>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "handeye/core/synthetic.h"
@@ -19,6 +22,14 @@ using Clock = std::chrono::steady_clock;
 
 double MsSince(Clock::time_point start) {
   return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+// CPU time of the calling thread, ms: what a frame costs one core, whatever else the machine
+// runs at the same time (the wall-clock figures include waiting for a core).
+double ThreadCpuMs() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
 }
 
 // The scene of the "typical" case: the chessboard in the middle, boxes around and in
@@ -94,6 +105,11 @@ RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
                                0.5 * (board.inner_rows - 1) * board.square_m, 0.0);
 
   RenderBenchResult result;
+  {
+    std::ifstream in("/proc/loadavg");
+    std::string one, five, fifteen;
+    if (in >> one >> five >> fifteen) result.load_average = one + ", " + five + ", " + fifteen;
+  }
   const auto setup_start = Clock::now();
   const vision::Renderer renderer(camera, render);
   result.setup_ms = MsSince(setup_start);
@@ -102,15 +118,18 @@ RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
   result.supersampling = render.supersampling;
   result.quads = static_cast<int>(scene.quads.size());
 
-  std::vector<double> times;
+  std::vector<double> times, cpu_times;
   double coverage = 0.0;
   for (int k = 0; k < options.warmup_frames + options.frames; ++k) {
     const Eigen::Isometry3d T_cam_ref = CameraPose(centre, k);
     const auto start = Clock::now();
+    const double cpu_start = ThreadCpuMs();
     const vision::GrayImage image = renderer.Render(scene, T_cam_ref, options.seed + k);
+    const double cpu_ms = ThreadCpuMs() - cpu_start;
     const double ms = MsSince(start);
     if (k < options.warmup_frames) continue;
     times.push_back(ms);
+    cpu_times.push_back(cpu_ms);
     // Coverage from a noise-free twin would double the work; count pixels far from the
     // background grey instead (noise sigma 2 rarely moves a pixel by 6).
     int covered = 0;
@@ -122,6 +141,8 @@ RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
   result.p95_ms = Percentile(times, 0.95);
   result.min_ms = *std::min_element(times.begin(), times.end());
   result.max_ms = *std::max_element(times.begin(), times.end());
+  result.cpu_median_ms = Percentile(cpu_times, 0.5);
+  result.cpu_p95_ms = Percentile(cpu_times, 0.95);
   result.mean_coverage = coverage / options.frames;
   return result;
 }
@@ -139,13 +160,19 @@ std::string FormatRenderBench(const RenderBenchOptions& options, const RenderBen
      << " % of the pixels non-background. " << r.frames << " timed frames after "
      << options.warmup_frames << " warm-up frames, seed " << options.seed << ".\n\n"
      << "| figure | ms |\n|---|---|\n"
-     << "| median per frame | " << r.median_ms << " |\n"
-     << "| p95 per frame | " << r.p95_ms << " |\n"
-     << "| min / max per frame | " << r.min_ms << " / " << r.max_ms << " |\n"
+     << "| median per frame, wall clock | " << r.median_ms << " |\n"
+     << "| p95 per frame, wall clock | " << r.p95_ms << " |\n"
+     << "| min / max per frame, wall clock | " << r.min_ms << " / " << r.max_ms << " |\n"
+     << "| median per frame, thread CPU time | " << r.cpu_median_ms << " |\n"
+     << "| p95 per frame, thread CPU time | " << r.cpu_p95_ms << " |\n"
      << "| real-time budget at 30 fps | 33.33 |\n"
      << "| Renderer construction (once per camera) | " << r.setup_ms << " |\n\n"
-     << (r.p95_ms < 1000.0 / 30.0 ? "Faster than real time at 30 fps (p95 under 33.3 ms).\n"
-                                  : "NOT real time at 30 fps (p95 over 33.3 ms).\n");
+     << "Load average before the run: " << r.load_average << ".\n\n"
+     << "Wall clock: " << (r.p95_ms < 1000.0 / 30.0 ? "faster" : "NOT faster")
+     << " than real time at 30 fps (p95 " << (r.p95_ms < 1000.0 / 30.0 ? "under" : "over")
+     << " 33.3 ms). One core's CPU time: " << (r.cpu_p95_ms < 1000.0 / 30.0 ? "faster" : "NOT faster")
+     << " than real time (p95 " << (r.cpu_p95_ms < 1000.0 / 30.0 ? "under" : "over")
+     << " 33.3 ms).\n";
   return os.str();
 }
 

@@ -22,7 +22,9 @@ struct RenderBenchResult {
   int frames = 0;
   int width = 0, height = 0, supersampling = 0, quads = 0;
   double setup_ms = 0.0;  ///< Renderer construction (ray precomputation), once per camera
-  double median_ms = 0.0, p95_ms = 0.0, min_ms = 0.0, max_ms = 0.0;
+  double median_ms = 0.0, p95_ms = 0.0, min_ms = 0.0, max_ms = 0.0;  ///< wall clock
+  double cpu_median_ms = 0.0, cpu_p95_ms = 0.0;  ///< CPU time of the rendering thread
+  std::string load_average = "unknown";  ///< /proc/loadavg before the run
   double mean_coverage = 0.0;  ///< fraction of pixels that are not background, mean over frames
 };
 

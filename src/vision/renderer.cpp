@@ -11,15 +11,14 @@
 #include <opencv2/imgproc.hpp>
 
 #include "handeye/core/synthetic.h"
-#include "vision_check.h"
 
 namespace handeye::vision {
 namespace {
 
 constexpr int kTile = 8;               // pixels per tile side
 constexpr int kMaxSupersampling = 8;   // 64 sub-samples per pixel at most
-constexpr uint16_t kNoQuad = 0xFFFF;   // id of a sub-sample that hits no quad
-constexpr int kMaxQuads = kNoQuad;     // ids 0..65534
+constexpr int32_t kNoSetup = -1;      // id of a sub-sample that hits no quad
+constexpr int kMaxQuads = 1 << 30;
 // Quads are clipped against this plane in front of the camera (metres), so that a quad
 // crossing the image plane still has a finite bounding box in the unit-z plane.
 constexpr double kNearM = 1e-4;
@@ -39,6 +38,7 @@ struct LevelView {
 struct QuadSetup {
   float h[9];  // row-major H, (a, b, w) = H (x, y, 1): u = a / w, v = b / w texels, w = 1 / z
   float width_texels, height_texels;
+  float lo_x, lo_y, hi_x, hi_y;  // bounding box of the projection on the unit-z plane
   std::vector<LevelView> levels;
 };
 
@@ -59,6 +59,72 @@ inline float Bilinear(const LevelView& level, float u, float v) {
   const float top = row_a[xa] + fx * (row_a[xb] - row_a[xa]);
   const float bottom = row_b[xa] + fx * (row_b[xb] - row_b[xa]);
   return top + fy * (bottom - top);
+}
+
+// Round half up after clamping to 0..255 (the value is never negative when rounded).
+inline uint8_t Quantise(double value) {
+  return static_cast<uint8_t>(std::min(std::max(value, 0.0), 255.0) + 0.5);
+}
+
+// log2 for the mip level: exponent plus the least-squares cubic in the mantissa (error below
+// 0.0014, ample for a level blend weight), as std::log2f took a tenth of the frame.
+inline float FastLog2(float value) {
+  uint32_t bits;
+  std::memcpy(&bits, &value, sizeof bits);
+  const int exponent = static_cast<int>((bits >> 23) & 0xFF) - 127;
+  bits = (bits & 0x007FFFFFu) | 0x3F800000u;
+  float m;
+  std::memcpy(&m, &bits, sizeof m);  // in [1, 2)
+  return static_cast<float>(exponent) + (-2.1338866f + (3.0108510f + (-1.0295584f + 0.15392465f * m) * m) * m);
+}
+
+// Trilinear sample of the quad's texture where the ray (x, y, 1) hits it, at the mip level of
+// the pixel footprint there: J = d(ray x, y) / d(pixel x, y) as (xx, xy, yx, yy).
+inline float Shade(const QuadSetup& setup, float x, float y, const Eigen::Vector4f& J) {
+  const float* h = setup.h;
+  const float w = h[6] * x + h[7] * y + h[8];
+  const float inv_w = 1.0f / w;
+  // The shading point may sit a rounding error outside the quad: clamp into the texture.
+  const float u = std::min(std::max((h[0] * x + h[1] * y + h[2]) * inv_w, 0.0f), setup.width_texels);
+  const float v = std::min(std::max((h[3] * x + h[4] * y + h[5]) * inv_w, 0.0f), setup.height_texels);
+  // d(u, v) / d(ray), then times d(ray) / d(pixel).
+  const float du_dx = (h[0] - u * h[6]) * inv_w, du_dy = (h[1] - u * h[7]) * inv_w;
+  const float dv_dx = (h[3] - v * h[6]) * inv_w, dv_dy = (h[4] - v * h[7]) * inv_w;
+  const float du_px = du_dx * J[0] + du_dy * J[2], du_py = du_dx * J[1] + du_dy * J[3];
+  const float dv_px = dv_dx * J[0] + dv_dy * J[2], dv_py = dv_dx * J[1] + dv_dy * J[3];
+  const float rho2 = std::max(du_px * du_px + dv_px * dv_px, du_py * du_py + dv_py * dv_py);
+  const float lod = 0.5f * FastLog2(std::max(rho2, 1e-20f));
+  const int last = static_cast<int>(setup.levels.size()) - 1;
+  if (!(lod > 0.0f)) return Bilinear(setup.levels[0], u, v);
+  if (lod >= static_cast<float>(last)) return Bilinear(setup.levels[last], u, v);
+  const int level = static_cast<int>(lod);
+  const float fine = Bilinear(setup.levels[level], u, v);
+  return fine + (lod - static_cast<float>(level)) * (Bilinear(setup.levels[level + 1], u, v) - fine);
+}
+
+// Depth test of n sub-samples against one quad: where the ray hits the quad nearer than the
+// current 1 / z in d, d and id take the hit. Built for AVX2 as well where the CPU has it (the
+// loop vectorises; 8 lanes instead of SSE2's 4), chosen at load time.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+void Visibility(const QuadSetup& setup, int32_t q, const float* __restrict rx,
+                const float* __restrict ry, int n, float* __restrict d,
+                int32_t* __restrict id) {
+  const float h00 = setup.h[0], h01 = setup.h[1], h02 = setup.h[2];
+  const float h10 = setup.h[3], h11 = setup.h[4], h12 = setup.h[5];
+  const float h20 = setup.h[6], h21 = setup.h[7], h22 = setup.h[8];
+  const float fw = setup.width_texels, fh = setup.height_texels;
+  for (int s = 0; s < n; ++s) {
+    const float x = rx[s], y = ry[s];
+    const float w = h20 * x + h21 * y + h22;
+    const float a = h00 * x + h01 * y + h02;
+    const float b = h10 * x + h11 * y + h12;
+    // w > d[s] >= 0: in front and nearer than what is there.
+    const bool hit = (w > d[s]) & (a >= 0.0f) & (a < fw * w) & (b >= 0.0f) & (b < fh * w);
+    d[s] = hit ? w : d[s];
+    id[s] = hit ? q : id[s];
+  }
 }
 
 // Sutherland-Hodgman clip of a convex polygon (camera frame) against z >= kNearM; returns the
@@ -135,43 +201,40 @@ Renderer::Renderer(CameraModel camera, RenderOptions options)
   centre_x_.resize(pixels);
   centre_y_.resize(pixels);
   J_ray_pixel_.resize(pixels);
-  for (int y = 0; y < H; ++y) {
-    for (int x = 0; x < W; ++x) {
-      const size_t p = static_cast<size_t>(y) * W + x;
-      for (int j = 0; j < S; ++j) {
-        for (int i = 0; i < S; ++i) {
-          const Eigen::Vector2d pixel(x + (i + 0.5) / S - 0.5, y + (j + 0.5) / S - 0.5);
-          const Eigen::Vector3d ray = Unproject(camera_, pixel);
-          const size_t s = p * samples_per_pixel_ + static_cast<size_t>(j) * S + i;
-          ray_x_[s] = static_cast<float>(ray.x());
-          ray_y_[s] = static_cast<float>(ray.y());
-        }
-      }
-      const Eigen::Vector3d c = Unproject(camera_, Eigen::Vector2d(x, y));
-      const Eigen::Vector2d dx = (Unproject(camera_, Eigen::Vector2d(x + kJacobianStepPx, y)) -
-                                  Unproject(camera_, Eigen::Vector2d(x - kJacobianStepPx, y)))
-                                     .head<2>() / (2.0 * kJacobianStepPx);
-      const Eigen::Vector2d dy = (Unproject(camera_, Eigen::Vector2d(x, y + kJacobianStepPx)) -
-                                  Unproject(camera_, Eigen::Vector2d(x, y - kJacobianStepPx)))
-                                     .head<2>() / (2.0 * kJacobianStepPx);
-      centre_x_[p] = static_cast<float>(c.x());
-      centre_y_[p] = static_cast<float>(c.y());
-      J_ray_pixel_[p] = Eigen::Vector4d(dx.x(), dy.x(), dx.y(), dy.y()).cast<float>();
-    }
-  }
+  size_t offset = 0;
   for (int ty = 0; ty < H; ty += kTile) {
     for (int tx = 0; tx < W; tx += kTile) {
-      Tile tile{tx, ty, std::min(tx + kTile, W), std::min(ty + kTile, H),
+      Tile tile{tx, ty, std::min(tx + kTile, W), std::min(ty + kTile, H), offset,
                 std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity(),
                 std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity()};
       for (int y = tile.y0; y < tile.y1; ++y) {
-        const size_t begin = (static_cast<size_t>(y) * W + tile.x0) * samples_per_pixel_;
-        const size_t end = (static_cast<size_t>(y) * W + tile.x1) * samples_per_pixel_;
-        for (size_t s = begin; s < end; ++s) {
-          tile.min_x = std::min(tile.min_x, ray_x_[s]);
-          tile.max_x = std::max(tile.max_x, ray_x_[s]);
-          tile.min_y = std::min(tile.min_y, ray_y_[s]);
-          tile.max_y = std::max(tile.max_y, ray_y_[s]);
+        for (int x = tile.x0; x < tile.x1; ++x) {
+          for (int j = 0; j < S; ++j) {
+            for (int i = 0; i < S; ++i) {
+              const Eigen::Vector2d pixel(x + (i + 0.5) / S - 0.5, y + (j + 0.5) / S - 0.5);
+              const Eigen::Vector3d ray = Unproject(camera_, pixel);
+              ray_x_[offset] = static_cast<float>(ray.x());
+              ray_y_[offset] = static_cast<float>(ray.y());
+              tile.min_x = std::min(tile.min_x, ray_x_[offset]);
+              tile.max_x = std::max(tile.max_x, ray_x_[offset]);
+              tile.min_y = std::min(tile.min_y, ray_y_[offset]);
+              tile.max_y = std::max(tile.max_y, ray_y_[offset]);
+              ++offset;
+            }
+          }
+          const size_t p = static_cast<size_t>(y) * W + x;
+          const Eigen::Vector3d c = Unproject(camera_, Eigen::Vector2d(x, y));
+          const Eigen::Vector2d dx =
+              (Unproject(camera_, Eigen::Vector2d(x + kJacobianStepPx, y)) -
+               Unproject(camera_, Eigen::Vector2d(x - kJacobianStepPx, y)))
+                  .head<2>() / (2.0 * kJacobianStepPx);
+          const Eigen::Vector2d dy =
+              (Unproject(camera_, Eigen::Vector2d(x, y + kJacobianStepPx)) -
+               Unproject(camera_, Eigen::Vector2d(x, y - kJacobianStepPx)))
+                  .head<2>() / (2.0 * kJacobianStepPx);
+          centre_x_[p] = static_cast<float>(c.x());
+          centre_y_[p] = static_cast<float>(c.y());
+          J_ray_pixel_[p] = Eigen::Vector4d(dx.x(), dy.x(), dx.y(), dy.y()).cast<float>();
         }
       }
       tiles_.push_back(tile);
@@ -186,19 +249,16 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
                                 " quads, at most " + std::to_string(kMaxQuads));
   }
   const int W = camera_.width, H = camera_.height;
-  const int S = options_.supersampling;
   const int SS = samples_per_pixel_;
   const size_t pixels = static_cast<size_t>(W) * H;
 
-  // Textures without a pyramid get one for this call only.
+  // Per quad: homography, texel size, mip levels and the bounding box of its projection on the
+  // unit-z plane. Textures without a pyramid get one for this call only.
   std::vector<Texture> built;
   built.reserve(scene.quads.size());
-  std::vector<QuadSetup> setups(scene.quads.size());
-  std::vector<bool> visible(scene.quads.size(), false);
-  std::vector<float> depth(pixels * SS, 0.0f);  // 1 / z of the nearest hit; 0 = none
-  std::vector<uint16_t> ids(pixels * SS, kNoQuad);
-
-  // Pass 1: visibility. For each quad, every sub-sample of the tiles its projection may touch.
+  std::vector<QuadSetup> setups;
+  setups.reserve(scene.quads.size());
+  std::vector<int32_t> setup_quad;  // scene index of each setup, for the messages
   for (size_t q = 0; q < scene.quads.size(); ++q) {
     const TexturedQuad& quad = scene.quads[q];
     CheckQuad(quad, q);
@@ -216,118 +276,107 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
     M.col(1) = T_cam_quad.linear().col(1) * (quad.size_y_m / th);
     M.col(2) = T_cam_quad.translation();
     if (std::abs(M.determinant()) < kMinAbsDet) continue;
-    const Eigen::Matrix3d Hd = M.inverse();
     const Eigen::Vector3d corners[4] = {M * Eigen::Vector3d(0, 0, 1), M * Eigen::Vector3d(tw, 0, 1),
                                         M * Eigen::Vector3d(tw, th, 1),
                                         M * Eigen::Vector3d(0, th, 1)};
     Eigen::Vector2d lo, hi;
     if (!UnitPlaneBounds(corners, &lo, &hi)) continue;
-    QuadSetup& setup = setups[q];
+    QuadSetup setup;
+    const Eigen::Matrix3d Hd = M.inverse();
     for (int k = 0; k < 9; ++k) setup.h[k] = static_cast<float>(Hd(k / 3, k % 3));
     setup.width_texels = static_cast<float>(tw);
     setup.height_texels = static_cast<float>(th);
+    setup.lo_x = static_cast<float>(lo.x());
+    setup.lo_y = static_cast<float>(lo.y());
+    setup.hi_x = static_cast<float>(hi.x());
+    setup.hi_y = static_cast<float>(hi.y());
     for (size_t L = 0; L < texture->mips.size(); ++L) {
       const MipLevel& m = texture->mips[L];
       setup.levels.push_back(LevelView{m.texels.data(), m.width, m.height,
                                        std::ldexp(1.0f, -static_cast<int>(L))});
     }
-    visible[q] = true;
-
-    const float h00 = setup.h[0], h01 = setup.h[1], h02 = setup.h[2];
-    const float h10 = setup.h[3], h11 = setup.h[4], h12 = setup.h[5];
-    const float h20 = setup.h[6], h21 = setup.h[7], h22 = setup.h[8];
-    const float fw = setup.width_texels, fh = setup.height_texels;
-    const uint16_t id = static_cast<uint16_t>(q);
-    for (const Tile& tile : tiles_) {
-      if (tile.max_x < lo.x() || tile.min_x > hi.x() || tile.max_y < lo.y() ||
-          tile.min_y > hi.y()) {
-        continue;
-      }
-      for (int y = tile.y0; y < tile.y1; ++y) {
-        const size_t begin = (static_cast<size_t>(y) * W + tile.x0) * SS;
-        const size_t end = (static_cast<size_t>(y) * W + tile.x1) * SS;
-        const float* rx = ray_x_.data();
-        const float* ry = ray_y_.data();
-        float* d = depth.data();
-        uint16_t* ident = ids.data();
-        for (size_t s = begin; s < end; ++s) {
-          const float x = rx[s], yy = ry[s];
-          const float w = h20 * x + h21 * yy + h22;
-          const float a = h00 * x + h01 * yy + h02;
-          const float b = h10 * x + h11 * yy + h12;
-          // w > d[s] >= 0: in front and nearer than what is there.
-          const bool hit = (w > d[s]) & (a >= 0.0f) & (a < fw * w) & (b >= 0.0f) & (b < fh * w);
-          d[s] = hit ? w : d[s];
-          ident[s] = hit ? id : ident[s];
-        }
-      }
-    }
+    setups.push_back(std::move(setup));
   }
 
-  // Pass 2: shading. Per pixel, the mip level of each quad it sees is chosen once, from the
-  // texel footprint of one sub-sample (the pixel's footprint over S).
   const float background = static_cast<float>(scene.background);
-  const float gain = static_cast<float>(options_.exposure_gain);
-  const float inv_samples = 1.0f / static_cast<float>(SS);
-  const float log2_s = std::log2(static_cast<float>(S));
   cv::Mat radiance(H, W, CV_32F);
   float* out = radiance.ptr<float>(0);  // continuous: a fresh Mat
-  for (size_t p = 0; p < pixels; ++p) {
-    const uint16_t* pid = &ids[p * SS];
-    float sum = 0.0f;
-    int cached = -1;
-    const QuadSetup* setup = nullptr;
-    int level0 = 0, level1 = 0;
-    float blend = 0.0f;
-    for (int k = 0; k < SS; ++k) {
-      const uint16_t id = pid[k];
-      if (id == kNoQuad) {
-        sum += background;
-        continue;
+  // Tile-local visibility buffers: 1 / z of the nearest hit (0 = none) and its setup index.
+  std::vector<float> depth(static_cast<size_t>(kTile) * kTile * SS);
+  std::vector<int32_t> ids(depth.size());
+  std::vector<int32_t> candidates;
+  for (const Tile& tile : tiles_) {
+    candidates.clear();
+    for (size_t q = 0; q < setups.size(); ++q) {
+      const QuadSetup& s = setups[q];
+      if (tile.max_x >= s.lo_x && tile.min_x <= s.hi_x && tile.max_y >= s.lo_y &&
+          tile.min_y <= s.hi_y) {
+        candidates.push_back(static_cast<int32_t>(q));
       }
-      if (id != cached) {
-        cached = id;
-        setup = &setups[id];
-        HANDEYE_VISION_CHECK(visible[id], "a sub-sample hit a quad that was skipped");
-        const float* h = setup->h;
-        const float cx = centre_x_[p], cy = centre_y_[p];
-        const float w = h[6] * cx + h[7] * cy + h[8];
-        const float u = (h[0] * cx + h[1] * cy + h[2]) / w;
-        const float v = (h[3] * cx + h[4] * cy + h[5]) / w;
-        // d(u, v) / d(ray) at the centre, times d(ray) / d(pixel).
-        const float du_dx = (h[0] - u * h[6]) / w, du_dy = (h[1] - u * h[7]) / w;
-        const float dv_dx = (h[3] - v * h[6]) / w, dv_dy = (h[4] - v * h[7]) / w;
-        const Eigen::Vector4f& J = J_ray_pixel_[p];  // (dx/dpx, dx/dpy, dy/dpx, dy/dpy)
-        const float du_px = du_dx * J[0] + du_dy * J[2], du_py = du_dx * J[1] + du_dy * J[3];
-        const float dv_px = dv_dx * J[0] + dv_dy * J[2], dv_py = dv_dx * J[1] + dv_dy * J[3];
-        const float rho2 = std::max(du_px * du_px + dv_px * dv_px, du_py * du_py + dv_py * dv_py);
-        const float lod = 0.5f * std::log2(std::max(rho2, 1e-20f)) - log2_s;
-        const int last = static_cast<int>(setup->levels.size()) - 1;
-        if (!(lod > 0.0f)) {
-          level0 = level1 = 0;
-          blend = 0.0f;
-        } else if (lod >= static_cast<float>(last)) {
-          level0 = level1 = last;
-          blend = 0.0f;
-        } else {
-          level0 = static_cast<int>(lod);
-          level1 = level0 + 1;
-          blend = lod - static_cast<float>(level0);
-        }
-      }
-      const size_t s = p * SS + k;
-      const float* h = setup->h;
-      const float x = ray_x_[s], y = ray_y_[s];
-      const float inv_w = 1.0f / (h[6] * x + h[7] * y + h[8]);
-      const float u = (h[0] * x + h[1] * y + h[2]) * inv_w;
-      const float v = (h[3] * x + h[4] * y + h[5]) * inv_w;
-      float value = Bilinear(setup->levels[level0], u, v);
-      if (blend > 0.0f) value += blend * (Bilinear(setup->levels[level1], u, v) - value);
-      sum += value;
     }
-    out[p] = sum * inv_samples * gain;
+    if (candidates.empty()) {
+      for (int y = tile.y0; y < tile.y1; ++y) {
+        std::fill(out + static_cast<size_t>(y) * W + tile.x0, out + static_cast<size_t>(y) * W + tile.x1,
+                  background);
+      }
+      continue;
+    }
+    const int row_samples = (tile.x1 - tile.x0) * SS;
+    const int tile_samples = row_samples * (tile.y1 - tile.y0);
+    std::fill(depth.begin(), depth.begin() + tile_samples, 0.0f);
+    std::fill(ids.begin(), ids.begin() + tile_samples, kNoSetup);
+
+    // Visibility: every sub-sample of the tile against every candidate quad; nearest wins.
+    for (const int32_t q : candidates) {
+      const QuadSetup& setup = setups[q];
+      Visibility(setup, q, ray_x_.data() + tile.sample_offset, ray_y_.data() + tile.sample_offset,
+                 tile_samples, depth.data(), ids.data());
+    }
+
+    // Shading, multisample style: each quad seen by a pixel is shaded once, at the centroid of
+    // the sub-samples it covers (the pixel centre when it covers them all), with the mip level
+    // of the pixel's footprint there, and weighted by its share of the sub-samples.
+    for (int y = tile.y0; y < tile.y1; ++y) {
+      for (int x = tile.x0; x < tile.x1; ++x) {
+        const size_t p = static_cast<size_t>(y) * W + x;
+        const int32_t* pid = ids.data() + (y - tile.y0) * row_samples + (x - tile.x0) * SS;
+        bool uniform = true;
+        for (int k = 1; k < SS; ++k) uniform &= pid[k] == pid[0];
+        if (uniform) {
+          out[p] = pid[0] == kNoSetup ? background
+                                      : Shade(setups[pid[0]], centre_x_[p], centre_y_[p],
+                                              J_ray_pixel_[p]);
+          continue;
+        }
+        const size_t local = static_cast<size_t>(pid - ids.data());
+        const float* rx = ray_x_.data() + tile.sample_offset + local;
+        const float* ry = ray_y_.data() + tile.sample_offset + local;
+        float sum = 0.0f;
+        uint64_t done = 0;  // bit k: sub-sample k already accounted for
+        for (int k = 0; k < SS; ++k) {
+          if (done & (uint64_t{1} << k)) continue;
+          const int32_t id = pid[k];
+          int n = 0;
+          float cx = 0.0f, cy = 0.0f;
+          for (int m = k; m < SS; ++m) {
+            if (pid[m] != id) continue;
+            done |= uint64_t{1} << m;
+            ++n;
+            cx += rx[m];
+            cy += ry[m];
+          }
+          const float value = id == kNoSetup
+                                  ? background
+                                  : Shade(setups[id], cx / static_cast<float>(n),
+                                          cy / static_cast<float>(n), J_ray_pixel_[p]);
+          sum += static_cast<float>(n) * value;
+        }
+        out[p] = sum / static_cast<float>(SS);
+      }
+    }
   }
 
+  if (options_.exposure_gain != 1.0) radiance *= options_.exposure_gain;
   if (options_.blur_sigma_px > 0.0) {
     cv::GaussianBlur(radiance, radiance, cv::Size(0, 0), options_.blur_sigma_px,
                      options_.blur_sigma_px, cv::BORDER_REPLICATE);
@@ -339,21 +388,22 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
   image.pixels.resize(pixels);
   uint64_t state = noise_seed;
   const double sigma = options_.noise_sigma;
-  const float* r = radiance.ptr<float>(0);
   for (size_t p = 0; p < pixels; p += 2) {
-    // Box-Muller: one pair of independent normals per two uniforms.
+    // Marsaglia's polar method: a pair of independent normals from uniforms in the unit disc.
     double n0 = 0.0, n1 = 0.0;
     if (sigma > 0.0) {
-      const double u1 = 1.0 - core::Uniform01(&state);
-      const double u2 = core::Uniform01(&state);
-      const double radius = sigma * std::sqrt(-2.0 * std::log(u1));
-      n0 = radius * std::cos(2.0 * M_PI * u2);
-      n1 = radius * std::sin(2.0 * M_PI * u2);
+      double v0, v1, r2;
+      do {
+        v0 = 2.0 * core::Uniform01(&state) - 1.0;
+        v1 = 2.0 * core::Uniform01(&state) - 1.0;
+        r2 = v0 * v0 + v1 * v1;
+      } while (r2 >= 1.0 || r2 == 0.0);
+      const double factor = sigma * std::sqrt(-2.0 * std::log(r2) / r2);
+      n0 = v0 * factor;
+      n1 = v1 * factor;
     }
-    image.pixels[p] = static_cast<uint8_t>(std::clamp(std::lround(r[p] + n0), 0L, 255L));
-    if (p + 1 < pixels) {
-      image.pixels[p + 1] = static_cast<uint8_t>(std::clamp(std::lround(r[p + 1] + n1), 0L, 255L));
-    }
+    image.pixels[p] = Quantise(out[p] + n0);
+    if (p + 1 < pixels) image.pixels[p + 1] = Quantise(out[p + 1] + n1);
   }
   return image;
 }

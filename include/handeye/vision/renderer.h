@@ -22,14 +22,19 @@ struct RenderOptions {
   void Validate() const;
 };
 
-/// Renders a Scene as the camera sees it. Each pixel is the mean of supersampling^2 sub-samples
-/// on a regular grid (offsets (k + 1/2) / S - 1/2 pixel), each the ray through the lens
-/// distortion (undistorted once per camera, at construction) intersected with every quad's
-/// plane by the quad's 3x3 homography from the unit-z plane to texels; the nearest hit wins.
-/// Texture sampling is trilinear on the mip pyramid, with the level chosen per pixel and quad
-/// from the texel footprint of one sub-sample. Then exposure gain, blur, seeded Gaussian noise,
-/// rounding and clamping to 0..255. Deterministic: same inputs and seed, same bytes.
-/// Single-threaded; a Renderer is immutable after construction, so Render may run concurrently.
+/// Renders a Scene as the camera sees it, with multisample anti-aliasing. Visibility is
+/// resolved per sub-sample: supersampling^2 sub-samples per pixel on a regular grid (offsets
+/// (k + 1/2) / S - 1/2 pixel), each the ray through the lens distortion (undistorted once per
+/// camera, at construction) intersected with every quad's plane through the quad's 3x3
+/// homography from the unit-z plane to texels; the nearest hit wins. Shading is per pixel and
+/// visible quad: one trilinear mip-mapped texture sample at the centroid of the sub-samples the
+/// quad covers (the pixel centre when it covers all), the level chosen from the pixel's texel
+/// footprint there, weighted by the quad's share of the sub-samples. So quad edges and
+/// occlusion boundaries are anti-aliased by the sub-samples and texture detail by the mip
+/// filter. Then exposure gain, blur, seeded Gaussian noise, rounding and clamping to 0..255.
+/// Deterministic: same inputs and seed, same bytes. Single-threaded; a Renderer is immutable
+/// after construction, so Render may run concurrently. Work is done per tile of pixels, for
+/// the quads whose projected bounding box meets the tile's ray bounds.
 class Renderer {
  public:
   /// Validates both (std::invalid_argument) and precomputes the sub-sample rays.
@@ -48,7 +53,8 @@ class Renderer {
   CameraModel camera_;
   RenderOptions options_;
   int samples_per_pixel_ = 0;
-  /// Undistorted ray (x, y, 1) of sub-sample k of pixel p at index p * samples_per_pixel_ + k.
+  /// Undistorted rays (x, y, 1) of the sub-samples, tile by tile (rows of the tile, pixels of
+  /// a row, sub-samples of a pixel), so that a tile's rays are contiguous.
   std::vector<float> ray_x_, ray_y_;
   /// Per pixel: the ray of its centre and the Jacobian d(ray x, y) / d(pixel x, y), row-major.
   std::vector<float> centre_x_, centre_y_;
@@ -56,6 +62,7 @@ class Renderer {
   /// Tiles of kTile x kTile pixels: the bounding box of their sub-sample rays.
   struct Tile {
     int x0, y0, x1, y1;  ///< pixel range [x0, x1) x [y0, y1)
+    size_t sample_offset;  ///< index of the tile's first ray in ray_x_, ray_y_
     float min_x, max_x, min_y, max_y;
   };
   std::vector<Tile> tiles_;
