@@ -259,8 +259,22 @@ DhTable Scara() {
   return table;
 }
 
+// The same SCARA in modified DH: the a and alpha move one row down, the last alpha into the
+// flange.
+DhTable ScaraModified() {
+  DhTable table = Scara();
+  table.convention = DhConvention::kModified;
+  table.joints[0].a_m = 0.0;
+  table.joints[1].a_m = 0.4;
+  table.joints[2].a_m = 0.3;
+  table.joints[2].alpha_rad = 0.0;
+  table.T_last_flange = Pose(Rot(M_PI, kX), Eigen::Vector3d::Zero());
+  return table;
+}
+
 TEST_CASE("Prismatic joint and joint offsets (SCARA closed form)", "[kinematics][fk]") {
   const SerialChain scara = SerialChain::FromDh(Scara());
+  const SerialChain scara_modified = SerialChain::FromDh(ScaraModified());
   REQUIRE(scara.JointTypes()[2] == JointType::kPrismatic);
   uint64_t state = 44;
   for (int k = 0; k < 20; ++k) {
@@ -271,6 +285,7 @@ TEST_CASE("Prismatic joint and joint offsets (SCARA closed form)", "[kinematics]
              Eigen::Vector3d(0.4 * std::cos(q[0]) + 0.3 * std::cos(q12),
                              0.4 * std::sin(q[0]) + 0.3 * std::sin(q12), 0.1 + q[2]));
     CHECK_THAT(scara.Forward(q), IsometryNear(expected, kFkRotTol, kFkTransTol));
+    CHECK_THAT(scara_modified.Forward(q), IsometryNear(expected, kFkRotTol, kFkTransTol));
   }
 }
 
