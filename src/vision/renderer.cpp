@@ -26,6 +26,7 @@ constexpr double kNearM = 1e-4;
 constexpr double kMinAbsDet = 1e-15;
 // Finite-difference step (pixels) of the per-pixel ray Jacobian used for the mip level.
 constexpr double kJacobianStepPx = 0.5;
+constexpr float kMinLevelBlend = 1.0f / 64.0f;
 
 // One mip level in the form the inner loop wants.
 struct LevelView {
@@ -62,8 +63,8 @@ inline float Bilinear(const LevelView& level, float u, float v) {
 }
 
 // Round half up after clamping to 0..255 (the value is never negative when rounded).
-inline uint8_t Quantise(double value) {
-  return static_cast<uint8_t>(std::min(std::max(value, 0.0), 255.0) + 0.5);
+inline uint8_t Quantise(float value) {
+  return static_cast<uint8_t>(std::min(std::max(value, 0.0f), 255.0f) + 0.5f);
 }
 
 // log2 for the mip level: exponent plus the least-squares cubic in the mantissa (error below
@@ -98,8 +99,13 @@ inline float Shade(const QuadSetup& setup, float x, float y, const Eigen::Vector
   if (!(lod > 0.0f)) return Bilinear(setup.levels[0], u, v);
   if (lod >= static_cast<float>(last)) return Bilinear(setup.levels[last], u, v);
   const int level = static_cast<int>(lod);
+  const float blend = lod - static_cast<float>(level);
+  // Within 1/64 of a level the other level is skipped: it would move the value by at most
+  // 1/64 of the two levels' difference, and it saves half the texel reads.
+  if (blend < kMinLevelBlend) return Bilinear(setup.levels[level], u, v);
+  if (blend > 1.0f - kMinLevelBlend) return Bilinear(setup.levels[level + 1], u, v);
   const float fine = Bilinear(setup.levels[level], u, v);
-  return fine + (lod - static_cast<float>(level)) * (Bilinear(setup.levels[level + 1], u, v) - fine);
+  return fine + blend * (Bilinear(setup.levels[level + 1], u, v) - fine);
 }
 
 // Depth test of n sub-samples against one quad: where the ray hits the quad nearer than the
@@ -125,6 +131,19 @@ void Visibility(const QuadSetup& setup, int32_t q, const float* __restrict rx,
     d[s] = hit ? w : d[s];
     id[s] = hit ? q : id[s];
   }
+}
+
+// Inverse of the standard normal CDF by Newton's method on 0.5 erfc(-z / sqrt 2).
+double InverseNormalCdf(double p) {
+  double z = 0.0;
+  for (int k = 0; k < 100; ++k) {
+    const double f = 0.5 * std::erfc(-z / std::sqrt(2.0)) - p;
+    const double density = std::exp(-0.5 * z * z) / std::sqrt(2.0 * M_PI);
+    const double step = f / density;
+    z -= step;
+    if (std::abs(step) < 1e-13) break;
+  }
+  return z;
 }
 
 // Sutherland-Hodgman clip of a convex polygon (camera frame) against z >= kNearM; returns the
@@ -196,6 +215,10 @@ Renderer::Renderer(CameraModel camera, RenderOptions options)
   samples_per_pixel_ = S * S;
   const int W = camera_.width, H = camera_.height;
   const size_t pixels = static_cast<size_t>(W) * H;
+  for (int k = 0; k < NormalQuantileTable::kSize; ++k) {
+    normal_quantile_.table[k] =
+        static_cast<float>(InverseNormalCdf((k + 0.5) / NormalQuantileTable::kSize));
+  }
   ray_x_.resize(pixels * samples_per_pixel_);
   ray_y_.resize(pixels * samples_per_pixel_);
   centre_x_.resize(pixels);
@@ -268,6 +291,9 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
       texture = &built.back();
     }
     const Eigen::Isometry3d T_cam_quad = T_cam_ref * quad.T_ref_quad;
+    // The camera centre on the +z side sees the back of the quad.
+    const double camera_z_quad = -T_cam_quad.linear().col(2).dot(T_cam_quad.translation());
+    if (!quad.two_sided && camera_z_quad >= 0.0) continue;
     const double tw = texture->mips[0].width, th = texture->mips[0].height;
     // p_cam = M (u, v, 1) for texel coordinates (u, v); a ray (x, y, 1) = p_cam / z, so
     // M^-1 (x, y, 1) = (u, v, 1) / z.
@@ -387,23 +413,10 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
   image.height = H;
   image.pixels.resize(pixels);
   uint64_t state = noise_seed;
-  const double sigma = options_.noise_sigma;
-  for (size_t p = 0; p < pixels; p += 2) {
-    // Marsaglia's polar method: a pair of independent normals from uniforms in the unit disc.
-    double n0 = 0.0, n1 = 0.0;
-    if (sigma > 0.0) {
-      double v0, v1, r2;
-      do {
-        v0 = 2.0 * core::Uniform01(&state) - 1.0;
-        v1 = 2.0 * core::Uniform01(&state) - 1.0;
-        r2 = v0 * v0 + v1 * v1;
-      } while (r2 >= 1.0 || r2 == 0.0);
-      const double factor = sigma * std::sqrt(-2.0 * std::log(r2) / r2);
-      n0 = v0 * factor;
-      n1 = v1 * factor;
-    }
-    image.pixels[p] = Quantise(out[p] + n0);
-    if (p + 1 < pixels) image.pixels[p + 1] = Quantise(out[p + 1] + n1);
+  const float sigma = static_cast<float>(options_.noise_sigma);
+  for (size_t p = 0; p < pixels; ++p) {
+    const float noise = sigma > 0.0f ? sigma * normal_quantile_(core::Uniform01(&state)) : 0.0f;
+    image.pixels[p] = Quantise(out[p] + noise);
   }
   return image;
 }

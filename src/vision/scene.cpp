@@ -112,7 +112,7 @@ void Scene::AddBox(const Eigen::Isometry3d& T_ref_box, const Eigen::Vector3d& si
       T_box_face.linear().col(1) = b;
       T_box_face.linear().col(2) = a.cross(b);
       T_box_face.translation() = n * half[k] - a * half[ka] - b * half[kb];
-      quads.push_back(TexturedQuad{T_ref_box * T_box_face, size_m[ka], size_m[kb], texture});
+      quads.push_back(TexturedQuad{T_ref_box * T_box_face, size_m[ka], size_m[kb], texture, false});
     }
   }
 }

@@ -208,6 +208,31 @@ TEST_CASE("The nearer quad occludes the farther one in either scene order", "[re
   }
 }
 
+TEST_CASE("One-sided quads are seen from the front only; box faces are", "[renderer]") {
+  RenderOptions options;
+  options.noise_sigma = 0.0;
+  const Renderer renderer(CameraModel(), options);
+  TexturedQuad quad{Eigen::Isometry3d::Identity(), 0.4, 0.4, Uniform(30), false};
+  quad.T_ref_quad.translation() = Eigen::Vector3d(-0.2, -0.2, 1.0);  // front (-z) to the camera
+  Scene scene;
+  scene.quads = {quad};
+  const auto centre = [](const GrayImage& image) { return int(image.pixels[240 * 640 + 320]); };
+  CHECK(centre(renderer.Render(scene, Eigen::Isometry3d::Identity(), 0)) == 30);
+  // The same quad flipped about its x axis: its back faces the camera.
+  scene.quads[0].T_ref_quad.linear() = test::Tilt(M_PI, 0, 0);
+  scene.quads[0].T_ref_quad.translation() = Eigen::Vector3d(-0.2, 0.2, 1.0);
+  CHECK(centre(renderer.Render(scene, Eigen::Isometry3d::Identity(), 0)) == 128);
+  scene.quads[0].two_sided = true;
+  CHECK(centre(renderer.Render(scene, Eigen::Isometry3d::Identity(), 0)) == 30);
+  // A box around the camera shows nothing (all faces seen from inside); from outside, a face.
+  Scene box;
+  box.AddBox(Eigen::Isometry3d::Identity(), Eigen::Vector3d(1, 1, 1), Uniform(60));
+  CHECK(centre(renderer.Render(box, Eigen::Isometry3d::Identity(), 0)) == 128);
+  Eigen::Isometry3d T_cam_box = Eigen::Isometry3d::Identity();
+  T_cam_box.translation() = Eigen::Vector3d(0, 0, 2.0);
+  CHECK(centre(renderer.Render(box, T_cam_box, 0)) == 60);
+}
+
 TEST_CASE("Rendering is deterministic in the seed with the configured noise", "[renderer]") {
   Scene scene;
   scene.background = 100;

@@ -66,6 +66,22 @@ class Renderer {
     float min_x, max_x, min_y, max_y;
   };
   std::vector<Tile> tiles_;
+  /// Standard normal quantiles at the midpoints of kSize equal bins, linearly interpolated:
+  /// one uniform draw per noise sample, about 5x cheaper than Box-Muller; the distribution is
+  /// the normal's up to the bins' resolution, clipped beyond +-3.84 sigma (variance 0.9998).
+  struct NormalQuantileTable {
+    static constexpr int kSize = 8192;
+    float table[kSize];
+    float operator()(double uniform01) const {
+      const double x = uniform01 * kSize - 0.5;
+      if (x <= 0.0) return table[0];
+      if (x >= kSize - 1) return table[kSize - 1];
+      const int i = static_cast<int>(x);
+      const float f = static_cast<float>(x - i);
+      return table[i] + f * (table[i + 1] - table[i]);
+    }
+  };
+  NormalQuantileTable normal_quantile_;
 };
 
 }  // namespace handeye::vision

@@ -33,12 +33,15 @@ Texture MakeTexture(GrayImage image);
 
 /// A planar textured rectangle. Its own frame `quad`: the texture's u along +x, v along +y, on
 /// the z = 0 plane; seen from the -z side the texture appears as in its image (the OpenCV
-/// convention of the target frames). Both sides are rendered.
+/// convention of the target frames).
 struct TexturedQuad {
   Eigen::Isometry3d T_ref_quad = Eigen::Isometry3d::Identity();
   double size_x_m = 0.0;  ///< metres along x, covered by the texture's width
   double size_y_m = 0.0;  ///< metres along y, covered by the texture's height
   std::shared_ptr<const Texture> texture;
+  /// Rendered from both sides (the back shows the texture mirrored); false: only from the
+  /// front (-z) side, as for the faces of a closed box, whose backs are hidden anyway.
+  bool two_sided = true;
 };
 
 /// The world to render: quads in the frame `ref`, and a uniform background (grey level) where
@@ -48,7 +51,8 @@ struct Scene {
   uint8_t background = 128;
 
   /// Adds the six faces of a box centred at the origin of T_ref_box with side lengths size_m
-  /// (metres, along the box's x, y, z); each face shows `texture` unmirrored from outside.
+  /// (metres, along the box's x, y, z); each face shows `texture` unmirrored from outside and
+  /// is one-sided (two_sided = false).
   void AddBox(const Eigen::Isometry3d& T_ref_box, const Eigen::Vector3d& size_m,
               std::shared_ptr<const Texture> texture);
 };
