@@ -266,7 +266,11 @@ Renderer::Renderer(CameraModel camera, RenderOptions options)
 }
 
 GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_ref,
-                           uint64_t noise_seed) const {
+                           uint64_t noise_seed, double exposure_scale) const {
+  if (!(exposure_scale > 0.0) || !std::isfinite(exposure_scale)) {
+    throw std::invalid_argument("Render: exposure_scale " + std::to_string(exposure_scale) +
+                                " must be positive");
+  }
   if (scene.quads.size() > static_cast<size_t>(kMaxQuads)) {
     throw std::invalid_argument("Render: " + std::to_string(scene.quads.size()) +
                                 " quads, at most " + std::to_string(kMaxQuads));
@@ -402,7 +406,8 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
     }
   }
 
-  if (options_.exposure_gain != 1.0) radiance *= options_.exposure_gain;
+  const double gain = options_.exposure_gain * exposure_scale;
+  if (gain != 1.0) radiance *= gain;
   if (options_.blur_sigma_px > 0.0) {
     cv::GaussianBlur(radiance, radiance, cv::Size(0, 0), options_.blur_sigma_px,
                      options_.blur_sigma_px, cv::BORDER_REPLICATE);

@@ -269,6 +269,11 @@ TEST_CASE("Exposure gain and blur act on the radiance", "[renderer]") {
   scene.background = 100;
   CHECK(Renderer(CameraModel(), options).Render(scene, Eigen::Isometry3d::Identity(), 0).pixels[0] ==
         150);
+  // The per-frame exposure scale multiplies the configured gain.
+  CHECK(Renderer(CameraModel(), options).Render(scene, Eigen::Isometry3d::Identity(), 0, 0.8).pixels[0] ==
+        120);
+  CHECK_THROWS_WITH(Renderer(CameraModel(), options).Render(scene, Eigen::Isometry3d::Identity(), 0, -1.0),
+                    Catch::Contains("exposure_scale"));
   // A sharp vertical edge blurred by sigma 2 px: the pixel 2 px from the edge is at
   // Phi(-1) of the step (the edge lies between two pixel centres).
   TexturedQuad right{Eigen::Isometry3d::Identity(), 1.0, 1.0, Uniform(200)};

@@ -40,11 +40,12 @@ class Renderer {
   /// Validates both (std::invalid_argument) and precomputes the sub-sample rays.
   Renderer(CameraModel camera, RenderOptions options);
 
-  /// The image of `scene` from a camera at T_cam_ref (pose of ref in cam). Throws
+  /// The image of `scene` from a camera at T_cam_ref (pose of ref in cam); exposure_scale
+  /// multiplies options().exposure_gain for this frame (exposure flicker). Throws
   /// std::invalid_argument naming the quad index for a quad without texture or with a
-  /// non-positive size.
-  GrayImage Render(const Scene& scene, const Eigen::Isometry3d& T_cam_ref,
-                   uint64_t noise_seed) const;
+  /// non-positive size, and for an exposure_scale that is not positive and finite.
+  GrayImage Render(const Scene& scene, const Eigen::Isometry3d& T_cam_ref, uint64_t noise_seed,
+                   double exposure_scale = 1.0) const;
 
   const CameraModel& camera() const { return camera_; }
   const RenderOptions& options() const { return options_; }
