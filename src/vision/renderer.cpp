@@ -245,7 +245,7 @@ Renderer::Renderer(CameraModel camera, RenderOptions options)
               ++offset;
             }
           }
-          const size_t p = static_cast<size_t>(y) * W + x;
+          const size_t p = offset / samples_per_pixel_ - 1;  // tile-major, as the rays
           const Eigen::Vector3d c = Unproject(camera_, Eigen::Vector2d(x, y));
           const Eigen::Vector2d dx =
               (Unproject(camera_, Eigen::Vector2d(x + kJacobianStepPx, y)) -
@@ -370,12 +370,13 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
       for (int x = tile.x0; x < tile.x1; ++x) {
         const size_t p = static_cast<size_t>(y) * W + x;
         const int32_t* pid = ids.data() + (y - tile.y0) * row_samples + (x - tile.x0) * SS;
+        const size_t tp = tile.sample_offset / SS + static_cast<size_t>(pid - ids.data()) / SS;
         bool uniform = true;
         for (int k = 1; k < SS; ++k) uniform &= pid[k] == pid[0];
         if (uniform) {
           out[p] = pid[0] == kNoSetup ? background
-                                      : Shade(setups[pid[0]], centre_x_[p], centre_y_[p],
-                                              J_ray_pixel_[p]);
+                                      : Shade(setups[pid[0]], centre_x_[tp], centre_y_[tp],
+                                              J_ray_pixel_[tp]);
           continue;
         }
         const size_t local = static_cast<size_t>(pid - ids.data());
@@ -398,7 +399,7 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
           const float value = id == kNoSetup
                                   ? background
                                   : Shade(setups[id], cx / static_cast<float>(n),
-                                          cy / static_cast<float>(n), J_ray_pixel_[p]);
+                                          cy / static_cast<float>(n), J_ray_pixel_[tp]);
           sum += static_cast<float>(n) * value;
         }
         out[p] = sum / static_cast<float>(SS);

@@ -57,7 +57,8 @@ class Renderer {
   /// Undistorted rays (x, y, 1) of the sub-samples, tile by tile (rows of the tile, pixels of
   /// a row, sub-samples of a pixel), so that a tile's rays are contiguous.
   std::vector<float> ray_x_, ray_y_;
-  /// Per pixel: the ray of its centre and the Jacobian d(ray x, y) / d(pixel x, y), row-major.
+  /// Per pixel, in the tiles' order like the rays: the ray of its centre and the Jacobian
+  /// d(ray x, y) / d(pixel x, y), row-major.
   std::vector<float> centre_x_, centre_y_;
   std::vector<Eigen::Vector4f> J_ray_pixel_;
   /// Tiles of kTile x kTile pixels: the bounding box of their sub-sample rays.
