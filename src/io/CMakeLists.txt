@@ -6,5 +6,6 @@ handeye_module(io
     lcm_log.cpp
     lcm_messages.cpp
     pose_file.cpp
+    scenario_file.cpp
   PUBLIC_LIBS handeye::core handeye::robot handeye::vision
   PRIVATE_LIBS nlohmann_json::nlohmann_json yaml-cpp handeye::lcmtypes)

@@ -5,12 +5,14 @@ add_executable(handeye_io_tests
   lcm_log_test.cpp
   lcm_messages_test.cpp
   pose_file_test.cpp
+  scenario_file_test.cpp
 )
 target_link_libraries(handeye_io_tests PRIVATE handeye_test_support handeye::io
                                                nlohmann_json::nlohmann_json handeye::warnings
                                                handeye::lcmtypes)
 # The generated Python packages and the script that encodes the shared fixture with them.
 target_compile_definitions(handeye_io_tests PRIVATE
+  HANDEYE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   HANDEYE_LCMTYPES_PYTHON_DIR="${HANDEYE_LCMTYPES_PYTHON_DIR}"
   HANDEYE_LCM_PYTHON_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/lcm_python_encode.py")
 # [udpm] tests are hidden ([.]) and excluded here as well: they send multicast, so they run

@@ -1,0 +1,138 @@
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "handeye/core/motion.h"
+#include "handeye/io/pose_file.h"
+#include "handeye/robot/joint_trajectory.h"
+#include "handeye/robot/kinematics.h"
+#include "handeye/vision/camera_model.h"
+#include "handeye/vision/image.h"
+#include "handeye/vision/renderer.h"
+#include "handeye/vision/scene.h"
+
+namespace handeye::io {
+
+/// Which robot, as a scenario or a daemon configuration names it (YAML section `robot`).
+struct RobotConfig {
+  enum class Source { kDh, kUrdf };
+  Source source = Source::kDh;
+  robot::DhTable dh;          ///< when source == kDh
+  std::string urdf_path;      ///< when source == kUrdf; resolved against the YAML file's folder
+  std::string base_link;      ///< URDF chain start
+  std::string tip_link;       ///< URDF chain end (the flange)
+  Eigen::Isometry3d T_flange_tool = Eigen::Isometry3d::Identity();  ///< optional fixed tool
+};
+
+/// The serial chain the configuration describes (tool included). Throws
+/// robot::KinematicsError or std::invalid_argument naming what is wrong.
+robot::SerialChain BuildChain(const RobotConfig& config);
+
+/// The simulated joint-state stream (YAML section `joint_states`).
+struct JointStreamConfig {
+  std::string channel = "JOINT_STATES";
+  double rate_hz = 250.0;
+  double encoder_noise_rad = 0.0;  ///< Gaussian, 1 sigma, added per joint per message (m for prismatic)
+};
+
+/// The simulated camera (YAML section `camera`).
+struct CameraStreamConfig {
+  vision::CameraModel model;
+  vision::RenderOptions render;
+  std::string channel = "CAMERA";
+  vision::PixelFormat format = vision::PixelFormat::kMjpeg;
+  int jpeg_quality = 90;
+  double frame_rate_hz = 30.0;
+  /// Camera stamp minus robot-clock time of the same instant, microseconds.
+  int64_t clock_offset_us = 0;
+  /// Per-frame exposure gain ~ N(render.exposure_gain, exposure_noise) (relative, 1 sigma).
+  double exposure_noise = 0.0;
+  /// Probability that a frame is lost (never published).
+  double drop_probability = 0.0;
+};
+
+/// A chessboard, AprilTag or textured object placed in the scene frame `ref`.
+struct ChessboardPlacement {
+  vision::ChessboardTarget target;
+  Eigen::Isometry3d T_ref_target = Eigen::Isometry3d::Identity();
+};
+struct AprilTagPlacement {
+  vision::AprilTagTarget target;
+  Eigen::Isometry3d T_ref_target = Eigen::Isometry3d::Identity();
+};
+struct TexturedObject {
+  bool is_box = true;              ///< a box (size_m = x, y, z) or a plane (size_m = x, y)
+  Eigen::Vector3d size_m = Eigen::Vector3d::Zero();
+  /// The object's centre and axes in ref (a plane spans x and y of its frame).
+  Eigen::Isometry3d T_ref_object = Eigen::Isometry3d::Identity();
+  uint64_t texture_seed = 0;
+};
+
+/// The scene (YAML section `scene`). `ref` is the scene frame: fixed in the robot base for
+/// eye-in-hand, riding on the flange for eye-to-hand.
+struct SceneConfig {
+  /// T_base_ref (eye-in-hand) or T_ee_ref (eye-to-hand); when not given, the scene is placed
+  /// view_distance_m in front of the camera at the home configuration, facing it.
+  bool has_pose = false;
+  Eigen::Isometry3d T_hand_ref = Eigen::Isometry3d::Identity();
+  double view_distance_m = 0.5;
+  std::vector<ChessboardPlacement> chessboards;
+  std::vector<AprilTagPlacement> apriltags;
+  std::vector<TexturedObject> objects;
+  int background = 128;  ///< grey level where nothing is hit
+};
+
+/// Motion presets: the cases of the paper's Table 1 and a typical calibration routine.
+enum class MotionPreset {
+  kNone,                ///< explicit joint waypoints
+  kGeneral,             ///< rotations about varied axes with translations: everything observable
+  kPureTranslation,     ///< constant flange orientation: R_X only
+  kPureRotation,        ///< rotations about the flange origin: R_X, t_X decoupled
+  kSingleAxis,          ///< rotations about one base axis (planar motion): t_X up to a line
+  kCalibrationRoutine,  ///< 15-20 well-spread views of the scene with dwell
+};
+/// "none", "general", "pure_translation", "pure_rotation", "single_axis", "calibration_routine".
+const char* ToString(MotionPreset preset);
+
+/// The robot motion (YAML section `trajectory`).
+struct TrajectoryConfig {
+  robot::TrajectoryProfile profile = robot::TrajectoryProfile::kQuintic;
+  Eigen::VectorXd home;               ///< joints, rad or m: the start and the preset's centre
+  MotionPreset preset = MotionPreset::kCalibrationRoutine;
+  int stations = 15;                  ///< preset stations after home
+  double move_s = 2.0;                ///< preset: time per move
+  double dwell_s = 1.0;               ///< preset: rest at each station
+  double max_angle_deg = 20.0;        ///< preset: largest rotation from the home view
+  double max_translation_m = 0.10;    ///< preset: largest translation from the home view
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< single_axis: the common axis, base frame
+  std::vector<robot::JointWaypoint> waypoints;      ///< preset none
+};
+
+/// A synthetic world for `handeye synth` (documented in config/scenarios/README.md).
+struct Scenario {
+  std::string path;         ///< where it was read from
+  std::string text;         ///< the file as read, echoed into truth.json
+  uint64_t seed = 1;
+  core::Setup setup = core::Setup::kEyeInHand;
+  /// The true hand-eye transform: T_ee_cam (eye-in-hand) or T_base_cam (eye-to-hand).
+  Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
+  RobotConfig robot;
+  JointStreamConfig joint_states;
+  CameraStreamConfig camera;
+  SceneConfig scene;
+  TrajectoryConfig trajectory;
+};
+
+/// Parses a scenario. Every problem (unknown key, missing key, wrong type, bad value, joint
+/// count mismatches) is reported with the file and line of the key; throws InputError listing
+/// all of them. Relative file names (robot.urdf.file) are resolved against path's folder.
+Scenario ParseScenario(const std::string& text, const std::string& path);
+
+/// Reads and parses the file at path; an unreadable file is an InputError naming it.
+Scenario ReadScenarioFile(const std::string& path);
+
+}  // namespace handeye::io

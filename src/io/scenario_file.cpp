@@ -1,0 +1,627 @@
+#include "handeye/io/scenario_file.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <initializer_list>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <yaml-cpp/yaml.h>
+
+namespace handeye::io {
+namespace {
+
+constexpr double kDegToRad = M_PI / 180.0;
+
+// Collects every problem of one YAML document with the line of the offending node, so that a
+// user fixes them all in one pass. Values are checked where they are read.
+class YamlReader {
+ public:
+  explicit YamlReader(std::string path) : path_(std::move(path)) {}
+
+  void Problem(const YAML::Node& node, const std::string& reason) {
+    problems_.push_back({path_, Line(node), reason});
+  }
+  std::vector<InputProblem>& problems() { return problems_; }
+  const std::string& path() const { return path_; }
+
+  // Every key of `map` must be one of `allowed`; `where` names the section ("camera").
+  void CheckKeys(const YAML::Node& map, const std::string& where,
+                 std::initializer_list<const char*> allowed) {
+    if (!map.IsMap()) return;
+    for (const auto& entry : map) {
+      const std::string key = entry.first.Scalar();
+      bool known = false;
+      std::string list;
+      for (const char* a : allowed) {
+        known = known || key == a;
+        list += list.empty() ? a : std::string(", ") + a;
+      }
+      if (!known) {
+        Problem(entry.first, "unknown key '" + Join(where, key) + "' (expected one of: " + list + ")");
+      }
+    }
+  }
+
+  // A section that must be a map when present; returns an undefined-like empty node otherwise.
+  YAML::Node Section(const YAML::Node& parent, const char* key, const std::string& where,
+                     bool required) {
+    const YAML::Node node = parent.IsMap() ? parent[key] : YAML::Node();
+    if (!node.IsDefined() || node.IsNull()) {
+      if (required) Problem(parent, "missing key '" + Join(where, key) + "'");
+      return YAML::Node(YAML::NodeType::Undefined);
+    }
+    if (!node.IsMap()) {
+      Problem(node, "'" + Join(where, key) + "' must be a map");
+      return YAML::Node(YAML::NodeType::Undefined);
+    }
+    return node;
+  }
+
+  // Reads a scalar when the key is present (false when absent or bad).
+  template <typename T>
+  bool Read(const YAML::Node& map, const char* key, const std::string& where, T* out) {
+    if (!map.IsMap()) return false;
+    const YAML::Node node = map[key];
+    if (!node.IsDefined() || node.IsNull()) return false;
+    return Convert(node, Join(where, key), out);
+  }
+
+  template <typename T>
+  bool Require(const YAML::Node& map, const char* key, const std::string& where, T* out) {
+    if (!map.IsMap() || !map[key].IsDefined() || map[key].IsNull()) {
+      Problem(map, "missing key '" + Join(where, key) + "'");
+      return false;
+    }
+    return Read(map, key, where, out);
+  }
+
+  // A finite double in [lo, hi].
+  bool ReadNumber(const YAML::Node& map, const char* key, const std::string& where, double* out,
+                  double lo, double hi, bool required = false) {
+    double value = 0.0;
+    const bool present = required ? Require(map, key, where, &value) : Read(map, key, where, &value);
+    if (!present) return false;
+    if (!(value >= lo && value <= hi)) {
+      std::ostringstream s;
+      s << "'" << Join(where, key) << "' = " << value << " is outside [" << lo << ", " << hi << "]";
+      Problem(map[key], s.str());
+      return false;
+    }
+    *out = value;
+    return true;
+  }
+
+  bool ReadInt(const YAML::Node& map, const char* key, const std::string& where, int64_t* out,
+               int64_t lo, int64_t hi, bool required = false) {
+    int64_t value = 0;
+    const bool present = required ? Require(map, key, where, &value) : Read(map, key, where, &value);
+    if (!present) return false;
+    if (value < lo || value > hi) {
+      Problem(map[key], "'" + Join(where, key) + "' = " + std::to_string(value) + " is outside [" +
+                            std::to_string(lo) + ", " + std::to_string(hi) + "]");
+      return false;
+    }
+    *out = value;
+    return true;
+  }
+
+  // A sequence of exactly n finite numbers (n < 0: any length >= 1).
+  bool ReadVector(const YAML::Node& map, const char* key, const std::string& where, int n,
+                  Eigen::VectorXd* out, bool required = false) {
+    if (!map.IsMap()) return false;
+    const YAML::Node node = map[key];
+    if (!node.IsDefined() || node.IsNull()) {
+      if (required) Problem(map, "missing key '" + Join(where, key) + "'");
+      return false;
+    }
+    return ConvertVector(node, Join(where, key), n, out);
+  }
+
+  bool ConvertVector(const YAML::Node& node, const std::string& name, int n, Eigen::VectorXd* out) {
+    if (!node.IsSequence() || (n >= 0 && static_cast<int>(node.size()) != n) ||
+        (n < 0 && node.size() == 0)) {
+      Problem(node, "'" + name + "' must be a list of " +
+                        (n >= 0 ? std::to_string(n) : std::string("one or more")) + " numbers");
+      return false;
+    }
+    Eigen::VectorXd v(static_cast<Eigen::Index>(node.size()));
+    bool ok = true;
+    for (size_t i = 0; i < node.size(); ++i) {
+      double x = 0.0;
+      if (!Convert(node[i], name + "[" + std::to_string(i) + "]", &x)) {
+        ok = false;
+      } else {
+        v[static_cast<Eigen::Index>(i)] = x;
+      }
+    }
+    if (ok) *out = v;
+    return ok;
+  }
+
+  // A pose map {translation_m: [x, y, z], rpy_deg: [r, p, y] | quaternion_wxyz: [w, x, y, z]}.
+  bool ReadPose(const YAML::Node& map, const char* key, const std::string& where,
+                Eigen::Isometry3d* out, bool required = false) {
+    const YAML::Node node = Section(map, key, where, required);
+    if (!node.IsDefined()) return false;
+    const std::string name = Join(where, key);
+    CheckKeys(node, name, {"translation_m", "rpy_deg", "quaternion_wxyz"});
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    Eigen::VectorXd t;
+    bool ok = true;
+    if (ReadVector(node, "translation_m", name, 3, &t)) {
+      T.translation() = t;
+    } else if (node["translation_m"].IsDefined()) {
+      ok = false;
+    }
+    const bool has_rpy = node["rpy_deg"].IsDefined();
+    const bool has_quaternion = node["quaternion_wxyz"].IsDefined();
+    if (has_rpy && has_quaternion) {
+      Problem(node, "'" + name + "' has both rpy_deg and quaternion_wxyz; give one");
+      return false;
+    }
+    Eigen::VectorXd r;
+    if (has_rpy) {
+      if (!ReadVector(node, "rpy_deg", name, 3, &r)) return false;
+      T.linear() = RpyToRotation(r * kDegToRad);
+    } else if (has_quaternion) {
+      if (!ReadVector(node, "quaternion_wxyz", name, 4, &r)) return false;
+      const double norm = r.norm();
+      if (std::abs(norm - 1.0) > 1e-3) {
+        Problem(node["quaternion_wxyz"], "'" + name + ".quaternion_wxyz' has norm " +
+                                             std::to_string(norm) + " (must be 1 within 1e-3)");
+        return false;
+      }
+      T.linear() = Eigen::Quaterniond(r[0], r[1], r[2], r[3]).normalized().toRotationMatrix();
+    }
+    if (ok) *out = T;
+    return ok;
+  }
+
+  // One of `names` (the index of the match).
+  bool ReadChoice(const YAML::Node& map, const char* key, const std::string& where,
+                  const std::vector<std::string>& names, int* out) {
+    std::string value;
+    if (!Read(map, key, where, &value)) return false;
+    for (size_t i = 0; i < names.size(); ++i) {
+      if (value == names[i]) {
+        *out = static_cast<int>(i);
+        return true;
+      }
+    }
+    std::string list;
+    for (const std::string& n : names) list += (list.empty() ? "" : ", ") + n;
+    Problem(map[key], "'" + Join(where, key) + "' = '" + value + "' is not one of: " + list);
+    return false;
+  }
+
+  static std::string Join(const std::string& where, const std::string& key) {
+    return where.empty() ? key : where + "." + key;
+  }
+
+  // Roll about x, then pitch about y, then yaw about z, all about fixed axes (URDF's rpy).
+  static Eigen::Matrix3d RpyToRotation(const Eigen::Vector3d& rpy) {
+    return (Eigen::AngleAxisd(rpy[2], Eigen::Vector3d::UnitZ()) *
+            Eigen::AngleAxisd(rpy[1], Eigen::Vector3d::UnitY()) *
+            Eigen::AngleAxisd(rpy[0], Eigen::Vector3d::UnitX()))
+        .toRotationMatrix();
+  }
+
+ private:
+  static int Line(const YAML::Node& node) {
+    const YAML::Mark mark = node.Mark();
+    return mark.line >= 0 ? mark.line + 1 : 0;
+  }
+
+  template <typename T>
+  bool Convert(const YAML::Node& node, const std::string& name, T* out) {
+    if (!node.IsScalar()) {
+      Problem(node, "'" + name + "' must be a " + TypeName<T>());
+      return false;
+    }
+    try {
+      const T value = node.as<T>();
+      if constexpr (std::is_floating_point_v<T>) {
+        if (!std::isfinite(value)) {
+          Problem(node, "'" + name + "' = " + node.Scalar() + " is not a finite number");
+          return false;
+        }
+      }
+      *out = value;
+      return true;
+    } catch (const YAML::Exception&) {
+      Problem(node, "'" + name + "' = '" + node.Scalar() + "' is not a " + TypeName<T>());
+      return false;
+    }
+  }
+
+  template <typename T>
+  static const char* TypeName() {
+    if constexpr (std::is_same_v<T, std::string>) return "string";
+    if constexpr (std::is_same_v<T, bool>) return "boolean";
+    if constexpr (std::is_integral_v<T>) return "integer";
+    return "number";
+  }
+
+  std::string path_;
+  std::vector<InputProblem> problems_;
+};
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+void ReadRobot(YamlReader& y, const YAML::Node& root, const std::filesystem::path& folder,
+               RobotConfig* robot) {
+  const YAML::Node node = y.Section(root, "robot", "", true);
+  if (!node.IsDefined()) return;
+  y.CheckKeys(node, "robot", {"dh", "urdf", "tool"});
+  y.ReadPose(node, "tool", "robot", &robot->T_flange_tool);
+  const bool has_dh = node["dh"].IsDefined();
+  const bool has_urdf = node["urdf"].IsDefined();
+  if (has_dh == has_urdf) {
+    y.Problem(node, "'robot' needs exactly one of 'dh' and 'urdf'");
+    return;
+  }
+  if (has_urdf) {
+    robot->source = RobotConfig::Source::kUrdf;
+    const YAML::Node urdf = y.Section(node, "urdf", "robot", true);
+    if (!urdf.IsDefined()) return;
+    y.CheckKeys(urdf, "robot.urdf", {"file", "base_link", "tip_link"});
+    std::string file;
+    if (y.Require(urdf, "file", "robot.urdf", &file)) {
+      const std::filesystem::path p(file);
+      robot->urdf_path = p.is_absolute() ? p.string() : (folder / p).lexically_normal().string();
+    }
+    y.Require(urdf, "base_link", "robot.urdf", &robot->base_link);
+    y.Require(urdf, "tip_link", "robot.urdf", &robot->tip_link);
+    return;
+  }
+  robot->source = RobotConfig::Source::kDh;
+  const YAML::Node dh = y.Section(node, "dh", "robot", true);
+  if (!dh.IsDefined()) return;
+  y.CheckKeys(dh, "robot.dh", {"convention", "base", "flange", "joints"});
+  int convention = 0;
+  if (y.ReadChoice(dh, "convention", "robot.dh", {"standard", "modified"}, &convention)) {
+    robot->dh.convention = convention == 0 ? robot::DhConvention::kStandard
+                                           : robot::DhConvention::kModified;
+  } else if (!dh["convention"].IsDefined()) {
+    y.Problem(dh, "missing key 'robot.dh.convention' (standard or modified)");
+  }
+  y.ReadPose(dh, "base", "robot.dh", &robot->dh.T_base_link0);
+  y.ReadPose(dh, "flange", "robot.dh", &robot->dh.T_last_flange);
+  const YAML::Node joints = dh["joints"];
+  if (!joints.IsDefined() || !joints.IsSequence() || joints.size() == 0) {
+    y.Problem(joints.IsDefined() ? joints : dh, "'robot.dh.joints' must be a non-empty list");
+    return;
+  }
+  for (size_t i = 0; i < joints.size(); ++i) {
+    const YAML::Node j = joints[i];
+    const std::string where = "robot.dh.joints[" + std::to_string(i) + "]";
+    if (!j.IsMap()) {
+      y.Problem(j, "'" + where + "' must be a map");
+      continue;
+    }
+    y.CheckKeys(j, where, {"name", "type", "a_m", "alpha_deg", "d_m", "theta_deg",
+                           "lower", "upper"});
+    robot::DhJoint joint;
+    y.Require(j, "name", where, &joint.name);
+    int type = 0;
+    if (y.ReadChoice(j, "type", where, {"revolute", "prismatic"}, &type)) {
+      joint.type = type == 0 ? robot::JointType::kRevolute : robot::JointType::kPrismatic;
+    }
+    double alpha_deg = 0.0;
+    double theta_deg = 0.0;
+    y.ReadNumber(j, "a_m", where, &joint.a_m, -100.0, 100.0);
+    y.ReadNumber(j, "alpha_deg", where, &alpha_deg, -360.0, 360.0);
+    y.ReadNumber(j, "d_m", where, &joint.d_m, -100.0, 100.0);
+    y.ReadNumber(j, "theta_deg", where, &theta_deg, -360.0, 360.0);
+    joint.alpha_rad = alpha_deg * kDegToRad;
+    joint.theta_rad = theta_deg * kDegToRad;
+    // Limits are in the joint's unit: degrees for revolute joints, metres for prismatic ones.
+    const double unit = joint.type == robot::JointType::kRevolute ? kDegToRad : 1.0;
+    double lower = -kInf;
+    double upper = kInf;
+    if (y.ReadNumber(j, "lower", where, &lower, -1e6, 1e6)) joint.lower = lower * unit;
+    if (y.ReadNumber(j, "upper", where, &upper, -1e6, 1e6)) joint.upper = upper * unit;
+    if (joint.lower > joint.upper) {
+      y.Problem(j, "'" + where + "': lower limit above upper limit");
+    }
+    robot->dh.joints.push_back(joint);
+  }
+}
+
+void ReadJointStream(YamlReader& y, const YAML::Node& root, JointStreamConfig* js) {
+  const YAML::Node node = y.Section(root, "joint_states", "", false);
+  if (!node.IsDefined()) return;
+  const std::string w = "joint_states";
+  y.CheckKeys(node, w, {"channel", "rate_hz", "encoder_noise_rad"});
+  y.Read(node, "channel", w, &js->channel);
+  y.ReadNumber(node, "rate_hz", w, &js->rate_hz, 1.0, 10000.0);
+  y.ReadNumber(node, "encoder_noise_rad", w, &js->encoder_noise_rad, 0.0, 0.1);
+}
+
+void ReadCamera(YamlReader& y, const YAML::Node& root, CameraStreamConfig* cam) {
+  const YAML::Node node = y.Section(root, "camera", "", true);
+  if (!node.IsDefined()) return;
+  const std::string w = "camera";
+  y.CheckKeys(node, w, {"width", "height", "fx", "fy", "cx", "cy", "distortion", "frame_rate_hz",
+                        "channel", "format", "jpeg_quality", "clock_offset_us", "exposure_gain",
+                        "exposure_noise", "noise_sigma", "blur_sigma_px", "supersampling",
+                        "drop_probability"});
+  vision::CameraModel& m = cam->model;
+  int64_t width = m.width;
+  int64_t height = m.height;
+  if (y.ReadInt(node, "width", w, &width, 16, 8192)) m.width = static_cast<int>(width);
+  if (y.ReadInt(node, "height", w, &height, 16, 8192)) m.height = static_cast<int>(height);
+  y.ReadNumber(node, "fx", w, &m.fx, 1.0, 1e5, true);
+  y.ReadNumber(node, "fy", w, &m.fy, 1.0, 1e5, true);
+  y.ReadNumber(node, "cx", w, &m.cx, -1e4, 1e4, true);
+  y.ReadNumber(node, "cy", w, &m.cy, -1e4, 1e4, true);
+  Eigen::VectorXd d;
+  if (y.ReadVector(node, "distortion", w, 5, &d)) m.distortion = d;
+  y.ReadNumber(node, "frame_rate_hz", w, &cam->frame_rate_hz, 0.1, 1000.0);
+  y.Read(node, "channel", w, &cam->channel);
+  int format = 0;
+  if (y.ReadChoice(node, "format", w, {"gray", "rgb", "bgr", "mjpeg"}, &format)) {
+    const vision::PixelFormat formats[] = {vision::PixelFormat::kGray, vision::PixelFormat::kRgb,
+                                           vision::PixelFormat::kBgr, vision::PixelFormat::kMjpeg};
+    cam->format = formats[format];
+  }
+  int64_t quality = cam->jpeg_quality;
+  if (y.ReadInt(node, "jpeg_quality", w, &quality, 1, 100)) cam->jpeg_quality = static_cast<int>(quality);
+  y.ReadInt(node, "clock_offset_us", w, &cam->clock_offset_us, -60'000'000, 60'000'000);
+  y.ReadNumber(node, "exposure_gain", w, &cam->render.exposure_gain, 0.01, 100.0);
+  y.ReadNumber(node, "exposure_noise", w, &cam->exposure_noise, 0.0, 1.0);
+  y.ReadNumber(node, "noise_sigma", w, &cam->render.noise_sigma, 0.0, 100.0);
+  y.ReadNumber(node, "blur_sigma_px", w, &cam->render.blur_sigma_px, 0.0, 20.0);
+  int64_t ss = cam->render.supersampling;
+  if (y.ReadInt(node, "supersampling", w, &ss, 1, 8)) cam->render.supersampling = static_cast<int>(ss);
+  y.ReadNumber(node, "drop_probability", w, &cam->drop_probability, 0.0, 0.99);
+}
+
+void ReadScene(YamlReader& y, const YAML::Node& root, SceneConfig* scene) {
+  const YAML::Node node = y.Section(root, "scene", "", true);
+  if (!node.IsDefined()) return;
+  const std::string w = "scene";
+  y.CheckKeys(node, w, {"pose", "view_distance_m", "background", "chessboards", "apriltags",
+                        "boxes", "planes"});
+  scene->has_pose = y.ReadPose(node, "pose", w, &scene->T_hand_ref);
+  y.ReadNumber(node, "view_distance_m", w, &scene->view_distance_m, 0.05, 20.0);
+  int64_t background = scene->background;
+  if (y.ReadInt(node, "background", w, &background, 0, 255)) scene->background = static_cast<int>(background);
+
+  // Each list entry is a map; `read` fills one element from it.
+  auto each = [&](const char* key, auto read) {
+    const YAML::Node list = node[key];
+    if (!list.IsDefined() || list.IsNull()) return;
+    if (!list.IsSequence()) {
+      y.Problem(list, "'scene." + std::string(key) + "' must be a list");
+      return;
+    }
+    for (size_t i = 0; i < list.size(); ++i) {
+      const std::string where = "scene." + std::string(key) + "[" + std::to_string(i) + "]";
+      if (!list[i].IsMap()) {
+        y.Problem(list[i], "'" + where + "' must be a map");
+        continue;
+      }
+      read(list[i], where);
+    }
+  };
+  each("chessboards", [&](const YAML::Node& e, const std::string& where) {
+    y.CheckKeys(e, where, {"inner_cols", "inner_rows", "square_m", "margin_squares", "pose"});
+    ChessboardPlacement c;
+    int64_t cols = 0;
+    int64_t rows = 0;
+    if (y.ReadInt(e, "inner_cols", where, &cols, 2, 100, true)) c.target.inner_cols = static_cast<int>(cols);
+    if (y.ReadInt(e, "inner_rows", where, &rows, 2, 100, true)) c.target.inner_rows = static_cast<int>(rows);
+    y.ReadNumber(e, "square_m", where, &c.target.square_m, 1e-3, 1.0, true);
+    y.ReadNumber(e, "margin_squares", where, &c.target.margin_squares, 0.0, 10.0);
+    y.ReadPose(e, "pose", where, &c.T_ref_target);
+    try {
+      c.target.Validate();
+    } catch (const std::invalid_argument& error) {
+      y.Problem(e, "'" + where + "': " + error.what());
+    }
+    scene->chessboards.push_back(c);
+  });
+  each("apriltags", [&](const YAML::Node& e, const std::string& where) {
+    y.CheckKeys(e, where, {"id", "size_m", "pose"});
+    AprilTagPlacement a;
+    int64_t id = 0;
+    if (y.ReadInt(e, "id", where, &id, 0, 586, true)) a.target.id = static_cast<int>(id);
+    y.ReadNumber(e, "size_m", where, &a.target.size_m, 1e-3, 2.0, true);
+    y.ReadPose(e, "pose", where, &a.T_ref_target);
+    scene->apriltags.push_back(a);
+  });
+  auto object = [&](bool is_box) {
+    return [&, is_box](const YAML::Node& e, const std::string& where) {
+      y.CheckKeys(e, where, {"size_m", "pose", "texture_seed"});
+      TexturedObject o;
+      o.is_box = is_box;
+      Eigen::VectorXd size;
+      if (y.ReadVector(e, "size_m", where, is_box ? 3 : 2, &size, true)) {
+        if ((size.array() <= 0.0).any()) {
+          y.Problem(e["size_m"], "'" + where + ".size_m' must be positive");
+        }
+        o.size_m.head(size.size()) = size;
+      }
+      y.ReadPose(e, "pose", where, &o.T_ref_object);
+      int64_t seed = 0;
+      if (y.ReadInt(e, "texture_seed", where, &seed, 0, std::numeric_limits<int64_t>::max())) {
+        o.texture_seed = static_cast<uint64_t>(seed);
+      }
+      scene->objects.push_back(o);
+    };
+  };
+  each("boxes", object(true));
+  each("planes", object(false));
+  if (scene->chessboards.empty() && scene->apriltags.empty() && scene->objects.empty()) {
+    y.Problem(node, "'scene' has nothing to see: give chessboards, apriltags, boxes or planes");
+  }
+}
+
+void ReadTrajectory(YamlReader& y, const YAML::Node& root, TrajectoryConfig* traj) {
+  const YAML::Node node = y.Section(root, "trajectory", "", true);
+  if (!node.IsDefined()) return;
+  const std::string w = "trajectory";
+  y.CheckKeys(node, w, {"profile", "home_deg", "home", "preset", "stations", "move_s", "dwell_s",
+                        "max_angle_deg", "max_translation_m", "axis", "waypoints"});
+  int profile = 0;
+  if (y.ReadChoice(node, "profile", w, {"quintic", "continuous"}, &profile)) {
+    traj->profile = profile == 0 ? robot::TrajectoryProfile::kQuintic
+                                 : robot::TrajectoryProfile::kContinuous;
+  }
+  const bool has_deg = node["home_deg"].IsDefined();
+  const bool has_raw = node["home"].IsDefined();
+  if (has_deg == has_raw) {
+    y.Problem(node, "'trajectory' needs exactly one of 'home_deg' (revolute joints in degrees) "
+                    "and 'home' (radians / metres)");
+  } else if (has_deg) {
+    if (y.ReadVector(node, "home_deg", w, -1, &traj->home)) traj->home *= kDegToRad;
+  } else {
+    y.ReadVector(node, "home", w, -1, &traj->home);
+  }
+  int preset = static_cast<int>(traj->preset);
+  if (y.ReadChoice(node, "preset", w, {"none", "general", "pure_translation", "pure_rotation",
+                                       "single_axis", "calibration_routine"}, &preset)) {
+    traj->preset = static_cast<MotionPreset>(preset);
+  }
+  int64_t stations = traj->stations;
+  if (y.ReadInt(node, "stations", w, &stations, 2, 1000)) traj->stations = static_cast<int>(stations);
+  y.ReadNumber(node, "move_s", w, &traj->move_s, 0.05, 600.0);
+  y.ReadNumber(node, "dwell_s", w, &traj->dwell_s, 0.0, 600.0);
+  y.ReadNumber(node, "max_angle_deg", w, &traj->max_angle_deg, 0.0, 90.0);
+  y.ReadNumber(node, "max_translation_m", w, &traj->max_translation_m, 0.0, 2.0);
+  Eigen::VectorXd axis;
+  if (y.ReadVector(node, "axis", w, 3, &axis)) {
+    if (axis.norm() < 1e-9) {
+      y.Problem(node["axis"], "'trajectory.axis' must not be zero");
+    } else {
+      traj->axis = axis.normalized();
+    }
+  }
+  const YAML::Node waypoints = node["waypoints"];
+  if (traj->preset == MotionPreset::kNone) {
+    if (!waypoints.IsDefined() || !waypoints.IsSequence() || waypoints.size() == 0) {
+      y.Problem(waypoints.IsDefined() ? waypoints : node,
+                "'trajectory.waypoints' must be a non-empty list when preset is none");
+      return;
+    }
+    for (size_t i = 0; i < waypoints.size(); ++i) {
+      const YAML::Node e = waypoints[i];
+      const std::string where = "trajectory.waypoints[" + std::to_string(i) + "]";
+      if (!e.IsMap()) {
+        y.Problem(e, "'" + where + "' must be a map");
+        continue;
+      }
+      y.CheckKeys(e, where, {"q_deg", "q", "move_s", "dwell_s"});
+      robot::JointWaypoint wp;
+      if (e["q_deg"].IsDefined() == e["q"].IsDefined()) {
+        y.Problem(e, "'" + where + "' needs exactly one of 'q_deg' and 'q'");
+      } else if (e["q_deg"].IsDefined()) {
+        if (y.ReadVector(e, "q_deg", where, -1, &wp.q)) wp.q *= kDegToRad;
+      } else {
+        y.ReadVector(e, "q", where, -1, &wp.q);
+      }
+      y.ReadNumber(e, "move_s", where, &wp.move_s, 0.05, 600.0);
+      y.ReadNumber(e, "dwell_s", where, &wp.dwell_s, 0.0, 600.0);
+      traj->waypoints.push_back(wp);
+    }
+  } else if (waypoints.IsDefined()) {
+    y.Problem(waypoints, "'trajectory.waypoints' is only used with preset none");
+  }
+}
+
+// Cross-section checks: joint counts against the DH table (a URDF is checked when loaded).
+void CheckConsistency(YamlReader& y, const YAML::Node& root, const Scenario& s) {
+  if (s.robot.source != RobotConfig::Source::kDh || s.robot.dh.joints.empty()) return;
+  const Eigen::Index n = static_cast<Eigen::Index>(s.robot.dh.joints.size());
+  const YAML::Node traj = root["trajectory"];
+  if (s.trajectory.home.size() != 0 && s.trajectory.home.size() != n) {
+    y.Problem(traj["home_deg"].IsDefined() ? traj["home_deg"] : traj["home"],
+              "'trajectory.home' has " + std::to_string(s.trajectory.home.size()) +
+                  " joints but robot.dh.joints has " + std::to_string(n));
+  }
+  for (size_t i = 0; i < s.trajectory.waypoints.size(); ++i) {
+    const Eigen::Index m = s.trajectory.waypoints[i].q.size();
+    if (m != 0 && m != n) {
+      y.Problem(traj["waypoints"][i], "'trajectory.waypoints[" + std::to_string(i) + "]' has " +
+                                          std::to_string(m) + " joints but robot.dh.joints has " +
+                                          std::to_string(n));
+    }
+  }
+}
+
+}  // namespace
+
+const char* ToString(MotionPreset preset) {
+  switch (preset) {
+    case MotionPreset::kNone: return "none";
+    case MotionPreset::kGeneral: return "general";
+    case MotionPreset::kPureTranslation: return "pure_translation";
+    case MotionPreset::kPureRotation: return "pure_rotation";
+    case MotionPreset::kSingleAxis: return "single_axis";
+    case MotionPreset::kCalibrationRoutine: return "calibration_routine";
+  }
+  return "?";
+}
+
+robot::SerialChain BuildChain(const RobotConfig& config) {
+  robot::SerialChain chain =
+      config.source == RobotConfig::Source::kDh
+          ? robot::SerialChain::FromDh(config.dh)
+          : robot::SerialChain::FromUrdfFile(config.urdf_path, config.base_link, config.tip_link);
+  chain.SetTool(config.T_flange_tool);
+  return chain;
+}
+
+Scenario ParseScenario(const std::string& text, const std::string& path) {
+  YamlReader y(path);
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw InputError({{path, e.mark.line >= 0 ? e.mark.line + 1 : 0, "malformed YAML: " + e.msg}});
+  }
+  if (!root.IsMap()) {
+    throw InputError({{path, 0, "a scenario must be a YAML map (see config/scenarios/README.md)"}});
+  }
+  Scenario s;
+  s.path = path;
+  s.text = text;
+  y.CheckKeys(root, "", {"seed", "setup", "hand_eye", "robot", "joint_states", "camera", "scene",
+                         "trajectory"});
+  int64_t seed = 1;
+  if (y.ReadInt(root, "seed", "", &seed, 0, std::numeric_limits<int64_t>::max())) {
+    s.seed = static_cast<uint64_t>(seed);
+  }
+  int setup = 0;
+  if (y.ReadChoice(root, "setup", "", {"eye-in-hand", "eye-to-hand"}, &setup)) {
+    s.setup = setup == 0 ? core::Setup::kEyeInHand : core::Setup::kEyeToHand;
+  }
+  y.ReadPose(root, "hand_eye", "", &s.X, true);
+  const std::filesystem::path folder = std::filesystem::path(path).parent_path();
+  ReadRobot(y, root, folder, &s.robot);
+  ReadJointStream(y, root, &s.joint_states);
+  ReadCamera(y, root, &s.camera);
+  ReadScene(y, root, &s.scene);
+  ReadTrajectory(y, root, &s.trajectory);
+  CheckConsistency(y, root, s);
+  if (!y.problems().empty()) throw InputError(std::move(y.problems()));
+  return s;
+}
+
+Scenario ReadScenarioFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError({{path, 0, "cannot open scenario file"}});
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw InputError({{path, 0, "read error"}});
+  return ParseScenario(text.str(), path);
+}
+
+}  // namespace handeye::io
