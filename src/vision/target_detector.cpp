@@ -82,8 +82,10 @@ TargetObservation DetectChessboard(const GrayImage& image, const ChessboardTarge
   const cv::Mat grey(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.pixels.data()));
   const int cols = target.inner_cols, rows = target.inner_rows;
   std::vector<cv::Point2f> corners;
+  // FAST_CHECK: a frame without a board is rejected in milliseconds instead of seconds.
   if (!cv::findChessboardCorners(grey, cv::Size(cols, rows), corners,
-                                 cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE)) {
+                                 cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE |
+                                     cv::CALIB_CB_FAST_CHECK)) {
     observation.message = "no " + std::to_string(cols) + " x " + std::to_string(rows) +
                           " chessboard found";
     return observation;

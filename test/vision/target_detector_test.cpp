@@ -29,7 +29,7 @@ TEST_CASE("DetectChessboard recovers the pose and the corner order", "[target_de
   const CameraModel camera = test::DistortedCamera();
   const Renderer renderer(camera, RenderOptions());
   const double in_plane_deg = GENERATE(0.0, 90.0, 180.0, 270.0, 160.0);
-  const double tilt_deg = GENERATE(0.0, 35.0);
+  const double tilt_deg = GENERATE(0.0, 35.0, 50.0);
   const Eigen::Isometry3d T_cam_ref = test::LookAt(
       test::BoardCentre(target), test::Tilt(Deg(0.4 * tilt_deg), Deg(tilt_deg), Deg(in_plane_deg)),
       0.5);

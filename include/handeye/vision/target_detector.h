@@ -20,7 +20,8 @@ struct TargetObservation {
   std::vector<Eigen::Vector2d> corners;  ///< pixels, in the order of InnerCorners()
 };
 
-/// Chessboard front end: cv::findChessboardCorners, cornerSubPix, then solvePnP (iterative,
+/// Chessboard front end: cv::findChessboardCorners (adaptive threshold, normalised, fast
+/// check), cornerSubPix, then solvePnP (iterative,
 /// with the camera's distortion). Corner order is made unambiguous: a mirrored grid is flipped
 /// back (the camera sees the board's front, -z side), and the 180 degree ambiguity is resolved
 /// by the colour cue of an asymmetric board (the square beyond corner 0 is black). Throws
