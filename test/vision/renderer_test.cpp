@@ -233,6 +233,32 @@ TEST_CASE("One-sided quads are seen from the front only; box faces are", "[rende
   CHECK(centre(renderer.Render(box, T_cam_box, 0)) == 60);
 }
 
+TEST_CASE("A quad that reaches behind the camera is clipped, not lost", "[renderer]") {
+  RenderOptions options;
+  options.noise_sigma = 0.0;
+  const CameraModel camera = test::DistortedCamera();
+  const Renderer renderer(camera, options);
+  // A floor 0.3 m below the camera (y down), from 1 m behind it to 5 m ahead: its +y normal
+  // frame is the quad's x = cam x, y = cam z.
+  TexturedQuad floor{Eigen::Isometry3d::Identity(), 4.0, 6.0, Uniform(40)};
+  floor.T_ref_quad.linear() << 1, 0, 0,  //
+      0, 0, -1,                          //
+      0, 1, 0;
+  floor.T_ref_quad.translation() = Eigen::Vector3d(-2.0, 0.3, -1.0);
+  Scene scene;
+  scene.quads = {floor};
+  const GrayImage image = renderer.Render(scene, Eigen::Isometry3d::Identity(), 0);
+  auto at = [&](const Eigen::Vector3d& p) {
+    const Eigen::Vector2d px = Project(camera, p);
+    const long x = std::lround(px.x()), y = std::lround(px.y());
+    REQUIRE((x >= 0 && x < image.width && y >= 0 && y < image.height));
+    return int(image.pixels[y * image.width + x]);
+  };
+  CHECK(at({0.0, 0.3, 1.0}) == 40);    // on the floor near the camera, bottom rows
+  CHECK(at({0.3, 0.3, 4.0}) == 40);    // on the floor far ahead
+  CHECK(at({0.0, -0.3, 2.0}) == 128);  // above the horizon: background
+}
+
 TEST_CASE("Rendering is deterministic in the seed with the configured noise", "[renderer]") {
   Scene scene;
   scene.background = 100;
