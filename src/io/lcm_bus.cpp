@@ -3,6 +3,7 @@
 #include <sys/time.h>
 
 #include <exception>
+#include <filesystem>
 #include <limits>
 #include <string>
 #include <utility>
@@ -81,6 +82,13 @@ void LogReplayOptions::Validate() const {
 LogReplayBus::LogReplayBus(const std::string& log_path, const LogReplayOptions& options)
     : reader_(log_path) {
   options.Validate();
+  std::error_code ec;
+  if (!options.record_path.empty() &&
+      std::filesystem::equivalent(log_path, options.record_path, ec)) {
+    // Opening the record log would truncate the log being replayed.
+    throw std::invalid_argument("LogReplayOptions.record_path '" + options.record_path +
+                                "' is the replayed log '" + log_path + "'");
+  }
   if (!options.record_path.empty()) record_ = std::make_unique<LogWriter>(options.record_path);
   if (reader_.size() > 0) now_utime_ = reader_.Info(0).utime;
 }

@@ -167,6 +167,11 @@ TEST_CASE("log replay of a missing log or a bad regex is an error naming it", "[
   LogReplayBus bus(dir.Path("in.lcmlog"));
   CHECK_THROWS_WITH(bus.Subscribe("(", [](const BusMessage&) {}), Contains("regex '('"));
   CHECK(bus.reader().defects().empty());
+  LogReplayOptions options;
+  options.record_path = dir.Path("./in.lcmlog");
+  CHECK_THROWS_WITH(LogReplayBus(dir.Path("in.lcmlog"), options),
+                    Contains("is the replayed log"));
+  CHECK(LogReader(dir.Path("in.lcmlog")).size() == 4);  // untouched
 }
 
 // True when every network interface is a loopback one: the private namespace of the udpm

@@ -109,7 +109,8 @@ struct LogReplayOptions {
 /// ignored: the next event is always available at once.
 class LogReplayBus final : public Bus {
  public:
-  /// Throws IoError naming the path when the log cannot be read or the record log created.
+  /// Throws IoError naming the path when the log cannot be read or the record log created,
+  /// std::invalid_argument when the record log is the replayed log.
   explicit LogReplayBus(const std::string& log_path, const LogReplayOptions& options = {});
   ~LogReplayBus() override;
 
