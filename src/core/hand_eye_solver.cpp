@@ -189,8 +189,13 @@ TBasis TranslationBasis(const Observability& obs) {
 // Rotation for motions sharing one axis (paper's planar case, eqs. 16-19): R_X = R_psi(n_A) R_0
 // with R_0 n_B = n_A; psi (and a scale per segment) follow linearly from the translation rows,
 // in the parameters (cos psi, sin psi) of R_psi = n n^T + cos psi (I - n n^T) + sin psi [n]x.
+// Fails when psi is not determined: a singular system, or (noisy data) a standard deviation of
+// psi above max_psi_std_rad, from the residual variance of the translation rows. The latter
+// is the case of motions that all turn about the same line: then t_A = (I - R_A) p for one
+// point p of the line, and any rotation about the line maps a solution to another.
 bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks,
-                        const Eigen::Vector3d& n_A, Eigen::Matrix3d* R_X) {
+                        const Eigen::Vector3d& n_A, double max_psi_std_rad,
+                        Eigen::Matrix3d* R_X) {
   const bool known_scale = blocks.metric();
   Eigen::Vector3d n_B = SmallestEigenvector(blocks.total().N_Y.block<3, 3>(9, 9));
   if (n_A.dot(acc.AxisCorrelation() * n_B) < 0.0) n_B = -n_B;
@@ -211,6 +216,7 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
   const int n = known_scale ? 4 : 3 * K + 2;
   Eigen::MatrixXd H = Eigen::MatrixXd::Zero(n, n);
   Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
+  double c0 = 0.0;  // the cost at q = 0
   for (int k = 0; k < blocks.size(); ++k) {
     const SegmentBlocks seg = blocks.at(k);
     const Matrix13d& N = seg.N_X;
@@ -231,6 +237,7 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
     }
     H += G.transpose() * N * G;
     g += G.transpose() * N * z0;
+    c0 += z0.dot(N * z0);
   }
   if (!known_scale) {
     // alpha_k = lambda_k multiplies only the axial part of R_X u_B: truly planar motion
@@ -261,6 +268,30 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
     }
   }
   if (!(std::hypot(c, s) > 0.0)) return false;
+  // Variance of psi = atan2(s, c): residual variance per translation row (three rows a pair)
+  // times J H^-1 J^T, J the gradient of psi in q.
+  const double cost = std::max(0.0, c0 + g.dot(q));  // minimum of q'Hq + 2 g'q + c0
+  const double dof = std::max(1.0, 3.0 * acc.Weight() - n);
+  Eigen::VectorXd J = Eigen::VectorXd::Zero(n);
+  const double r2 = c * c + s * s;
+  for (int k = 0; k < (known_scale ? 1 : K); ++k) {
+    const int ic = known_scale ? 0 : 3 * k + 1;
+    J(ic) = -s / r2;
+    J(ic + 1) = c / r2;
+  }
+  const Eigen::VectorXd Js = d.cwiseInverse().asDiagonal() * J;
+  const double psi_var = cost / dof * Js.dot(Hs.ldlt().solve(Js));
+  if (!(psi_var <= max_psi_std_rad * max_psi_std_rad)) return false;
+  if (!known_scale) {
+    // Unknown scale: the rows are homogeneous in (lambda R_X, t) but for the hand translations,
+    // so lambda -> 0 with t alone absorbing t_A is always a candidate. The camera must explain
+    // the data far better than that, else lambda and psi are not determined (motions about one
+    // line fit exactly with lambda = 0).
+    const Eigen::Matrix2d H_tt = H.block<2, 2>(3 * K, 3 * K);
+    const Eigen::Vector2d g_t = g.segment<2>(3 * K);
+    const double cost_without_camera = c0 - g_t.dot(H_tt.ldlt().solve(g_t));
+    if (!(cost_without_camera > 100.0 * cost + 1e-12 * c0)) return false;
+  }
   const double psi = std::atan2(s, c);
   *R_X = ExpSO3(psi * n_A) * R_0;
   return true;
@@ -369,6 +400,7 @@ void SolverOptions::Validate() const {
   positive(axis_snr, "axis_snr");
   positive(min_translation_spread, "min_translation_spread");
   positive(pure_rotation_max_translation_m, "pure_rotation_max_translation_m");
+  positive(single_axis_max_angle_std_rad, "single_axis_max_angle_std_rad");
 }
 
 void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& options,
@@ -597,10 +629,11 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   } else if (has_rotation) {
     obs.motion_case = MotionCase::kSingleAxis;
     const Eigen::Vector3d n_A = t_es.eigenvectors().col(0);
-    if (!SingleAxisRotation(acc, blocks, n_A, &R_X)) {
-      obs.motion_case = MotionCase::kInsufficient;
-      sol.message =
-          "rotations share one axis and the translations do not fix the rotation about it";
+    if (!SingleAxisRotation(acc, blocks, n_A, options.single_axis_max_angle_std_rad, &R_X)) {
+      // Still the single-axis case, but R_X is known only up to a rotation about the axis.
+      obs.free_axis = n_A;
+      sol.message = "rotations share one axis and the translations do not fix the rotation "
+                    "about it (motions about one line?): X not determined";
       return sol;
     }
     obs.rotation = true;

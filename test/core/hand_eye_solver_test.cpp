@@ -178,6 +178,50 @@ TEST_CASE("Table 1: each motion family is classified and solved as the paper say
   }
 }
 
+TEST_CASE("Rotations about one and the same line leave X undetermined", "[solver][table1]") {
+  // Every hand pose turns about one fixed line in space (an orbit about a vertical axis through
+  // a point): every A turns about the same line, and so does every B. Rotating X about that
+  // line maps a solution to another, so the translations cannot fix psi (eqs. 16-19 assume
+  // distinct parallel screw axes); the solver must say so rather than return a psi from noise.
+  const double noise = GENERATE(0.0, 1e-4, 1e-3);
+  const bool known_scale = GENERATE(true, false);
+  const int seed = GENERATE(range(0, 5));
+  uint64_t state = static_cast<uint64_t>(seed) + 4242;
+  const Eigen::Isometry3d X = RandomProtocolPose(&state, 0.2, 0.9, 0.05, 0.3);
+  const Eigen::Isometry3d Z = RandomProtocolPose(&state, 0.2, 0.9, 0.5, 1.5);
+  const Eigen::Isometry3d H0 = RandomProtocolPose(&state, 0.2, 0.9, 0.5, 1.0);
+  const Eigen::Vector3d centre(0.4, -0.2, 0.1);
+  std::vector<Station> stations;
+  for (int i = 0; i < 10; ++i) {
+    Eigen::Isometry3d orbit = Eigen::Isometry3d::Identity();
+    orbit.linear() = ExpSO3((0.8 * (i / 9.0) - 0.4) * Eigen::Vector3d::UnitZ());
+    orbit.translation() = centre - orbit.linear() * centre;
+    Station s;
+    s.T_base_ee = orbit * H0;
+    s.T_cam_ref = X.inverse() * s.T_base_ee.inverse() * Z;
+    s.T_cam_ref = s.T_cam_ref * MakeIsometry(noise * Eigen::Vector3d(StandardNormal(&state),
+                                                                      StandardNormal(&state),
+                                                                      StandardNormal(&state)),
+                                              noise * Eigen::Vector3d(StandardNormal(&state),
+                                                                      StandardNormal(&state),
+                                                                      StandardNormal(&state)));
+    if (!known_scale) s.T_cam_ref.translation() /= 0.5;
+    stations.push_back(s);
+  }
+  KroneckerAccumulator acc;
+  for (const MotionPair& p : MakePairs(Setup::kEyeInHand, stations, PairPolicy::kAll)) acc.Add(p);
+  SolverOptions so;
+  so.known_scale = known_scale;
+  const HandEyeSolution sol = SolveHandEye(acc, so);
+  INFO("noise " << noise << " known_scale " << known_scale << " seed " << seed << ": " << sol.message);
+  CHECK(sol.status == HandEyeSolution::Status::kInsufficient);
+  CHECK(sol.observability.motion_case == MotionCase::kSingleAxis);
+  CHECK_FALSE(sol.observability.rotation);
+  CHECK(std::abs(sol.observability.free_axis.dot(H0.linear().transpose() * Eigen::Vector3d::UnitZ())) >
+        0.99);
+  CHECK_THAT(sol.message, Catch::Contains("do not fix the rotation about it"));
+}
+
 TEST_CASE("Too little motion determines nothing and says so", "[solver][table1]") {
   KroneckerAccumulator acc;
   SolverOptions so;

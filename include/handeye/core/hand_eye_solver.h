@@ -121,6 +121,11 @@ struct SolverOptions {
   /// both scale modes). Below it the hand translations carry no usable metric information:
   /// with unknown scale, translation and scale are then reported undetermined.
   double pure_rotation_max_translation_m = 0.005;
+  /// One rotation axis: the translations fix the rotation psi about the axis (eqs. 16-19)
+  /// only when the screw axes of the motions are distinct parallel lines. When the standard
+  /// deviation of psi, estimated from the translation residuals, exceeds this (rad), the
+  /// rotation counts as undetermined (all motions about one line leave psi free).
+  double single_axis_max_angle_std_rad = 0.0873;
   /// Throws std::invalid_argument naming the offending field.
   void Validate() const;
 };
