@@ -38,3 +38,4 @@ trajectory:
   dwell_s: 0.5
   axis: [0, 0, 1]
   max_angle_deg: 25
+  max_translation_m: 0.06

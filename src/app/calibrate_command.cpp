@@ -1,6 +1,7 @@
 // `handeye calibrate`: the offline calibration from pose files, through the same estimator
 // the daemon runs (gate, Kronecker accumulator, Table 1 classification, refinement).
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -9,6 +10,7 @@
 #include <optional>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "commands.h"
@@ -17,8 +19,11 @@
 #include "handeye/io/atomic_file.h"
 #include "handeye/io/calibration_json.h"
 #include "handeye/io/pose_file.h"
+#include "handeye/io/scenario_file.h"
+#include "handeye/robot/kinematics.h"
 #include "handeye/robot/pose_interpolation.h"
 #include "handeye/vision/peer_solvers.h"
+#include "log_stations.h"
 
 namespace handeye::app {
 
@@ -31,7 +36,9 @@ struct CalibrateArgs {
   std::string target_T_cam;
   std::string robot_format = "auto";
   std::string camera_format = "auto";
-  std::string setup = "eye-in-hand";
+  std::string log;
+  std::string config;
+  std::string setup;  // empty: from --config with --log, else eye-in-hand
   std::string scale = "known";
   std::string pairs = "all";
   double max_dt_s = 0.02;
@@ -114,12 +121,87 @@ std::string ReadTextFile(const std::string& path) {
   return content.str();
 }
 
+// Stations from two pose files, associated by time.
+std::vector<core::Station> StationsFromPoseFiles(const CalibrateArgs& args,
+                                                 std::vector<io::InputProblem>* problems,
+                                                 int64_t* dropped) {
+  const bool robot_inverse = args.base_T_ee.empty();
+  const bool camera_inverse = args.cam_T_target.empty();
+  const std::vector<io::StampedPose> robot_poses =
+      ReadPoses(robot_inverse ? args.ee_T_base : args.base_T_ee, args.robot_format, robot_inverse,
+                problems);
+  const std::vector<io::StampedPose> camera_poses =
+      ReadPoses(camera_inverse ? args.target_T_cam : args.cam_T_target, args.camera_format,
+                camera_inverse, problems);
+  if (!problems->empty()) return {};
+  std::vector<robot::RobotSample> robot_samples;
+  for (const io::StampedPose& p : robot_poses) robot_samples.push_back({p.utime, p.T});
+  std::vector<robot::CameraSample> camera_samples;
+  for (const io::StampedPose& p : camera_poses) camera_samples.push_back({p.utime, p.T});
+  robot::AssociationOptions assoc;
+  assoc.max_dt_us = std::llround(args.max_dt_s * 1e6);
+  assoc.time_offset_us = std::llround(args.time_offset_s * 1e6);
+  robot::AssociationResult matched = robot::AssociateByTime(robot_samples, camera_samples, assoc);
+  if (matched.stations.size() < 3) {
+    std::ostringstream os;
+    os << "too few stations: " << matched.stations.size() << " of " << camera_samples.size()
+       << " camera samples matched a robot pose (need at least 3; dropped "
+       << matched.dropped_before_first << " before the first robot sample, "
+       << matched.dropped_after_last << " after the last, " << matched.dropped_gap
+       << " in robot gaps longer than --max-dt)";
+    throw UsageError(os.str());
+  }
+  *dropped = matched.dropped();
+  return std::move(matched.stations);
+}
+
+// Stations from an LCM log: joint states through the configured robot, chessboard detections
+// in the images taken while the arm was still.
+std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
+                                               const io::Scenario& config, int64_t* dropped) {
+  LogStationOptions lo;
+  lo.time_offset_us = std::llround(args.time_offset_s * 1e6);
+  lo.max_gap_us = std::max<int64_t>(1, std::llround(args.max_dt_s * 1e6));
+  const LogStations found = StationsFromLog(args.log, config, lo);
+  for (const std::string& w : found.warnings) std::cerr << "handeye calibrate: warning: " << w << "\n";
+  std::cerr << "handeye calibrate: " << args.log << ": " << found.joint_states << " joint states ("
+            << found.joint_states_rejected << " rejected), " << found.images << " images ("
+            << found.undecodable << " messages undecodable, " << found.log_defects
+            << " log defects), " << found.still_periods << " still periods, "
+            << found.stations.size() << " stations (target not found in "
+            << found.target_not_found << ")\n";
+  if (found.stations.size() < 3) {
+    throw UsageError("too few stations from " + args.log + ": " +
+                     std::to_string(found.stations.size()) + " (need at least 3)");
+  }
+  *dropped = found.target_not_found;
+  return found.stations;
+}
+
 int RunCalibrate(const CalibrateArgs& args) {
   // --- Options.
-  core::Setup setup = core::Setup::kEyeInHand;
+  const bool from_log = !args.log.empty();
+  const bool from_files = !args.base_T_ee.empty() || !args.ee_T_base.empty() ||
+                          !args.cam_T_target.empty() || !args.target_T_cam.empty();
+  if (from_log == from_files) {
+    throw UsageError("give either --log with --config, or robot and camera pose files");
+  }
+  if (from_log && args.config.empty()) {
+    throw UsageError("--log needs --config (robot, camera and target, e.g. the scenario file)");
+  }
+  if (from_files && (args.base_T_ee.empty() == args.ee_T_base.empty() ||
+                     args.cam_T_target.empty() == args.target_T_cam.empty())) {
+    throw UsageError("give exactly one of --base-T-ee and --ee-T-base, and exactly one of "
+                     "--cam-T-target and --target-T-cam");
+  }
+  std::optional<io::Scenario> config;
+  if (!args.config.empty()) config = io::ReadScenarioFile(args.config);
+  core::Setup setup = config ? config->setup : core::Setup::kEyeInHand;
   if (args.setup == "eye-to-hand") {
     setup = core::Setup::kEyeToHand;
-  } else if (args.setup != "eye-in-hand") {
+  } else if (args.setup == "eye-in-hand") {
+    setup = core::Setup::kEyeInHand;
+  } else if (!args.setup.empty()) {
     throw UsageError("--setup must be eye-in-hand or eye-to-hand, got '" + args.setup + "'");
   }
   if (args.scale != "known" && args.scale != "unknown") {
@@ -151,16 +233,12 @@ int RunCalibrate(const CalibrateArgs& args) {
   }
   if (!std::isfinite(args.time_offset_s)) throw UsageError("--time-offset must be finite");
 
-  // --- Inputs, every problem of both files at once.
+  // --- Inputs, every problem of all files at once.
   std::vector<io::InputProblem> problems;
-  const bool robot_inverse = args.base_T_ee.empty();
-  const bool camera_inverse = args.cam_T_target.empty();
-  const std::vector<io::StampedPose> robot_poses =
-      ReadPoses(robot_inverse ? args.ee_T_base : args.base_T_ee, args.robot_format, robot_inverse,
-                &problems);
-  const std::vector<io::StampedPose> camera_poses =
-      ReadPoses(camera_inverse ? args.target_T_cam : args.cam_T_target, args.camera_format,
-                camera_inverse, &problems);
+  int64_t dropped = 0;
+  const std::vector<core::Station> stations =
+      from_log ? StationsFromLogFile(args, *config, &dropped)
+               : StationsFromPoseFiles(args, &problems, &dropped);
   std::optional<Eigen::Isometry3d> truth;
   if (!args.truth.empty()) {
     try {
@@ -170,26 +248,6 @@ int RunCalibrate(const CalibrateArgs& args) {
     }
   }
   if (!problems.empty()) throw io::InputError(problems);
-
-  std::vector<robot::RobotSample> robot_samples;
-  for (const io::StampedPose& p : robot_poses) robot_samples.push_back({p.utime, p.T});
-  std::vector<robot::CameraSample> camera_samples;
-  for (const io::StampedPose& p : camera_poses) camera_samples.push_back({p.utime, p.T});
-  robot::AssociationOptions assoc;
-  assoc.max_dt_us = std::llround(args.max_dt_s * 1e6);
-  assoc.time_offset_us = std::llround(args.time_offset_s * 1e6);
-  const robot::AssociationResult matched =
-      robot::AssociateByTime(robot_samples, camera_samples, assoc);
-  if (matched.stations.size() < 3) {
-    std::ostringstream os;
-    os << "too few stations: " << matched.stations.size() << " of " << camera_samples.size()
-       << " camera samples matched a robot pose (need at least 3; dropped "
-       << matched.dropped_before_first << " before the first robot sample, "
-       << matched.dropped_after_last << " after the last, " << matched.dropped_gap
-       << " in robot gaps longer than --max-dt)";
-    throw UsageError(os.str());
-  }
-  const std::vector<core::Station>& stations = matched.stations;
 
   // --- Linear solution through the on-line estimator.
   core::EstimatorOptions eo;
@@ -246,13 +304,20 @@ int RunCalibrate(const CalibrateArgs& args) {
   report.motions_rejected = estimator.counters().rejected();
   report.method = method;
   if (!args.output.empty()) io::WriteFileAtomically(args.output, io::ToJson(report));
-  PrintSummary(report, stations.size(), matched.dropped(), std::cout);
+  PrintSummary(report, stations.size(), dropped, std::cout);
   if (truth) {
     const double rot_err = core::RotationAngle(truth->linear().transpose() * report.X.linear());
     const double trans_err = (truth->translation() - report.X.translation()).norm();
     std::cout << "  vs truth:    rotation error " << Fixed(rot_err * 180.0 / M_PI, 4)
               << " deg, translation error " << Fixed(trans_err * 1000.0, 3) << " mm ("
               << args.truth << ")\n";
+    if (report.observability.translation == core::TranslationObservability::kLine) {
+      // Only t_perp is determined; its error is what the estimate can be judged by.
+      const Eigen::Vector3d n = report.observability.free_axis;
+      const Eigen::Vector3d d = truth->translation() - report.X.translation();
+      std::cout << "  vs truth:    translation error orthogonal to the free axis "
+                << Fixed((d - n.dot(d) * n).norm() * 1000.0, 3) << " mm\n";
+    }
   }
   return sol.status == core::HandEyeSolution::Status::kFull ? kExitFull : kExitPartial;
 }
@@ -265,22 +330,25 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
       "calibrate",
       "Hand-eye calibration from robot poses and camera poses (files). Exit status: 0 full, "
       "3 partial (the JSON says what is observable), 2 bad input, 1 internal error.");
-  auto* robot = cmd->add_option_group("robot poses", "exactly one of");
-  robot->add_option("--base-T-ee", args->base_T_ee, "flange poses in the robot base (T_base_ee)");
-  robot->add_option("--ee-T-base", args->ee_T_base, "the inverse: base in the flange (T_ee_base)");
-  robot->require_option(1);
-  auto* camera = cmd->add_option_group("camera poses", "exactly one of");
-  camera->add_option("--cam-T-target", args->cam_T_target,
-                     "target (or SfM world) poses in the camera (T_cam_target)");
-  camera->add_option("--target-T-cam", args->target_T_cam,
-                     "the inverse: camera poses in the target or SfM world (T_target_cam)");
-  camera->require_option(1);
+  cmd->add_option("--base-T-ee", args->base_T_ee, "flange poses in the robot base (T_base_ee)");
+  cmd->add_option("--ee-T-base", args->ee_T_base, "the inverse: base in the flange (T_ee_base)");
+  cmd->add_option("--cam-T-target", args->cam_T_target,
+                  "target (or SfM world) poses in the camera (T_cam_target)");
+  cmd->add_option("--target-T-cam", args->target_T_cam,
+                  "the inverse: camera poses in the target or SfM world (T_target_cam)");
+  cmd->add_option("--log", args->log,
+                  "instead of pose files: an LCM log of joint_state_t and image_t (e.g. from "
+                  "`handeye synth`); stations are the still periods with the chessboard found");
+  cmd->add_option("--config", args->config,
+                  "with --log: YAML with the robot, camera, chessboard and channels (a scenario "
+                  "file of `handeye synth` has these sections)");
   cmd->add_option("--robot-format", args->robot_format,
                   "auto, tum, csv or visp-yaml (a printf pattern such as pose_fPe_%d.yaml)")
       ->capture_default_str();
   cmd->add_option("--camera-format", args->camera_format, "auto, tum, csv or visp-yaml")
       ->capture_default_str();
-  cmd->add_option("--setup", args->setup, "eye-in-hand or eye-to-hand")->capture_default_str();
+  cmd->add_option("--setup", args->setup,
+                  "eye-in-hand or eye-to-hand (default: the --config's, else eye-in-hand)");
   cmd->add_option("--scale", args->scale,
                   "known, or unknown: camera translations known up to one scale (SfM)")
       ->capture_default_str();
@@ -320,7 +388,13 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
       std::cerr << "handeye calibrate: " << e.what() << "\n";
       *exit_code = kExitBadInput;
     } catch (const io::IoError& e) {
-      std::cerr << "handeye calibrate: cannot write output: " << e.what() << "\n";
+      std::cerr << "handeye calibrate: " << e.what() << "\n";
+      *exit_code = kExitBadInput;
+    } catch (const robot::KinematicsError& e) {
+      std::cerr << "handeye calibrate: " << e.what() << "\n";
+      *exit_code = kExitBadInput;
+    } catch (const std::invalid_argument& e) {
+      std::cerr << "handeye calibrate: " << e.what() << "\n";
       *exit_code = kExitBadInput;
     }
   });

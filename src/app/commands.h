@@ -19,6 +19,10 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code);
 /// when it runs, *exit_code receives its status.
 void AddGenerateCommand(CLI::App& app, int* exit_code);
 
+/// Registers `handeye synth` (the synthetic robot world as an LCM log);
+/// when it runs, *exit_code receives its status.
+void AddSynthCommand(CLI::App& app, int* exit_code);
+
 /// Registers `handeye bench`; when it runs, *exit_code receives its status.
 void AddBenchCommand(CLI::App& app, int* exit_code);
 

@@ -11,6 +11,7 @@ int RunHandeye(int argc, char** argv) {
   int exit_code = kExitFull;
   AddCalibrateCommand(app, &exit_code);
   AddGenerateCommand(app, &exit_code);
+  AddSynthCommand(app, &exit_code);
   AddBenchCommand(app, &exit_code);
   try {
     app.parse(argc, argv);

@@ -1,8 +1,6 @@
 // End-to-end tests of the `handeye` binary: a golden run on generated data, every mode, and
 // every kind of bad input (exit 2, with the file and line in the message, nothing written).
 
-#include <sys/wait.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -14,6 +12,7 @@
 #include "handeye/io/calibration_json.h"
 #include "handeye/io/pose_file.h"
 #include "support/matchers.h"
+#include "support/run_handeye.h"
 #include "support/temp_dir.h"
 
 namespace handeye::app {
@@ -23,23 +22,9 @@ using Catch::Matchers::Contains;
 using test::IsometryNear;
 using test::TempDir;
 
-struct RunResult {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
+using test::RunResult;
 
-RunResult Handeye(const std::string& args) {
-  const std::string command = std::string(HANDEYE_BINARY) + " " + args + " 2>&1";
-  RunResult r;
-  FILE* pipe = popen(command.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  char buffer[4096];
-  size_t n;
-  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) r.output.append(buffer, n);
-  const int status = pclose(pipe);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+RunResult Handeye(const std::string& args) { return test::Run(HANDEYE_BINARY, args); }
 
 io::CalibrationReport ReadReport(const std::string& path) {
   return io::ParseCalibrationJson(test::Slurp(path), path);

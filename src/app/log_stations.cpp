@@ -1,0 +1,164 @@
+#include "log_stations.h"
+
+#include <cmath>
+#include <cstdlib>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "handeye/io/lcm_log.h"
+#include "handeye/io/lcm_messages.h"
+#include "handeye/robot/joint_pose_buffer.h"
+#include "handeye/vision/image_codec.h"
+#include "handeye/vision/target_detector.h"
+
+namespace handeye::app {
+namespace {
+
+// Problems kept verbatim for the user; the rest are only counted.
+constexpr size_t kMaxWarnings = 8;
+// Frames of a still period tried, from the middle outwards, before it counts as not found.
+constexpr int kDetectionTries = 5;
+
+struct StampedImageEvent {
+  size_t index = 0;        // in the reader's replay order
+  int64_t robot_utime = 0;  // image stamp + time offset
+  bool still = false;
+};
+
+}  // namespace
+
+void LogStationOptions::Validate() const {
+  if (still_window_us <= 0) throw std::invalid_argument("still_window_us must be positive");
+  if (!(still_tolerance_rad > 0.0) || !std::isfinite(still_tolerance_rad)) {
+    throw std::invalid_argument("still_tolerance_rad must be a positive number");
+  }
+  if (max_gap_us <= 0) throw std::invalid_argument("max_gap_us must be positive");
+}
+
+LogStations StationsFromLog(const std::string& log_path, const io::Scenario& config,
+                            const LogStationOptions& options) {
+  options.Validate();
+  if (config.scene.chessboards.empty()) {
+    throw std::invalid_argument(config.path + ": scene.chessboards is empty: calibrating from a "
+                                "log needs the chessboard's geometry");
+  }
+  const vision::ChessboardTarget& board = config.scene.chessboards.front().target;
+  const robot::SerialChain chain = io::BuildChain(config.robot);
+  io::LogReader reader(log_path);
+  LogStations out;
+  out.log_defects = static_cast<int64_t>(reader.defects().size());
+  auto warn = [&](const std::string& text) {
+    if (out.warnings.size() < kMaxWarnings) out.warnings.push_back(text);
+  };
+  for (const io::LogDefect& d : reader.defects()) warn(log_path + ": " + d.message);
+
+  // Pass 1: every joint state, so that any image stamp can be interpolated.
+  int64_t joint_events = 0;
+  for (size_t i = 0; i < reader.size(); ++i) {
+    joint_events += reader.Info(i).channel == config.joint_states.channel;
+  }
+  robot::JointPoseBuffer::Options bo;
+  bo.capacity = static_cast<int>(std::max<int64_t>(2, joint_events));
+  bo.max_gap_us = options.max_gap_us;
+  bo.Validate();
+  robot::JointPoseBuffer buffer(chain, bo);
+  std::vector<uint8_t> data;
+  std::vector<StampedImageEvent> images;
+  for (size_t i = 0; i < reader.size(); ++i) {
+    const io::LogEventInfo& info = reader.Info(i);
+    const bool is_joint = info.channel == config.joint_states.channel;
+    const bool is_image = info.channel == config.camera.channel;
+    if (!is_joint && !is_image) continue;
+    reader.ReadData(i, &data);
+    if (is_joint) {
+      const io::DecodeResult<robot::JointState> js = io::DecodeJointState(data.data(), data.size());
+      if (!js.ok()) {
+        ++out.undecodable;
+        warn(log_path + ": joint state at byte " + std::to_string(info.offset) + ": " + js.message);
+        continue;
+      }
+      if (buffer.Add(js.value) != robot::JointRejection::kNone) {
+        ++out.joint_states_rejected;
+        warn(log_path + ": joint state at byte " + std::to_string(info.offset) + ": " +
+             buffer.LastRejectionMessage());
+      } else {
+        ++out.joint_states;
+      }
+      continue;
+    }
+    const io::DecodeResult<vision::EncodedImage> image = io::DecodeImage(data.data(), data.size());
+    if (!image.ok()) {
+      ++out.undecodable;
+      warn(log_path + ": image at byte " + std::to_string(info.offset) + ": " + image.message);
+      continue;
+    }
+    ++out.images;
+    images.push_back({i, image.value.utime + options.time_offset_us, false});
+  }
+
+  // Pass 2: stillness of every image, from the joints around it.
+  Eigen::VectorXd q_before, q_at, q_after;
+  for (StampedImageEvent& e : images) {
+    const int64_t t = e.robot_utime;
+    if (buffer.JointsAt(t - options.still_window_us, &q_before) != robot::PoseStatus::kOk ||
+        buffer.JointsAt(t, &q_at) != robot::PoseStatus::kOk ||
+        buffer.JointsAt(t + options.still_window_us, &q_after) != robot::PoseStatus::kOk) {
+      continue;
+    }
+    e.still = (q_before - q_at).cwiseAbs().maxCoeff() <= options.still_tolerance_rad &&
+              (q_after - q_at).cwiseAbs().maxCoeff() <= options.still_tolerance_rad;
+    out.still_images += e.still;
+  }
+
+  // Pass 3: one station per run of consecutive still images, detected in the middle one.
+  for (size_t begin = 0; begin < images.size();) {
+    if (!images[begin].still) {
+      ++begin;
+      continue;
+    }
+    size_t end = begin;
+    while (end < images.size() && images[end].still) ++end;
+    ++out.still_periods;
+    const size_t middle = (begin + end) / 2;
+    bool found = false;
+    std::string why;
+    for (int k = 0; k < kDetectionTries && !found; ++k) {
+      // middle, middle + 1, middle - 1, middle + 2, ...
+      const long offset = (k + 1) / 2 * (k % 2 == 1 ? 1 : -1);
+      const long j = static_cast<long>(middle) + offset;
+      if (j < static_cast<long>(begin) || j >= static_cast<long>(end)) continue;
+      const StampedImageEvent& e = images[static_cast<size_t>(j)];
+      reader.ReadData(e.index, &data);
+      const io::DecodeResult<vision::EncodedImage> encoded = io::DecodeImage(data.data(), data.size());
+      vision::GrayImage gray;
+      try {
+        gray = vision::Decode(encoded.value);
+      } catch (const vision::ImageDecodeError& error) {
+        why = error.what();
+        continue;
+      }
+      const vision::TargetObservation obs = vision::DetectChessboard(gray, board, config.camera.model);
+      if (!obs.found) {
+        why = obs.message;
+        continue;
+      }
+      const robot::PoseAtResult pose = buffer.PoseAt(e.robot_utime);
+      core::Station station;
+      station.utime = e.robot_utime;
+      station.T_base_ee = pose.T_base_ee;
+      station.T_cam_ref = obs.T_cam_target;
+      out.stations.push_back(station);
+      found = true;
+    }
+    if (!found) {
+      ++out.target_not_found;
+      warn(log_path + ": still period at utime " + std::to_string(images[middle].robot_utime) +
+           ": chessboard not found (" + why + ")");
+    }
+    begin = end;
+  }
+  return out;
+}
+
+}  // namespace handeye::app

@@ -1,0 +1,48 @@
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "handeye/core/motion.h"
+#include "handeye/io/scenario_file.h"
+
+namespace handeye::app {
+
+/// How stations are taken from a recorded log (offline; the daemon's keyframe policy).
+struct LogStationOptions {
+  /// Added to every image stamp to express it on the robot clock, microseconds.
+  int64_t time_offset_us = 0;
+  /// The arm counts as still at t when no joint moved more than still_tolerance_rad between
+  /// t - still_window_us and t + still_window_us.
+  int64_t still_window_us = 100'000;
+  double still_tolerance_rad = 2e-4;
+  /// Largest interval between two joint states the poses are interpolated across.
+  int64_t max_gap_us = 20'000;
+  /// Throws std::invalid_argument naming the field.
+  void Validate() const;
+};
+
+/// What the log gave, and what it did not.
+struct LogStations {
+  std::vector<core::Station> stations;  ///< one per still period with the target found
+  int64_t joint_states = 0;             ///< decoded and accepted
+  int64_t joint_states_rejected = 0;    ///< decoded but rejected by the kinematics
+  int64_t images = 0;                   ///< decoded
+  int64_t undecodable = 0;              ///< messages on the two channels that failed to decode
+  int64_t still_images = 0;
+  int64_t still_periods = 0;
+  int64_t target_not_found = 0;         ///< still periods without a usable detection
+  int64_t log_defects = 0;              ///< garbage or truncated stretches of the log file
+  std::vector<std::string> warnings;    ///< first few problems, for the user
+};
+
+/// Replays the log, turns joint states into flange poses with the configured robot, finds
+/// the periods in which the arm is still, and in the middle image of each detects the first
+/// chessboard of config.scene to get T_cam_target. Channels, intrinsics and robot are taken
+/// from config (a scenario file or a daemon configuration with the same sections). Throws
+/// io::IoError when the log cannot be read; everything else is counted.
+LogStations StationsFromLog(const std::string& log_path, const io::Scenario& config,
+                            const LogStationOptions& options);
+
+}  // namespace handeye::app

@@ -1,0 +1,300 @@
+// End-to-end tests of `handeye synth`: the log decodes with the expected counts and order,
+// rendered corners are where the true poses predict, the targetless scene has corners to
+// track, the output is deterministic, bad scenarios are named, and `handeye calibrate --log`
+// recovers X from a log or says what Table 1 says the motions cannot determine.
+
+#include <algorithm>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "handeye/core/lie.h"
+#include "handeye/io/calibration_json.h"
+#include "handeye/io/lcm_log.h"
+#include "handeye/io/lcm_messages.h"
+#include "handeye/vision/camera_model.h"
+#include "handeye/vision/image_codec.h"
+#include "handeye/vision/scene.h"
+#include "support/run_handeye.h"
+#include "support/temp_dir.h"
+
+namespace handeye::app {
+namespace {
+
+using Catch::Matchers::Contains;
+using Json = nlohmann::json;
+using test::TempDir;
+
+// The issue's figure for corners found by OpenCV against the true projection (JPEG, noise,
+// blur and distortion included).
+constexpr double kCornerMedianTolPx = 0.3;
+// Corners goodFeaturesToTrack must find in the targetless scene for KLT to have enough tracks.
+constexpr int kMinTrackableCorners = 150;
+// Calibration from a 640x480 log of 8 stations: the refined result is typically a few
+// hundredths of a degree and a few tenths of a millimetre off; the bounds leave a margin of ~5.
+constexpr double kLogCalibRotTolDeg = 0.1;
+constexpr double kLogCalibTransTolM = 0.003;
+
+test::RunResult Handeye(const std::string& args) { return test::Run(HANDEYE_BINARY, args); }
+
+// A UR5e eye-in-hand world small enough for a unit test; `preset`, `stations`, the frame rate
+// and the format vary.
+std::string Scenario(const std::string& preset, int stations, double fps,
+                     const std::string& format = "mjpeg", const std::string& extra = "") {
+  return R"(seed: 4
+setup: eye-in-hand
+hand_eye: {translation_m: [0.035, -0.062, 0.048], rpy_deg: [1.5, -2.0, 91.0]}
+robot:
+  dh:
+    convention: standard
+    joints:
+      - {name: shoulder_pan_joint,  d_m: 0.1625,  alpha_deg: 90}
+      - {name: shoulder_lift_joint, a_m: -0.425}
+      - {name: elbow_joint,         a_m: -0.3922}
+      - {name: wrist_1_joint,       d_m: 0.1333,  alpha_deg: 90}
+      - {name: wrist_2_joint,       d_m: 0.0997,  alpha_deg: -90}
+      - {name: wrist_3_joint,       d_m: 0.0996}
+joint_states: {rate_hz: 200, encoder_noise_rad: 1.0e-5}
+camera:
+  fx: 610.0
+  fy: 610.0
+  cx: 321.3
+  cy: 238.7
+  distortion: [-0.08, 0.05, 0.0004, -0.0003, 0.0]
+  frame_rate_hz: )" + std::to_string(fps) + R"(
+  format: )" + format + R"(
+  noise_sigma: 1.5
+  blur_sigma_px: 0.4
+  clock_offset_us: 3000
+scene:
+  view_distance_m: 0.45
+  chessboards: [{inner_cols: 9, inner_rows: 6, square_m: 0.025}]
+trajectory:
+  home_deg: [0, -100, 100, -90, -90, 0]
+  preset: )" + preset + R"(
+  stations: )" + std::to_string(stations) + R"(
+  move_s: 0.8
+  dwell_s: 0.4
+)" + extra;
+}
+
+struct LogContent {
+  std::vector<robot::JointState> joint_states;
+  std::vector<vision::EncodedImage> images;
+  std::vector<int64_t> event_utimes;
+};
+
+LogContent ReadLog(const std::string& path) {
+  io::LogReader reader(path);
+  CHECK(reader.defects().empty());
+  LogContent content;
+  io::LogEvent event;
+  while (reader.Next(&event)) {
+    content.event_utimes.push_back(event.utime);
+    if (event.channel == "JOINT_STATES") {
+      const auto js = io::DecodeJointState(event.data.data(), event.data.size());
+      REQUIRE(js.ok());
+      content.joint_states.push_back(js.value);
+    } else {
+      REQUIRE(event.channel == "CAMERA");
+      const auto image = io::DecodeImage(event.data.data(), event.data.size());
+      REQUIRE(image.ok());
+      content.images.push_back(image.value);
+    }
+  }
+  return content;
+}
+
+Eigen::Isometry3d PoseFromJson(const Json& j) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  const auto& q = j.at("quaternion_wxyz");
+  T.linear() = Eigen::Quaterniond(q[0], q[1], q[2], q[3]).toRotationMatrix();
+  const auto& t = j.at("translation_m");
+  T.translation() = Eigen::Vector3d(t[0], t[1], t[2]);
+  return T;
+}
+
+TEST_CASE("synth writes a decodable log with the expected counts, order and truth", "[synth]") {
+  TempDir dir("synth");
+  const std::string scenario = dir.Write("s.yaml", Scenario("general", 3, 10.0, "gray"));
+  const test::RunResult r = Handeye("synth " + scenario + " --out " + dir.Path("out"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  const LogContent log = ReadLog(dir.Path("out/synth.lcm"));
+  const Json truth = Json::parse(test::Slurp(dir.Path("out/truth.json")));
+  const Json& synth = truth.at("synth");
+  const double duration = synth.at("duration_s");
+  CHECK(duration == Approx(0.4 + 3 * (0.8 + 0.4)));
+  // Joint states at 200 Hz and frames at 10 Hz over [0, duration], both ends included.
+  CHECK(log.joint_states.size() == static_cast<size_t>(std::floor(duration * 200 + 1e-9)) + 1);
+  CHECK(log.images.size() == static_cast<size_t>(std::floor(duration * 10 + 1e-9)) + 1);
+  CHECK(synth.at("frames").size() == log.images.size());
+  CHECK(std::is_sorted(log.event_utimes.begin(), log.event_utimes.end()));
+  for (size_t i = 1; i < log.joint_states.size(); ++i) {
+    CHECK(log.joint_states[i].utime - log.joint_states[i - 1].utime == 5000);
+  }
+  CHECK(log.joint_states.front().names == synth.at("joint_names").get<std::vector<std::string>>());
+  for (size_t i = 0; i < log.images.size(); ++i) {
+    const vision::EncodedImage& image = log.images[i];
+    CHECK(image.width == 640);
+    CHECK(image.height == 480);
+    CHECK(image.format == vision::PixelFormat::kGray);
+    // The camera clock runs 3 ms ahead of the robot clock.
+    CHECK(image.utime == synth.at("frames")[i].at("robot_utime").get<int64_t>() + 3000);
+  }
+  const io::CalibrationReport report = io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")),
+                                                                dir.Path("out/truth.json"));
+  CHECK(report.X.translation().x() == Approx(0.035));
+  CHECK(synth.at("rest_intervals").size() == 4);  // home and three stations
+}
+
+TEST_CASE("rendered chessboard corners are where the true pose projects them", "[synth]") {
+  TempDir dir("synth_corners");
+  const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 6, 5.0));
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const LogContent log = ReadLog(dir.Path("out/synth.lcm"));
+  const Json truth = Json::parse(test::Slurp(dir.Path("out/truth.json")));
+  const Json& frames = truth.at("synth").at("frames");
+  vision::CameraModel camera;
+  camera.fx = camera.fy = 610.0;
+  camera.cx = 321.3;
+  camera.cy = 238.7;
+  camera.distortion << -0.08, 0.05, 0.0004, -0.0003, 0.0;
+  vision::ChessboardTarget board;
+  board.inner_cols = 9;
+  board.inner_rows = 6;
+  board.square_m = 0.025;
+  std::vector<double> errors;
+  int still_frames = 0;
+  size_t image_index = 0;
+  for (const Json& frame : frames) {
+    if (frame.at("dropped").get<bool>()) continue;
+    const vision::EncodedImage& encoded = log.images.at(image_index++);
+    if (!frame.at("still").get<bool>()) continue;
+    ++still_frames;
+    const vision::GrayImage gray = vision::Decode(encoded);
+    const cv::Mat image(gray.height, gray.width, CV_8UC1, const_cast<uint8_t*>(gray.pixels.data()));
+    std::vector<cv::Point2f> corners;
+    REQUIRE(cv::findChessboardCorners(image, cv::Size(9, 6), corners));
+    cv::cornerSubPix(image, corners, cv::Size(5, 5), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
+    const Eigen::Isometry3d T_cam_ref = PoseFromJson(frame.at("T_cam_ref"));
+    const std::vector<Eigen::Vector3d> points = board.InnerCorners();
+    // Nearest predicted corner for each detection: the test does not depend on OpenCV's order.
+    for (const cv::Point2f& c : corners) {
+      double best = 1e9;
+      for (const Eigen::Vector3d& p : points) {
+        const Eigen::Vector2d uv = vision::Project(camera, T_cam_ref * p);
+        best = std::min(best, (uv - Eigen::Vector2d(c.x, c.y)).norm());
+      }
+      errors.push_back(best);
+    }
+  }
+  REQUIRE(still_frames >= 7);
+  std::nth_element(errors.begin(), errors.begin() + static_cast<long>(errors.size() / 2), errors.end());
+  const double median = errors[errors.size() / 2];
+  INFO("median corner error " << median << " px over " << errors.size() << " corners");
+  CHECK(median <= kCornerMedianTolPx);
+}
+
+TEST_CASE("the targetless scene has enough corners to track", "[synth]") {
+  TempDir dir("synth_targetless");
+  const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml";
+  // Only the first second of the example: enough frames, little rendering.
+  std::string text = test::Slurp(scenario);
+  text.replace(text.find("  stations: 10"), 14, "  stations: 2");
+  text.replace(text.find("  move_s: 1.5"), 13, "  move_s: 0.4");
+  const std::string path = dir.Write("targetless.yaml", text);
+  const test::RunResult r = Handeye("synth " + path + " --out " + dir.Path("out"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  const LogContent log = ReadLog(dir.Path("out/synth.lcm"));
+  REQUIRE(log.images.size() >= 3);
+  for (size_t i : {size_t{0}, log.images.size() / 2, log.images.size() - 1}) {
+    const vision::GrayImage gray = vision::Decode(log.images[i]);
+    const cv::Mat image(gray.height, gray.width, CV_8UC1, const_cast<uint8_t*>(gray.pixels.data()));
+    std::vector<cv::Point2f> corners;
+    cv::goodFeaturesToTrack(image, corners, 500, 0.01, 10.0);
+    INFO("frame " << i << ": " << corners.size() << " corners");
+    CHECK(static_cast<int>(corners.size()) >= kMinTrackableCorners);
+  }
+}
+
+TEST_CASE("synth is deterministic: same scenario, same bytes", "[synth]") {
+  TempDir dir("synth_determinism");
+  const std::string scenario = dir.Write(
+      "s.yaml", Scenario("general", 2, 4.0, "mjpeg", "") + "\n");
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("a")).exit_code == 0);
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("b")).exit_code == 0);
+  CHECK(test::Slurp(dir.Path("a/synth.lcm")) == test::Slurp(dir.Path("b/synth.lcm")));
+  CHECK(test::Slurp(dir.Path("a/truth.json")) == test::Slurp(dir.Path("b/truth.json")));
+  std::string other = test::Slurp(scenario);
+  other.replace(other.find("seed: 4"), 7, "seed: 5");
+  REQUIRE(Handeye("synth " + dir.Write("t.yaml", other) + " --out " + dir.Path("c")).exit_code == 0);
+  CHECK(test::Slurp(dir.Path("a/synth.lcm")) != test::Slurp(dir.Path("c/synth.lcm")));
+}
+
+TEST_CASE("a malformed scenario is named with key and line, nothing is written", "[synth]") {
+  TempDir dir("synth_bad");
+  std::string text = Scenario("general", 2, 4.0);
+  text.replace(text.find("  fy: 610.0"), 11, "  fy: sixhundred");
+  const test::RunResult r =
+      Handeye("synth " + dir.Write("bad.yaml", text) + " --out " + dir.Path("out"));
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("bad.yaml:17: 'camera.fy' = 'sixhundred' is not a number"));
+  CHECK_FALSE(std::filesystem::exists(dir.Path("out/synth.lcm")));
+  SECTION("a home the robot cannot take") {
+    std::string wrong = Scenario("general", 2, 4.0);
+    wrong.replace(wrong.find("[0, -100, 100, -90, -90, 0]"), 27, "[0, -100, 100, -90, -90]");
+    const test::RunResult w =
+        Handeye("synth " + dir.Write("wrong.yaml", wrong) + " --out " + dir.Path("out"));
+    CHECK(w.exit_code == 2);
+    CHECK_THAT(w.output, Contains("'trajectory.home' has 5 joints but robot.dh.joints has 6"));
+  }
+}
+
+TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]") {
+  TempDir dir("synth_calibrate");
+  const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 8, 5.0));
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r =
+      Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+              " --time-offset -0.003 --output " + dir.Path("cal.json") + " --truth " +
+              dir.Path("out/truth.json"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  CHECK_THAT(r.output, Contains("9 stations"));
+  const io::CalibrationReport truth =
+      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
+  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI <
+        kLogCalibRotTolDeg);
+  CHECK((truth.X.translation() - cal.X.translation()).norm() < kLogCalibTransTolM);
+}
+
+TEST_CASE("calibrate --log on the Table 1 presets says what is not observable", "[synth][calibrate]") {
+  struct Case {
+    const char* preset;
+    int exit_code;
+    const char* motion_case;
+  };
+  const Case c = GENERATE(Case{"pure_translation", 3, "motions:     pure-translation"},
+                          Case{"single_axis", 3, "motions:     single-axis"},
+                          Case{"pure_rotation", 0, "motions:     pure-rotation"});
+  TempDir dir("synth_table1");
+  const std::string scenario = dir.Write("s.yaml", Scenario(c.preset, 5, 5.0));
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") +
+                                    " --config " + scenario + " --time-offset -0.003");
+  INFO(r.output);
+  CHECK(r.exit_code == c.exit_code);
+  CHECK_THAT(r.output, Contains(c.motion_case));
+}
+
+}  // namespace
+}  // namespace handeye::app
