@@ -277,6 +277,36 @@ TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]
   CHECK((truth.X.translation() - cal.X.translation()).norm() < kLogCalibTransTolM);
 }
 
+TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[synth][calibrate]") {
+  TempDir dir("synth_damaged");
+  const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 8, 5.0));
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  std::string bytes = test::Slurp(dir.Path("out/synth.lcm"));
+  // Garbage in the middle (between events or inside one: the reader resynchronises) and the
+  // last event cut short, as a logger killed mid-write leaves it.
+  bytes.insert(bytes.size() / 2, std::string(1000, '\x5a'));
+  bytes.resize(bytes.size() - 100);
+  const std::string damaged = dir.Write("damaged.lcm", bytes);
+  const test::RunResult r = Handeye("calibrate --log " + damaged + " --config " + scenario +
+                                    " --time-offset -0.003 --truth " + dir.Path("out/truth.json"));
+  INFO(r.output);
+  CHECK(r.exit_code == 0);
+  CHECK_THAT(r.output, Contains("log defects"));
+  CHECK_THAT(r.output, !Contains(" 0 log defects"));
+  CHECK_THAT(r.output, Contains("status:      full"));
+  SECTION("a log that is not a log") {
+    const test::RunResult g = Handeye("calibrate --log " + dir.Write("junk.lcm", std::string(5000, 'x')) +
+                                      " --config " + scenario);
+    CHECK(g.exit_code == 2);
+    CHECK_THAT(g.output, Contains("too few stations from"));
+  }
+  SECTION("a missing log") {
+    const test::RunResult m = Handeye("calibrate --log " + dir.Path("nope.lcm") + " --config " + scenario);
+    CHECK(m.exit_code == 2);
+    CHECK_THAT(m.output, Contains(dir.Path("nope.lcm")));
+  }
+}
+
 TEST_CASE("calibrate --log on the Table 1 presets says what is not observable", "[synth][calibrate]") {
   struct Case {
     const char* preset;
