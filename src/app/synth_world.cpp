@@ -123,6 +123,15 @@ SynthSummary SynthesizeWorld(const io::Scenario& scenario, const std::string& ou
   summary.redraws = plan.redraws;
 
   const std::string log_tmp = summary.log_path + ".tmp";
+  // The log is written to a temporary and renamed last: a failure leaves no partial output.
+  struct RemoveUnlessKept {
+    std::string path;
+    bool keep = false;
+    ~RemoveUnlessKept() {
+      std::error_code ignored;
+      if (!keep) std::filesystem::remove(path, ignored);
+    }
+  } tmp_guard{log_tmp};
   io::LogWriter log(log_tmp);
   uint64_t encoder_state = StreamSeed(scenario.seed, 1);
   uint64_t camera_state = StreamSeed(scenario.seed, 2);
@@ -242,6 +251,7 @@ SynthSummary SynthesizeWorld(const io::Scenario& scenario, const std::string& ou
       {"scenario", scenario.text}};
   io::WriteFileAtomically(summary.truth_path, truth.dump(1) + "\n");
   std::filesystem::rename(log_tmp, summary.log_path);
+  tmp_guard.keep = true;
 
   if (!render_ms.empty()) {
     std::nth_element(render_ms.begin(), render_ms.begin() + render_ms.size() / 2, render_ms.end());

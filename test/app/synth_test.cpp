@@ -225,6 +225,31 @@ TEST_CASE("the targetless scene has enough corners to track", "[synth]") {
   }
 }
 
+TEST_CASE("every example scenario synthesises", "[synth][examples]") {
+  // The examples are documentation: each must stay valid and reachable. One frame a second
+  // keeps the test fast; everything else (robot, IK of the preset, scene) is as shipped.
+  const char* name = GENERATE("ur5e_chessboard.yaml", "ur5e_general.yaml", "ur5e_pure_rotation.yaml",
+                              "ur5e_pure_translation.yaml", "ur5e_single_axis.yaml",
+                              "panda_eye_to_hand.yaml", "ur5e_targetless.yaml");
+  TempDir dir("synth_examples");
+  const std::string folder = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/";
+  std::string text = test::Slurp(folder + name);
+  const size_t at = text.find("frame_rate_hz: ");
+  REQUIRE(at != std::string::npos);
+  text.replace(at, text.find('\n', at) - at, "frame_rate_hz: 1");
+  // The same folder layout as config/, so that the relative URDF path resolves.
+  std::filesystem::create_directories(dir.path() / "scenarios");
+  std::filesystem::create_directories(dir.path() / "robots");
+  std::filesystem::copy_file(std::string(HANDEYE_SOURCE_DIR) + "/config/robots/panda.urdf",
+                             dir.path() / "robots" / "panda.urdf");
+  const std::string path = dir.Write(std::string("scenarios/") + name, text);
+  const test::RunResult r = Handeye("synth " + path + " --out " + dir.Path("out"));
+  INFO(name << ": " << r.output);
+  REQUIRE(r.exit_code == 0);
+  const Json truth = Json::parse(test::Slurp(dir.Path("out/truth.json")));
+  CHECK(truth.at("synth").at("frames").size() >= 5);
+}
+
 TEST_CASE("synth is deterministic: same scenario, same bytes", "[synth]") {
   TempDir dir("synth_determinism");
   const std::string scenario = dir.Write(

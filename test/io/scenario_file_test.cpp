@@ -190,7 +190,9 @@ TEST_CASE("an unreadable scenario file is named", "[scenario]") {
 }
 
 TEST_CASE("the example scenarios parse and their robots build", "[scenario]") {
-  for (const char* name : {"ur5e_chessboard.yaml"}) {
+  for (const char* name : {"ur5e_chessboard.yaml", "ur5e_general.yaml", "ur5e_pure_rotation.yaml",
+                           "ur5e_pure_translation.yaml", "ur5e_single_axis.yaml",
+                           "panda_eye_to_hand.yaml", "ur5e_targetless.yaml"}) {
     INFO(name);
     const Scenario s = ReadScenarioFile(std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/" + name);
     const robot::SerialChain chain = BuildChain(s.robot);
