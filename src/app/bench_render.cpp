@@ -77,6 +77,21 @@ double Percentile(std::vector<double> sorted, double fraction) {
   return sorted[std::min(index, sorted.size() - 1)];
 }
 
+// "faster / NOT faster than real time at 30 fps" on the mean (throughput) and, separately, on
+// the p95 (the frames a real-time consumer would drop).
+std::string Verdict(double mean_ms, double p95_ms) {
+  constexpr double kBudgetMs = 1000.0 / 30.0;
+  std::ostringstream os;
+  os.setf(std::ios::fixed);
+  os.precision(2);
+  os << "mean " << mean_ms << " ms (" << 1000.0 / mean_ms << " fps) "
+     << (mean_ms < kBudgetMs ? "under" : "OVER") << " 33.33 ms, so the throughput is "
+     << (mean_ms < kBudgetMs ? "" : "NOT ") << "faster than real time at 30 fps; p95 " << p95_ms
+     << " ms " << (p95_ms < kBudgetMs ? "under" : "OVER") << " 33.33 ms, so "
+     << (p95_ms < kBudgetMs ? "" : "NOT ") << "95 % of the frames are faster than real time";
+  return os.str();
+}
+
 }  // namespace
 
 void RenderBenchOptions::Validate() const {
@@ -119,6 +134,7 @@ RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
   result.quads = static_cast<int>(scene.quads.size());
 
   std::vector<double> times, cpu_times;
+  double cpu_total_ms = 0.0, total_ms = 0.0;
   double coverage = 0.0;
   for (int k = 0; k < options.warmup_frames + options.frames; ++k) {
     const Eigen::Isometry3d T_cam_ref = CameraPose(centre, k);
@@ -130,6 +146,12 @@ RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
     if (k < options.warmup_frames) continue;
     times.push_back(ms);
     cpu_times.push_back(cpu_ms);
+    total_ms += ms;
+    cpu_total_ms += cpu_ms;
+    if (cpu_ms > result.cpu_max_ms) {
+      result.cpu_max_ms = cpu_ms;
+      result.cpu_max_frame = k;
+    }
     // Coverage from a noise-free twin would double the work; count pixels far from the
     // background grey instead (noise sigma 2 rarely moves a pixel by 6).
     int covered = 0;
@@ -143,6 +165,8 @@ RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
   result.max_ms = *std::max_element(times.begin(), times.end());
   result.cpu_median_ms = Percentile(cpu_times, 0.5);
   result.cpu_p95_ms = Percentile(cpu_times, 0.95);
+  result.mean_ms = total_ms / options.frames;
+  result.cpu_mean_ms = cpu_total_ms / options.frames;
   result.mean_coverage = coverage / options.frames;
   return result;
 }
@@ -160,19 +184,21 @@ std::string FormatRenderBench(const RenderBenchOptions& options, const RenderBen
      << " % of the pixels non-background. " << r.frames << " timed frames after "
      << options.warmup_frames << " warm-up frames, seed " << options.seed << ".\n\n"
      << "| figure | ms |\n|---|---|\n"
+     << "| mean per frame (all timed frames / frames), wall clock | " << r.mean_ms << " |\n"
      << "| median per frame, wall clock | " << r.median_ms << " |\n"
      << "| p95 per frame, wall clock | " << r.p95_ms << " |\n"
      << "| min / max per frame, wall clock | " << r.min_ms << " / " << r.max_ms << " |\n"
+     << "| mean per frame (all timed frames / frames), thread CPU time | " << r.cpu_mean_ms << " |\n"
      << "| median per frame, thread CPU time | " << r.cpu_median_ms << " |\n"
      << "| p95 per frame, thread CPU time | " << r.cpu_p95_ms << " |\n"
+     << "| max per frame, thread CPU time (pose k = " << r.cpu_max_frame << ") | " << r.cpu_max_ms << " |\n"
      << "| real-time budget at 30 fps | 33.33 |\n"
      << "| Renderer construction (once per camera) | " << r.setup_ms << " |\n\n"
+     << "Throughput: " << 1000.0 / r.mean_ms << " frames per second wall clock, "
+     << 1000.0 / r.cpu_mean_ms << " frames per second of one core's CPU time.\n\n"
      << "Load average before the run: " << r.load_average << ".\n\n"
-     << "Wall clock: " << (r.p95_ms < 1000.0 / 30.0 ? "faster" : "NOT faster")
-     << " than real time at 30 fps (p95 " << (r.p95_ms < 1000.0 / 30.0 ? "under" : "over")
-     << " 33.3 ms). One core's CPU time: " << (r.cpu_p95_ms < 1000.0 / 30.0 ? "faster" : "NOT faster")
-     << " than real time (p95 " << (r.cpu_p95_ms < 1000.0 / 30.0 ? "under" : "over")
-     << " 33.3 ms).\n";
+     << "Wall clock: " << Verdict(r.mean_ms, r.p95_ms) << ".\nOne core's CPU time: "
+     << Verdict(r.cpu_mean_ms, r.cpu_p95_ms) << ".\n";
   return os.str();
 }
 

@@ -23,7 +23,10 @@ struct RenderBenchResult {
   int width = 0, height = 0, supersampling = 0, quads = 0;
   double setup_ms = 0.0;  ///< Renderer construction (ray precomputation), once per camera
   double median_ms = 0.0, p95_ms = 0.0, min_ms = 0.0, max_ms = 0.0;  ///< wall clock
-  double cpu_median_ms = 0.0, cpu_p95_ms = 0.0;  ///< CPU time of the rendering thread
+  double mean_ms = 0.0;  ///< wall clock of all timed frames / frames
+  double cpu_median_ms = 0.0, cpu_p95_ms = 0.0, cpu_max_ms = 0.0;  ///< CPU time of the rendering thread
+  double cpu_mean_ms = 0.0;  ///< CPU time of all timed frames / frames: the sustained cost
+  int cpu_max_frame = 0;     ///< pose index k (CameraPose(centre, k)) of the frame of cpu_max_ms
   std::string load_average = "unknown";  ///< /proc/loadavg before the run
   double mean_coverage = 0.0;  ///< fraction of pixels that are not background, mean over frames
 };

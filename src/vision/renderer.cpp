@@ -133,6 +133,80 @@ void Visibility(const QuadSetup& setup, int32_t q, const float* __restrict rx,
   }
 }
 
+// The sub-sample rays of n consecutive pixels (in the tiles' order), sub-samples of a pixel
+// contiguous: the pixel's centre ray plus its ray Jacobian times the sub-sample's offset from
+// the centre. The linearisation is off the exact undistorted ray by the distortion's second
+// order over a third of a pixel: at most 5e-5 pixel over a 640 x 480 webcam lens (k1 = -0.12,
+// k2 = 0.05), below the float rounding of the rays' 2e-5 pixel. The constructor and
+// Render both use this function, so the tile bounds contain exactly these rays.
+void SubSampleRays(const float* cx, const float* cy, const Eigen::Vector4f* J, int n,
+                   const float* offsets, int S, float* __restrict rx, float* __restrict ry) {
+  for (int p = 0; p < n; ++p) {
+    const Eigen::Vector4f& Jp = J[p];
+    for (int j = 0; j < S; ++j) {
+      const float oy = offsets[j];
+      const float base_x = cx[p] + Jp[1] * oy, base_y = cy[p] + Jp[3] * oy;
+      for (int i = 0; i < S; ++i) {
+        const float ox = offsets[i];
+        *rx++ = base_x + Jp[0] * ox;
+        *ry++ = base_y + Jp[2] * ox;
+      }
+    }
+  }
+}
+
+// What one quad does to a whole tile, from its five hit conditions w > 0, a >= 0, a < fw w,
+// b >= 0, b < fh w (Visibility). Each is linear in the ray (x, y), so over the tile's ray
+// bounding box its extremes are at the box's corners: a condition false at all four corners
+// is false for every sub-sample (the quad misses the tile), all true at all corners means
+// the quad covers every sub-sample. The margins absorb the float rounding of Visibility.
+enum class TileCover { kMisses, kPartly, kCovers };
+struct TileTest {
+  TileCover cover;
+  double min_w, max_w;  // 1 / z over the box's corners (the extremes over the tile)
+  double w_scale;       // magnitude of the terms of w, for the depth comparison's margin
+};
+
+// Relative rounding margin of a float evaluation of the hit conditions (a few float ulps,
+// 1e-7 each, of the largest term would do; this is hundreds of times that and still leaves
+// only tiles within 1e-4 of an edge to the per-sub-sample test).
+constexpr double kCoverMargin = 1e-4;
+
+TileTest TestTile(const float h[9], float fw, float fh, float min_x, float max_x, float min_y,
+                  float max_y) {
+  const double xs[4] = {min_x, max_x, min_x, max_x};
+  const double ys[4] = {min_y, min_y, max_y, max_y};
+  bool all_false[5] = {true, true, true, true, true};
+  bool all_true = true;
+  TileTest test{TileCover::kPartly, std::numeric_limits<double>::infinity(),
+                -std::numeric_limits<double>::infinity(), 0.0};
+  for (int c = 0; c < 4; ++c) {
+    const double x = xs[c], y = ys[c];
+    const double w = h[6] * x + h[7] * y + h[8];
+    const double a = h[0] * x + h[1] * y + h[2];
+    const double b = h[3] * x + h[4] * y + h[5];
+    const double sw = std::abs(h[6] * x) + std::abs(h[7] * y) + std::abs(h[8]);
+    const double sa = std::abs(h[0] * x) + std::abs(h[1] * y) + std::abs(h[2]);
+    const double sb = std::abs(h[3] * x) + std::abs(h[4] * y) + std::abs(h[5]);
+    const double value[5] = {w, a, fw * w - a, b, fh * w - b};
+    const double margin[5] = {kCoverMargin * sw, kCoverMargin * sa,
+                              kCoverMargin * (fw * sw + sa), kCoverMargin * sb,
+                              kCoverMargin * (fh * sw + sb)};
+    for (int i = 0; i < 5; ++i) {
+      all_false[i] = all_false[i] && value[i] < -margin[i];
+      all_true = all_true && value[i] > margin[i];
+    }
+    test.min_w = std::min(test.min_w, w);
+    test.max_w = std::max(test.max_w, w);
+    test.w_scale = std::max(test.w_scale, sw);
+  }
+  for (int i = 0; i < 5; ++i) {
+    if (all_false[i]) test.cover = TileCover::kMisses;
+  }
+  if (test.cover != TileCover::kMisses && all_true) test.cover = TileCover::kCovers;
+  return test;
+}
+
 // Inverse of the standard normal CDF by Newton's method on 0.5 erfc(-z / sqrt 2).
 double InverseNormalCdf(double p) {
   double z = 0.0;
@@ -219,33 +293,20 @@ Renderer::Renderer(CameraModel camera, RenderOptions options)
     normal_quantile_.table[k] =
         static_cast<float>(InverseNormalCdf((k + 0.5) / NormalQuantileTable::kSize));
   }
-  ray_x_.resize(pixels * samples_per_pixel_);
-  ray_y_.resize(pixels * samples_per_pixel_);
   centre_x_.resize(pixels);
   centre_y_.resize(pixels);
   J_ray_pixel_.resize(pixels);
-  size_t offset = 0;
+  for (int k = 0; k < S; ++k) sub_offsets_[k] = static_cast<float>((k + 0.5) / S - 0.5);
+  std::vector<float> rx(static_cast<size_t>(kTile) * kTile * samples_per_pixel_);
+  std::vector<float> ry(rx.size());
+  size_t p = 0;  // tile-major pixel index
   for (int ty = 0; ty < H; ty += kTile) {
     for (int tx = 0; tx < W; tx += kTile) {
-      Tile tile{tx, ty, std::min(tx + kTile, W), std::min(ty + kTile, H), offset,
+      Tile tile{tx, ty, std::min(tx + kTile, W), std::min(ty + kTile, H), p,
                 std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity(),
                 std::numeric_limits<float>::infinity(), -std::numeric_limits<float>::infinity()};
       for (int y = tile.y0; y < tile.y1; ++y) {
-        for (int x = tile.x0; x < tile.x1; ++x) {
-          for (int j = 0; j < S; ++j) {
-            for (int i = 0; i < S; ++i) {
-              const Eigen::Vector2d pixel(x + (i + 0.5) / S - 0.5, y + (j + 0.5) / S - 0.5);
-              const Eigen::Vector3d ray = Unproject(camera_, pixel);
-              ray_x_[offset] = static_cast<float>(ray.x());
-              ray_y_[offset] = static_cast<float>(ray.y());
-              tile.min_x = std::min(tile.min_x, ray_x_[offset]);
-              tile.max_x = std::max(tile.max_x, ray_x_[offset]);
-              tile.min_y = std::min(tile.min_y, ray_y_[offset]);
-              tile.max_y = std::max(tile.max_y, ray_y_[offset]);
-              ++offset;
-            }
-          }
-          const size_t p = offset / samples_per_pixel_ - 1;  // tile-major, as the rays
+        for (int x = tile.x0; x < tile.x1; ++x, ++p) {
           const Eigen::Vector3d c = Unproject(camera_, Eigen::Vector2d(x, y));
           const Eigen::Vector2d dx =
               (Unproject(camera_, Eigen::Vector2d(x + kJacobianStepPx, y)) -
@@ -259,6 +320,17 @@ Renderer::Renderer(CameraModel camera, RenderOptions options)
           centre_y_[p] = static_cast<float>(c.y());
           J_ray_pixel_[p] = Eigen::Vector4d(dx.x(), dy.x(), dx.y(), dy.y()).cast<float>();
         }
+      }
+      // The bounds of exactly the rays Render will generate.
+      const int n = static_cast<int>(p - tile.pixel_offset);
+      SubSampleRays(centre_x_.data() + tile.pixel_offset, centre_y_.data() + tile.pixel_offset,
+                    J_ray_pixel_.data() + tile.pixel_offset, n, sub_offsets_, S, rx.data(),
+                    ry.data());
+      for (int k = 0; k < n * samples_per_pixel_; ++k) {
+        tile.min_x = std::min(tile.min_x, rx[k]);
+        tile.max_x = std::max(tile.max_x, rx[k]);
+        tile.min_y = std::min(tile.min_y, ry[k]);
+        tile.max_y = std::max(tile.max_y, ry[k]);
       }
       tiles_.push_back(tile);
     }
@@ -331,18 +403,53 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
   const float background = static_cast<float>(scene.background);
   cv::Mat radiance(H, W, CV_32F);
   float* out = radiance.ptr<float>(0);  // continuous: a fresh Mat
-  // Tile-local visibility buffers: 1 / z of the nearest hit (0 = none) and its setup index.
-  std::vector<float> depth(static_cast<size_t>(kTile) * kTile * SS);
-  std::vector<int32_t> ids(depth.size());
+  // Tile-local buffers: the sub-sample rays, 1 / z of the nearest hit (0 = none) and its
+  // setup index.
+  const size_t max_tile_samples = static_cast<size_t>(kTile) * kTile * SS;
+  std::vector<float> tile_rx(max_tile_samples), tile_ry(max_tile_samples);
+  std::vector<float> depth(max_tile_samples);
+  std::vector<int32_t> ids(max_tile_samples);
   std::vector<int32_t> candidates;
+  std::vector<TileTest> tests;
   for (const Tile& tile : tiles_) {
+    // Candidates in setup order (the order breaks depth ties): quads whose projected bounding
+    // box meets the tile's and that do not miss the tile's rays altogether.
     candidates.clear();
+    tests.clear();
+    double occluder_min_w = 0.0;  // 1 / z below which a quad is behind a covering quad
+    double occluder_w_scale = 0.0;
+    int32_t occluder = kNoSetup;
     for (size_t q = 0; q < setups.size(); ++q) {
       const QuadSetup& s = setups[q];
-      if (tile.max_x >= s.lo_x && tile.min_x <= s.hi_x && tile.max_y >= s.lo_y &&
-          tile.min_y <= s.hi_y) {
-        candidates.push_back(static_cast<int32_t>(q));
+      if (!(tile.max_x >= s.lo_x && tile.min_x <= s.hi_x && tile.max_y >= s.lo_y &&
+            tile.min_y <= s.hi_y)) {
+        continue;
       }
+      const TileTest test = TestTile(s.h, s.width_texels, s.height_texels, tile.min_x,
+                                     tile.max_x, tile.min_y, tile.max_y);
+      if (test.cover == TileCover::kMisses) continue;
+      if (test.cover == TileCover::kCovers && test.min_w > occluder_min_w) {
+        occluder_min_w = test.min_w;
+        occluder_w_scale = test.w_scale;
+        occluder = static_cast<int32_t>(q);
+      }
+      candidates.push_back(static_cast<int32_t>(q));
+      tests.push_back(test);
+    }
+    // A quad nearer nowhere in the tile than the covering quad's farthest point never wins a
+    // sub-sample: drop it.
+    if (occluder != kNoSetup) {
+      size_t kept = 0;
+      for (size_t c = 0; c < candidates.size(); ++c) {
+        const TileTest& test = tests[c];
+        const double margin = kCoverMargin * (test.w_scale + occluder_w_scale);
+        if (candidates[c] != occluder && test.max_w < occluder_min_w - margin) continue;
+        candidates[kept] = candidates[c];
+        tests[kept] = test;
+        ++kept;
+      }
+      candidates.resize(kept);
+      tests.resize(kept);
     }
     if (candidates.empty()) {
       for (int y = tile.y0; y < tile.y1; ++y) {
@@ -351,16 +458,31 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
       }
       continue;
     }
-    const int row_samples = (tile.x1 - tile.x0) * SS;
+    const int tile_width = tile.x1 - tile.x0;
+    if (candidates.size() == 1 && tests[0].cover == TileCover::kCovers) {
+      // One quad on every sub-sample: every pixel shades it once at its centre, as below.
+      const QuadSetup& setup = setups[candidates[0]];
+      size_t tp = tile.pixel_offset;
+      for (int y = tile.y0; y < tile.y1; ++y) {
+        float* row = out + static_cast<size_t>(y) * W;
+        for (int x = tile.x0; x < tile.x1; ++x, ++tp) {
+          row[x] = Shade(setup, centre_x_[tp], centre_y_[tp], J_ray_pixel_[tp]);
+        }
+      }
+      continue;
+    }
+    const int row_samples = tile_width * SS;
     const int tile_samples = row_samples * (tile.y1 - tile.y0);
+    SubSampleRays(centre_x_.data() + tile.pixel_offset, centre_y_.data() + tile.pixel_offset,
+                  J_ray_pixel_.data() + tile.pixel_offset, tile_samples / SS, sub_offsets_,
+                  options_.supersampling, tile_rx.data(), tile_ry.data());
     std::fill(depth.begin(), depth.begin() + tile_samples, 0.0f);
     std::fill(ids.begin(), ids.begin() + tile_samples, kNoSetup);
 
     // Visibility: every sub-sample of the tile against every candidate quad; nearest wins.
     for (const int32_t q : candidates) {
-      const QuadSetup& setup = setups[q];
-      Visibility(setup, q, ray_x_.data() + tile.sample_offset, ray_y_.data() + tile.sample_offset,
-                 tile_samples, depth.data(), ids.data());
+      Visibility(setups[q], q, tile_rx.data(), tile_ry.data(), tile_samples, depth.data(),
+                 ids.data());
     }
 
     // Shading, multisample style: each quad seen by a pixel is shaded once, at the centroid of
@@ -369,8 +491,9 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
     for (int y = tile.y0; y < tile.y1; ++y) {
       for (int x = tile.x0; x < tile.x1; ++x) {
         const size_t p = static_cast<size_t>(y) * W + x;
-        const int32_t* pid = ids.data() + (y - tile.y0) * row_samples + (x - tile.x0) * SS;
-        const size_t tp = tile.sample_offset / SS + static_cast<size_t>(pid - ids.data()) / SS;
+        const size_t local = static_cast<size_t>((y - tile.y0) * row_samples + (x - tile.x0) * SS);
+        const int32_t* pid = ids.data() + local;
+        const size_t tp = tile.pixel_offset + local / SS;
         bool uniform = true;
         for (int k = 1; k < SS; ++k) uniform &= pid[k] == pid[0];
         if (uniform) {
@@ -379,9 +502,8 @@ GrayImage Renderer::Render(const Scene& scene, const Eigen::Isometry3d& T_cam_re
                                               J_ray_pixel_[tp]);
           continue;
         }
-        const size_t local = static_cast<size_t>(pid - ids.data());
-        const float* rx = ray_x_.data() + tile.sample_offset + local;
-        const float* ry = ray_y_.data() + tile.sample_offset + local;
+        const float* rx = tile_rx.data() + local;
+        const float* ry = tile_ry.data() + local;
         float sum = 0.0f;
         uint64_t done = 0;  // bit k: sub-sample k already accounted for
         for (int k = 0; k < SS; ++k) {

@@ -208,6 +208,72 @@ TEST_CASE("The nearer quad occludes the farther one in either scene order", "[re
   }
 }
 
+// Tiles covered by one quad skip the per-sub-sample test, and quads behind a covering quad
+// are dropped per tile: a quad piercing the covering wall and one smaller than a tile in front
+// of it must still win exactly the pixels where they are nearest.
+TEST_CASE("Quads piercing a covering quad and quads smaller than a tile are resolved per ray",
+          "[renderer]") {
+  RenderOptions options;
+  options.noise_sigma = 0.0;
+  const CameraModel camera = test::DistortedCamera();
+  const Renderer renderer(camera, options);
+  constexpr int kWall = 200, kPiercing = 40, kSmall = 90;
+  TexturedQuad wall{Eigen::Isometry3d::Identity(), 4.0, 4.0, Uniform(kWall)};
+  wall.T_ref_quad.translation() = Eigen::Vector3d(-2.0, -2.0, 1.0);
+  // 0.8 m square turned 45 degrees about y through (0, 0, 1): nearer than the wall on one side.
+  TexturedQuad piercing{Eigen::Isometry3d::Identity(), 0.8, 0.8, Uniform(kPiercing)};
+  piercing.T_ref_quad.linear() = test::Tilt(0.0, Deg(45.0), 0.0);
+  piercing.T_ref_quad.translation() =
+      Eigen::Vector3d(0.0, 0.0, 1.0) - piercing.T_ref_quad.linear() * Eigen::Vector3d(0.4, 0.4, 0.0);
+  // 1 cm at 0.9 m: about 6 pixels, inside one or two 8-pixel tiles.
+  TexturedQuad small{Eigen::Isometry3d::Identity(), 0.01, 0.01, Uniform(kSmall)};
+  small.T_ref_quad.translation() = Eigen::Vector3d(-0.3, 0.2, 0.9);
+  Scene scene;
+  scene.background = 128;
+  scene.quads = {wall, piercing, small};
+  const GrayImage image = renderer.Render(scene, Eigen::Isometry3d::Identity(), 0);
+
+  // The quad hit by a ray, told by the plane of the hit point (the planes meet only on the
+  // piercing line, and pixels near any edge are skipped below).
+  const auto value_of = [&](const Eigen::Vector2d& pixel) {
+    Eigen::Vector3d hit;
+    if (!test::RayCast(scene, Eigen::Isometry3d::Identity(), Unproject(camera, pixel), &hit)) {
+      return int(scene.background);
+    }
+    if (std::abs(hit.z() - 0.9) < 1e-9) return kSmall;
+    if (std::abs(hit.z() - 1.0) < 1e-9) return kWall;
+    return kPiercing;
+  };
+  int checked = 0, piercing_wins = 0, small_wins = 0, wall_wins = 0;
+  for (int y = 1; y + 1 < image.height; ++y) {
+    for (int x = 1; x + 1 < image.width; ++x) {
+      const int expected = value_of(Eigen::Vector2d(x, y));
+      // Pixels whose whole +-1 pixel neighbourhood sees the same quad (the sub-samples lie
+      // within +-1/3 pixel).
+      bool inside = true;
+      for (const Eigen::Vector2d& d : {Eigen::Vector2d(-1, -1), Eigen::Vector2d(1, -1),
+                                      Eigen::Vector2d(-1, 1), Eigen::Vector2d(1, 1)}) {
+        inside = inside && value_of(Eigen::Vector2d(x, y) + d) == expected;
+      }
+      if (!inside) continue;
+      ++checked;
+      piercing_wins += expected == kPiercing;
+      small_wins += expected == kSmall;
+      wall_wins += expected == kWall;
+      const int value = int(image.pixels[y * image.width + x]);
+      if (value != expected) {
+        INFO("pixel " << x << ", " << y);
+        CHECK(value == expected);
+      }
+    }
+  }
+  // Each quad wins many pixels, so none is lost by the per-tile shortcuts.
+  CHECK(piercing_wins > 10000);
+  CHECK(small_wins >= 9);
+  CHECK(wall_wins > 10000);
+  CHECK(checked > image.width * image.height / 2);
+}
+
 TEST_CASE("One-sided quads are seen from the front only; box faces are", "[renderer]") {
   RenderOptions options;
   options.noise_sigma = 0.0;

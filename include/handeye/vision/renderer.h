@@ -24,9 +24,11 @@ struct RenderOptions {
 
 /// Renders a Scene as the camera sees it, with multisample anti-aliasing. Visibility is
 /// resolved per sub-sample: supersampling^2 sub-samples per pixel on a regular grid (offsets
-/// (k + 1/2) / S - 1/2 pixel), each the ray through the lens distortion (undistorted once per
-/// camera, at construction) intersected with every quad's plane through the quad's 3x3
-/// homography from the unit-z plane to texels; the nearest hit wins. Shading is per pixel and
+/// (k + 1/2) / S - 1/2 pixel), each the ray through the lens distortion (the pixel centre's
+/// ray undistorted once per camera, at construction, and its Jacobian for the sub-pixel
+/// offsets: off the exact ray by under 1e-4 pixel for a webcam lens) intersected with every
+/// quad's plane through the quad's 3x3 homography from the unit-z plane to texels; the
+/// nearest hit wins. Shading is per pixel and
 /// visible quad: one trilinear mip-mapped texture sample at the centroid of the sub-samples the
 /// quad covers (the pixel centre when it covers all), the level chosen from the pixel's texel
 /// footprint there, weighted by the quad's share of the sub-samples. So quad edges and
@@ -34,10 +36,11 @@ struct RenderOptions {
 /// filter. Then exposure gain, blur, seeded Gaussian noise, rounding and clamping to 0..255.
 /// Deterministic: same inputs and seed, same bytes. Single-threaded; a Renderer is immutable
 /// after construction, so Render may run concurrently. Work is done per tile of pixels, for
-/// the quads whose projected bounding box meets the tile's ray bounds.
+/// the quads that may hit one of the tile's rays and are not behind a quad covering them all;
+/// a tile covered by one quad is shaded without the per-sub-sample visibility test.
 class Renderer {
  public:
-  /// Validates both (std::invalid_argument) and precomputes the sub-sample rays.
+  /// Validates both (std::invalid_argument) and precomputes the pixel rays and tile bounds.
   Renderer(CameraModel camera, RenderOptions options);
 
   /// The image of `scene` from a camera at T_cam_ref (pose of ref in cam); exposure_scale
@@ -54,17 +57,19 @@ class Renderer {
   CameraModel camera_;
   RenderOptions options_;
   int samples_per_pixel_ = 0;
-  /// Undistorted rays (x, y, 1) of the sub-samples, tile by tile (rows of the tile, pixels of
-  /// a row, sub-samples of a pixel), so that a tile's rays are contiguous.
-  std::vector<float> ray_x_, ray_y_;
-  /// Per pixel, in the tiles' order like the rays: the ray of its centre and the Jacobian
-  /// d(ray x, y) / d(pixel x, y), row-major.
+  /// Offsets (k + 1/2) / S - 1/2 of the sub-samples from the pixel centre, pixels, k < S.
+  float sub_offsets_[8] = {};
+  /// Per pixel, in the tiles' order (rows of the tile, pixels of a row), so that a tile's
+  /// pixels are contiguous: the undistorted ray (x, y, 1) of its centre and the Jacobian
+  /// d(ray x, y) / d(pixel x, y), row-major. The sub-sample rays are the centre ray plus the
+  /// Jacobian times their offsets, made per tile in Render (storing them took 8 bytes per
+  /// sub-sample, 22 MB at 640 x 480 and S = 3, streamed from memory every frame).
   std::vector<float> centre_x_, centre_y_;
   std::vector<Eigen::Vector4f> J_ray_pixel_;
   /// Tiles of kTile x kTile pixels: the bounding box of their sub-sample rays.
   struct Tile {
     int x0, y0, x1, y1;  ///< pixel range [x0, x1) x [y0, y1)
-    size_t sample_offset;  ///< index of the tile's first ray in ray_x_, ray_y_
+    size_t pixel_offset;  ///< index of the tile's first pixel in centre_x_, centre_y_, J_ray_pixel_
     float min_x, max_x, min_y, max_y;
   };
   std::vector<Tile> tiles_;
