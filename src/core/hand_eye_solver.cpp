@@ -189,12 +189,13 @@ TBasis TranslationBasis(const Observability& obs) {
 // Rotation for motions sharing one axis (paper's planar case, eqs. 16-19): R_X = R_psi(n_A) R_0
 // with R_0 n_B = n_A; psi (and a scale per segment) follow linearly from the translation rows,
 // in the parameters (cos psi, sin psi) of R_psi = n n^T + cos psi (I - n n^T) + sin psi [n]x.
-// Fails when psi is not determined: a singular system, or (noisy data) a standard deviation of
-// psi above max_psi_std_rad, from the residual variance of the translation rows. The latter
-// is the case of motions that all turn about the same line: then t_A = (I - R_A) p for one
-// point p of the line, and any rotation about the line maps a solution to another.
+// Fails when psi is not determined: a singular system, a standard deviation of psi above
+// max_psi_std_rad (from the residual variance of the translation rows), or, with unknown
+// scale, camera terms that do not pass an F test at min_camera_f. Motions that all turn about
+// the same line fail: then t_A = (I - R_A) p for one point p of the line, and any rotation
+// about the line maps a solution to another.
 bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks,
-                        const Eigen::Vector3d& n_A, double max_psi_std_rad,
+                        const Eigen::Vector3d& n_A, double max_psi_std_rad, double min_camera_f,
                         Eigen::Matrix3d* R_X) {
   const bool known_scale = blocks.metric();
   Eigen::Vector3d n_B = SmallestEigenvector(blocks.total().N_Y.block<3, 3>(9, 9));
@@ -269,7 +270,10 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
   }
   if (!(std::hypot(c, s) > 0.0)) return false;
   // Variance of psi = atan2(s, c): residual variance per translation row (three rows a pair)
-  // times J H^-1 J^T, J the gradient of psi in q.
+  // times J H^-1 J^T, J the gradient of psi in q. The accumulator does not know which pairs
+  // were formed; all pairs of m stations reuse each station m - 1 times, which makes H about
+  // m / 2 times too confident, so the variance is inflated by that (m estimated from the pair
+  // weight as if all pairs were formed: conservative for consecutive pairs).
   const double cost = std::max(0.0, c0 + g.dot(q));  // minimum of q'Hq + 2 g'q + c0
   const double dof = std::max(1.0, 3.0 * acc.Weight() - n);
   Eigen::VectorXd J = Eigen::VectorXd::Zero(n);
@@ -280,17 +284,23 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
     J(ic + 1) = c / r2;
   }
   const Eigen::VectorXd Js = d.cwiseInverse().asDiagonal() * J;
-  const double psi_var = cost / dof * Js.dot(Hs.ldlt().solve(Js));
+  const double stations = 0.5 * (1.0 + std::sqrt(1.0 + 8.0 * acc.Weight()));
+  const double psi_var =
+      std::max(1.0, stations / 2.0) * cost / dof * Js.dot(Hs.ldlt().solve(Js));
   if (!(psi_var <= max_psi_std_rad * max_psi_std_rad)) return false;
   if (!known_scale) {
     // Unknown scale: the rows are homogeneous in (lambda R_X, t) but for the hand translations,
-    // so lambda -> 0 with t alone absorbing t_A is always a candidate. The camera must explain
-    // the data far better than that, else lambda and psi are not determined (motions about one
-    // line fit exactly with lambda = 0).
+    // so lambda = 0 with t alone absorbing t_A is always a candidate (and fits exactly when all
+    // motions turn about one line). The camera terms must reduce the cost significantly: an
+    // F test of the 3K camera parameters against the residual variance. The reduction must
+    // also be above the round-off of the normal equations (relative 1e-9 of the cost at 0).
     const Eigen::Matrix2d H_tt = H.block<2, 2>(3 * K, 3 * K);
     const Eigen::Vector2d g_t = g.segment<2>(3 * K);
     const double cost_without_camera = c0 - g_t.dot(H_tt.ldlt().solve(g_t));
-    if (!(cost_without_camera > 100.0 * cost + 1e-12 * c0)) return false;
+    const double reduction = cost_without_camera - cost;
+    if (!(reduction > 1e-9 * c0)) return false;
+    const double f = (reduction / (3.0 * K)) / std::max(cost / dof, 1e-300);
+    if (!(f >= min_camera_f)) return false;
   }
   const double psi = std::atan2(s, c);
   *R_X = ExpSO3(psi * n_A) * R_0;
@@ -401,6 +411,8 @@ void SolverOptions::Validate() const {
   positive(min_translation_spread, "min_translation_spread");
   positive(pure_rotation_max_translation_m, "pure_rotation_max_translation_m");
   positive(single_axis_max_angle_std_rad, "single_axis_max_angle_std_rad");
+  positive(max_rotation_residual_rad, "max_rotation_residual_rad");
+  positive(single_axis_min_camera_f, "single_axis_min_camera_f");
 }
 
 void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& options,
@@ -578,6 +590,17 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   const double hand_t2 = total.N_X(12, 12);
 
   Observability& obs = sol.observability;
+  // A rotation that fits no X: for the null vector v = vec_c(R_X) / sqrt(3), each pair
+  // contributes |R_X - R_A R_X R_B^T|^2 / 3 ~ 2 |delta|^2 / 3 for a residual rotation delta,
+  // so e0 = 2 delta_rms^2 / 3. Large means the motions are inconsistent, which no motion
+  // class of Table 1 explains (and whose huge noise floor would hide the rotations).
+  const double rotation_residual_rms_rad = std::sqrt(1.5 * e(0));
+  if (rotation_residual_rms_rad > options.max_rotation_residual_rad) {
+    sol.message = "inconsistent motions: no rotation fits them (RMS residual " +
+                  std::to_string(rotation_residual_rms_rad * 180.0 / M_PI) +
+                  " deg): wrong setup, inverted or mismatched poses, or a time offset?";
+    return sol;
+  }
   Eigen::Matrix3d R_X = Eigen::Matrix3d::Identity();
   if (multi_axis) {
     const bool pure_rotation = hand_t2 <= W * options.pure_rotation_max_translation_m *
@@ -629,7 +652,8 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   } else if (has_rotation) {
     obs.motion_case = MotionCase::kSingleAxis;
     const Eigen::Vector3d n_A = t_es.eigenvectors().col(0);
-    if (!SingleAxisRotation(acc, blocks, n_A, options.single_axis_max_angle_std_rad, &R_X)) {
+    if (!SingleAxisRotation(acc, blocks, n_A, options.single_axis_max_angle_std_rad,
+                            options.single_axis_min_camera_f, &R_X)) {
       // Still the single-axis case, but R_X is known only up to a rotation about the axis.
       obs.free_axis = n_A;
       sol.message = "rotations share one axis and the translations do not fix the rotation "

@@ -222,6 +222,27 @@ TEST_CASE("Rotations about one and the same line leave X undetermined", "[solver
   CHECK_THAT(sol.message, Catch::Contains("do not fix the rotation about it"));
 }
 
+TEST_CASE("Motions that no X explains are reported inconsistent, not classified", "[solver]") {
+  // Eye-in-hand data paired as eye-to-hand (the user picked the wrong setup): the rotation
+  // angles still agree, so the gate passes every pair, but no rotation fits. Without the
+  // check the huge noise floor hid the rotations and the data came out as "pure translation".
+  const int seed = GENERATE(range(0, 10));
+  ProtocolOptions po;
+  po.stations = 10;
+  const SyntheticDataset data = MakeProtocolDataset(po, static_cast<uint64_t>(seed) + 31);
+  KroneckerAccumulator acc;
+  for (const MotionPair& p : MakePairs(Setup::kEyeToHand, data.stations, PairPolicy::kAll)) acc.Add(p);
+  const HandEyeSolution sol = SolveHandEye(acc, SolverOptions());
+  INFO(sol.message);
+  CHECK(sol.status == HandEyeSolution::Status::kInsufficient);
+  CHECK_FALSE(sol.observability.rotation);
+  CHECK_THAT(sol.message, Catch::Contains("inconsistent motions"));
+  // The right setup on the same stations is fine.
+  KroneckerAccumulator right;
+  for (const MotionPair& p : MakePairs(Setup::kEyeInHand, data.stations, PairPolicy::kAll)) right.Add(p);
+  CHECK(SolveHandEye(right, SolverOptions()).status == HandEyeSolution::Status::kFull);
+}
+
 TEST_CASE("Too little motion determines nothing and says so", "[solver][table1]") {
   KroneckerAccumulator acc;
   SolverOptions so;

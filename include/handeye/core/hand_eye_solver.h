@@ -123,9 +123,19 @@ struct SolverOptions {
   double pure_rotation_max_translation_m = 0.005;
   /// One rotation axis: the translations fix the rotation psi about the axis (eqs. 16-19)
   /// only when the screw axes of the motions are distinct parallel lines. When the standard
-  /// deviation of psi, estimated from the translation residuals, exceeds this (rad), the
-  /// rotation counts as undetermined (all motions about one line leave psi free).
+  /// deviation of psi, estimated from the translation residuals (inflated for the reuse of
+  /// stations by all-pairs data), exceeds this (rad), the rotation counts as undetermined
+  /// (all motions about one line leave psi free).
   double single_axis_max_angle_std_rad = 0.0873;
+  /// Unknown scale, one axis: the F statistic of the camera terms (mean cost reduction per
+  /// camera parameter over the residual variance) below which lambda and psi count as
+  /// undetermined, because lambda = 0 fits about as well.
+  double single_axis_min_camera_f = 20.0;
+  /// RMS rotation residual (rad) of the best rotation, from the smallest eigenvalue of the
+  /// rotation block, above which the motions are reported inconsistent (status insufficient):
+  /// no hand-eye rotation explains them, as with the wrong setup or inverted poses. Noise of
+  /// real poses gives well under a degree; 5 degrees leaves a wide margin.
+  double max_rotation_residual_rad = 0.0873;
   /// Throws std::invalid_argument naming the offending field.
   void Validate() const;
 };
