@@ -1,9 +1,11 @@
 #include "handeye/io/scenario_file.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <initializer_list>
+#include <map>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -25,7 +27,12 @@ class YamlReader {
   explicit YamlReader(std::string path) : path_(std::move(path)) {}
 
   void Problem(const YAML::Node& node, const std::string& reason) {
-    problems_.push_back({path_, Line(node), reason});
+    problems_.push_back({path_, LineOf(node), reason});
+  }
+  // 1-based line of a node, 0 when unknown.
+  static int LineOf(const YAML::Node& node) {
+    const YAML::Mark mark = node.Mark();
+    return mark.line >= 0 ? mark.line + 1 : 0;
   }
   std::vector<InputProblem>& problems() { return problems_; }
   const std::string& path() const { return path_; }
@@ -34,8 +41,14 @@ class YamlReader {
   void CheckKeys(const YAML::Node& map, const std::string& where,
                  std::initializer_list<const char*> allowed) {
     if (!map.IsMap()) return;
+    std::map<std::string, int> seen;  // key -> line of its first occurrence
     for (const auto& entry : map) {
       const std::string key = entry.first.Scalar();
+      const auto [first, inserted] = seen.emplace(key, LineOf(entry.first));
+      if (!inserted) {
+        Problem(entry.first, "duplicate key '" + Join(where, key) + "' (first on line " +
+                                 std::to_string(first->second) + ")");
+      }
       bool known = false;
       std::string list;
       for (const char* a : allowed) {
@@ -213,15 +226,11 @@ class YamlReader {
   }
 
  private:
-  static int Line(const YAML::Node& node) {
-    const YAML::Mark mark = node.Mark();
-    return mark.line >= 0 ? mark.line + 1 : 0;
-  }
 
   template <typename T>
   bool Convert(const YAML::Node& node, const std::string& name, T* out) {
     if (!node.IsScalar()) {
-      Problem(node, "'" + name + "' must be a " + TypeName<T>());
+      Problem(node, "'" + name + "' must be " + Article<T>() + TypeName<T>());
       return false;
     }
     try {
@@ -235,7 +244,7 @@ class YamlReader {
       *out = value;
       return true;
     } catch (const YAML::Exception&) {
-      Problem(node, "'" + name + "' = '" + node.Scalar() + "' is not a " + TypeName<T>());
+      Problem(node, "'" + name + "' = '" + node.Scalar() + "' is not " + Article<T>() + TypeName<T>());
       return false;
     }
   }
@@ -246,6 +255,10 @@ class YamlReader {
     if constexpr (std::is_same_v<T, bool>) return "boolean";
     if constexpr (std::is_integral_v<T>) return "integer";
     return "number";
+  }
+  template <typename T>
+  static const char* Article() {
+    return std::is_integral_v<T> && !std::is_same_v<T, bool> ? "an " : "a ";
   }
 
   std::string path_;
@@ -480,10 +493,11 @@ void ReadTrajectory(YamlReader& y, const YAML::Node& root, TrajectoryConfig* tra
   if (has_deg == has_raw) {
     y.Problem(node, "'trajectory' needs exactly one of 'home_deg' (revolute joints in degrees) "
                     "and 'home' (radians / metres)");
-  } else if (has_deg) {
-    if (y.ReadVector(node, "home_deg", w, -1, &traj->home)) traj->home *= kDegToRad;
   } else {
-    y.ReadVector(node, "home", w, -1, &traj->home);
+    // Units are resolved against the robot's joint types later (ResolveTrajectory).
+    traj->home_source.degrees = has_deg;
+    traj->home_source.line = y.LineOf(node[has_deg ? "home_deg" : "home"]);
+    y.ReadVector(node, has_deg ? "home_deg" : "home", w, -1, &traj->home);
   }
   int preset = static_cast<int>(traj->preset);
   if (y.ReadChoice(node, "preset", w, {"none", "general", "pure_translation", "pure_rotation",
@@ -498,8 +512,8 @@ void ReadTrajectory(YamlReader& y, const YAML::Node& root, TrajectoryConfig* tra
   y.ReadNumber(node, "max_translation_m", w, &traj->max_translation_m, 0.0, 2.0);
   Eigen::VectorXd axis;
   if (y.ReadVector(node, "axis", w, 3, &axis)) {
-    if (axis.norm() < 1e-9) {
-      y.Problem(node["axis"], "'trajectory.axis' must not be zero");
+    if (!(axis.norm() >= 1e-9 && std::isfinite(axis.norm()))) {
+      y.Problem(node["axis"], "'trajectory.axis' must be a non-zero finite direction");
     } else {
       traj->axis = axis.normalized();
     }
@@ -520,39 +534,24 @@ void ReadTrajectory(YamlReader& y, const YAML::Node& root, TrajectoryConfig* tra
       }
       y.CheckKeys(e, where, {"q_deg", "q", "move_s", "dwell_s"});
       robot::JointWaypoint wp;
+      // A waypoint's times default to the trajectory's.
+      wp.move_s = traj->move_s;
+      wp.dwell_s = traj->dwell_s;
+      JointValuesSource source;
+      source.line = y.LineOf(e);
       if (e["q_deg"].IsDefined() == e["q"].IsDefined()) {
         y.Problem(e, "'" + where + "' needs exactly one of 'q_deg' and 'q'");
-      } else if (e["q_deg"].IsDefined()) {
-        if (y.ReadVector(e, "q_deg", where, -1, &wp.q)) wp.q *= kDegToRad;
       } else {
-        y.ReadVector(e, "q", where, -1, &wp.q);
+        source.degrees = e["q_deg"].IsDefined();
+        y.ReadVector(e, source.degrees ? "q_deg" : "q", where, -1, &wp.q);
       }
       y.ReadNumber(e, "move_s", where, &wp.move_s, 0.05, 600.0);
       y.ReadNumber(e, "dwell_s", where, &wp.dwell_s, 0.0, 600.0);
       traj->waypoints.push_back(wp);
+      traj->waypoint_sources.push_back(source);
     }
   } else if (waypoints.IsDefined()) {
     y.Problem(waypoints, "'trajectory.waypoints' is only used with preset none");
-  }
-}
-
-// Cross-section checks: joint counts against the DH table (a URDF is checked when loaded).
-void CheckConsistency(YamlReader& y, const YAML::Node& root, const Scenario& s) {
-  if (s.robot.source != RobotConfig::Source::kDh || s.robot.dh.joints.empty()) return;
-  const Eigen::Index n = static_cast<Eigen::Index>(s.robot.dh.joints.size());
-  const YAML::Node traj = root["trajectory"];
-  if (s.trajectory.home.size() != 0 && s.trajectory.home.size() != n) {
-    y.Problem(traj["home_deg"].IsDefined() ? traj["home_deg"] : traj["home"],
-              "'trajectory.home' has " + std::to_string(s.trajectory.home.size()) +
-                  " joints but robot.dh.joints has " + std::to_string(n));
-  }
-  for (size_t i = 0; i < s.trajectory.waypoints.size(); ++i) {
-    const Eigen::Index m = s.trajectory.waypoints[i].q.size();
-    if (m != 0 && m != n) {
-      y.Problem(traj["waypoints"][i], "'trajectory.waypoints[" + std::to_string(i) + "]' has " +
-                                          std::to_string(m) + " joints but robot.dh.joints has " +
-                                          std::to_string(n));
-    }
   }
 }
 
@@ -568,6 +567,45 @@ const char* ToString(MotionPreset preset) {
     case MotionPreset::kCalibrationRoutine: return "calibration_routine";
   }
   return "?";
+}
+
+void ResolveTrajectory(const robot::SerialChain& chain, Scenario* scenario) {
+  TrajectoryConfig& traj = scenario->trajectory;
+  std::vector<InputProblem> problems;
+  const Eigen::Index n = chain.JointCount();
+  const Eigen::VectorXd lower = chain.LowerLimits();
+  const Eigen::VectorXd upper = chain.UpperLimits();
+  // Converts one list in place; `what` names it in messages.
+  auto resolve = [&](const std::string& what, const JointValuesSource& source,
+                     Eigen::VectorXd* q) {
+    if (q->size() != n) {
+      problems.push_back({scenario->path, source.line,
+                          "'" + what + "' has " + std::to_string(q->size()) +
+                              " joints but the robot has " + std::to_string(n)});
+      return;
+    }
+    for (Eigen::Index j = 0; j < n; ++j) {
+      const bool revolute = chain.JointTypes()[static_cast<size_t>(j)] == robot::JointType::kRevolute;
+      const double unit = source.degrees && revolute ? kDegToRad : 1.0;
+      (*q)[j] *= unit;
+      if ((*q)[j] < lower[j] || (*q)[j] > upper[j]) {
+        std::ostringstream reason;
+        const double shown = revolute && source.degrees ? 1.0 / kDegToRad : 1.0;
+        reason << "'" << what << "' joint " << chain.JointNames()[static_cast<size_t>(j)] << " = "
+               << (*q)[j] * shown << " is outside its limits [" << lower[j] * shown << ", "
+               << upper[j] * shown << "]";
+        problems.push_back({scenario->path, source.line, reason.str()});
+      }
+    }
+  };
+  resolve("trajectory.home", traj.home_source, &traj.home);
+  for (size_t i = 0; i < traj.waypoints.size(); ++i) {
+    resolve("trajectory.waypoints[" + std::to_string(i) + "]", traj.waypoint_sources.at(i),
+            &traj.waypoints[i].q);
+  }
+  traj.home_source.degrees = false;
+  for (JointValuesSource& source : traj.waypoint_sources) source.degrees = false;
+  if (!problems.empty()) throw InputError(std::move(problems));
 }
 
 robot::SerialChain BuildChain(const RobotConfig& config) {
@@ -610,8 +648,12 @@ Scenario ParseScenario(const std::string& text, const std::string& path) {
   ReadCamera(y, root, &s.camera);
   ReadScene(y, root, &s.scene);
   ReadTrajectory(y, root, &s.trajectory);
-  CheckConsistency(y, root, s);
-  if (!y.problems().empty()) throw InputError(std::move(y.problems()));
+  if (!y.problems().empty()) {
+    std::vector<InputProblem> problems = std::move(y.problems());
+    std::stable_sort(problems.begin(), problems.end(),
+                     [](const InputProblem& a, const InputProblem& b) { return a.line < b.line; });
+    throw InputError(std::move(problems));
+  }
   return s;
 }
 

@@ -31,7 +31,7 @@ scene:
   chessboards: [{inner_cols: 7, inner_rows: 4, square_m: 0.02}]
   boxes: [{size_m: [0.1, 0.2, 0.3], texture_seed: 5, pose: {translation_m: [0, 0, 0.2]}}]
 trajectory:
-  home_deg: [0, 10, 0]
+  home_deg: [0, 10, 0.2]
   preset: pure_rotation
 )";
 
@@ -92,8 +92,45 @@ TEST_CASE("a scenario is read with units converted and defaults kept", "[scenari
   CHECK(s.scene.objects[0].T_ref_object.translation().z() == Approx(0.2));
   CHECK_FALSE(s.scene.has_pose);
   CHECK(s.trajectory.preset == MotionPreset::kPureRotation);
-  CHECK(s.trajectory.home[1] == Approx(10.0 * M_PI / 180.0));
   CHECK(s.text == kMinimal);
+  // Joint values stay as written until the robot's joint types are known.
+  CHECK(s.trajectory.home[1] == 10.0);
+  Scenario resolved = s;
+  ResolveTrajectory(BuildChain(s.robot), &resolved);
+  CHECK(resolved.trajectory.home[1] == Approx(10.0 * M_PI / 180.0));
+  CHECK(resolved.trajectory.home[2] == 0.2);  // prismatic: metres, not degrees
+}
+
+// The problems ResolveTrajectory finds in a scenario text that parses.
+std::string ResolveProblems(const std::string& text) {
+  Scenario s = ParseScenario(text, "/cfg/s.yaml");
+  try {
+    ResolveTrajectory(BuildChain(s.robot), &s);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST_CASE("joint values are checked against the robot", "[scenario]") {
+  SECTION("home with the wrong joint count") {
+    CHECK_THAT(ResolveProblems(With("  home_deg:", "  home_deg: [0, 10]")),
+               Contains("/cfg/s.yaml:17: 'trajectory.home' has 2 joints but the robot has 3"));
+  }
+  SECTION("home beyond a limit, in the file's unit") {
+    CHECK_THAT(ResolveProblems(With("  home_deg:", "  home_deg: [175, 10, 0.2]")),
+               Contains(":17: 'trajectory.home' joint j1 = 175 is outside its limits [-170, 170]"));
+  }
+  SECTION("a prismatic joint beyond its limit") {
+    CHECK_THAT(ResolveProblems(With("  home_deg:", "  home_deg: [0, 10, 0.5]")),
+               Contains("joint j3 = 0.5 is outside its limits [0, 0.4]"));
+  }
+  SECTION("waypoints of the wrong size, each named") {
+    const std::string p = ResolveProblems(With("  preset:", "  preset: none\n  waypoints:\n"
+                                                             "    - {q_deg: [0, 0, 0], dwell_s: 1}\n"
+                                                             "    - {q: [0, 0], move_s: 2}"));
+    CHECK_THAT(p, Contains(":21: 'trajectory.waypoints[1]' has 2 joints but the robot has 3"));
+  }
 }
 
 TEST_CASE("a URDF path is resolved against the scenario's folder", "[scenario]") {
@@ -117,7 +154,7 @@ TEST_CASE("scenario problems name the key and its line", "[scenario]") {
                Contains(":12: missing key 'camera.fy'"));
   }
   SECTION("wrong type") {
-    CHECK_THAT(Problems(With("seed:", "seed: many")), Contains(":1: 'seed' = 'many' is not a integer"));
+    CHECK_THAT(Problems(With("seed:", "seed: many")), Contains(":1: 'seed' = 'many' is not an integer"));
   }
   SECTION("not finite") {
     CHECK_THAT(Problems(With("camera:", "camera: {fx: .nan, fy: 510, cx: 320, cy: 240}")),
@@ -139,10 +176,6 @@ TEST_CASE("scenario problems name the key and its line", "[scenario]") {
     CHECK_THAT(Problems(With("hand_eye:", "hand_eye: {quaternion_wxyz: [1, 1, 0, 0]}")),
                Contains("'hand_eye.quaternion_wxyz' has norm"));
   }
-  SECTION("home with the wrong joint count") {
-    CHECK_THAT(Problems(With("  home_deg:", "  home_deg: [0, 10]")),
-               Contains(":17: 'trajectory.home' has 2 joints but robot.dh.joints has 3"));
-  }
   SECTION("a symmetric chessboard") {
     CHECK_THAT(Problems(With("  chessboards:", "  chessboards: [{inner_cols: 6, inner_rows: 4, square_m: 0.02}]")),
                Contains(":14: 'scene.chessboards[0]': "));
@@ -155,16 +188,21 @@ TEST_CASE("scenario problems name the key and its line", "[scenario]") {
     CHECK_THAT(Problems(std::string(kMinimal) + "  waypoints: [{q_deg: [0, 0, 0]}]\n"),
                Contains(":19: 'trajectory.waypoints' is only used with preset none"));
   }
-  SECTION("preset none needs waypoints of the right size") {
-    const std::string p = Problems(With("  preset:", "  preset: none\n  waypoints:\n"
-                                                      "    - {q_deg: [0, 0, 0], dwell_s: 1}\n"
-                                                      "    - {q: [0, 0], move_s: 2}"));
-    CHECK_THAT(p, Contains(":21: 'trajectory.waypoints[1]' has 2 joints but robot.dh.joints has 3"));
-  }
   SECTION("several problems at once") {
     const std::string p = Problems(With("seed:", "seed: -1\nbogus: 2"));
     CHECK_THAT(p, Contains("'seed' = -1 is outside"));
     CHECK_THAT(p, Contains(":2: unknown key 'bogus'"));
+  }
+  SECTION("a duplicated key") {
+    CHECK_THAT(Problems(With("seed:", "seed: 3\nseed: 4")), Contains(":2: duplicate key 'seed' (first on line 1)"));
+  }
+  SECTION("an axis that is not a direction") {
+    CHECK_THAT(Problems(std::string(kMinimal) + "  axis: [0, 0, 1.0e200]\n"),
+               Contains("'trajectory.axis' must be a non-zero finite direction"));
+  }
+  SECTION("problems come in line order") {
+    const std::string p = Problems(With("seed:", "seed: x") + "bogus: 1\n");
+    CHECK(p.find(":1:") < p.find(":19:"));
   }
   SECTION("malformed YAML") {
     CHECK_THAT(Problems("seed: [1, 2\nsetup: x\n"), Contains("/cfg/s.yaml:"));

@@ -98,10 +98,19 @@ enum class MotionPreset {
 /// "none", "general", "pure_translation", "pure_rotation", "single_axis", "calibration_routine".
 const char* ToString(MotionPreset preset);
 
-/// The robot motion (YAML section `trajectory`).
+/// Where a list of joint values was written, and in which unit its revolute joints are
+/// (degrees for `home_deg` / `q_deg`); resolved by ResolveTrajectory.
+struct JointValuesSource {
+  int line = 0;
+  bool degrees = false;
+};
+
+/// The robot motion (YAML section `trajectory`). Joint values are as written until
+/// ResolveTrajectory has converted them with the robot's joint types.
 struct TrajectoryConfig {
   robot::TrajectoryProfile profile = robot::TrajectoryProfile::kQuintic;
-  Eigen::VectorXd home;               ///< joints, rad or m: the start and the preset's centre
+  Eigen::VectorXd home;               ///< joints: the start and the preset's centre
+  JointValuesSource home_source;
   MotionPreset preset = MotionPreset::kCalibrationRoutine;
   int stations = 15;                  ///< preset stations after home
   double move_s = 2.0;                ///< preset: time per move
@@ -109,7 +118,8 @@ struct TrajectoryConfig {
   double max_angle_deg = 20.0;        ///< preset: largest rotation from the home view
   double max_translation_m = 0.10;    ///< preset: largest translation from the home view
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< single_axis: the common axis, base frame
-  std::vector<robot::JointWaypoint> waypoints;      ///< preset none
+  std::vector<robot::JointWaypoint> waypoints;      ///< preset none; times default to the above
+  std::vector<JointValuesSource> waypoint_sources;  ///< one per waypoint
 };
 
 /// A synthetic world for `handeye synth` (documented in config/scenarios/README.md).
@@ -127,9 +137,16 @@ struct Scenario {
   TrajectoryConfig trajectory;
 };
 
-/// Parses a scenario. Every problem (unknown key, missing key, wrong type, bad value, joint
-/// count mismatches) is reported with the file and line of the key; throws InputError listing
-/// all of them. Relative file names (robot.urdf.file) are resolved against path's folder.
+/// Converts the trajectory's joint values to the chain's units (degrees to radians for the
+/// revolute joints of `home_deg` / `q_deg` lists; prismatic joints are metres either way) and
+/// checks them: one value per joint, inside the joint limits. Throws InputError listing every
+/// problem with the file and line, naming the joint, value and limits.
+void ResolveTrajectory(const robot::SerialChain& chain, Scenario* scenario);
+
+/// Parses a scenario. Every problem (unknown or duplicated key, missing key, wrong type, bad
+/// value) is reported with the file and line of the key; throws InputError listing all of
+/// them, in line order. Relative file names (robot.urdf.file) are resolved against path's
+/// folder. Joint values need ResolveTrajectory once the robot is built.
 Scenario ParseScenario(const std::string& text, const std::string& path);
 
 /// Reads and parses the file at path; an unreadable file is an InputError naming it.
