@@ -43,6 +43,8 @@ struct CalibrateArgs {
   std::string pairs = "all";
   double max_dt_s = 0.02;
   double time_offset_s = 0.0;
+  double still_window_s = 0.1;
+  double still_tolerance_rad = 2e-4;
   std::string output;
   std::string method = "refined";
   std::string truth;
@@ -162,12 +164,20 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
   LogStationOptions lo;
   lo.time_offset_us = std::llround(args.time_offset_s * 1e6);
   lo.max_gap_us = std::max<int64_t>(1, std::llround(args.max_dt_s * 1e6));
+  lo.still_window_us = std::llround(args.still_window_s * 1e6);
+  lo.still_tolerance_rad = args.still_tolerance_rad;
+  try {
+    lo.Validate();
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--still-window / --still-tolerance: ") + e.what());
+  }
   const LogStations found = StationsFromLog(args.log, config, lo);
   for (const std::string& w : found.warnings) std::cerr << "handeye calibrate: warning: " << w << "\n";
   std::cerr << "handeye calibrate: " << args.log << ": " << found.joint_states << " joint states ("
             << found.joint_states_rejected << " rejected), " << found.images << " images ("
             << found.undecodable << " messages undecodable, " << found.log_defects
-            << " log defects), " << found.still_periods << " still periods, "
+            << " log defects), " << found.still_periods << " still periods ("
+            << found.unknown_stillness << " images without joint states around them), "
             << found.stations.size() << " stations (target not found in "
             << found.target_not_found << ")\n";
   if (found.stations.size() < 3) {
@@ -204,6 +214,12 @@ int RunCalibrate(const CalibrateArgs& args) {
   } else if (!args.setup.empty()) {
     throw UsageError("--setup must be eye-in-hand or eye-to-hand, got '" + args.setup + "'");
   }
+  if (config && setup != config->setup) {
+    // The wrong setup fits nothing; say so instead of solving the wrong equations.
+    throw UsageError("--setup " + args.setup + " contradicts " + args.config + ", which says " +
+                     (config->setup == core::Setup::kEyeInHand ? "eye-in-hand" : "eye-to-hand"));
+  }
+
   if (args.scale != "known" && args.scale != "unknown") {
     throw UsageError("--scale must be known or unknown, got '" + args.scale + "'");
   }
@@ -228,10 +244,12 @@ int RunCalibrate(const CalibrateArgs& args) {
                        "or joint");
     }
   }
-  if (!(args.max_dt_s >= 0.0) || !std::isfinite(args.max_dt_s)) {
-    throw UsageError("--max-dt must be a non-negative number of seconds");
+  if (!(args.max_dt_s >= 0.0 && args.max_dt_s <= 3600.0)) {
+    throw UsageError("--max-dt must be a number of seconds in [0, 3600]");
   }
-  if (!std::isfinite(args.time_offset_s)) throw UsageError("--time-offset must be finite");
+  if (!(std::abs(args.time_offset_s) <= 3600.0)) {
+    throw UsageError("--time-offset must be a number of seconds within +-3600");
+  }
 
   // --- Inputs, every problem of all files at once.
   std::vector<io::InputProblem> problems;
@@ -339,6 +357,14 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--log", args->log,
                   "instead of pose files: an LCM log of joint_state_t and image_t (e.g. from "
                   "`handeye synth`); stations are the still periods with the chessboard found");
+  cmd->add_option("--still-window", args->still_window_s,
+                  "with --log: seconds before and after an image over which the joints must not "
+                  "move for the arm to count as still")
+      ->capture_default_str();
+  cmd->add_option("--still-tolerance", args->still_tolerance_rad,
+                  "with --log: largest joint change (rad or m) within the window that still "
+                  "counts as still; above the encoder noise")
+      ->capture_default_str();
   cmd->add_option("--config", args->config,
                   "with --log: YAML with the robot, camera, chessboard and channels (a scenario "
                   "file of `handeye synth` has these sections)");

@@ -20,10 +20,12 @@ constexpr size_t kMaxWarnings = 8;
 // Frames of a still period tried, from the middle outwards, before it counts as not found.
 constexpr int kDetectionTries = 5;
 
+enum class Stillness { kMoving, kStill, kUnknown };
+
 struct StampedImageEvent {
   size_t index = 0;        // in the reader's replay order
   int64_t robot_utime = 0;  // image stamp + time offset
-  bool still = false;
+  Stillness stillness = Stillness::kUnknown;
 };
 
 }  // namespace
@@ -52,6 +54,9 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
     if (out.warnings.size() < kMaxWarnings) out.warnings.push_back(text);
   };
   for (const io::LogDefect& d : reader.defects()) warn(log_path + ": " + d.message);
+  if (config.scene.chessboards.size() > 1) {
+    warn(config.path + ": several chessboards; the first defines the target frame");
+  }
 
   // Pass 1: every joint state, so that any image stamp can be interpolated.
   int64_t joint_events = 0;
@@ -94,31 +99,43 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
       continue;
     }
     ++out.images;
-    images.push_back({i, image.value.utime + options.time_offset_us, false});
+    images.push_back({i, image.value.utime + options.time_offset_us, Stillness::kUnknown});
   }
 
   // Pass 2: stillness of every image, from the joints around it.
-  Eigen::VectorXd q_before, q_at, q_after;
+  Eigen::VectorXd q_at, q_near;
   for (StampedImageEvent& e : images) {
     const int64_t t = e.robot_utime;
-    if (buffer.JointsAt(t - options.still_window_us, &q_before) != robot::PoseStatus::kOk ||
-        buffer.JointsAt(t, &q_at) != robot::PoseStatus::kOk ||
-        buffer.JointsAt(t + options.still_window_us, &q_after) != robot::PoseStatus::kOk) {
-      continue;
+    if (buffer.JointsAt(t, &q_at) != robot::PoseStatus::kOk) continue;
+    e.stillness = Stillness::kStill;
+    for (const int64_t dt : {-options.still_window_us, -options.still_window_us / 2,
+                             options.still_window_us / 2, options.still_window_us}) {
+      if (buffer.JointsAt(t + dt, &q_near) != robot::PoseStatus::kOk) {
+        e.stillness = Stillness::kUnknown;
+        break;
+      }
+      if ((q_near - q_at).cwiseAbs().maxCoeff() > options.still_tolerance_rad) {
+        e.stillness = Stillness::kMoving;
+      }
     }
-    e.still = (q_before - q_at).cwiseAbs().maxCoeff() <= options.still_tolerance_rad &&
-              (q_after - q_at).cwiseAbs().maxCoeff() <= options.still_tolerance_rad;
-    out.still_images += e.still;
+    out.still_images += e.stillness == Stillness::kStill;
+    out.unknown_stillness += e.stillness == Stillness::kUnknown;
   }
+  // Unknown images are set aside: they neither extend nor end a still period.
+  std::vector<StampedImageEvent> judged;
+  for (const StampedImageEvent& e : images) {
+    if (e.stillness != Stillness::kUnknown) judged.push_back(e);
+  }
+  images.swap(judged);
 
   // Pass 3: one station per run of consecutive still images, detected in the middle one.
   for (size_t begin = 0; begin < images.size();) {
-    if (!images[begin].still) {
+    if (images[begin].stillness != Stillness::kStill) {
       ++begin;
       continue;
     }
     size_t end = begin;
-    while (end < images.size() && images[end].still) ++end;
+    while (end < images.size() && images[end].stillness == Stillness::kStill) ++end;
     ++out.still_periods;
     const size_t middle = (begin + end) / 2;
     bool found = false;
@@ -131,6 +148,10 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
       const StampedImageEvent& e = images[static_cast<size_t>(j)];
       reader.ReadData(e.index, &data);
       const io::DecodeResult<vision::EncodedImage> encoded = io::DecodeImage(data.data(), data.size());
+      if (!encoded.ok()) {  // decoded in pass 1: only a file changing under us gets here
+        why = encoded.message;
+        continue;
+      }
       vision::GrayImage gray;
       try {
         gray = vision::Decode(encoded.value);
@@ -144,6 +165,10 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
         continue;
       }
       const robot::PoseAtResult pose = buffer.PoseAt(e.robot_utime);
+      if (pose.status != robot::PoseStatus::kOk) {  // judged still, so joints are around it
+        why = robot::ToString(pose.status);
+        continue;
+      }
       core::Station station;
       station.utime = e.robot_utime;
       station.T_base_ee = pose.T_base_ee;

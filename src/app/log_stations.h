@@ -13,8 +13,9 @@ namespace handeye::app {
 struct LogStationOptions {
   /// Added to every image stamp to express it on the robot clock, microseconds.
   int64_t time_offset_us = 0;
-  /// The arm counts as still at t when no joint moved more than still_tolerance_rad between
-  /// t - still_window_us and t + still_window_us.
+  /// The arm counts as still at t when the joints at t - w, t - w/2, t + w/2 and t + w
+  /// (w = still_window_us) all lie within still_tolerance_rad (rad or m) of those at t. The
+  /// tolerance must exceed the encoder noise, interpolated between two states.
   int64_t still_window_us = 100'000;
   double still_tolerance_rad = 2e-4;
   /// Largest interval between two joint states the poses are interpolated across.
@@ -31,6 +32,7 @@ struct LogStations {
   int64_t images = 0;                   ///< decoded
   int64_t undecodable = 0;              ///< messages on the two channels that failed to decode
   int64_t still_images = 0;
+  int64_t unknown_stillness = 0;        ///< images without joint states around them
   int64_t still_periods = 0;
   int64_t target_not_found = 0;         ///< still periods without a usable detection
   int64_t log_defects = 0;              ///< garbage or truncated stretches of the log file
@@ -39,7 +41,9 @@ struct LogStations {
 
 /// Replays the log, turns joint states into flange poses with the configured robot, finds
 /// the periods in which the arm is still, and in the middle image of each detects the first
-/// chessboard of config.scene to get T_cam_target. Channels, intrinsics and robot are taken
+/// chessboard of config.scene to get T_cam_target (a warning when there are several: only the
+/// first defines the target frame). An image whose stillness cannot be judged (joint states
+/// missing around it) neither extends nor ends a still period. Channels, intrinsics and robot are taken
 /// from config (a scenario file or a daemon configuration with the same sections). Throws
 /// io::IoError when the log cannot be read; everything else is counted.
 LogStations StationsFromLog(const std::string& log_path, const io::Scenario& config,

@@ -143,6 +143,11 @@ PlannedMotion PlanMotion(const io::Scenario& scenario, const robot::SerialChain&
   plan.waypoints.push_back(home);
 
   const Eigen::Isometry3d T0 = chain.Forward(traj.home);
+  if (!AnchorsVisible(scenario.camera.model, frames.CameraFromRef(T0), anchors, kViewMarginPx)) {
+    throw std::runtime_error(std::string("trajectory preset ") + io::ToString(traj.preset) +
+                             ": the scene is not in view at home (check scene.pose or "
+                             "trajectory.home)");
+  }
   const Eigen::Isometry3d T_base_cam0 =
       frames.setup == core::Setup::kEyeInHand ? T0 * frames.X : frames.X;
   const Eigen::Vector3d centre = frames.BaseFromRef(T0) * anchors.centre_ref;
@@ -169,10 +174,14 @@ PlannedMotion PlanMotion(const io::Scenario& scenario, const robot::SerialChain&
       case io::MotionPreset::kPureTranslation:
         return Translation(RandomInBall(&state, max_t * shrink)) * T0;
       case io::MotionPreset::kPureRotation: {
+        // A hand motion without translation. Eye-in-hand, A = T_base_ee(i)^-1 T_base_ee(j):
+        // rotations about the flange origin, T0 R. Eye-to-hand, A = T_base_ee(i)
+        // T_base_ee(j)^-1: rotations about the base origin, R T0 (the flange swings about
+        // the base, the target with it).
         Eigen::Isometry3d R = Eigen::Isometry3d::Identity();
         R.linear() = core::ExpSO3(RandomUnitVector(&state) *
                                   (angle * (0.3 + 0.7 * core::Uniform01(&state))));
-        return T0 * R;
+        return frames.setup == core::Setup::kEyeInHand ? T0 * R : R * T0;
       }
       case io::MotionPreset::kSingleAxis: {
         // Angles spread evenly over [-max, max] with a little jitter, each a rotation about

@@ -35,6 +35,10 @@ using Json = nlohmann::ordered_json;
 constexpr int kChessboardTexelsPerSquare = 64;
 constexpr int kAprilTagTexelsPerBit = 16;
 constexpr int kRandomTextureTexels = 1024;
+// A synthetic log is for tests and demos: an hour at 30 fps is far beyond any of them, and
+// what a scenario typo (minutes for seconds) would otherwise fill the disk with.
+constexpr double kMaxFrames = 108'000;
+constexpr double kMaxJointStates = 3.6e6;
 
 // Independent, reproducible random streams for the different kinds of noise.
 uint64_t StreamSeed(uint64_t seed, uint64_t stream) {
@@ -91,26 +95,28 @@ int64_t Utime(double t_s) { return kSynthStartUtime + std::llround(t_s * 1e6); }
 
 }  // namespace
 
-SynthSummary SynthesizeWorld(const io::Scenario& scenario, const std::string& out_dir) {
-  const robot::SerialChain chain = io::BuildChain(scenario.robot);
-  const Eigen::Index n = chain.JointCount();
-  auto joint_problem = [&](const std::string& what, Eigen::Index got) {
-    return io::InputError({{scenario.path, 0,
-                            what + " has " + std::to_string(got) + " joints but the robot has " +
-                                std::to_string(n) + " (" + chain.JointNames().front() + " ...)"}});
-  };
-  if (scenario.trajectory.home.size() != n) throw joint_problem("trajectory.home", scenario.trajectory.home.size());
-  for (size_t i = 0; i < scenario.trajectory.waypoints.size(); ++i) {
-    const Eigen::Index m = scenario.trajectory.waypoints[i].q.size();
-    if (m != n) throw joint_problem("trajectory.waypoints[" + std::to_string(i) + "]", m);
-  }
+SynthSummary SynthesizeWorld(const io::Scenario& input, const std::string& out_dir) {
+  const robot::SerialChain chain = io::BuildChain(input.robot);
+  io::Scenario scenario = input;
+  io::ResolveTrajectory(chain, &scenario);
   scenario.camera.model.Validate();
   scenario.camera.render.Validate();
+  // The parser bounds these; a scenario built in code gets the same protection.
+  if (!(scenario.joint_states.rate_hz > 0.0) || !(scenario.camera.frame_rate_hz > 0.0)) {
+    throw std::invalid_argument("joint_states.rate_hz and camera.frame_rate_hz must be > 0");
+  }
+  const Eigen::Index n = chain.JointCount();
 
   const SceneAnchors anchors = AnchorsOf(scenario.scene);
   const WorldFrames frames = PlaceScene(scenario, chain, anchors);
   const PlannedMotion plan = PlanMotion(scenario, chain, frames, anchors);
   const robot::JointTrajectory trajectory(plan.waypoints, scenario.trajectory.profile);
+  if (trajectory.DurationS() * scenario.camera.frame_rate_hz > kMaxFrames ||
+      trajectory.DurationS() * scenario.joint_states.rate_hz > kMaxJointStates) {
+    throw std::invalid_argument("the trajectory lasts " + std::to_string(trajectory.DurationS()) +
+                                " s: more than " + std::to_string(kMaxFrames) + " frames or " +
+                                std::to_string(kMaxJointStates) + " joint states");
+  }
   const vision::Scene scene = BuildScene(scenario.scene);
   const vision::Renderer renderer(scenario.camera.model, scenario.camera.render);
 

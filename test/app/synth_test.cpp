@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -41,6 +42,13 @@ constexpr double kLogCalibRotTolDeg = 0.1;
 constexpr double kLogCalibTransTolM = 0.003;
 
 test::RunResult Handeye(const std::string& args) { return test::Run(HANDEYE_BINARY, args); }
+
+// A motion preset, and the exit code and motion case `calibrate` must report for it.
+struct Table1Case {
+  const char* preset;
+  int exit_code;
+  const char* motion_case;
+};
 
 // A UR5e eye-in-hand world small enough for a unit test; `preset`, `stations`, the frame rate
 // and the format vary.
@@ -225,6 +233,25 @@ TEST_CASE("the targetless scene has enough corners to track", "[synth]") {
   }
 }
 
+// An example scenario copied into dir/scenarios (beside dir/robots, so that its relative URDF
+// path resolves) with the value of each `key: ` line in `values` replaced; returns its path.
+std::string CopyExample(const TempDir& dir, const std::string& name,
+                        const std::vector<std::pair<std::string, std::string>>& values) {
+  std::string text =
+      test::Slurp(std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/" + name);
+  for (const auto& [key, value] : values) {
+    const size_t at = text.find(key + ": ");
+    REQUIRE(at != std::string::npos);
+    text.replace(at, text.find('\n', at) - at, key + ": " + value);
+  }
+  std::filesystem::create_directories(dir.path() / "scenarios");
+  std::filesystem::create_directories(dir.path() / "robots");
+  std::filesystem::copy_file(std::string(HANDEYE_SOURCE_DIR) + "/config/robots/panda.urdf",
+                             dir.path() / "robots" / "panda.urdf",
+                             std::filesystem::copy_options::overwrite_existing);
+  return dir.Write("scenarios/" + name, text);
+}
+
 TEST_CASE("every example scenario synthesises", "[synth][examples]") {
   // The examples are documentation: each must stay valid and reachable. One frame a second
   // keeps the test fast; everything else (robot, IK of the preset, scene) is as shipped.
@@ -232,22 +259,40 @@ TEST_CASE("every example scenario synthesises", "[synth][examples]") {
                               "ur5e_pure_translation.yaml", "ur5e_single_axis.yaml",
                               "panda_eye_to_hand.yaml", "ur5e_targetless.yaml");
   TempDir dir("synth_examples");
-  const std::string folder = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/";
-  std::string text = test::Slurp(folder + name);
-  const size_t at = text.find("frame_rate_hz: ");
-  REQUIRE(at != std::string::npos);
-  text.replace(at, text.find('\n', at) - at, "frame_rate_hz: 1");
-  // The same folder layout as config/, so that the relative URDF path resolves.
-  std::filesystem::create_directories(dir.path() / "scenarios");
-  std::filesystem::create_directories(dir.path() / "robots");
-  std::filesystem::copy_file(std::string(HANDEYE_SOURCE_DIR) + "/config/robots/panda.urdf",
-                             dir.path() / "robots" / "panda.urdf");
-  const std::string path = dir.Write(std::string("scenarios/") + name, text);
+  const std::string path = CopyExample(dir, name, {{"frame_rate_hz", "1"}});
   const test::RunResult r = Handeye("synth " + path + " --out " + dir.Path("out"));
   INFO(name << ": " << r.output);
   REQUIRE(r.exit_code == 0);
   const Json truth = Json::parse(test::Slurp(dir.Path("out/truth.json")));
   CHECK(truth.at("synth").at("frames").size() >= 5);
+}
+
+TEST_CASE("eye-to-hand presets give their Table 1 case too", "[synth][calibrate]") {
+  // Eye-to-hand the hand motion is T_base_ee(i) T_base_ee(j)^-1: a pure rotation is a swing
+  // about the base origin, not about the flange.
+  const Table1Case c = GENERATE(Table1Case{"pure_rotation", 0, "motions:     pure-rotation"},
+                                Table1Case{"pure_translation", 3, "motions:     pure-translation"},
+                                Table1Case{"single_axis", 3, "motions:     single-axis"});
+  TempDir dir("synth_table1_eth");
+  const std::string path = CopyExample(dir, "panda_eye_to_hand.yaml",
+                                       {{"frame_rate_hz", "5"}, {"preset", c.preset},
+                                        {"stations", "6"}, {"max_angle_deg", "10"}});
+  REQUIRE(Handeye("synth " + path + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+                                    path + " --time-offset 0.012");
+  INFO(r.output);
+  CHECK(r.exit_code == c.exit_code);
+  CHECK_THAT(r.output, Contains(c.motion_case));
+}
+
+TEST_CASE("a --setup that contradicts the configuration is refused", "[synth][calibrate]") {
+  TempDir dir("synth_setup");
+  const std::string scenario = dir.Write("s.yaml", Scenario("general", 3, 4.0));
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+                                    scenario + " --setup eye-to-hand");
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("--setup eye-to-hand contradicts"));
 }
 
 TEST_CASE("synth is deterministic: same scenario, same bytes", "[synth]") {
@@ -279,7 +324,7 @@ TEST_CASE("a malformed scenario is named with key and line, nothing is written",
     const test::RunResult w =
         Handeye("synth " + dir.Write("wrong.yaml", wrong) + " --out " + dir.Path("out"));
     CHECK(w.exit_code == 2);
-    CHECK_THAT(w.output, Contains("'trajectory.home' has 5 joints but robot.dh.joints has 6"));
+    CHECK_THAT(w.output, Contains("wrong.yaml:30: 'trajectory.home' has 5 joints but the robot has 6"));
   }
 }
 
@@ -333,14 +378,9 @@ TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[s
 }
 
 TEST_CASE("calibrate --log on the Table 1 presets says what is not observable", "[synth][calibrate]") {
-  struct Case {
-    const char* preset;
-    int exit_code;
-    const char* motion_case;
-  };
-  const Case c = GENERATE(Case{"pure_translation", 3, "motions:     pure-translation"},
-                          Case{"single_axis", 3, "motions:     single-axis"},
-                          Case{"pure_rotation", 0, "motions:     pure-rotation"});
+  const Table1Case c = GENERATE(Table1Case{"pure_translation", 3, "motions:     pure-translation"},
+                                Table1Case{"single_axis", 3, "motions:     single-axis"},
+                                Table1Case{"pure_rotation", 0, "motions:     pure-rotation"});
   TempDir dir("synth_table1");
   const std::string scenario = dir.Write("s.yaml", Scenario(c.preset, 5, 5.0));
   REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
