@@ -49,6 +49,8 @@ if(HANDEYE_BUILD_TESTS)
 endif()
 
 install(FILES README.md DESTINATION share/doc/handeyed)
+# Robots and example scenarios, for `handeye synth` on an installed system.
+install(DIRECTORY config/ DESTINATION share/handeyed/config)
 set(CPACK_GENERATOR DEB)
 set(CPACK_PACKAGE_CONTACT "handeyed developers")
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
