@@ -347,6 +347,37 @@ TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]
   CHECK((truth.X.translation() - cal.X.translation()).norm() < kLogCalibTransTolM);
 }
 
+TEST_CASE("calibrate --log applies the time offset with the right sign", "[synth][calibrate]") {
+  // The camera clock runs 0.3 s ahead of the robot's, close to the 0.4 s dwell: with the right
+  // offset every image stamp lands in its rest; with the opposite sign most land in the moves,
+  // so the still periods fall apart and the result is wrong or refused.
+  TempDir dir("synth_offset");
+  std::string text = Scenario("calibration_routine", 8, 10.0);
+  text.replace(text.find("clock_offset_us: 3000"), 21, "clock_offset_us: 300000");
+  const std::string scenario = dir.Write("s.yaml", text);
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const std::string inputs = "calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+                             " --output " + dir.Path("cal.json") + " --truth " + dir.Path("out/truth.json");
+  const test::RunResult right = Handeye(inputs + " --time-offset -0.3");
+  INFO(right.output);
+  REQUIRE(right.exit_code == 0);
+  const io::CalibrationReport truth =
+      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
+  CHECK((truth.X.translation() - cal.X.translation()).norm() < kLogCalibTransTolM);
+  std::filesystem::remove(dir.Path("cal.json"));
+  const test::RunResult wrong = Handeye(inputs + " --time-offset 0.3");
+  INFO(wrong.output);
+  if (wrong.exit_code == 0) {
+    const io::CalibrationReport bad = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
+    CHECK((truth.X.translation() - bad.X.translation()).norm() > 10 * kLogCalibTransTolM);
+  } else {
+    // Refused (too few stations: 2) or reported for what it is (3: the stations pair images
+    // with poses from the moves, and no X fits them).
+    CHECK((wrong.exit_code == 2 || wrong.exit_code == 3));
+  }
+}
+
 TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[synth][calibrate]") {
   TempDir dir("synth_damaged");
   const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 8, 5.0));
