@@ -50,6 +50,11 @@ void JointPoseBuffer::Options::Validate() const {
         "JointPoseBuffer::Options.limit_tolerance must be finite and >= 0, got " +
         std::to_string(limit_tolerance));
   }
+  if (restart_after_backwards_us <= 0) {
+    throw std::invalid_argument(
+        "JointPoseBuffer::Options.restart_after_backwards_us must be > 0, got " +
+        std::to_string(restart_after_backwards_us));
+  }
 }
 
 JointPoseBuffer::JointPoseBuffer(const SerialChain& chain, const Options& options)
@@ -59,12 +64,30 @@ JointPoseBuffer::JointPoseBuffer(const SerialChain& chain, const Options& option
       utimes_(options.capacity),
       joints_(chain.JointCount(), options.capacity) {
   scratch_.q.resize(chain.JointCount());
+  for (int j = 0; j < chain.JointCount(); ++j) {
+    if (chain.JointTypes()[static_cast<size_t>(j)] == JointType::kRevolute &&
+        !std::isfinite(chain.LowerLimits()[j]) && !std::isfinite(chain.UpperLimits()[j])) {
+      continuous_.push_back(j);
+    }
+  }
 }
 
 JointRejection JointPoseBuffer::Add(const JointState& state) {
   // The stamp first: a stale message is not worth resolving.
+  // Stamps within [0, 2^62] keep every difference of two of them far from overflow.
+  constexpr int64_t kMaxUtime = int64_t{1} << 62;
   JointRejection rejection = JointRejection::kNone;
-  if (size_ > 0 && state.utime <= LastUtime()) {
+  if (state.utime < 0 || state.utime > kMaxUtime) {
+    rejection = JointRejection::kTimeInvalid;
+    scratch_.rejection = rejection;
+    scratch_.message = "utime " + std::to_string(state.utime) + " is not in [0, 2^62] microseconds";
+  } else if (size_ > 0 && LastUtime() - state.utime > options_.restart_after_backwards_us) {
+    // A restart or clock step: what is held belongs to another timeline.
+    head_ = 0;
+    size_ = 0;
+    ++restarts_;
+    rejection = resolver_.Resolve(state, &scratch_);
+  } else if (size_ > 0 && state.utime <= LastUtime()) {
     rejection = JointRejection::kTimeNotIncreasing;
     scratch_.rejection = rejection;
     scratch_.message = "utime " + std::to_string(state.utime) +
@@ -129,6 +152,10 @@ PoseStatus JointPoseBuffer::Interpolate(int64_t utime, Vector* q) const {
   if (dt > options_.max_gap_us) return PoseStatus::kGap;
   const double alpha = static_cast<double>(utime - utimes_[before]) / static_cast<double>(dt);
   *q = (1.0 - alpha) * joints_.col(before) + alpha * joints_.col(after);
+  for (const int j : continuous_) {
+    const double q0 = joints_(j, before);
+    (*q)[j] = q0 + alpha * std::remainder(joints_(j, after) - q0, 2.0 * M_PI);
+  }
   return PoseStatus::kOk;
 }
 

@@ -81,6 +81,7 @@ double JointTrajectory::ArrivalS(int i) const {
 }
 
 Eigen::VectorXd JointTrajectory::Position(double t_s) const {
+  HANDEYE_ROBOT_DEMAND(std::isfinite(t_s), "JointTrajectory::Position needs a finite time");
   const double t = std::clamp(t_s, 0.0, DurationS());
   if (waypoints_.size() == 1) return waypoints_[0].q;
   if (profile_ == TrajectoryProfile::kContinuous) {
@@ -103,6 +104,7 @@ Eigen::VectorXd JointTrajectory::Position(double t_s) const {
 }
 
 Eigen::VectorXd JointTrajectory::Velocity(double t_s) const {
+  HANDEYE_ROBOT_DEMAND(std::isfinite(t_s), "JointTrajectory::Velocity needs a finite time");
   const Eigen::Index dof = waypoints_[0].q.size();
   if (waypoints_.size() == 1 || t_s < 0.0 || t_s > DurationS()) {
     return Eigen::VectorXd::Zero(dof);

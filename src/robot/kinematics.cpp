@@ -441,7 +441,7 @@ IkResult SerialChain::InverseKinematics(const Eigen::Isometry3d& T_base_ee,
   return result;
 }
 
-static_assert(static_cast<int>(JointRejection::kTimeNotIncreasing) + 1 == kJointRejectionCount,
+static_assert(static_cast<int>(JointRejection::kTimeInvalid) + 1 == kJointRejectionCount,
               "kJointRejectionCount counts every JointRejection");
 
 const char* ToString(JointRejection rejection) {
@@ -454,6 +454,7 @@ const char* ToString(JointRejection rejection) {
     case JointRejection::kNotFinite: return "not finite";
     case JointRejection::kOutOfLimits: return "out of limits";
     case JointRejection::kTimeNotIncreasing: return "time not increasing";
+    case JointRejection::kTimeInvalid: return "time invalid";
   }
   return "invalid JointRejection";
 }

@@ -1,6 +1,7 @@
 #include "handeye/robot/joint_pose_buffer.h"
 
 #include <atomic>
+#include <cmath>
 #include <cstddef>
 #include <cstdlib>
 #include <limits>
@@ -145,6 +146,54 @@ TEST_CASE("A stamp going backwards is rejected and counted, the buffer intact", 
   CHECK(buffer.LastUtime() == 20'000);
   CHECK_THAT(buffer.JointsAt(15'000).q, IsMatrixNear(Eigen::VectorXd(0.5 * (q_a + q_b)), kExactTol));
   CHECK_THAT(buffer.JointsAt(20'000).q, IsMatrixNear(q_b, 0.0));
+}
+
+TEST_CASE("A stamp far in the past is a driver restart: the buffer starts over", "[buffer]") {
+  // Without this, one wild stamp in the future would block every later message for good.
+  const SerialChain chain = Panda();
+  JointPoseBuffer buffer(chain, JointPoseBuffer::Options());
+  const Eigen::VectorXd q = 0.5 * (chain.LowerLimits() + chain.UpperLimits());
+  REQUIRE(buffer.Add(State(chain, 10'000, q)) == JointRejection::kNone);
+  REQUIRE(buffer.Add(State(chain, 4'000'000'000'000'000, q)) == JointRejection::kNone);
+  CHECK(buffer.Add(State(chain, 20'000, q)) == JointRejection::kNone);
+  CHECK(buffer.Restarts() == 1);
+  CHECK(buffer.Size() == 1);
+  CHECK(buffer.FirstUtime() == 20'000);
+  CHECK(buffer.Add(State(chain, 30'000, q)) == JointRejection::kNone);
+  CHECK(buffer.JointsAt(25'000).status == PoseStatus::kOk);
+  // A late message within the restart window is still just late.
+  CHECK(buffer.Add(State(chain, 25'000, q)) == JointRejection::kTimeNotIncreasing);
+  CHECK(buffer.Restarts() == 1);
+}
+
+TEST_CASE("Stamps outside [0, 2^62] are rejected before any arithmetic on them", "[buffer]") {
+  const SerialChain chain = Panda();
+  JointPoseBuffer buffer(chain, JointPoseBuffer::Options());
+  const Eigen::VectorXd q = 0.5 * (chain.LowerLimits() + chain.UpperLimits());
+  for (const int64_t utime : {int64_t{-1}, int64_t{-5}, std::numeric_limits<int64_t>::min() + 1,
+                              std::numeric_limits<int64_t>::max()}) {
+    CHECK(buffer.Add(State(chain, utime, q)) == JointRejection::kTimeInvalid);
+  }
+  CHECK_THAT(buffer.LastRejectionMessage(), Contains("is not in [0, 2^62]"));
+  CHECK(buffer.Rejected(JointRejection::kTimeInvalid) == 4);
+  CHECK(buffer.Size() == 0);
+}
+
+TEST_CASE("A continuous joint is interpolated the short way across the wrap", "[buffer]") {
+  // A driver reporting a continuous joint in [-pi, pi]: 3.13 then -3.13 is a 0.023 rad turn.
+  DhTable table;
+  DhJoint j;
+  j.name = "spin";  // unlimited revolute: continuous
+  j.a_m = 0.5;
+  table.joints.push_back(j);
+  const SerialChain chain = SerialChain::FromDh(table);
+  JointPoseBuffer buffer(chain, JointPoseBuffer::Options());
+  REQUIRE(buffer.Add(State(chain, 1000, Eigen::VectorXd::Constant(1, 3.13))) == JointRejection::kNone);
+  REQUIRE(buffer.Add(State(chain, 5000, Eigen::VectorXd::Constant(1, -3.13))) == JointRejection::kNone);
+  const double mid = buffer.JointsAt(3000).q[0];
+  CHECK(std::abs(std::remainder(mid - M_PI, 2.0 * M_PI)) < kExactTol);
+  // The pose is that of the short way: the link points along -x.
+  CHECK(buffer.PoseAt(3000).T_base_ee.translation().x() == Approx(-0.5));
 }
 
 TEST_CASE("Rejected joint states are counted per reason and leave the buffer as it was",

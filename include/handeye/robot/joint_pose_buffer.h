@@ -49,8 +49,13 @@ class JointPoseBuffer {
     int capacity = 2048;
     /// Slack beyond the joint limits (rad or m), see JointResolverOptions::limit_tolerance.
     double limit_tolerance = 1e-6;
+    /// A stamp more than this (microseconds) before the newest accepted one is a driver
+    /// restart or a clock step, not a late message: the buffer is cleared and the state
+    /// accepted (counted in Restarts()). Without it one wild stamp in the future would block
+    /// every later message.
+    int64_t restart_after_backwards_us = 1'000'000;
     /// Throws std::invalid_argument naming the field (max_gap_us <= 0, capacity < 2,
-    /// limit_tolerance < 0 or not finite).
+    /// limit_tolerance < 0 or not finite, restart_after_backwards_us <= 0).
     void Validate() const;
   };
 
@@ -59,8 +64,11 @@ class JointPoseBuffer {
   JointPoseBuffer(const SerialChain& chain, const Options& options);
 
   /// Resolves and stores one state. A rejected state (any JointRejection, including
-  /// kTimeNotIncreasing when utime <= the newest accepted utime, which is checked first) is
-  /// counted and leaves the buffer as it was; LastRejectionMessage() says why.
+  /// kTimeInvalid for a utime outside [0, 2^62] and kTimeNotIncreasing when utime <= the
+  /// newest accepted utime but within restart_after_backwards_us of it, both checked first)
+  /// is counted and leaves the buffer as it was; LastRejectionMessage() says why.
+  /// Continuous joints (revolute, no limits) are interpolated the short way round, so a
+  /// driver that wraps angles to [-pi, pi] does not swing them through a full turn.
   JointRejection Add(const JointState& state);
 
   /// Joints at utime (microseconds, robot clock): the exact state at a stored stamp, else
@@ -74,6 +82,8 @@ class JointPoseBuffer {
   int64_t Accepted() const { return accepted_; }
   /// States dropped from the full buffer to make room.
   int64_t Dropped() const { return dropped_; }
+  /// Times the buffer was cleared because the stamps jumped back (driver restart).
+  int64_t Restarts() const { return restarts_; }
   /// States rejected for the given reason (kNone counts nothing).
   int64_t Rejected(JointRejection reason) const {
     return rejected_[static_cast<size_t>(reason)];
@@ -99,6 +109,8 @@ class JointPoseBuffer {
   int size_ = 0;
   int64_t accepted_ = 0;
   int64_t dropped_ = 0;
+  int64_t restarts_ = 0;
+  std::vector<int> continuous_;  // chain indices of revolute joints without limits
   std::array<int64_t, kJointRejectionCount> rejected_{};
   JointResolution last_rejection_;
 };

@@ -40,6 +40,7 @@ class JointTrajectory {
   TrajectoryProfile Profile() const { return profile_; }
 
   /// Joints at t_s, clamped to the first / last waypoint outside [0, DurationS()].
+  /// Precondition (aborts): t_s finite.
   Eigen::VectorXd Position(double t_s) const;
   /// Joint velocities (rad/s or m/s) at t_s; zero outside [0, DurationS()].
   Eigen::VectorXd Velocity(double t_s) const;

@@ -167,8 +167,9 @@ enum class JointRejection {
   kNotFinite,          ///< NaN or infinite position
   kOutOfLimits,        ///< position beyond the joint limits plus the tolerance
   kTimeNotIncreasing,  ///< utime at or before the last accepted one (JointPoseBuffer)
+  kTimeInvalid,        ///< utime not in [0, 2^62] microseconds (JointPoseBuffer)
 };
-constexpr int kJointRejectionCount = 8;
+constexpr int kJointRejectionCount = 9;
 const char* ToString(JointRejection rejection);
 
 /// A message resolved to the chain's joint order.
