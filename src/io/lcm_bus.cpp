@@ -5,12 +5,29 @@
 #include <exception>
 #include <filesystem>
 #include <limits>
+#include <regex>
+#include <stdexcept>
 #include <string>
 #include <utility>
 
 #include <lcm/lcm-cpp.hpp>
 
 namespace handeye::io {
+namespace {
+
+// `pattern` as a whole-channel POSIX extended expression: LCM anchors it as ^pattern$, which
+// without the group would anchor only the first and last alternative of "A|B".
+std::string WholeChannel(const std::string& pattern) { return "(" + pattern + ")"; }
+
+std::regex CompileChannelRegex(const std::string& pattern, const std::string& where) {
+  try {
+    return std::regex(WholeChannel(pattern), std::regex::extended);
+  } catch (const std::regex_error& e) {
+    throw BusError(where + ": channel regex '" + pattern + "' is invalid: " + e.what());
+  }
+}
+
+}  // namespace
 
 void Bus::Dispatch(const Handler& handler, const BusMessage& message) {
   try {
@@ -53,8 +70,10 @@ void LcmBus::Publish(const std::string& channel, const uint8_t* data, size_t siz
 }
 
 void LcmBus::Subscribe(const std::string& channel_regex, Handler handler) {
+  // LCM prints and accepts an invalid expression (the subscription then never matches).
+  CompileChannelRegex(channel_regex, "LCM on '" + url_ + "'");
   subscriptions_.push_back(std::make_unique<Subscription>(Subscription{this, std::move(handler)}));
-  if (lcm_->subscribeFunction(channel_regex, &Subscription::OnMessage,
+  if (lcm_->subscribeFunction(WholeChannel(channel_regex), &Subscription::OnMessage,
                               subscriptions_.back().get()) == nullptr) {
     subscriptions_.pop_back();
     throw BusError("LCM on '" + url_ + "' cannot subscribe to '" + channel_regex + "'");
@@ -62,6 +81,7 @@ void LcmBus::Subscribe(const std::string& channel_regex, Handler handler) {
 }
 
 int LcmBus::HandleOne(int timeout_ms) {
+  if (timeout_ms < 0) throw std::invalid_argument("LcmBus::HandleOne: timeout_ms must be >= 0");
   const int result = lcm_->handleTimeout(timeout_ms);
   if (result < 0) throw BusError("LCM on '" + url_ + "' failed while handling a message");
   return result > 0 ? 1 : 0;
@@ -106,12 +126,9 @@ void LogReplayBus::Publish(const std::string& channel, const uint8_t* data, size
 }
 
 void LogReplayBus::Subscribe(const std::string& channel_regex, Handler handler) {
-  try {
-    subscriptions_.push_back(Subscription{std::regex(channel_regex), std::move(handler)});
-  } catch (const std::regex_error& e) {
-    throw BusError("log replay of '" + reader_.path() + "': channel regex '" + channel_regex +
-                   "' is invalid: " + e.what());
-  }
+  subscriptions_.push_back(Subscription{
+      CompileChannelRegex(channel_regex, "log replay of '" + reader_.path() + "'"),
+      std::move(handler)});
 }
 
 int LogReplayBus::Deliver(const std::string& channel, const uint8_t* data, size_t size,
@@ -127,7 +144,9 @@ int LogReplayBus::Deliver(const std::string& channel, const uint8_t* data, size_
   return matched;
 }
 
-int LogReplayBus::HandleOne(int /*timeout_ms: replay never waits*/) {
+int LogReplayBus::HandleOne(int timeout_ms) {
+  // Replay never waits; the argument is checked as on the live bus.
+  if (timeout_ms < 0) throw std::invalid_argument("LogReplayBus::HandleOne: timeout_ms must be >= 0");
   while (!pending_.empty()) {
     // Moved out first: a handler may publish, which appends to pending_.
     Pending message = std::move(pending_.front());

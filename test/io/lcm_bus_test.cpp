@@ -72,6 +72,23 @@ TEST_CASE("memq bus: publish and subscribe by whole-channel regex", "[bus]") {
   CHECK(bus.handler_failures() == 0);
 }
 
+TEST_CASE("an alternation matches whole channels, and an invalid regex is refused", "[bus]") {
+  // LCM anchors as ^pattern$, which alone would anchor only the outer alternatives.
+  LcmBus bus("memq://");
+  std::vector<Received> got;
+  bus.Subscribe("JOINT|CAMERA", Collect(&got));
+  const std::vector<uint8_t> a = Payload("x");
+  for (const char* channel : {"JOINT_STATE", "XCAMERA", "JOINT", "CAMERA"}) {
+    bus.Publish(channel, a.data(), a.size(), 1);
+  }
+  Drain(&bus);
+  REQUIRE(got.size() == 2);
+  CHECK(got[0].channel == "JOINT");
+  CHECK(got[1].channel == "CAMERA");
+  CHECK_THROWS_AS(bus.Subscribe("(", Collect(&got)), BusError);
+  CHECK_THROWS_AS(bus.HandleOne(-1), std::invalid_argument);
+}
+
 TEST_CASE("a handler that throws is counted, never propagated", "[bus]") {
   LcmBus bus("memq://");
   std::vector<Received> after;

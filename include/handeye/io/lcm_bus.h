@@ -47,11 +47,13 @@ class Bus {
   /// Throws BusError when the transport refuses.
   virtual void Publish(const std::string& channel, const uint8_t* data, size_t size,
                        int64_t utime) = 0;
-  /// Calls `handler` for every message whose channel matches `channel_regex` as a whole (LCM's
-  /// convention: "JOINT.*" matches "JOINT_STATE", "JOINT" does not match "JOINT_STATE").
+  /// Calls `handler` for every message whose channel matches `channel_regex` as a whole, a
+  /// POSIX extended regular expression (LCM's convention: "JOINT.*" matches "JOINT_STATE",
+  /// "JOINT" does not; "A|B" matches exactly A or B). Throws BusError for an invalid one.
   virtual void Subscribe(const std::string& channel_regex, Handler handler) = 0;
-  /// Waits at most `timeout_ms` for one message and dispatches it. Returns the number of
-  /// messages handled (1), 0 on timeout, -1 when a replay is exhausted.
+  /// Waits at most `timeout_ms` (>= 0; std::invalid_argument otherwise) for one message and
+  /// dispatches it. Returns the number of messages handled (1), 0 on timeout, -1 when a
+  /// replay is exhausted.
   virtual int HandleOne(int timeout_ms) = 0;
   /// The bus clock, microseconds: wall clock for LcmBus, the current event's utime in replay.
   virtual int64_t NowUtime() const = 0;
