@@ -195,12 +195,29 @@ int64_t LogReader::FindEvent(int64_t from) const {
   return file_size_;
 }
 
+bool LogReader::SwallowsAnEvent(int64_t offset, const LogEventInfo& info, std::string* why) const {
+  // Writers put the next sync word (or the end of the file) right after every event. When
+  // it is missing and a complete event starts inside this one's payload, the data length
+  // is corrupt and took the following events with it.
+  const int64_t end = info.data_offset + info.data_size;
+  uint8_t sync[4] = {};
+  if (end == file_size_ ||
+      (ReadAt(end, sync, 4) == 4 && GetBigEndian(sync, 4) == kLcmLogSyncWord)) {
+    return false;
+  }
+  const int64_t inner = FindEvent(offset + 1);
+  if (inner >= end) return false;
+  *why = "data length " + std::to_string(info.data_size) + " runs over the event at byte " +
+         std::to_string(inner);
+  return true;
+}
+
 void LogReader::Index() {
   int64_t pos = 0;
   LogEventInfo info;
   std::string why;
   while (pos < file_size_) {
-    if (ParseEvent(pos, &info, &why)) {
+    if (ParseEvent(pos, &info, &why) && !SwallowsAnEvent(pos, info, &why)) {
       events_.push_back(info);
       pos = info.data_offset + info.data_size;
       continue;

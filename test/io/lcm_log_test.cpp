@@ -170,6 +170,25 @@ TEST_CASE("garbage between events is skipped and reported", "[lcmlog]") {
   CheckSame(ReadAll(&reader), TimeOrdered(events));
 }
 
+TEST_CASE("a data length that runs over the next event is a defect, not a payload", "[lcmlog]") {
+  // The first event's length field is inflated so that its "payload" would swallow the
+  // second event (and part of the third); a reader trusting it would lose both silently.
+  TempDir dir;
+  const std::vector<Event> events = Scenario(5, 4);
+  WriteAll(dir.Path("ok.lcmlog"), events);
+  std::string log = Slurp(dir.Path("ok.lcmlog"));
+  const size_t length_field = 24;  // sync 4 + event number 8 + utime 8 + channel length 4
+  const uint32_t inflated = static_cast<uint32_t>(events[0].data.size() + 100);
+  for (int b = 0; b < 4; ++b) log[length_field + b] = static_cast<char>((inflated >> (24 - 8 * b)) & 0xff);
+  dir.Write("inflated.lcmlog", log);
+  LogReader reader(dir.Path("inflated.lcmlog"));
+  REQUIRE(reader.garbage_stretches() == 1);
+  CHECK(reader.defects()[0].offset == 0);
+  CHECK_THAT(reader.defects()[0].message, Contains("runs over the event at byte"));
+  const std::vector<Event> rest(events.begin() + 1, events.end());
+  CheckSame(ReadAll(&reader), TimeOrdered(rest));
+}
+
 TEST_CASE("an empty file has no events and no defects", "[lcmlog]") {
   TempDir dir;
   LogReader reader(dir.Write("empty.lcmlog", ""));

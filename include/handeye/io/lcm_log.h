@@ -79,8 +79,9 @@ struct LogEvent {
 /// Reads an LCM log written by lcm-logger, lcm::LogFile or LogWriter. The constructor indexes
 /// the file (offset, utime, channel of every event; payloads are read one at a time on
 /// demand, so a log of images never sits in memory whole) and records defects: garbage between
-/// events is skipped by searching for the next sync word, and a final event cut short is
-/// counted as truncated. Replay order is by utime, stable in file order for equal utime.
+/// events is skipped by searching for the next sync word, an event whose data length runs
+/// over a following event is garbage too, and a final event cut short is counted as
+/// truncated. Replay order is by utime, stable in file order for equal utime.
 class LogReader {
  public:
   /// Opens and indexes `path`. Throws IoError naming the path when it cannot be opened or
@@ -110,6 +111,7 @@ class LogReader {
 
  private:
   void Index();
+  bool SwallowsAnEvent(int64_t offset, const LogEventInfo& info, std::string* why) const;
   // Reads exactly `size` bytes at `offset`, or fewer at the end of the file; returns the count.
   size_t ReadAt(int64_t offset, uint8_t* out, size_t size) const;
   // Parses the header at `offset`: true when it has the sync word, sane lengths, a printable
