@@ -302,9 +302,11 @@ std::string ImageProblem(const vision::EncodedImage& image) {
       problems.push_back("row_stride " + std::to_string(image.row_stride) + " < width * " +
                          std::to_string(channels) + " = " + std::to_string(min_stride));
     } else if (image.height > 0 &&
-               int64_t{image.row_stride} * image.height > static_cast<int64_t>(image.data.size())) {
+               int64_t{image.row_stride} * image.height != static_cast<int64_t>(image.data.size())) {
+      // Exactly the rows, as vision::Decode requires: extra bytes would be data of unknown
+      // meaning.
       problems.push_back("row_stride * height = " +
-                         std::to_string(int64_t{image.row_stride} * image.height) + " > size " +
+                         std::to_string(int64_t{image.row_stride} * image.height) + " != size " +
                          std::to_string(image.data.size()));
     }
   } else if (image.row_stride < 0) {

@@ -271,7 +271,8 @@ TEST_CASE("invalid images: every check has its message", "[lcm]") {
       {RawImage(4, 2, 4, gray, 0), "no data"},
       {RawImage(4, 2, 3, gray, 8), "row_stride 3 < width * 1 = 4"},
       {RawImage(4, 2, 11, rgb, 24), "row_stride 11 < width * 3 = 12"},
-      {RawImage(4, 2, 12, rgb, 23), "row_stride * height = 24 > size 23"},
+      {RawImage(4, 2, 12, rgb, 23), "row_stride * height = 24 != size 23"},
+      {RawImage(4, 2, 12, rgb, 25), "row_stride * height = 24 != size 25"},
       {RawImage(4, 2, 4, bot_core::image_t::PIXEL_FORMAT_UYVY, 16), "unknown pixel format 1498831189"},
       {RawImage(4, 2, -1, bot_core::image_t::PIXEL_FORMAT_MJPEG, 16), "row_stride -1 < 0"},
   };

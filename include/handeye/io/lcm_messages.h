@@ -41,7 +41,7 @@ std::vector<uint8_t> EncodeJointState(const robot::JointState& state);
 DecodeResult<robot::JointState> DecodeJointState(const uint8_t* data, size_t size);
 
 /// Why `image` cannot travel as an image_t, or "" when it can: width and height > 0, data
-/// non-empty, raw formats with row_stride >= width * channels and row_stride * height <= size.
+/// non-empty, raw formats with row_stride >= width * channels and row_stride * height == size.
 std::string ImageProblem(const vision::EncodedImage& image);
 
 /// Encodes `image` as bot_core image_t without metadata. Throws std::invalid_argument with
