@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs the Debian packages handeyed builds with, when any is missing (DESIGN.md §7).
+# Installs the Debian packages handeyed builds with, when any is missing (docs/architecture.md,
+# "Dependencies").
 # Runs apt-get directly as root, through sudo otherwise. Quick no-op when all are present.
 set -euo pipefail
 

@@ -17,7 +17,7 @@
 namespace handeye::io {
 namespace {
 
-// A broken internal precondition: prints where and aborts (STYLE.md, errors).
+// A broken internal precondition: prints where and aborts (docs/architecture.md, "Errors").
 #define HANDEYE_LOG_DEMAND(condition)                                                    \
   do {                                                                                   \
     if (!(condition)) {                                                                  \

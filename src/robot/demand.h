@@ -5,8 +5,8 @@
 
 namespace handeye::robot::internal {
 
-/// Always-on precondition check (STYLE.md, "Errors"): a caller bug, not bad user input. Prints
-/// the condition, file:line and message to stderr, then aborts.
+/// Always-on precondition check (docs/architecture.md, "Errors"): a caller bug, not bad user
+/// input. Prints the condition, file:line and message to stderr, then aborts.
 inline void Demand(bool condition, const char* expression, const char* file, int line,
                    const char* message) {
   if (condition) return;

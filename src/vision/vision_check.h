@@ -3,8 +3,9 @@
 #include <cstdio>
 #include <cstdlib>
 
-// Always-on internal check of the vision module (STYLE.md, "Errors"): a caller bug or a broken
-// invariant, never bad user input. Prints condition, file:line and message, then aborts.
+// Always-on internal check of the vision module (docs/architecture.md, "Errors"): a caller bug
+// or a broken invariant, never bad user input. Prints condition, file:line and message, then
+// aborts.
 #define HANDEYE_VISION_CHECK(condition, message)                                         \
   do {                                                                                   \
     if (!(condition)) {                                                                  \

@@ -31,8 +31,8 @@ using Catch::Matchers::Contains;
 using Json = nlohmann::json;
 using test::TempDir;
 
-// The figure for corners found by OpenCV against the true projection (JPEG, noise,
-// blur and distortion included).
+// The required median error of the corners found by OpenCV against the true projection (JPEG,
+// noise, blur and distortion included).
 constexpr double kCornerMedianTolPx = 0.3;
 // Corners goodFeaturesToTrack must find in the targetless scene for KLT to have enough tracks.
 constexpr int kMinTrackableCorners = 150;

@@ -16,8 +16,8 @@ using test::IsometryNear;
 using test::RotationError;
 using test::TranslationError;
 
-// Exact data: the null vector of a well-conditioned 9x9 block is found to ~1e-13; the issue
-// asks for 1e-9, which also covers the translation solve at metre scale.
+// Exact data: the null vector of a well-conditioned 9x9 block is found to ~1e-13; the tests
+// ask for 1e-9, which also covers the translation solve at metre scale.
 constexpr double kExactTol = 1e-9;
 
 HandEyeSolution SolveDataset(const SyntheticDataset& data, PairPolicy policy,

@@ -7,7 +7,7 @@
 
 namespace handeye::core {
 
-/// Where the camera is mounted (DESIGN.md §3).
+/// Where the camera is mounted (docs/architecture.md, "Frames and units").
 enum class Setup {
   kEyeInHand,  ///< camera on the flange; unknown T_ee_cam; target fixed in the base frame
   kEyeToHand,  ///< camera fixed in the base frame; unknown T_base_cam; target on the flange

@@ -36,8 +36,9 @@ struct BusMessage {
 };
 
 /// Publish/subscribe of raw LCM payloads, behind which the daemon is tested without sockets
-/// (DESIGN.md §6). Single-threaded: handlers run inside HandleOne() on the calling thread.
-/// A handler that throws is caught and counted (handler_failures()), never passed to LCM.
+/// (docs/architecture.md, "Planned modules"). Single-threaded: handlers run inside HandleOne()
+/// on the calling thread. A handler that throws is caught and counted (handler_failures()),
+/// never passed to LCM.
 class Bus {
  public:
   using Handler = std::function<void(const BusMessage&)>;
