@@ -50,7 +50,7 @@ add_library(handeye_lcmtypes INTERFACE)
 add_library(handeye::lcmtypes ALIAS handeye_lcmtypes)
 add_dependencies(handeye_lcmtypes handeye_lcmtypes_generate)
 target_include_directories(handeye_lcmtypes SYSTEM INTERFACE
-  $<BUILD_INTERFACE:${cpp_dir}> $<INSTALL_INTERFACE:include/handeye/lcmtypes>)
+  $<BUILD_INTERFACE:${cpp_dir}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/handeye/lcmtypes>)
 target_include_directories(handeye_lcmtypes SYSTEM INTERFACE ${LCM_INCLUDE_DIRS})
 target_link_libraries(handeye_lcmtypes INTERFACE ${LCM_LINK_LIBRARIES})
 target_compile_options(handeye_lcmtypes INTERFACE ${LCM_CFLAGS_OTHER})
@@ -59,9 +59,9 @@ target_compile_options(handeye_lcmtypes INTERFACE ${LCM_CFLAGS_OTHER})
 set(HANDEYE_LCMTYPES_PYTHON_DIR ${python_dir} CACHE INTERNAL "generated LCM Python packages")
 
 foreach(package ${lcm_packages})
-  install(DIRECTORY ${cpp_dir}/${package} DESTINATION include/handeye/lcmtypes
+  install(DIRECTORY ${cpp_dir}/${package} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/handeye/lcmtypes
           FILES_MATCHING PATTERN "*.hpp")
   install(DIRECTORY ${python_dir}/${package} DESTINATION lib/python3/dist-packages
           FILES_MATCHING PATTERN "*.py")
 endforeach()
-install(FILES ${lcm_sources} DESTINATION share/handeyed/lcmtypes)
+install(FILES ${lcm_sources} DESTINATION ${CMAKE_INSTALL_DATADIR}/handeyed/lcmtypes)

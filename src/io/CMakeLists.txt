@@ -7,5 +7,5 @@ handeye_module(io
     lcm_messages.cpp
     pose_file.cpp
     scenario_file.cpp
-  PUBLIC_LIBS handeye::core handeye::robot handeye::vision
+  PUBLIC_LIBS handeye::core handeye::robot handeye::vision_types
   PRIVATE_LIBS nlohmann_json::nlohmann_json yaml-cpp handeye::lcmtypes)

@@ -26,15 +26,6 @@
 namespace handeye::vision {
 namespace {
 
-constexpr std::array<std::pair<PeerMethod, const char*>, 6> kMethodNames = {{
-    {PeerMethod::kTsai, "tsai"},
-    {PeerMethod::kPark, "park"},
-    {PeerMethod::kHoraud, "horaud"},
-    {PeerMethod::kAndreff, "andreff"},
-    {PeerMethod::kDaniilidis, "daniilidis"},
-    {PeerMethod::kVisp, "visp"},
-}};
-
 // Every peer builds its rotation from a unit quaternion, an SVD or a polar factor, so it is
 // orthonormal to rounding; anything further off is a broken result, not noise.
 constexpr double kOrthonormalTol = 1e-6;
@@ -403,26 +394,6 @@ std::string LastLineOf(const std::string& path) {
 }
 
 }  // namespace
-
-const char* ToString(PeerMethod method) {
-  for (const auto& [m, name] : kMethodNames) {
-    if (m == method) return name;
-  }
-  return "unknown";
-}
-
-PeerMethod ParsePeerMethod(const std::string& name) {
-  for (const auto& [m, n] : kMethodNames) {
-    if (name == n) return m;
-  }
-  std::string accepted;
-  for (const auto& entry : kMethodNames) {
-    accepted += accepted.empty() ? "" : ", ";
-    accepted += entry.second;
-  }
-  throw std::invalid_argument("unknown peer method '" + name + "' (expected one of " + accepted +
-                              ")");
-}
 
 PeerResult SolveWithPeer(PeerMethod method, core::Setup setup,
                          const std::vector<core::Station>& stations) {

@@ -117,25 +117,6 @@ void Scene::AddBox(const Eigen::Isometry3d& T_ref_box, const Eigen::Vector3d& si
   }
 }
 
-void ChessboardTarget::Validate() const {
-  std::string problems;
-  if (inner_cols < 2) problems += " inner_cols " + std::to_string(inner_cols) + " < 2;";
-  if (inner_rows < 2) problems += " inner_rows " + std::to_string(inner_rows) + " < 2;";
-  if (!(square_m > 0.0) || !std::isfinite(square_m)) {
-    problems += " square_m " + std::to_string(square_m) + " must be positive;";
-  }
-  if (!(margin_squares >= 0.0) || !std::isfinite(margin_squares)) {
-    problems += " margin_squares " + std::to_string(margin_squares) + " must be >= 0;";
-  }
-  if ((inner_cols + inner_rows) % 2 == 0) {
-    problems += " inner corners " + std::to_string(inner_cols) + " x " +
-                std::to_string(inner_rows) +
-                " make a symmetric board (square counts both odd or both even): corner 0 is "
-                "ambiguous under a 180 degree rotation;";
-  }
-  if (!problems.empty()) throw std::invalid_argument("ChessboardTarget:" + problems);
-}
-
 std::vector<Eigen::Vector3d> ChessboardTarget::InnerCorners() const {
   std::vector<Eigen::Vector3d> corners;
   corners.reserve(static_cast<size_t>(inner_cols) * inner_rows);

@@ -12,7 +12,7 @@
 #include "handeye/robot/kinematics.h"
 #include "handeye/vision/camera_model.h"
 #include "handeye/vision/image.h"
-#include "handeye/vision/renderer.h"
+#include "handeye/vision/render_options.h"
 #include "handeye/vision/scene.h"
 
 namespace handeye::io {

@@ -1,7 +1,9 @@
 #pragma once
 
 #include <array>
+#include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -32,11 +34,38 @@ inline constexpr std::array<PeerMethod, 5> kOpenCvMethods = {
     PeerMethod::kTsai, PeerMethod::kPark, PeerMethod::kHoraud, PeerMethod::kAndreff,
     PeerMethod::kDaniilidis};
 
+/// The methods by name. The names are inline, so that a command line can parse --method
+/// without the library that solves.
+inline constexpr std::array<std::pair<PeerMethod, const char*>, 6> kPeerMethodNames = {{
+    {PeerMethod::kTsai, "tsai"},
+    {PeerMethod::kPark, "park"},
+    {PeerMethod::kHoraud, "horaud"},
+    {PeerMethod::kAndreff, "andreff"},
+    {PeerMethod::kDaniilidis, "daniilidis"},
+    {PeerMethod::kVisp, "visp"},
+}};
+
 /// Lower-case name of a method: "tsai", "park", "horaud", "andreff", "daniilidis", "visp".
-const char* ToString(PeerMethod method);
+inline const char* ToString(PeerMethod method) {
+  for (const auto& [m, name] : kPeerMethodNames) {
+    if (m == method) return name;
+  }
+  return "unknown";
+}
 
 /// Inverse of ToString. Throws std::invalid_argument naming the value and the accepted names.
-PeerMethod ParsePeerMethod(const std::string& name);
+inline PeerMethod ParsePeerMethod(const std::string& name) {
+  for (const auto& [m, n] : kPeerMethodNames) {
+    if (name == n) return m;
+  }
+  std::string accepted;
+  for (const auto& entry : kPeerMethodNames) {
+    accepted += accepted.empty() ? "" : ", ";
+    accepted += entry.second;
+  }
+  throw std::invalid_argument("unknown peer method '" + name + "' (expected one of " + accepted +
+                              ")");
+}
 
 /// Outcome of one peer solve.
 struct PeerResult {

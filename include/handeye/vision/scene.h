@@ -1,8 +1,11 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <memory>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -81,6 +84,26 @@ struct ChessboardTarget {
   /// the texture's corners land on InnerCorners().
   TexturedQuad Quad(std::shared_ptr<const Texture> texture) const;
 };
+
+// Inline: io validates the targets of a scenario with the vision data types alone.
+inline void ChessboardTarget::Validate() const {
+  std::string problems;
+  if (inner_cols < 2) problems += " inner_cols " + std::to_string(inner_cols) + " < 2;";
+  if (inner_rows < 2) problems += " inner_rows " + std::to_string(inner_rows) + " < 2;";
+  if (!(square_m > 0.0) || !std::isfinite(square_m)) {
+    problems += " square_m " + std::to_string(square_m) + " must be positive;";
+  }
+  if (!(margin_squares >= 0.0) || !std::isfinite(margin_squares)) {
+    problems += " margin_squares " + std::to_string(margin_squares) + " must be >= 0;";
+  }
+  if ((inner_cols + inner_rows) % 2 == 0) {
+    problems += " inner corners " + std::to_string(inner_cols) + " x " +
+                std::to_string(inner_rows) +
+                " make a symmetric board (square counts both odd or both even): corner 0 is "
+                "ambiguous under a 180 degree rotation;";
+  }
+  if (!problems.empty()) throw std::invalid_argument("ChessboardTarget:" + problems);
+}
 
 /// Square (i, j) of the (inner_cols + 1) x (inner_rows + 1) squares is black when i + j is
 /// even; `pixels_per_square` texels per square. Throws std::invalid_argument for an invalid
