@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds handeyed, prepares the PyPI OpenCV venv (scripts/bench_env.sh) and runs the benchmark
-# with its default arguments: 200 trials per scenario, seed 1, the report on stdout and in
-# build/bench.md, the figure in build/bench.png. Extra arguments go to `handeye bench` and
+# (build/src/app/handeye-bench, built with -DHANDEYE_BUILD_BENCHMARKS=ON) with its default
+# arguments: 200 trials per scenario, seed 1, the report on stdout and in build/bench.md, the
+# figure in build/bench.png. Extra arguments go to `handeye-bench` and
 # override these (e.g. --quick for a smoke run, --seed 2). Takes about ten minutes on 2 cores,
 # most of it ViSP on 100 stations (about 5 s per calibration).
 #
@@ -14,7 +15,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 build="${HANDEYE_BUILD_DIR:-$root/build}"
 
 # The build log goes to stderr: stdout is the report.
-"$root/scripts/build.sh" >&2
+"$root/scripts/build.sh" -DHANDEYE_BUILD_BENCHMARKS=ON >&2
 
 python_args=()
 if env_out=$("$root/scripts/bench_env.sh"); then
@@ -24,5 +25,5 @@ else
   echo "bench: scripts/bench_env.sh failed; comparing against OpenCV 4.6 and ViSP only" >&2
 fi
 
-exec "$build/src/app/handeye" bench --trials 200 --seed 1 \
+exec "$build/src/app/handeye-bench" --trials 200 --seed 1 \
   --plot "$build/bench.png" --markdown "$build/bench.md" "${python_args[@]}" "$@"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Creates the Python environment of the peer benchmark: a venv with the current PyPI OpenCV
-# (opencv-python-headless) and numpy, so that `handeye bench` can compare Debian's OpenCV 4.6
+# (opencv-python-headless) and numpy, so that `handeye-bench` can compare Debian's OpenCV 4.6
 # with the current release through scripts/peer_opencv.py. Idempotent: a venv whose cv2
 # imports is left alone. Prints the venv's python path and the cv2 version on stdout.
 #

@@ -10,7 +10,7 @@
 
 namespace handeye::app {
 
-/// The solutions `handeye bench` compares, in report order: ours first, then OpenCV 4.6 (in
+/// The solutions `handeye-bench` compares, in report order: ours first, then OpenCV 4.6 (in
 /// process), ViSP, and the PyPI OpenCV (through scripts/peer_opencv.py).
 enum BenchMethod : int {
   kOursTwoStep = 0,     ///< IncrementalEstimator, LinearMethod::kTwoStep (the default)

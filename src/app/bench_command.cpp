@@ -1,6 +1,10 @@
-// `handeye bench`: the accuracy sweeps and the update timing of the issue, against OpenCV
-// (Debian's 4.6 in process, the current PyPI release through scripts/peer_opencv.py) and ViSP.
-// Prints a markdown report on stdout and draws a PNG figure.
+// `handeye-bench`: the accuracy sweeps and the update timing, against OpenCV (Debian's 4.6 in
+// process, the current PyPI release through scripts/peer_opencv.py) and ViSP. Prints a
+// markdown report on stdout and draws a PNG figure.
+
+#include "bench_command.h"
+
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -26,11 +30,6 @@
 #include "commands.h"
 #include "handeye/io/atomic_file.h"
 
-// The source tree, for the defaults of --pypi-python and the harness script (set by CMake).
-#ifndef HANDEYE_SOURCE_DIR
-#define HANDEYE_SOURCE_DIR ""
-#endif
-
 namespace handeye::app {
 namespace {
 
@@ -43,6 +42,7 @@ struct BenchArgs {
   std::string plot = "bench.png";
   std::string markdown;
   std::string pypi_python;
+  std::string pypi_script;
   bool quick = false;
   /// `--render`: time the synthetic-scene renderer instead (bench_render.h).
   bool render = false;
@@ -51,15 +51,20 @@ struct BenchArgs {
   std::vector<std::string> visp_worker;
 };
 
-std::string SourcePath(const std::string& relative) {
-  const std::string root = HANDEYE_SOURCE_DIR;
-  return root.empty() ? std::string() : root + "/" + relative;
+// The directory of the running executable, empty when /proc/self/exe cannot be read.
+std::string ExecutableDir() {
+  std::vector<char> buffer(4096);
+  const ssize_t n = readlink("/proc/self/exe", buffer.data(), buffer.size() - 1);
+  if (n <= 0) return std::string();
+  return std::filesystem::path(std::string(buffer.data(), static_cast<size_t>(n)))
+      .parent_path()
+      .string();
 }
 
-std::string DefaultPython() {
-  const std::string python = SourcePath("build/bench-venv/bin/python");
-  std::error_code error;
-  return !python.empty() && std::filesystem::exists(python, error) ? python : std::string();
+// The harness script beside the executable (CMake copies scripts/peer_opencv.py there).
+std::string DefaultPypiScript() {
+  const std::string dir = ExecutableDir();
+  return dir.empty() ? std::string("peer_opencv.py") : dir + "/peer_opencv.py";
 }
 
 // A directory that must exist for `path` to be written; empty when that is the current one.
@@ -87,13 +92,16 @@ std::vector<std::string> CheckOutputs(const BenchArgs& args) {
     if (!std::filesystem::exists(args.pypi_python, error)) {
       problems.push_back("--pypi-python " + args.pypi_python + ": no such file");
     }
+    if (!std::filesystem::exists(args.pypi_script, error)) {
+      problems.push_back("--pypi-script " + args.pypi_script + ": no such file");
+    }
   }
   return problems;
 }
 
 std::string CommandLine(const BenchArgs& args) {
   std::ostringstream os;
-  os << "handeye bench";
+  os << "handeye-bench";
   if (args.quick) os << " --quick";
   os << " --trials " << args.trials << " --seed " << args.seed << " --plot " << args.plot;
   if (!args.markdown.empty()) os << " --markdown " << args.markdown;
@@ -153,7 +161,7 @@ int RunRenderBenchCommand(const BenchArgs& args) {
   try {
     options.Validate();
   } catch (const std::invalid_argument& e) {
-    std::cerr << "handeye bench --render: " << e.what() << "\n";
+    std::cerr << "handeye-bench --render: " << e.what() << "\n";
     return kExitBadInput;
   }
   const RenderBenchResult result = RunRenderBench(options);
@@ -164,7 +172,7 @@ int RunRenderBenchCommand(const BenchArgs& args) {
 int RunBench(const BenchArgs& args) {
   const std::vector<std::string> problems = CheckOutputs(args);
   if (!problems.empty()) {
-    for (const std::string& p : problems) std::cerr << "handeye bench: " << p << "\n";
+    for (const std::string& p : problems) std::cerr << "handeye-bench: " << p << "\n";
     return kExitBadInput;
   }
 
@@ -183,29 +191,29 @@ int RunBench(const BenchArgs& args) {
   accuracy.visp_workers = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   if (!args.pypi_python.empty()) {
     accuracy.pypi.python = args.pypi_python;
-    accuracy.pypi.script = SourcePath("scripts/peer_opencv.py");
+    accuracy.pypi.script = args.pypi_script;
   } else {
-    std::cerr << "handeye bench: PyPI OpenCV harness unavailable (no --pypi-python and no "
-                 "build/bench-venv in the source tree; scripts/bench_env.sh creates it): "
+    std::cerr << "handeye-bench: PyPI OpenCV harness unavailable (no --pypi-python; "
+                 "scripts/bench_env.sh creates the venv and scripts/bench.sh passes it): "
                  "comparing against OpenCV 4.6 and ViSP only\n";
   }
 
   const auto accuracy_start = std::chrono::steady_clock::now();
   for (size_t k = 0; k < scenarios.size(); ++k) {
     ScenarioResult result = RunScenario(scenarios[k], accuracy);
-    std::fprintf(stderr, "handeye bench: [%zu/%zu] %s: %.1f s\n", k + 1, scenarios.size(),
+    std::fprintf(stderr, "handeye-bench: [%zu/%zu] %s: %.1f s\n", k + 1, scenarios.size(),
                  scenarios[k].label.c_str(), result.seconds);
     if (!accuracy.pypi.python.empty() && !result.pypi_ran) {
       // One clear line, then no further attempts: the rest of the run is 4.6 only.
-      std::cerr << "handeye bench: PyPI OpenCV harness unavailable: " << result.pypi_message
+      std::cerr << "handeye-bench: PyPI OpenCV harness unavailable: " << result.pypi_message
                 << "; continuing with OpenCV 4.6 and ViSP only\n";
       accuracy.pypi.python.clear();
     }
     if (!accuracy.pypi.python.empty() && result.pypi_message.empty() && k == 0) {
-      std::cerr << "handeye bench: PyPI OpenCV " << result.pypi_version << " through "
+      std::cerr << "handeye-bench: PyPI OpenCV " << result.pypi_version << " through "
                 << accuracy.pypi.python << "\n";
     }
-    if (!result.visp_note.empty()) std::cerr << "handeye bench: " << result.visp_note << "\n";
+    if (!result.visp_note.empty()) std::cerr << "handeye-bench: " << result.visp_note << "\n";
     run.scenarios.push_back(std::move(result));
   }
   run.accuracy_seconds = SecondsSince(accuracy_start);
@@ -221,7 +229,7 @@ int RunBench(const BenchArgs& args) {
   run.load_before_timing = LoadAverage();
   run.hardware_threads = std::thread::hardware_concurrency();
   const auto timing_start = std::chrono::steady_clock::now();
-  std::cerr << "handeye bench: timing updates and batch recomputation\n";
+  std::cerr << "handeye-bench: timing updates and batch recomputation\n";
   run.timing = RunTiming(timing);
   run.timing_seconds = SecondsSince(timing_start);
 
@@ -231,23 +239,25 @@ int RunBench(const BenchArgs& args) {
     WriteBenchPlot(run, args.plot);
   } catch (const io::IoError& e) {
     std::cout << report;
-    std::cerr << "handeye bench: " << e.what() << "\n";
+    std::cerr << "handeye-bench: " << e.what() << "\n";
     return kExitBadInput;
   }
   std::cout << report;
-  std::cerr << "handeye bench: plot written to " << args.plot << "\n";
+  std::cerr << "handeye-bench: plot written to " << args.plot << "\n";
   return kExitFull;
 }
 
 }  // namespace
 
-void AddBenchCommand(CLI::App& app, int* exit_code) {
+int RunHandeyeBench(int argc, char** argv) {
   auto args = std::make_shared<BenchArgs>();
-  args->pypi_python = DefaultPython();
-  CLI::App* bench = app.add_subcommand(
-      "bench",
-      "Accuracy and timing benchmark against OpenCV (Debian 4.6 and PyPI) and ViSP on the "
-      "OpenCV calibrateHandEye regression protocol; markdown report on stdout, PNG plot");
+  args->pypi_script = DefaultPypiScript();
+  int exit_code = kExitFull;
+  CLI::App app{
+      "handeye-bench: accuracy and timing benchmark against OpenCV (Debian 4.6 and PyPI) and "
+      "ViSP on the OpenCV calibrateHandEye regression protocol; markdown report on stdout, PNG "
+      "plot"};
+  CLI::App* bench = &app;
   // A repeated option takes its last value, so that scripts/bench.sh's defaults can be
   // overridden by arguments appended to them.
   bench->option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
@@ -258,8 +268,10 @@ void AddBenchCommand(CLI::App& app, int* exit_code) {
   bench->add_option("--plot", args->plot, "PNG file for the figure")->capture_default_str();
   bench->add_option("--markdown", args->markdown, "Also write the report to this file");
   bench->add_option("--pypi-python", args->pypi_python,
-                    "Python with the PyPI opencv-python-headless (scripts/bench_env.sh); "
-                    "default: build/bench-venv/bin/python of the source tree when it exists")
+                    "Python with the PyPI opencv-python-headless (scripts/bench_env.sh makes "
+                    "one); without it the PyPI OpenCV is left out");
+  bench->add_option("--pypi-script", args->pypi_script,
+                    "The harness that runs the PyPI OpenCV (scripts/peer_opencv.py)")
       ->capture_default_str();
   bench->add_flag("--quick", args->quick,
                   "Smoke run: " + std::to_string(kQuickTrials) +
@@ -278,18 +290,28 @@ void AddBenchCommand(CLI::App& app, int* exit_code) {
       ->expected(2)
       ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll)
       ->group("");
-  bench->callback([args, trials, exit_code] {
+  bench->callback([args, trials, &exit_code] {
     if (!args->visp_worker.empty()) {
-      *exit_code = RunVispWorker(args->visp_worker[0], args->visp_worker[1]);
+      exit_code = RunVispWorker(args->visp_worker[0], args->visp_worker[1]);
       return;
     }
     if (args->render) {
-      *exit_code = RunRenderBenchCommand(*args);
+      exit_code = RunRenderBenchCommand(*args);
       return;
     }
     if (args->quick && trials->count() == 0) args->trials = kQuickTrials;
-    *exit_code = RunBench(*args);
+    exit_code = RunBench(*args);
   });
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? kExitFull : kExitBadInput;
+  } catch (const std::exception& e) {
+    std::cerr << "handeye-bench: internal error: " << e.what() << "\n";
+    return kExitInternal;
+  }
+  return exit_code;
 }
 
 }  // namespace handeye::app

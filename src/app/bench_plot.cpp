@@ -252,7 +252,7 @@ void WriteBenchPlot(const BenchRun& run, const std::string& path) {
   auto cell = [&](int row, int col) { return cv::Rect(col * cell_w, 30 + row * cell_h, cell_w, cell_h); };
   char header[160];
   std::snprintf(header, sizeof(header),
-                "handeye bench: median errors over %d trials per scenario (log-log), seed %llu",
+                "handeye-bench: median errors over %d trials per scenario (log-log), seed %llu",
                 run.trials, static_cast<unsigned long long>(run.seed));
   Text(&img, header, cv::Point(12, 22), 0.6, kInk, 1);
 

@@ -175,7 +175,7 @@ std::string FormatRenderBench(const RenderBenchOptions& options, const RenderBen
   std::ostringstream os;
   os.setf(std::ios::fixed);
   os.precision(2);
-  os << "# handeye bench --render\n\n"
+  os << "# handeye-bench --render\n\n"
      << "vision::Renderer, one thread, " << r.width << " x " << r.height << ", supersampling "
      << r.supersampling << " x " << r.supersampling << " (" << r.width * r.height * r.supersampling * r.supersampling
      << " rays per frame), noise sigma 2, lens distortion; scene: 9 x 6 chessboard, 4 textured "

@@ -5,7 +5,7 @@
 
 namespace handeye::app {
 
-/// `handeye bench --render`: single-threaded timing of vision::Renderer on a typical scene
+/// `handeye-bench --render`: single-threaded timing of vision::Renderer on a typical scene
 /// (a 9 x 6 chessboard, four textured boxes and a textured wall) seen by a 640 x 480 camera
 /// with lens distortion, from a pose that changes every frame.
 struct RenderBenchOptions {

@@ -199,7 +199,7 @@ std::string FormatBenchReport(const BenchRun& run) {
   }
 
   std::ostringstream os;
-  os << "# handeye bench\n\n";
+  os << "# handeye-bench\n\n";
   os << "Command: `" << run.command << "`  \n";
   os << "Trials per scenario: " << run.trials << ", seed " << run.seed << "; OpenCV in process "
      << CV_VERSION << " (Debian), PyPI OpenCV "

@@ -18,7 +18,7 @@ struct BenchSweep {
   std::vector<int> scenarios;  ///< indices into BenchRun::scenarios
 };
 
-/// Everything one `handeye bench` run measured.
+/// Everything one `handeye-bench` run measured.
 struct BenchRun {
   std::string command;  ///< the command line, for the report
   int trials = 0;

@@ -5,7 +5,7 @@
 
 namespace handeye::app {
 
-/// How `handeye bench` times one on-line update against OpenCV's batch recomputation.
+/// How `handeye-bench` times one on-line update against OpenCV's batch recomputation.
 struct TimingOptions {
   std::vector<int> stations = {10, 30, 100, 300, 1000};
   /// Protocol streams (seeds) per station count, and timed updates per stream.

@@ -74,11 +74,10 @@ bool VispWorkers::Start(const std::vector<vision::PeerTrial>& trials, int worker
     posix_spawn_file_actions_init(&actions);
     posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
     std::string exe = "/proc/self/exe";
-    std::string bench = "bench";
     std::string flag = "--visp-worker";
     std::string out = w.output;
     std::string in = input;
-    char* argv[] = {exe.data(), bench.data(), flag.data(), in.data(), out.data(), nullptr};
+    char* argv[] = {exe.data(), flag.data(), in.data(), out.data(), nullptr};
     const int rc = posix_spawn(&w.pid, exe.c_str(), &actions, nullptr, argv, environ);
     posix_spawn_file_actions_destroy(&actions);
     if (rc != 0) {
@@ -144,7 +143,7 @@ int RunVispWorker(const std::string& input, const std::string& output) {
     }
     io::WriteFileAtomically(output, vision::FormatPeerResults(out));
   } catch (const std::exception& e) {
-    std::cerr << "handeye bench --visp-worker: " << e.what() << "\n";
+    std::cerr << "handeye-bench --visp-worker: " << e.what() << "\n";
     return 1;
   }
   return 0;

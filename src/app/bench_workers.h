@@ -8,7 +8,7 @@
 
 namespace handeye::app {
 
-/// ViSP's solver in child processes of this executable (`handeye bench --visp-worker IN
+/// ViSP's solver in child processes of this executable (`handeye-bench --visp-worker IN
 /// OUT`), for the benchmark's second core: vpHandEyeCalibration::calibrate stacks its matrices
 /// row block by row block, which is quadratic in the number of pairs (about 5 s for the 4950
 /// pairs of 100 stations), and SolveWithPeer serialises ViSP calls within one process (it

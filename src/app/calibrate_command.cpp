@@ -24,6 +24,7 @@
 #include "handeye/robot/pose_interpolation.h"
 #include "handeye/vision/peer_solvers.h"
 #include "log_stations.h"
+#include "vision_module.h"
 
 namespace handeye::app {
 
@@ -171,7 +172,8 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
   } catch (const std::invalid_argument& e) {
     throw UsageError(std::string("--still-window / --still-tolerance: ") + e.what());
   }
-  const LogStations found = StationsFromLog(args.log, config, lo);
+  const LogStations found =
+      LoadVisionModule("calibrate --log").stations_from_log(args.log, config, lo);
   for (const std::string& w : found.warnings) std::cerr << "handeye calibrate: warning: " << w << "\n";
   std::cerr << "handeye calibrate: " << args.log << ": " << found.joint_states << " joint states ("
             << found.joint_states_rejected << " rejected), " << found.images << " images ("
@@ -296,7 +298,8 @@ int RunCalibrate(const CalibrateArgs& args) {
     sol.message += "; not refined (the motions do not determine X fully)";
   }
   if (peer) {
-    const vision::PeerResult pr = vision::SolveWithPeer(*peer, setup, stations);
+    const vision::PeerResult pr =
+        LoadVisionModule("--method " + args.method).solve_with_peer(*peer, setup, stations);
     if (!pr.ok) {
       std::cerr << "handeye calibrate: " << args.method << " failed: " << pr.message << "\n";
       return kExitInternal;

@@ -12,6 +12,7 @@
 #include "handeye/io/scenario_file.h"
 #include "handeye/robot/kinematics.h"
 #include "synth_world.h"
+#include "vision_module.h"
 
 namespace handeye::app {
 namespace {
@@ -23,7 +24,7 @@ struct SynthArgs {
 
 int RunSynth(const SynthArgs& args) {
   const io::Scenario scenario = io::ReadScenarioFile(args.scenario);
-  const SynthSummary s = SynthesizeWorld(scenario, args.out_dir);
+  const SynthSummary s = LoadVisionModule("synth").synthesize_world(scenario, args.out_dir);
   std::cout << "handeye synth: " << args.scenario << " -> " << s.log_path << "\n"
             << "  " << std::fixed << std::setprecision(2) << s.duration_s << " s, "
             << s.waypoints << " waypoints (" << s.redraws << " preset draws discarded), "
@@ -46,6 +47,9 @@ void AddSynthCommand(CLI::App& app, int* exit_code) {
   cmd->callback([args, exit_code]() {
     try {
       *exit_code = RunSynth(*args);
+    } catch (const VisionModuleError& e) {
+      std::cerr << "handeye: " << e.what() << "\n";
+      *exit_code = kExitInternal;
     } catch (const io::InputError& e) {
       std::cerr << "handeye synth: " << e.what() << "\n";
       *exit_code = kExitBadInput;
