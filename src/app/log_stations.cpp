@@ -30,14 +30,6 @@ struct StampedImageEvent {
 
 }  // namespace
 
-void LogStationOptions::Validate() const {
-  if (still_window_us <= 0) throw std::invalid_argument("still_window_us must be positive");
-  if (!(still_tolerance_rad > 0.0) || !std::isfinite(still_tolerance_rad)) {
-    throw std::invalid_argument("still_tolerance_rad must be a positive number");
-  }
-  if (max_gap_us <= 0) throw std::invalid_argument("max_gap_us must be positive");
-}
-
 LogStations StationsFromLog(const std::string& log_path, const io::Scenario& config,
                             const LogStationOptions& options) {
   options.Validate();

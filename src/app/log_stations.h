@@ -1,6 +1,8 @@
 #pragma once
 
+#include <cmath>
 #include <cstdint>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -20,8 +22,15 @@ struct LogStationOptions {
   double still_tolerance_rad = 2e-4;
   /// Largest interval between two joint states the poses are interpolated across.
   int64_t max_gap_us = 20'000;
-  /// Throws std::invalid_argument naming the field.
-  void Validate() const;
+  /// Throws std::invalid_argument naming the field. Inline: `handeye` checks the options
+  /// before it loads the vision module that reads the log.
+  void Validate() const {
+    if (still_window_us <= 0) throw std::invalid_argument("still_window_us must be positive");
+    if (!(still_tolerance_rad > 0.0) || !std::isfinite(still_tolerance_rad)) {
+      throw std::invalid_argument("still_tolerance_rad must be a positive number");
+    }
+    if (max_gap_us <= 0) throw std::invalid_argument("max_gap_us must be positive");
+  }
 };
 
 /// What the log gave, and what it did not.
