@@ -1,5 +1,7 @@
 #include "handeye/io/pose_file.h"
 
+#include <algorithm>
+#include <array>
 #include <cctype>
 #include <cerrno>
 #include <charconv>
@@ -28,9 +30,14 @@ constexpr int kTextFields = 8;
 constexpr const char* kTextFieldNames[kTextFields] = {"timestamp", "tx", "ty", "tz",
                                                       "qx",        "qy", "qz", "qw"};
 constexpr int kVispRows = 6;
+constexpr int kVispTranslationRows = 3;  // tx ty tz, then the theta-u vector
 constexpr const char* kVispRowNames[kVispRows] = {"tx", "ty", "tz", "tux", "tuy", "tuz"};
-constexpr double kMicrosecondsPerSecond = 1e6;
+constexpr int kStampField = 0;
+constexpr int kFirstTranslationField = 1;
+constexpr int kFirstQuaternionField = 4;
+constexpr int kMicrosecondDigits = 6;
 constexpr int64_t kVispMicrosecondsPerIndex = 1'000'000;
+constexpr std::string_view kUtf8Bom = "\xEF\xBB\xBF";
 
 class ProblemList {
  public:
@@ -90,6 +97,16 @@ bool ReadText(const std::string& path, std::string* text, std::string* error) {
     return false;
   }
   *text = content.str();
+  // Windows editors start UTF-8 text with a byte-order mark; it carries no content.
+  if (std::string_view(*text).substr(0, kUtf8Bom.size()) == kUtf8Bom) {
+    text->erase(0, kUtf8Bom.size());
+  }
+  const std::string_view head = std::string_view(*text).substr(0, 2);
+  if (head == "\xFF\xFE" || head == "\xFE\xFF") {
+    *error = std::string("UTF-16 text (byte-order mark ") +
+             (head == "\xFF\xFE" ? "FF FE" : "FE FF") + "); save the file as UTF-8";
+    return false;
+  }
   return true;
 }
 
@@ -139,11 +156,105 @@ std::string FormatNumber(double value) {
   return os.str();
 }
 
+// Why a finite value is refused as absurd, or nullopt when it is not. `text` is the value as
+// written. Translations have the documented bound; any other value only has to keep its
+// square finite, since the solvers sum squares of everything.
+std::optional<std::string> AbsurdValue(double value, bool translation, const std::string& text) {
+  if (translation && std::abs(value) > kMaxAbsTranslation) {
+    return "'" + text + "' is beyond the bound of 1e10 on a translation component";
+  }
+  if (!std::isfinite(value * value)) {
+    return "'" + text + "' is too large (its square overflows a double)";
+  }
+  return std::nullopt;
+}
+
+enum class StampParse { kOk, kSyntax, kOutOfRange };
+
+// Converts decimal seconds, "[+-]digits[.digits][(e|E)[+-]digits]", to microseconds exactly,
+// rounding half away from zero. Going through a double would blur stamps since the epoch
+// (1.5e9 s) by about 0.25 us before the rounding, enough to round a half the wrong way.
+StampParse ParseStampUtime(std::string_view text, int64_t* utime) {
+  const auto is_digit = [](char c) { return c >= '0' && c <= '9'; };
+  size_t i = 0;
+  bool negative = false;
+  if (i < text.size() && (text[i] == '+' || text[i] == '-')) negative = text[i++] == '-';
+  std::string digits;  // significant digits, without leading zeros
+  int64_t exponent = 0;  // the value is digits * 10^exponent seconds
+  bool any_digit = false;
+  bool point = false;
+  for (; i < text.size(); ++i) {
+    if (text[i] == '.' && !point) {
+      point = true;
+      continue;
+    }
+    if (!is_digit(text[i])) break;
+    any_digit = true;
+    if (point) --exponent;
+    if (!digits.empty() || text[i] != '0') digits += text[i];
+  }
+  if (!any_digit) return StampParse::kSyntax;
+  if (i < text.size() && (text[i] == 'e' || text[i] == 'E')) {
+    ++i;
+    bool exponent_negative = false;
+    if (i < text.size() && (text[i] == '+' || text[i] == '-')) exponent_negative = text[i++] == '-';
+    if (i == text.size() || !is_digit(text[i])) return StampParse::kSyntax;
+    // Capped far beyond any stamp, so that the sum below cannot overflow.
+    constexpr int64_t kExponentCap = 1'000'000;
+    int64_t written = 0;
+    for (; i < text.size() && is_digit(text[i]); ++i) {
+      written = std::min(written * 10 + (text[i] - '0'), kExponentCap);
+    }
+    exponent += exponent_negative ? -written : written;
+  }
+  if (i != text.size()) return StampParse::kSyntax;
+  if (digits.empty()) {
+    *utime = 0;
+    return StampParse::kOk;
+  }
+  // digits * 10^shift microseconds: the integer part keeps `kept` digits (padded with zeros
+  // when shift > 0), the first digit dropped decides the rounding.
+  const int64_t shift = exponent + kMicrosecondDigits;
+  const int64_t kept = static_cast<int64_t>(digits.size()) + shift;
+  constexpr int64_t kUint64Digits = 19;  // every 19-digit number fits a uint64_t
+  if (kept > kUint64Digits) return StampParse::kOutOfRange;
+  uint64_t magnitude = 0;
+  for (int64_t k = 0; k < kept; ++k) {
+    const size_t index = static_cast<size_t>(k);
+    magnitude = magnitude * 10 + (index < digits.size() ? digits[index] - '0' : 0);
+  }
+  if (kept >= 0 && kept < static_cast<int64_t>(digits.size()) &&
+      digits[static_cast<size_t>(kept)] >= '5') {
+    ++magnitude;
+  }
+  if (magnitude > static_cast<uint64_t>(kMaxAbsUtime)) return StampParse::kOutOfRange;
+  *utime = negative ? -static_cast<int64_t>(magnitude) : static_cast<int64_t>(magnitude);
+  return StampParse::kOk;
+}
+
 struct TextPose {
   int line = 0;
   std::string stamp_text;
+  // tx ty tz qx qy qz qw as parsed: two rows repeat each other when these are equal.
+  std::array<double, kTextFields - 1> numbers{};
   StampedPose pose;
 };
+
+// Parses field k of a text line into *value (and, for the stamp, *utime); returns why it is
+// refused, or nullopt.
+std::optional<std::string> FieldProblem(int k, std::string_view text, double* value,
+                                        int64_t* utime) {
+  const std::string field(text);
+  if (!ParseDouble(text, value)) return "cannot parse '" + field + "' as a number";
+  if (!std::isfinite(*value)) return "'" + field + "' is not a finite number";
+  if (k != kStampField) return AbsurdValue(*value, k < kFirstQuaternionField, field);
+  switch (ParseStampUtime(text, utime)) {
+    case StampParse::kOk: return std::nullopt;
+    case StampParse::kSyntax: return "cannot parse '" + field + "' as a number";
+    case StampParse::kOutOfRange: break;
+  }
+  return "'" + field + "' s is out of range (beyond 2^62 us, about 146,000 years, from 0)";
+}
 
 // Parses one data line; adds its problems and returns nullopt when it has any.
 std::optional<TextPose> ParseTextLine(const std::string& path, int line_number,
@@ -157,30 +268,18 @@ std::optional<TextPose> ParseTextLine(const std::string& path, int line_number,
     return std::nullopt;
   }
   double values[kTextFields];
+  int64_t utime = 0;
   bool ok = true;
+  bool quaternion_ok = true;  // every component valid, so that its norm means something
   for (int k = 0; k < kTextFields; ++k) {
-    const std::string field(fields[k]);
-    if (!ParseDouble(fields[k], &values[k])) {
-      problems->Add(path, line_number,
-                    std::string("field ") + kTextFieldNames[k] + ": cannot parse '" + field +
-                        "' as a number");
-      ok = false;
-    } else if (!std::isfinite(values[k])) {
-      problems->Add(path, line_number,
-                    std::string("field ") + kTextFieldNames[k] + ": '" + field +
-                        "' is not a finite number");
-      ok = false;
-    }
-  }
-  if (!ok) return std::nullopt;
-
-  const double stamp_us = values[0] * kMicrosecondsPerSecond;
-  // Beyond 2^62 us (about 146,000 years) the conversion to int64_t is not meaningful.
-  if (std::abs(stamp_us) > 4.6e18) {
-    problems->Add(path, line_number,
-                  "timestamp '" + std::string(fields[0]) + "' s is out of range");
+    const std::optional<std::string> problem = FieldProblem(k, fields[k], &values[k], &utime);
+    if (!problem) continue;
+    problems->Add(path, line_number, std::string("field ") + kTextFieldNames[k] + ": " + *problem);
     ok = false;
+    if (k >= kFirstQuaternionField) quaternion_ok = false;
   }
+  if (!quaternion_ok) return std::nullopt;
+
   Eigen::Quaterniond q(values[7], values[4], values[5], values[6]);
   const double norm = q.norm();
   if (std::abs(norm - 1.0) > kQuaternionNormTol) {
@@ -193,14 +292,43 @@ std::optional<TextPose> ParseTextLine(const std::string& path, int line_number,
 
   TextPose parsed;
   parsed.line = line_number;
-  parsed.stamp_text = std::string(fields[0]);
-  parsed.pose.utime = std::llround(stamp_us);
+  parsed.stamp_text = std::string(fields[kStampField]);
+  std::copy(values + kFirstTranslationField, values + kTextFields, parsed.numbers.begin());
+  parsed.pose.utime = utime;
   parsed.pose.T.linear() = q.normalized().toRotationMatrix();
   parsed.pose.T.translation() = Eigen::Vector3d(values[1], values[2], values[3]);
   return parsed;
 }
 
-std::vector<StampedPose> ReadTextPoses(const std::string& path, PoseFormat format) {
+// A row whose stamp is not after the previous kept row's: a repeat to drop (true), or a
+// problem to report (false).
+bool IsRepeat(const std::string& path, const TextPose& row, const TextPose& previous,
+              ProblemList* problems) {
+  const std::string where = " on line " + std::to_string(previous.line);
+  if (row.pose.utime < previous.pose.utime) {
+    problems->Add(path, row.line,
+                  "timestamps not sorted: " + row.stamp_text + " s is earlier than " +
+                      previous.stamp_text + " s" + where);
+    return false;
+  }
+  if (row.numbers == previous.numbers) return true;
+  problems->Add(path, row.line,
+                "duplicate timestamp " + row.stamp_text + " s with a different pose (same " +
+                    "microsecond as " + previous.stamp_text + " s" + where + ")");
+  return false;
+}
+
+std::string DuplicateWarning(const std::string& path, const std::vector<int>& lines,
+                             int first_original_line) {
+  const size_t n = lines.size();
+  return path + ": " + std::to_string(n) + " exact duplicate row" + (n == 1 ? "" : "s") +
+         " dropped (same stamp to the microsecond and same pose as the row before; " +
+         (n == 1 ? "line " : "first at line ") + std::to_string(lines.front()) +
+         ", repeating line " + std::to_string(first_original_line) + ")";
+}
+
+std::vector<StampedPose> ReadTextPoses(const std::string& path, PoseFormat format,
+                                       PoseFileStats* stats) {
   ProblemList problems;
   std::string text;
   std::string error;
@@ -210,6 +338,8 @@ std::vector<StampedPose> ReadTextPoses(const std::string& path, PoseFormat forma
   }
   std::vector<StampedPose> poses;
   std::optional<TextPose> previous;
+  std::vector<int> duplicate_lines;
+  int first_original_line = 0;
   bool first_content_line = true;
   int data_lines = 0;
   const std::vector<std::string_view> lines = SplitLines(text);
@@ -221,22 +351,16 @@ std::vector<StampedPose> ReadTextPoses(const std::string& path, PoseFormat forma
       first_content_line = false;
       double unused;
       if (format == PoseFormat::kCsv && !ParseDouble(SplitFields(line, format).front(), &unused)) {
-        continue;  // header, e.g. "t, x, y, z, q_x, q_y, q_z, q_w"
+        continue;  // header, e.g. "time, x, y, z, q_x, q_y, q_z, q_w"
       }
     }
     ++data_lines;
     std::optional<TextPose> parsed = ParseTextLine(path, line_number, line, format, &problems);
     if (!parsed) continue;
     if (previous && parsed->pose.utime <= previous->pose.utime) {
-      const std::string where = " on line " + std::to_string(previous->line);
-      if (parsed->pose.utime == previous->pose.utime) {
-        problems.Add(path, line_number,
-                     "duplicate timestamp " + parsed->stamp_text + " s (same microsecond as " +
-                         previous->stamp_text + " s" + where + ")");
-      } else {
-        problems.Add(path, line_number,
-                     "timestamps not sorted: " + parsed->stamp_text + " s is earlier than " +
-                         previous->stamp_text + " s" + where);
+      if (IsRepeat(path, *parsed, *previous, &problems)) {
+        if (duplicate_lines.empty()) first_original_line = previous->line;
+        duplicate_lines.push_back(line_number);
       }
       continue;
     }
@@ -245,6 +369,14 @@ std::vector<StampedPose> ReadTextPoses(const std::string& path, PoseFormat forma
   }
   if (data_lines == 0) problems.Add(path, 0, "no data lines (empty file)");
   problems.ThrowIfAny();
+  if (stats != nullptr) {
+    *stats = PoseFileStats();
+    stats->duplicates_dropped = static_cast<int>(duplicate_lines.size());
+    if (!duplicate_lines.empty()) {
+      stats->warnings.push_back(DuplicateWarning(path, duplicate_lines, first_original_line));
+    }
+    stats->duplicate_lines = std::move(duplicate_lines);
+  }
   return poses;
 }
 
@@ -359,6 +491,9 @@ std::optional<StampedPose> ParseVispFile(const std::string& path, const std::str
                     name + ": cannot parse '" + cell.Scalar() + "' as a number");
     } else if (!std::isfinite(values[k])) {
       problems->Add(path, LineOf(cell), name + ": '" + cell.Scalar() + "' is not a finite number");
+    } else if (const std::optional<std::string> why =
+                   AbsurdValue(values[k], k < kVispTranslationRows, cell.Scalar())) {
+      problems->Add(path, LineOf(cell), name + ": " + *why);
     }
   }
   if (problems->size() != problems_before) return std::nullopt;
@@ -449,10 +584,14 @@ PoseFormat DetectPoseFormat(const std::string& path) {
   return PoseFormat::kTum;
 }
 
-std::vector<StampedPose> ReadPoseFile(const std::string& path, PoseFormat format) {
+std::vector<StampedPose> ReadPoseFile(const std::string& path, PoseFormat format,
+                                      PoseFileStats* stats) {
   if (format == PoseFormat::kAuto) format = DetectPoseFormat(path);
-  if (format == PoseFormat::kVispYaml) return ReadVispPoses(path);
-  return ReadTextPoses(path, format);
+  if (format != PoseFormat::kVispYaml) return ReadTextPoses(path, format, stats);
+  std::vector<StampedPose> poses = ReadVispPoses(path);
+  // The index is the stamp: nothing to drop.
+  if (stats != nullptr) *stats = PoseFileStats();
+  return poses;
 }
 
 std::string FormatTum(const std::vector<StampedPose>& poses, const std::string& comment) {

@@ -157,13 +157,184 @@ TEST_CASE("TUM pose file: unsorted stamps", "[pose_file]") {
                    "timestamps not sorted: 0.5 s is earlier than 1.0 s on line 1");
 }
 
-TEST_CASE("TUM pose file: duplicate stamps, also after rounding to microseconds",
+TEST_CASE("TUM pose file: the same microsecond with a different pose names both lines",
           "[pose_file]") {
   TempDir dir;
   const std::string path =
-      dir.Write("poses.txt", "1.0000001 0 0 0 0 0 0 1\n1.0000002 0 0 0 0 0 0 1\n");
-  CheckOnlyProblem(ReadFailure(path, PoseFormat::kTum), path, 2,
-                   "duplicate timestamp 1.0000002 s (same microsecond as 1.0000001 s on line 1)");
+      dir.Write("poses.txt", "2.5 0 0 0 0 0 0 1\n# comment\n2.5 0 0 0.001 0 0 0 1\n");
+  CheckOnlyProblem(ReadFailure(path, PoseFormat::kTum), path, 3,
+                   "duplicate timestamp 2.5 s with a different pose (same microsecond as 2.5 s "
+                   "on line 1)");
+}
+
+TEST_CASE("TUM pose file: rows 0.4 us apart share a microsecond: one kept when the pose is the "
+          "same, refused when it differs",
+          "[pose_file]") {
+  TempDir dir;
+  SECTION("same pose: the second row is dropped as a duplicate") {
+    const std::string path =
+        dir.Write("poses.txt", "1.0000000 0 0 1 0 0 0 1\n1.0000004 0 0 1 0 0 0 1\n");
+    PoseFileStats stats;
+    const std::vector<StampedPose> poses = ReadPoseFile(path, PoseFormat::kTum, &stats);
+    REQUIRE(poses.size() == 1);
+    CHECK(poses[0].utime == 1'000'000);
+    CHECK(stats.duplicates_dropped == 1);
+    CHECK(stats.duplicate_lines == std::vector<int>{2});
+  }
+  SECTION("different pose: an error naming both lines") {
+    const std::string path =
+        dir.Write("poses.txt", "1.0000000 0 0 1 0 0 0 1\n1.0000004 0 0 2 0 0 0 1\n");
+    CheckOnlyProblem(ReadFailure(path, PoseFormat::kTum), path, 2,
+                     "duplicate timestamp 1.0000004 s with a different pose (same microsecond "
+                     "as 1.0000000 s on line 1)");
+  }
+}
+
+TEST_CASE("Pose file: exact duplicate rows are dropped, counted and reported in one warning",
+          "[pose_file]") {
+  TempDir dir;
+  // Lines 3, 5 and 6 repeat the row kept before them; 0.10 and 0.1, 0.0 and 0 parse the same.
+  const std::string path = dir.Write("robot.csv",
+                                     "time, x, y, z, q_x, q_y, q_z, q_w\n"
+                                     "0.5, 0.1, 0.2, 0.3, 0, 0, 0, 1\n"
+                                     "0.5, 0.10, 0.2, 0.30, 0.0, 0, 0, 1.0\n"
+                                     "1.0, 0.4, 0.5, 0.6, 0, 0, 1, 0\n"
+                                     "1.000000, 0.4, 0.5, 0.6, 0, 0, 1, 0\n"
+                                     "1.0, 0.4, 0.5, 0.6, 0, 0, 1, 0\n"
+                                     "1.5, 0.7, 0.8, 0.9, 0, 0, 0, 1\n");
+  PoseFileStats stats;
+  stats.warnings.push_back("left over from an earlier read");
+  const std::vector<StampedPose> poses = ReadPoseFile(path, PoseFormat::kAuto, &stats);
+  REQUIRE(poses.size() == 3);
+  CHECK(poses[0].utime == 500'000);
+  CHECK(poses[1].utime == 1'000'000);
+  CHECK(poses[2].utime == 1'500'000);
+  CHECK(stats.duplicates_dropped == 3);
+  CHECK(stats.duplicate_lines == std::vector<int>{3, 5, 6});
+  REQUIRE(stats.warnings.size() == 1);
+  CHECK(stats.warnings[0] == path +
+                                 ": 3 exact duplicate rows dropped (same stamp to the "
+                                 "microsecond and same pose as the row before; first at line 3, "
+                                 "repeating line 2)");
+  // Without stats the read is the same.
+  CHECK(ReadPoseFile(path).size() == 3);
+}
+
+TEST_CASE("Pose file: one duplicate row is reported in the singular, none with no warning",
+          "[pose_file]") {
+  TempDir dir;
+  const std::string one =
+      dir.Write("one.txt", "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n\n1 0 0 0 0 0 0 1\n");
+  PoseFileStats stats;
+  CHECK(ReadPoseFile(one, PoseFormat::kTum, &stats).size() == 2);
+  REQUIRE(stats.warnings.size() == 1);
+  CHECK(stats.warnings[0] == one +
+                                 ": 1 exact duplicate row dropped (same stamp to the microsecond "
+                                 "and same pose as the row before; line 4, repeating line 2)");
+
+  const std::string none = dir.Write("none.txt", "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n");
+  CHECK(ReadPoseFile(none, PoseFormat::kTum, &stats).size() == 2);
+  CHECK(stats.duplicates_dropped == 0);
+  CHECK(stats.duplicate_lines.empty());
+  CHECK(stats.warnings.empty());
+}
+
+TEST_CASE("Pose file: a duplicate after a later row is unsorted, not dropped", "[pose_file]") {
+  TempDir dir;
+  const std::string path =
+      dir.Write("poses.txt", "1 0 0 0 0 0 0 1\n2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n");
+  CheckOnlyProblem(ReadFailure(path, PoseFormat::kTum), path, 3,
+                   "timestamps not sorted: 1 s is earlier than 2 s on line 2");
+}
+
+TEST_CASE("Pose file: translations beyond 1e10 and values whose square overflows are refused "
+          "with file and line",
+          "[pose_file]") {
+  TempDir dir;
+  const std::string path = dir.Write("poses.txt",
+                                     "0 1e308 0 0 0 0 0 1\n"
+                                     "1 0 1e200 0 0 0 0 1\n"
+                                     "2 0 0 1e11 0 0 0 1\n"
+                                     "3 -1.00000001e10 0 0 0 0 0 1\n"
+                                     "4 0 0 0 1e200 0 0 1\n"
+                                     "5 0 0 0 0 0 0 1\n");
+  const InputError error = ReadFailure(path, PoseFormat::kTum);
+  INFO(error.what());
+  REQUIRE(error.problems().size() == 5);
+  for (size_t k = 0; k < 5; ++k) CHECK(error.problems()[k].line == static_cast<int>(k) + 1);
+  const std::string what = error.what();
+  const std::string bound = "' is beyond the bound of 1e10 on a translation component";
+  CHECK_THAT(what, Contains(path + ":1: field tx: '1e308" + bound));
+  CHECK_THAT(what, Contains(path + ":2: field ty: '1e200" + bound));
+  CHECK_THAT(what, Contains(path + ":3: field tz: '1e11" + bound));
+  CHECK_THAT(what, Contains(path + ":4: field tx: '-1.00000001e10" + bound));
+  CHECK_THAT(what,
+             Contains(path + ":5: field qx: '1e200' is too large (its square overflows a double)"));
+}
+
+TEST_CASE("Pose file: translations up to the bound are read, a gross outlier of 1e9 included",
+          "[pose_file]") {
+  TempDir dir;
+  const std::string path =
+      dir.Write("poses.csv", "0, 1e9, 0, 0, 0, 0, 0, 1\n1, 0, -1e10, 1e10, 0, 0, 0, 1\n");
+  const std::vector<StampedPose> poses = ReadPoseFile(path);
+  REQUIRE(poses.size() == 2);
+  CHECK(poses[0].T.translation().x() == 1e9);
+  CHECK(poses[1].T.translation().y() == -kMaxAbsTranslation);
+  CHECK(poses[1].T.translation().z() == kMaxAbsTranslation);
+}
+
+TEST_CASE("Pose file: stamps beyond 2^62 us are refused with file and line", "[pose_file]") {
+  TempDir dir;
+  const std::string path = dir.Write("poses.txt",
+                                     "-1e13 0 0 0 0 0 0 1\n"
+                                     "1e300 0 0 0 0 0 0 1\n"
+                                     "4611686018427.387905 0 0 0 0 0 0 1\n"
+                                     "9223372036854.775808 0 0 0 0 0 0 1\n");
+  const InputError error = ReadFailure(path, PoseFormat::kTum);
+  INFO(error.what());
+  REQUIRE(error.problems().size() == 4);
+  const std::string range = "' s is out of range (beyond 2^62 us, about 146,000 years, from 0)";
+  const std::string what = error.what();
+  CHECK_THAT(what, Contains(path + ":1: field timestamp: '-1e13" + range));
+  CHECK_THAT(what, Contains(path + ":2: field timestamp: '1e300" + range));
+  CHECK_THAT(what, Contains(path + ":3: field timestamp: '4611686018427.387905" + range));
+  CHECK_THAT(what, Contains(path + ":4: field timestamp: '9223372036854.775808" + range));
+
+  // The bound itself is read.
+  const std::string edge = dir.Write("edge.txt",
+                                     "-4611686018427.387904 0 0 0 0 0 0 1\n"
+                                     "4611686018427.3879044 0 0 0 0 0 0 1\n");
+  const std::vector<StampedPose> poses = ReadPoseFile(edge, PoseFormat::kTum);
+  REQUIRE(poses.size() == 2);
+  CHECK(poses[0].utime == -kMaxAbsUtime);
+  CHECK(poses[1].utime == kMaxAbsUtime);
+}
+
+TEST_CASE("Pose file: stamps convert exactly from their decimal text, halves away from zero",
+          "[pose_file]") {
+  const auto [text, utime] = GENERATE(table<std::string, int64_t>({
+      {"1500000000.123456789", 1'500'000'000'123'457},
+      // Through a double this is ...456.478 us and would round down.
+      {"1500000000.1234565", 1'500'000'000'123'457},
+      {"1500000000.1234564999", 1'500'000'000'123'456},
+      {"2.5e-6", 3},
+      {"-2.5e-6", -3},
+      {"1.4999995e-6", 1},
+      {"0.0000004", 0},
+      {"-0.0000004", 0},
+      {"15E-1", 1'500'000},
+      {"+.5", 500'000},
+      {"5.", 5'000'000},
+      {"0.001e3", 1'000'000},
+      {"000123.000000000000000000001", 123'000'000},
+  }));
+  INFO("stamp " << text);
+  TempDir dir;
+  const std::string path = dir.Write("poses.txt", text + " 0 0 0 0 0 0 1\n");
+  const std::vector<StampedPose> poses = ReadPoseFile(path, PoseFormat::kTum);
+  REQUIRE(poses.size() == 1);
+  CHECK(poses[0].utime == utime);
 }
 
 TEST_CASE("TUM pose file: no data lines", "[pose_file]") {
@@ -269,6 +440,95 @@ TEST_CASE("CSV pose file: only the first line may be a header", "[pose_file]") {
   CHECK(error.problems().size() == 8);
   CHECK_THAT(std::string(error.what()),
              Contains(path + ":3: field timestamp: cannot parse 't' as a number"));
+}
+
+TEST_CASE("CSV pose file in the ETH hand-eye layout: header, nanosecond stamps, CRLF, spaces "
+          "after commas, trailing empty lines",
+          "[pose_file]") {
+  TempDir dir;
+  const std::string path =
+      dir.Write("tf_poses_timestamped.csv",
+                "time, x, y, z, q_x, q_y, q_z, q_w\r\n"
+                "1500000000.123456789, 0.412345678901234567, -0.1, 1.5, 0, 0, 0, 1\r\n"
+                "1500000000.223456789, 0.5, -0.2, 1.25, 0.5, 0.5, 0.5, 0.5\r\n"
+                "\r\n"
+                "  \r\n"
+                "\r\n");
+  CHECK(DetectPoseFormat(path) == PoseFormat::kCsv);
+  PoseFileStats stats;
+  const std::vector<StampedPose> poses = ReadPoseFile(path, PoseFormat::kAuto, &stats);
+  REQUIRE(poses.size() == 2);
+  CHECK(stats.warnings.empty());
+  CHECK(poses[0].utime == 1'500'000'000'123'457);
+  CHECK(poses[1].utime == 1'500'000'000'223'457);
+  CHECK_THAT(poses[0].T,
+             IsometryNear(Pose({0.412345678901234567, -0.1, 1.5}, Eigen::Quaterniond::Identity()),
+                          kParseRotTol, kParseTransTol));
+  CHECK_THAT(poses[1].T, IsometryNear(Pose({0.5, -0.2, 1.25},
+                                           Eigen::Quaterniond(0.5, 0.5, 0.5, 0.5)),
+                                      kParseRotTol, kParseTransTol));
+}
+
+TEST_CASE("CSV pose file as ETH's numpy writer saves it: no header, 18 decimals", "[pose_file]") {
+  TempDir dir;
+  const std::string path = dir.Write(
+      "poses.csv",
+      "0.000000000000000000, 0.100000000000000006, 0.000000000000000000, "
+      "0.000000000000000000, 0.000000000000000000, 0.000000000000000000, "
+      "0.000000000000000000, 1.000000000000000000\n"
+      "0.049999999999999996, 0.200000000000000011, 0.000000000000000000, "
+      "0.000000000000000000, 0.000000000000000000, 0.000000000000000000, "
+      "0.000000000000000000, 1.000000000000000000\n");
+  const std::vector<StampedPose> poses = ReadPoseFile(path);
+  REQUIRE(poses.size() == 2);
+  CHECK(poses[0].utime == 0);
+  CHECK(poses[1].utime == 50'000);
+  CHECK(poses[1].T.translation().x() == 0.2);
+}
+
+TEST_CASE("Pose file: a UTF-8 byte-order mark is skipped in TUM and CSV", "[pose_file]") {
+  TempDir dir;
+  const std::string bom = "\xEF\xBB\xBF";
+  SECTION("TUM starting with a comment") {
+    const std::string path =
+        dir.Write("poses.txt", bom + "# timestamp tx ty tz qx qy qz qw\r\n0 0 0 1 0 0 0 1\r\n");
+    CHECK(DetectPoseFormat(path) == PoseFormat::kTum);
+    const std::vector<StampedPose> poses = ReadPoseFile(path);
+    REQUIRE(poses.size() == 1);
+    CHECK(poses[0].T.translation().z() == 1.0);
+  }
+  SECTION("TUM starting with a pose") {
+    const std::string path = dir.Write("poses.txt", bom + "1.5 0 0 1 0 0 0 1\n");
+    const std::vector<StampedPose> poses = ReadPoseFile(path, PoseFormat::kTum);
+    REQUIRE(poses.size() == 1);
+    CHECK(poses[0].utime == 1'500'000);
+  }
+  SECTION("CSV starting with a comment") {
+    const std::string path =
+        dir.Write("poses.csv", bom + "# exported\ntime,x,y,z,q_x,q_y,q_z,q_w\n0,0,0,1,0,0,0,1\n");
+    CHECK(DetectPoseFormat(path) == PoseFormat::kCsv);
+    CHECK(ReadPoseFile(path).size() == 1);
+  }
+  SECTION("CSV starting with the header") {
+    const std::string path =
+        dir.Write("poses.csv", bom + "time, x, y, z, q_x, q_y, q_z, q_w\n0, 0, 0, 1, 0, 0, 0, 1\n");
+    CHECK(DetectPoseFormat(path) == PoseFormat::kCsv);
+    CHECK(ReadPoseFile(path).size() == 1);
+  }
+  SECTION("CSV starting with a pose") {
+    const std::string path = dir.Write("poses.csv", bom + "2,0,0,1,0,0,0,1\n3,0,0,1,0,0,0,1\n");
+    CHECK(DetectPoseFormat(path) == PoseFormat::kCsv);
+    const std::vector<StampedPose> poses = ReadPoseFile(path);
+    REQUIRE(poses.size() == 2);
+    CHECK(poses[0].utime == 2'000'000);
+  }
+}
+
+TEST_CASE("Pose file: UTF-16 text is refused naming the encoding", "[pose_file]") {
+  TempDir dir;
+  const std::string path = dir.Write("poses.txt", std::string("\xFF\xFE" "0\0 \0", 6));
+  CheckOnlyProblem(ReadFailure(path, PoseFormat::kAuto), path, 0,
+                   "UTF-16 text (byte-order mark FF FE); save the file as UTF-8");
 }
 
 // ---------------------------------------------------------------- ViSP YAML
@@ -389,6 +649,32 @@ TEST_CASE("ViSP pose files: invalid YAML", "[pose_file]") {
   CHECK(error.problems()[0].path == path);
   CHECK(error.problems()[0].line >= 4);
   CHECK_THAT(std::string(error.what()), Contains(path + ":") && Contains("invalid YAML"));
+}
+
+TEST_CASE("ViSP pose files: a translation beyond 1e10 and a theta-u whose square overflows",
+          "[pose_file]") {
+  TempDir dir;
+  const std::string path = dir.Write("p_0.yaml", VispPoseYaml("0 1e11 0 0 0 1e200"));
+  const InputError error = ReadFailure(dir.Path("p_%d.yaml"), PoseFormat::kVispYaml);
+  INFO(error.what());
+  REQUIRE(error.problems().size() == 2);
+  CHECK_THAT(std::string(error.what()),
+             Contains(path + ":5: data row 2 (ty): '1e11' is beyond the bound of 1e10") &&
+                 Contains(path + ":9: data row 6 (tuz): '1e200' is too large (its square "
+                                 "overflows a double)"));
+}
+
+TEST_CASE("ViSP pose files: a UTF-8 byte-order mark is skipped", "[pose_file]") {
+  TempDir dir;
+  dir.Write("p_0.yaml", "\xEF\xBB\xBF" + VispPoseYaml("0 0 2 0 0 0"));
+  PoseFileStats stats;
+  stats.duplicates_dropped = 7;
+  const std::vector<StampedPose> poses = ReadPoseFile(dir.Path("p_%d.yaml"), PoseFormat::kAuto,
+                                                      &stats);
+  REQUIRE(poses.size() == 1);
+  CHECK(poses[0].T.translation().z() == 2.0);
+  CHECK(stats.duplicates_dropped == 0);
+  CHECK(stats.warnings.empty());
 }
 
 TEST_CASE("ViSP pose files: empty file", "[pose_file]") {

@@ -39,6 +39,32 @@ struct StampedPose {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();  ///< metres
 };
 
+/// Translation components beyond this magnitude, in the file's length unit (metres, or the
+/// camera's unit when the scale is unknown), are refused as bad input. Sums of squares of such
+/// values (norms, least-squares normal equations) lose every digit of real data beside them;
+/// 1e10 keeps a gross outlier of 10^6 m readable, even written in millimetres, so that outlier
+/// screening downstream can name it rather than the reader refusing it.
+inline constexpr double kMaxAbsTranslation = 1e10;
+
+/// Stamps beyond this magnitude in microseconds (2^62 us, about 146,000 years from 0) are
+/// refused as bad input: within it, a stamp fits an int64_t with a factor of two to spare, so
+/// that time offsets and differences of the stamps of one recording cannot overflow.
+inline constexpr int64_t kMaxAbsUtime = int64_t{1} << 62;
+
+/// What ReadPoseFile accepted without failing the read, for the caller to report.
+struct PoseFileStats {
+  /// Data rows dropped because they repeat the row kept before them exactly: the same stamp
+  /// (after rounding to the microsecond) and the same seven pose numbers as parsed (so 0.5 and
+  /// 0.50 are the same).
+  int duplicates_dropped = 0;
+  /// The 1-based lines of the dropped rows, in file order.
+  std::vector<int> duplicate_lines;
+  /// Human-readable warnings, one sentence each, each naming the file and the lines, e.g.
+  /// "robot.csv: 810 exact duplicate rows dropped (same stamp to the microsecond and same pose
+  /// as the row before; first at line 12, repeating line 11)".
+  std::vector<std::string> warnings;
+};
+
 enum class PoseFormat {
   kAuto,      ///< see DetectPoseFormat
   kTum,       ///< "timestamp tx ty tz qx qy qz qw", whitespace-separated, seconds and metres
@@ -53,17 +79,25 @@ const char* ToString(PoseFormat format);
 PoseFormat ParsePoseFormat(const std::string& name);
 
 /// kVispYaml when `path` contains a %d (or %0Nd) conversion; otherwise kCsv when the first
-/// line that is neither blank nor a # comment contains a comma; otherwise kTum (also when the
-/// file cannot be read: ReadPoseFile then reports that).
+/// line that is neither blank nor a # comment contains a comma (a UTF-8 byte-order mark at the
+/// start of the file is skipped); otherwise kTum (also when the file cannot be read:
+/// ReadPoseFile then reports that).
 PoseFormat DetectPoseFormat(const std::string& path);
 
 /// Reads a pose file (or, for kVispYaml, a numbered set of files), validating everything.
+/// A UTF-8 byte-order mark at the start of a file is skipped; a UTF-16 one is an error.
 ///
 /// Text formats (kTum, kCsv): one pose a line, `timestamp tx ty tz qx qy qz qw` with the
-/// timestamp in seconds (converted to utime, rounded to the nearest microsecond), translation
-/// in metres and a Hamilton quaternion (x, y, z, w). Blank lines and lines starting with # are
-/// skipped; in kCsv a first line whose first field is not a number is a header and skipped.
-/// Quaternions within 1e-3 of unit norm are renormalised; farther is an error.
+/// timestamp in seconds (any number of decimals, converted exactly from the decimal text to
+/// utime, rounded to the nearest microsecond, halves away from zero), translation in metres and
+/// a Hamilton quaternion (x, y, z, w). Lines may end in LF or CRLF; blank lines and lines
+/// starting with # are skipped; kCsv fields may have spaces around the commas, and a first line
+/// whose first field is not a number is a header and skipped (ETH hand-eye datasets:
+/// "time, x, y, z, q_x, q_y, q_z, q_w" or "t, x, ..."). Quaternions within 1e-3 of unit norm
+/// are renormalised; farther is an error. Stamps strictly increase, with one exception: a row
+/// that repeats the row kept before it exactly (the same microsecond stamp and the same parsed
+/// numbers) is dropped and counted in `stats`; the same microsecond with a different pose is an
+/// error naming both lines.
 ///
 /// kVispYaml: `path` is a printf pattern such as "dir/pose_fPe_%d.yaml" (%d or %0Nd). Files are
 /// read from index 0, or from 1 when index 0 does not exist, upwards until the first missing
@@ -74,10 +108,16 @@ PoseFormat DetectPoseFormat(const std::string& path);
 /// utime = index * 1'000'000 (one second per index).
 ///
 /// Throws InputError listing every problem (file, line, reason): unreadable or missing file,
-/// no data lines, wrong field count, unparsable or non-finite number, quaternion norm, stamps
-/// not strictly increasing, malformed YAML. Nothing is returned unless all of it is valid.
+/// no data lines, wrong field count, unparsable or non-finite number, a translation component
+/// beyond kMaxAbsTranslation, any other value whose square overflows a double, a stamp beyond
+/// kMaxAbsUtime, quaternion norm, stamps not strictly increasing, malformed YAML. Nothing is
+/// returned unless all of it is valid.
+///
+/// `stats`, when not null, receives the rows the read dropped and the warnings to show the
+/// user; it is written only when the read succeeds.
 std::vector<StampedPose> ReadPoseFile(const std::string& path,
-                                      PoseFormat format = PoseFormat::kAuto);
+                                      PoseFormat format = PoseFormat::kAuto,
+                                      PoseFileStats* stats = nullptr);
 
 /// TUM text of `poses` ("timestamp tx ty tz qx qy qz qw", seconds with microsecond digits,
 /// metres, 17 significant digits so that ReadPoseFile restores them to the last bit of the
