@@ -4,5 +4,6 @@ find_package(urdfdom REQUIRED)
 
 handeye_module(robot
   SOURCES pose_interpolation.cpp kinematics.cpp joint_pose_buffer.cpp joint_trajectory.cpp
+          time_offset.cpp
   PUBLIC_LIBS handeye::core
   PRIVATE_LIBS urdfdom::urdfdom_model)

@@ -3,6 +3,7 @@ add_executable(handeye_robot_tests
   kinematics_test.cpp
   joint_pose_buffer_test.cpp
   joint_trajectory_test.cpp
+  time_offset_test.cpp
 )
 target_link_libraries(handeye_robot_tests PRIVATE handeye_test_support handeye::robot
                                                   handeye::warnings)
