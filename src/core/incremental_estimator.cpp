@@ -29,6 +29,22 @@ GateVerdict IncrementalEstimator::AddPair(const MotionPair& pair) {
   return verdict;
 }
 
+GateVerdict IncrementalEstimator::AddStation(const Station& station, Setup setup) {
+  const int64_t pairs = accumulator_.StationCount(station.segment);
+  GateVerdict verdict = GateVerdict::kAccepted;
+  if (!station.T_base_ee.matrix().allFinite() || !station.T_cam_ref.matrix().allFinite()) {
+    verdict = GateVerdict::kNonFinite;
+  } else if (!accumulator_.AddStation(station, setup)) {
+    verdict = GateVerdict::kSegmentLimit;
+  }
+  switch (verdict) {
+    case GateVerdict::kAccepted: counters_.accepted += pairs; break;
+    case GateVerdict::kNonFinite: counters_.non_finite += pairs; break;
+    default: counters_.segment_limit += pairs; break;
+  }
+  return verdict;
+}
+
 HandEyeSolution IncrementalEstimator::Solve() const {
   return SolveHandEye(accumulator_, options_.solver);
 }

@@ -5,7 +5,6 @@
 #include <cstring>
 #include <stdexcept>
 
-#include "handeye/core/lie.h"
 
 namespace handeye::core {
 
@@ -13,22 +12,22 @@ Vector9d VecC(const Eigen::Matrix3d& M) { return Eigen::Map<const Vector9d>(M.da
 
 Eigen::Matrix3d UnvecC(const Vector9d& v) { return Eigen::Map<const Eigen::Matrix3d>(v.data()); }
 
-Matrix9d RotationRows(const Eigen::Matrix3d& R_A, const Eigen::Matrix3d& R_B) {
-  // vec_c(R_A R_X R_B^T) = (R_B (x) R_A) vec_c(R_X); block (a, b) of the Kronecker product
-  // is R_B(a, b) R_A.
-  Matrix9d M;
-  for (int a = 0; a < 3; ++a) {
-    for (int b = 0; b < 3; ++b) {
-      M.block<3, 3>(3 * a, 3 * b) = -R_B(a, b) * R_A;
-    }
-  }
-  M.diagonal().array() += 1.0;
-  return M;
-}
-
 namespace {
 
 using Matrix3x13d = Eigen::Matrix<double, 3, 13>;
+
+// A (x) B for 3x3 factors: block (a, b) is A(a, b) B.
+Matrix9d Kron(const Eigen::Matrix3d& A, const Eigen::Matrix3d& B) {
+  Matrix9d K;
+  for (int a = 0; a < 3; ++a) {
+    for (int b = 0; b < 3; ++b) K.block<3, 3>(3 * a, 3 * b) = A(a, b) * B;
+  }
+  return K;
+}
+
+bool IsFinite(const Station& s) {
+  return s.T_base_ee.matrix().allFinite() && s.T_cam_ref.matrix().allFinite();
+}
 
 // Rows [t^T (x) I3, I3 - R, -s] for the translation equation R_unknown t + (I - R) t_unknown = s.
 Matrix3x13d TranslationRows(const Eigen::Vector3d& t, const Eigen::Matrix3d& R,
@@ -41,7 +40,7 @@ Matrix3x13d TranslationRows(const Eigen::Vector3d& t, const Eigen::Matrix3d& R,
 }
 
 constexpr char kMagic[4] = {'H', 'E', 'K', 'A'};
-constexpr uint32_t kVersion = 1;
+constexpr uint32_t kVersion = 2;
 
 uint64_t Fnv1a(const char* data, size_t n) {
   uint64_t h = 1469598103934665603ull;
@@ -96,6 +95,11 @@ class Reader {
 
 }  // namespace
 
+Matrix9d RotationRows(const Eigen::Matrix3d& R_A, const Eigen::Matrix3d& R_B) {
+  // vec_c(R_A R_X R_B^T) = (R_B (x) R_A) vec_c(R_X).
+  return Matrix9d::Identity() - Kron(R_B, R_A);
+}
+
 void KroneckerAccumulator::Options::Validate() const {
   if (!(forgetting > 0.0 && forgetting <= 1.0)) {
     throw std::invalid_argument("forgetting must be in (0, 1], got " + std::to_string(forgetting));
@@ -118,49 +122,165 @@ double KroneckerAccumulator::DecayTo(int64_t from_epoch) const {
   return std::pow(options_.forgetting, static_cast<double>(pair_count_ - from_epoch));
 }
 
+std::vector<KroneckerAccumulator::Segment>::iterator KroneckerAccumulator::FindOrOpenSegment(
+    int id) {
+  auto it = std::lower_bound(segments_.begin(), segments_.end(), id,
+                             [](const Segment& s, int key) { return s.id < key; });
+  if (it != segments_.end() && it->id == id) return it;
+  if (static_cast<int>(segments_.size()) >= options_.max_segments) return segments_.end();
+  Segment fresh;
+  fresh.id = id;
+  fresh.epoch = pair_count_;
+  return segments_.insert(it, fresh);
+}
+
+void KroneckerAccumulator::AdvanceClock(int64_t pairs, double weight, Segment* seg) {
+  // Everything added earlier decays by gamma per pair; the new pairs do not decay each other.
+  const double step = std::pow(options_.forgetting, static_cast<double>(pairs));
+  pair_count_ += pairs;
+  rotation_ *= step;
+  weight_ = step * weight_ + weight;
+  const double decay = DecayTo(seg->epoch);
+  if (decay != 1.0) {
+    seg->N_X *= decay;
+    seg->N_Y *= decay;
+    seg->weight *= decay;
+  }
+  seg->epoch = pair_count_;
+  seg->weight += weight;
+}
+
 bool KroneckerAccumulator::Add(const MotionPair& pair) {
   if (!pair.A.matrix().allFinite() || !pair.B.matrix().allFinite()) return false;
-  auto it = std::lower_bound(segments_.begin(), segments_.end(), pair.segment,
-                             [](const Segment& s, int id) { return s.id < id; });
-  if (it == segments_.end() || it->id != pair.segment) {
-    if (static_cast<int>(segments_.size()) >= options_.max_segments) return false;
-    Segment fresh;
-    fresh.id = pair.segment;
-    fresh.epoch = pair_count_;
-    it = segments_.insert(it, fresh);
-  }
+  const auto it = FindOrOpenSegment(pair.segment);
+  if (it == segments_.end()) return false;
 
   const Eigen::Matrix3d R_A = pair.A.linear();
   const Eigen::Matrix3d R_B = pair.B.linear();
   const Eigen::Vector3d t_A = pair.A.translation();
   const Eigen::Vector3d t_B = pair.B.translation();
 
-  // Advance the epoch by one pair: older contributions decay by gamma.
-  const double gamma = options_.forgetting;
-  ++pair_count_;
-  const double decay = DecayTo(it->epoch);
-  rotation_ *= gamma;
-  axis_correlation_ *= gamma;
-  weight_ = gamma * weight_ + 1.0;
-  if (decay != 1.0) {
-    it->N_X *= decay;
-    it->N_Y *= decay;
-    it->weight *= decay;
-  }
-  it->epoch = pair_count_;
-
+  AdvanceClock(1, 1.0, &*it);
   // M = I - K with K = R_B (x) R_A orthogonal (a Kronecker product of rotations), so
   // M^T M = 2 I - K - K^T: 81 additions instead of a 9x9x9 product.
-  const Matrix9d K = Matrix9d::Identity() - RotationRows(R_A, R_B);
+  const Matrix9d K = Kron(R_B, R_A);
   rotation_ -= K + K.transpose();
   rotation_.diagonal().array() += 2.0;
-  axis_correlation_.noalias() += LogSO3(R_A) * LogSO3(R_B).transpose();
   const Matrix3x13d K_X = TranslationRows(t_B, R_A, t_A);
   const Matrix3x13d K_Y = TranslationRows(t_A, R_B, t_B);
   it->N_X.noalias() += K_X.transpose() * K_X;
   it->N_Y.noalias() += K_Y.transpose() * K_Y;
-  it->weight += 1.0;
   return true;
+}
+
+void KroneckerAccumulator::TranslationSums::Add(const Eigen::Isometry3d& H,
+                                                const Eigen::Isometry3d& C) {
+  const Eigen::Matrix3d R_H = H.linear();
+  const Eigen::Matrix3d R_C = C.linear();
+  // a_i = [t_Ci^T (x) R_Hi, R_Hi, t_Hi], F_i = R_Ci^T (x) R_Hi.
+  Matrix3x13d a_i;
+  for (int c = 0; c < 3; ++c) a_i.block<3, 3>(0, 3 * c) = C.translation()(c) * R_H;
+  a_i.block<3, 3>(0, 9) = R_H;
+  a_i.col(12) = H.translation();
+  const Matrix9d F_i = Kron(R_C.transpose(), R_H);
+  aa.noalias() += a_i.transpose() * a_i;
+  a += a_i;
+  cc += Kron(R_C, R_C);
+  for (int c = 0; c < 3; ++c) aef[c].noalias() += a_i.transpose() * F_i.middleRows<3>(3 * c);
+  f += F_i;
+}
+
+Matrix13d KroneckerAccumulator::TranslationSums::PairBlock(const Eigen::Isometry3d& H_j,
+                                                           const Eigen::Isometry3d& C_j,
+                                                           double weight) const {
+  // b_j = [0, -R_Hj, -t_Hj], G_j = -(u_j^T (x) I3), u_j = R_Cj^T t_Cj.
+  const Eigen::Vector3d u = C_j.linear().transpose() * C_j.translation();
+  Matrix3x13d b = Matrix3x13d::Zero();
+  b.block<3, 3>(0, 9) = -H_j.linear();
+  b.col(12) = -H_j.translation();
+  Eigen::Matrix<double, 3, 9> G;
+  for (int c = 0; c < 3; ++c) G.block<3, 3>(0, 3 * c) = -u(c) * Eigen::Matrix3d::Identity();
+
+  // Q_j = (sum a_i)^T b_j + [-sum_c u_c (sum a_i^T E_c F_i) + b_j^T G_j (sum F_i), 0].
+  Matrix13d Q = a.transpose() * b;
+  Matrix13x9d QF = b.transpose() * (G * f);
+  for (int c = 0; c < 3; ++c) QF -= u(c) * aef[c];
+  Q.leftCols<9>() += QF;
+
+  // sum_i F_i^T G_j^T G_j F_i = V (x) I3, V = sum_i R_Ci u u^T R_Ci^T.
+  const Eigen::Matrix3d V = UnvecC(cc * VecC(u * u.transpose()));
+  Matrix13d N = aa + Q + Q.transpose();
+  N.noalias() += weight * (b.transpose() * b);
+  N.topLeftCorner<9, 9>() += Kron(V, Eigen::Matrix3d::Identity());
+  return N;
+}
+
+bool KroneckerAccumulator::AddStation(const Station& station, Setup setup) {
+  if (!IsFinite(station)) return false;
+  auto sums = std::lower_bound(stations_.begin(), stations_.end(), station.segment,
+                               [](const StationSums& s, int key) { return s.id < key; });
+  const bool known = sums != stations_.end() && sums->id == station.segment;
+  if (!known && static_cast<int>(stations_.size()) >= options_.max_segments) return false;
+  const int64_t m = known ? sums->stations : 0;
+  std::vector<Segment>::iterator seg = segments_.end();
+  if (m > 0) {
+    seg = FindOrOpenSegment(station.segment);
+    if (seg == segments_.end()) return false;
+  }
+  if (!known) {
+    // Room for every segment at the first one, so later segments do not reallocate.
+    const auto at = sums - stations_.begin();
+    if (stations_.capacity() == 0) stations_.reserve(static_cast<size_t>(options_.max_segments));
+    StationSums fresh;
+    fresh.id = station.segment;
+    fresh.epoch = pair_count_;
+    sums = stations_.insert(stations_.begin() + at, fresh);
+  }
+
+  // Frames of both orientations: X with hand H and camera C, Y with hand C^-1, camera H^-1.
+  const Eigen::Isometry3d H = HandPose(setup, station.T_base_ee);
+  const Eigen::Isometry3d& C = station.T_cam_ref;
+  const Eigen::Isometry3d H_Y = C.inverse();
+  const Eigen::Isometry3d C_Y = H.inverse();
+  const Matrix9d P_j = Kron(C.linear(), H.linear().transpose());
+  auto bring_to_now = [this](StationSums* s) {
+    const double decay = DecayTo(s->epoch);
+    if (decay != 1.0) {
+      s->weight *= decay;
+      s->ForEachMatrix([decay](auto& sum) { sum *= decay; });
+    }
+    s->epoch = pair_count_;
+  };
+
+  if (m > 0) {
+    bring_to_now(&*sums);
+    const double w = sums->weight;
+    // 2 w I - S P_j^T - P_j S^T.
+    const Matrix9d SP = sums->P * P_j.transpose();
+    Matrix9d d_rotation = -(SP + SP.transpose());
+    d_rotation.diagonal().array() += 2.0 * w;
+    const Matrix13d d_N_X = sums->X.PairBlock(H, C, w);
+    const Matrix13d d_N_Y = sums->Y.PairBlock(H_Y, C_Y, w);
+    AdvanceClock(m, w, &*seg);
+    rotation_ += d_rotation;
+    seg->N_X += d_N_X;
+    seg->N_Y += d_N_Y;
+  }
+
+  // The station joins its segment's sums with weight 1 at the epoch just after its pairs.
+  bring_to_now(&*sums);
+  ++sums->stations;
+  sums->weight += 1.0;
+  sums->P += P_j;
+  sums->X.Add(H, C);
+  sums->Y.Add(H_Y, C_Y);
+  return true;
+}
+
+int64_t KroneckerAccumulator::StationCount(int segment) const {
+  const auto it = std::lower_bound(stations_.begin(), stations_.end(), segment,
+                                   [](const StationSums& s, int key) { return s.id < key; });
+  return it != stations_.end() && it->id == segment ? it->stations : 0;
 }
 
 void KroneckerAccumulator::Reset() { *this = KroneckerAccumulator(options_); }
@@ -203,7 +323,6 @@ std::string KroneckerAccumulator::Serialize() const {
   w.Put<double>(weight_);
   w.Put<int64_t>(pair_count_);
   w.PutMatrix(rotation_);
-  w.PutMatrix(axis_correlation_);
   w.Put<uint32_t>(static_cast<uint32_t>(segments_.size()));
   for (const Segment& s : segments_) {
     w.Put<int32_t>(s.id);
@@ -211,6 +330,14 @@ std::string KroneckerAccumulator::Serialize() const {
     w.Put<double>(s.weight);
     w.PutMatrix(s.N_X);
     w.PutMatrix(s.N_Y);
+  }
+  w.Put<uint32_t>(static_cast<uint32_t>(stations_.size()));
+  for (const StationSums& s : stations_) {
+    w.Put<int32_t>(s.id);
+    w.Put<int64_t>(s.epoch);
+    w.Put<int64_t>(s.stations);
+    w.Put<double>(s.weight);
+    s.ForEachMatrix([&w](const auto& m) { w.PutMatrix(m); });
   }
   const uint64_t checksum = Fnv1a(w.str().data(), w.str().size());
   w.Put<uint64_t>(checksum);
@@ -243,8 +370,7 @@ bool KroneckerAccumulator::Deserialize(const std::string& bytes, std::string* er
   uint32_t n_segments = 0;
   if (!r.Get(&restored.options_.forgetting) || !r.Get(&max_segments) ||
       !r.Get(&restored.weight_) || !r.Get(&restored.pair_count_) ||
-      !r.GetMatrix(&restored.rotation_) || !r.GetMatrix(&restored.axis_correlation_) ||
-      !r.Get(&n_segments)) {
+      !r.GetMatrix(&restored.rotation_) || !r.Get(&n_segments)) {
     return fail("truncated header");
   }
   restored.options_.max_segments = max_segments;
@@ -252,6 +378,10 @@ bool KroneckerAccumulator::Deserialize(const std::string& bytes, std::string* er
     restored.options_.Validate();
   } catch (const std::invalid_argument& e) {
     return fail(std::string("bad options: ") + e.what());
+  }
+  if (restored.pair_count_ < 0 || !(restored.weight_ >= 0.0) ||
+      !std::isfinite(restored.weight_) || !restored.rotation_.allFinite()) {
+    return fail("negative or non-finite pair count, weight or rotation block");
   }
   if (n_segments > static_cast<uint32_t>(max_segments)) {
     return fail("segment count " + std::to_string(n_segments) + " exceeds max_segments");
@@ -274,14 +404,38 @@ bool KroneckerAccumulator::Deserialize(const std::string& bytes, std::string* er
       return fail("segment ids not strictly increasing at " + std::to_string(s.id));
     }
   }
-  if (restored.pair_count_ < 0 || restored.weight_ < 0.0) {
-    return fail("negative pair count or weight");
+
+  uint32_t n_station_sums = 0;
+  if (!r.Get(&n_station_sums)) return fail("truncated station sums");
+  if (n_station_sums > static_cast<uint32_t>(max_segments)) {
+    return fail("station segment count " + std::to_string(n_station_sums) +
+                " exceeds max_segments");
+  }
+  restored.stations_.resize(n_station_sums);
+  for (StationSums& s : restored.stations_) {
+    bool ok = r.Get(&s.id) && r.Get(&s.epoch) && r.Get(&s.stations) && r.Get(&s.weight);
+    bool finite = std::isfinite(s.weight);
+    s.ForEachMatrix([&](auto& m) {
+      ok = ok && r.GetMatrix(&m);
+      finite = finite && m.allFinite();
+    });
+    if (!ok) return fail("truncated station sums");
+    if (!finite) {
+      return fail("non-finite value in the station sums of segment " + std::to_string(s.id));
+    }
+    // Station weights decay from 1, so their sum lies in [0, stations].
+    if (s.epoch < 0 || s.epoch > restored.pair_count_ || s.stations < 1 ||
+        !(s.weight >= 0.0 && s.weight <= static_cast<double>(s.stations))) {
+      return fail("station sums of segment " + std::to_string(s.id) + " have epoch " +
+                  std::to_string(s.epoch) + ", " + std::to_string(s.stations) +
+                  " stations and weight " + std::to_string(s.weight) + " (pair count " +
+                  std::to_string(restored.pair_count_) + ")");
+    }
+    if (&s != &restored.stations_.front() && (&s - 1)->id >= s.id) {
+      return fail("station segment ids not strictly increasing at " + std::to_string(s.id));
+    }
   }
   if (!r.AtEnd()) return fail("trailing bytes");
-  if (!restored.rotation_.allFinite() || !restored.axis_correlation_.allFinite() ||
-      !std::isfinite(restored.weight_)) {
-    return fail("non-finite value in rotation block");
-  }
   *this = std::move(restored);
   return true;
 }

@@ -1,6 +1,7 @@
 add_executable(handeye_core_tests
   lie_test.cpp
   kronecker_accumulator_test.cpp
+  station_pairs_test.cpp
   refinement_test.cpp
   hand_eye_solver_test.cpp
 )

@@ -1,6 +1,9 @@
 #include "handeye/core/kronecker_accumulator.h"
 
+#include <cmath>
 #include <cstring>
+#include <string>
+#include <vector>
 
 #include <catch2/catch.hpp>
 
@@ -15,6 +18,22 @@ using test::IsMatrixNear;
 
 // Sums of a few hundred O(1) products agree with recomputation to a few ulps of their size.
 constexpr double kIncrementalTol = 1e-12;
+
+// Rewrites the trailing FNV-1a checksum, so that only the content checks can catch a forgery.
+void Reseal(std::string* image) {
+  uint64_t h = 1469598103934665603ull;
+  for (size_t i = 0; i + 8 < image->size(); ++i) {
+    h ^= static_cast<unsigned char>((*image)[i]);
+    h *= 1099511628211ull;
+  }
+  std::memcpy(&(*image)[image->size() - 8], &h, sizeof(h));
+}
+
+// Byte offsets in a Serialize() image: the header (magic, version, forgetting, max_segments,
+// weight, pair count, the 81 doubles of the rotation block, segment count), one segment
+// (id, epoch, weight, N_X, N_Y), and the station sums count.
+constexpr size_t kHeaderBytes = 4 + 4 + 8 + 4 + 8 + 8 + 81 * 8 + 4;
+constexpr size_t kSegmentBytes = 4 + 8 + 8 + 2 * 169 * 8;
 
 Eigen::Matrix3d Kron3Rows(const Eigen::Matrix3d& R_A, const Eigen::Matrix3d& R_B,
                           const Eigen::Matrix3d& R_X) {
@@ -102,10 +121,10 @@ TEST_CASE("Serialise and restore is bit-exact; corruption is refused", "[accumul
     std::string bad = image;
     bad[100] ^= 0x20;
     KroneckerAccumulator target;
-    const std::string before = target.Serialize();
+    const std::string untouched = target.Serialize();
     CHECK_FALSE(target.Deserialize(bad, &error));
     CHECK_THAT(error, Catch::Contains("checksum"));
-    CHECK(target.Serialize() == before);
+    CHECK(target.Serialize() == untouched);
   }
   SECTION("truncation is refused") {
     KroneckerAccumulator target;
@@ -121,18 +140,10 @@ TEST_CASE("Serialise and restore is bit-exact; corruption is refused", "[accumul
     p.B = p.A;
     one.Add(p);
     std::string forged = one.Serialize();
-    // Segment epoch sits after: magic, version, forgetting, max_segments, weight, pair count,
-    // 81 + 9 doubles, segment count, segment id.
-    const size_t epoch_at = 4 + 4 + 8 + 4 + 8 + 8 + 90 * 8 + 4 + 4;
+    // The segment's epoch follows the header and the segment id.
     const int64_t bad_epoch = -1000;
-    std::memcpy(&forged[epoch_at], &bad_epoch, sizeof(bad_epoch));
-    // Re-seal with a valid checksum so that only the content check can catch it.
-    uint64_t h = 1469598103934665603ull;
-    for (size_t i = 0; i + 8 < forged.size(); ++i) {
-      h ^= static_cast<unsigned char>(forged[i]);
-      h *= 1099511628211ull;
-    }
-    std::memcpy(&forged[forged.size() - 8], &h, sizeof(h));
+    std::memcpy(&forged[kHeaderBytes + 4], &bad_epoch, sizeof(bad_epoch));
+    Reseal(&forged);
     KroneckerAccumulator target;
     CHECK_FALSE(target.Deserialize(forged, &error));
     CHECK_THAT(error, Catch::Contains("epoch -1000"));
@@ -142,6 +153,90 @@ TEST_CASE("Serialise and restore is bit-exact; corruption is refused", "[accumul
     CHECK_FALSE(target.Deserialize(std::string(200, 'x'), &error));
     CHECK_THAT(error, Catch::Contains("magic"));
   }
+}
+
+TEST_CASE("Serialise and restore carries the station sums bit-exactly", "[accumulator][stations]") {
+  const Setup setup = GENERATE(Setup::kEyeInHand, Setup::kEyeToHand);
+  const double gamma = GENERATE(1.0, 0.97);
+  ProtocolOptions po;
+  po.setup = setup;
+  po.stations = 16;
+  std::vector<Station> stations = MakeProtocolDataset(po, 17).stations;
+  for (size_t i = 0; i < stations.size(); ++i) stations[i].segment = static_cast<int>(i % 2);
+  KroneckerAccumulator::Options o;
+  o.forgetting = gamma;
+  KroneckerAccumulator acc(o);
+  for (size_t i = 0; i < 8; ++i) REQUIRE(acc.AddStation(stations[i], setup));
+  const std::string image = acc.Serialize();
+
+  KroneckerAccumulator restored;
+  std::string error;
+  REQUIRE(restored.Deserialize(image, &error));
+  CHECK(restored.Serialize() == image);
+  CHECK(restored.StationCount(0) == 4);
+  // The restored sums pair later stations exactly as the originals do.
+  for (size_t i = 8; i < stations.size(); ++i) {
+    REQUIRE(acc.AddStation(stations[i], setup));
+    REQUIRE(restored.AddStation(stations[i], setup));
+  }
+  CHECK(restored.Serialize() == acc.Serialize());
+}
+
+TEST_CASE("A corrupted or forged image of station sums is refused", "[accumulator][stations]") {
+  const SyntheticDataset data = MakeProtocolDataset(ProtocolOptions{}, 23);
+  KroneckerAccumulator acc;
+  for (const Station& s : data.stations) REQUIRE(acc.AddStation(s, data.setup));
+  REQUIRE(acc.SegmentCount() == 1);
+  const std::string image = acc.Serialize();
+  // The first station sums: count, then id, epoch, station count, weight, then matrices.
+  const size_t sums_at = kHeaderBytes + kSegmentBytes + 4;
+  const size_t count_at = sums_at + 4 + 8;
+  const size_t first_matrix_at = count_at + 8 + 8;
+  KroneckerAccumulator target;
+  const std::string untouched = target.Serialize();
+  std::string error;
+  std::string bad = image;
+
+  SECTION("a flipped bit in the sums fails the checksum") {
+    bad[first_matrix_at + 3] ^= 0x01;
+    CHECK_FALSE(target.Deserialize(bad, &error));
+    CHECK_THAT(error, Catch::Contains("checksum"));
+  }
+  SECTION("a station count of zero") {
+    const int64_t zero = 0;
+    std::memcpy(&bad[count_at], &zero, sizeof(zero));
+    Reseal(&bad);
+    CHECK_FALSE(target.Deserialize(bad, &error));
+    CHECK_THAT(error, Catch::Contains("0 stations"));
+  }
+  SECTION("a weight above the station count") {
+    const double heavy = 1e6;
+    std::memcpy(&bad[count_at + 8], &heavy, sizeof(heavy));
+    Reseal(&bad);
+    CHECK_FALSE(target.Deserialize(bad, &error));
+    CHECK_THAT(error, Catch::Contains("weight 1000000"));
+  }
+  SECTION("a non-finite sum") {
+    const double nan = std::nan("");
+    std::memcpy(&bad[image.size() - 16], &nan, sizeof(nan));
+    Reseal(&bad);
+    CHECK_FALSE(target.Deserialize(bad, &error));
+    CHECK_THAT(error, Catch::Contains("non-finite value in the station sums"));
+  }
+  SECTION("an image cut inside the sums") {
+    bad = image.substr(0, first_matrix_at + 100) + image.substr(image.size() - 8);
+    Reseal(&bad);
+    CHECK_FALSE(target.Deserialize(bad, &error));
+    CHECK_THAT(error, Catch::Contains("truncated station sums"));
+  }
+  SECTION("another format version") {
+    const uint32_t old_version = 1;
+    std::memcpy(&bad[4], &old_version, sizeof(old_version));
+    Reseal(&bad);
+    CHECK_FALSE(target.Deserialize(bad, &error));
+    CHECK_THAT(error, Catch::Contains("unsupported version 1"));
+  }
+  CHECK(target.Serialize() == untouched);
 }
 
 TEST_CASE("Non-finite pairs and segments beyond the limit are refused", "[accumulator]") {
