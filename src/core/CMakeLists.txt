@@ -7,5 +7,7 @@ handeye_module(core
     hand_eye_solver.cpp
     incremental_estimator.cpp
     refinement.cpp
+    station_screening.cpp
+    calibration.cpp
     synthetic.cpp
   PUBLIC_LIBS Eigen3::Eigen)

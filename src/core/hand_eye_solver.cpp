@@ -186,6 +186,14 @@ TBasis TranslationBasis(const Observability& obs) {
   return TBasis(3, 0);
 }
 
+// All pairs of m stations reuse each station m - 1 times: pair-level statistics computed as
+// if the pairs were independent are about m / 2 times too confident. m is estimated from the
+// pair weight as if all pairs were formed (conservative for consecutive pairs).
+double StationReuseFactor(double pair_weight) {
+  const double stations = 0.5 * (1.0 + std::sqrt(1.0 + 8.0 * pair_weight));
+  return std::max(1.0, stations / 2.0);
+}
+
 // Rotation for motions sharing one axis (paper's planar case, eqs. 16-19): R_X = R_psi(n_A) R_0
 // with R_0 n_B = n_A; psi (and a scale per segment) follow linearly from the translation rows,
 // in the parameters (cos psi, sin psi) of R_psi = n n^T + cos psi (I - n n^T) + sin psi [n]x.
@@ -198,9 +206,17 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
                         const Eigen::Vector3d& n_A, double max_psi_std_rad, double min_camera_f,
                         Eigen::Matrix3d* R_X) {
   const bool known_scale = blocks.metric();
-  Eigen::Vector3d n_B = SmallestEigenvector(blocks.total().N_Y.block<3, 3>(9, 9));
-  if (n_A.dot(acc.AxisCorrelation() * n_B) < 0.0) n_B = -n_B;
-  const Eigen::Matrix3d R_0 = Eigen::Quaterniond::FromTwoVectors(n_B, n_A).toRotationMatrix();
+  // The camera axis comes without a sign. With the right sign every R_psi R_0 fits the
+  // rotation rows (rotations about n_A commute with R_psi); with the wrong one R_0 turns each
+  // camera rotation into the opposite one, so the rotation cost at psi = 0 tells them apart.
+  const Eigen::Vector3d n_B = SmallestEigenvector(blocks.total().N_Y.block<3, 3>(9, 9));
+  auto rotation_cost = [&acc](const Eigen::Matrix3d& R) {
+    const Vector9d r = VecC(R);
+    return r.dot(acc.RotationBlock() * r);
+  };
+  const Eigen::Matrix3d R_plus = Eigen::Quaterniond::FromTwoVectors(n_B, n_A).toRotationMatrix();
+  const Eigen::Matrix3d R_minus = Eigen::Quaterniond::FromTwoVectors(-n_B, n_A).toRotationMatrix();
+  const Eigen::Matrix3d R_0 = rotation_cost(R_plus) <= rotation_cost(R_minus) ? R_plus : R_minus;
   // vec_c(R_psi R_0) = (R_0^T (x) I3) vec_c(R_psi).
   Matrix9d L = Matrix9d::Zero();
   for (int a = 0; a < 3; ++a)
@@ -270,10 +286,7 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
   }
   if (!(std::hypot(c, s) > 0.0)) return false;
   // Variance of psi = atan2(s, c): residual variance per translation row (three rows a pair)
-  // times J H^-1 J^T, J the gradient of psi in q. The accumulator does not know which pairs
-  // were formed; all pairs of m stations reuse each station m - 1 times, which makes H about
-  // m / 2 times too confident, so the variance is inflated by that (m estimated from the pair
-  // weight as if all pairs were formed: conservative for consecutive pairs).
+  // times J H^-1 J^T, J the gradient of psi in q, inflated for the reuse of stations.
   const double cost = std::max(0.0, c0 + g.dot(q));  // minimum of q'Hq + 2 g'q + c0
   const double dof = std::max(1.0, 3.0 * acc.Weight() - n);
   Eigen::VectorXd J = Eigen::VectorXd::Zero(n);
@@ -284,9 +297,7 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
     J(ic + 1) = c / r2;
   }
   const Eigen::VectorXd Js = d.cwiseInverse().asDiagonal() * J;
-  const double stations = 0.5 * (1.0 + std::sqrt(1.0 + 8.0 * acc.Weight()));
-  const double psi_var =
-      std::max(1.0, stations / 2.0) * cost / dof * Js.dot(Hs.ldlt().solve(Js));
+  const double psi_var = StationReuseFactor(acc.Weight()) * cost / dof * Js.dot(Hs.ldlt().solve(Js));
   if (!(psi_var <= max_psi_std_rad * max_psi_std_rad)) return false;
   if (!known_scale) {
     // Unknown scale: the rows are homogeneous in (lambda R_X, t) but for the hand translations,
@@ -389,6 +400,37 @@ void RefineJointOnSO3(const KroneckerAccumulator& acc, const SegmentBlocks& tota
   *R_X = ProjectToSO3(R);
 }
 
+// Pure translations are only evidence when the camera translations follow the hand's:
+// t_A = lambda R t_B with R by orthogonal Procrustes on sum t_A t_B^T and the best lambda
+// (free, so the test is the same with known or unknown scale). An F test of the four
+// parameters against the residual variance, deflated for the reuse of stations, tells a
+// real translation from noise around a robot that did not move.
+bool TranslationsSignificant(const SegmentBlocks& total, double W, double min_f) {
+  const double hand_t2 = total.N_X(12, 12);
+  const double camera_t2 = CameraTranslationGram(total.N_X).trace();
+  if (!(hand_t2 > 0.0) || !(camera_t2 > 0.0)) return false;
+  const Eigen::Matrix3d M = HandCameraCorrelation(total.N_X);
+  const double correlation = (ProjectToSO3(M).transpose() * M).trace();
+  const double explained = correlation > 0.0 ? correlation * correlation / camera_t2 : 0.0;
+  const double cost = std::max(hand_t2 - explained, 1e-300 * hand_t2);
+  const double dof = std::max(1.0, 3.0 * W - 4.0);
+  const double f = (explained / 4.0) / (cost / dof) / StationReuseFactor(W);
+  return f >= min_f;
+}
+
+// Pure rotations: the hand translations are not significant against the residual of the
+// translation rows at R_X (a ratio of RMS values, free of the length unit). Exact data have
+// residuals at rounding level, relative to the lever-arm terms (I - R_A) t_X.
+bool IsPureRotation(const Eigen::Matrix3d& R_X, const BlockView& blocks, double hand_t2,
+                    const SolverOptions& options) {
+  const TranslationFit fit = FitTranslation(R_X, blocks, Eigen::Matrix3d::Identity());
+  if (!fit.ok) return true;
+  constexpr double kRounding2 = 1e-24;
+  const double lever2 = fit.t.dot(blocks.total().N_X.block<3, 3>(9, 9) * fit.t);
+  const double snr2 = options.pure_rotation_translation_snr * options.pure_rotation_translation_snr;
+  return hand_t2 <= snr2 * fit.cost + kRounding2 * lever2;
+}
+
 double EquivalentAngle(double eigenvalue) { return std::sqrt(std::max(eigenvalue, 0.0) / 4.0); }
 
 }  // namespace
@@ -409,7 +451,8 @@ void SolverOptions::Validate() const {
   positive(min_axis_spread_rad, "min_axis_spread_rad");
   positive(axis_snr, "axis_snr");
   positive(min_translation_spread, "min_translation_spread");
-  positive(pure_rotation_max_translation_m, "pure_rotation_max_translation_m");
+  positive(min_translation_f, "min_translation_f");
+  positive(pure_rotation_translation_snr, "pure_rotation_translation_snr");
   positive(single_axis_max_angle_std_rad, "single_axis_max_angle_std_rad");
   positive(max_rotation_residual_rad, "max_rotation_residual_rad");
   positive(single_axis_min_camera_f, "single_axis_min_camera_f");
@@ -603,11 +646,6 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   }
   Eigen::Matrix3d R_X = Eigen::Matrix3d::Identity();
   if (multi_axis) {
-    const bool pure_rotation = hand_t2 <= W * options.pure_rotation_max_translation_m *
-                                              options.pure_rotation_max_translation_m;
-    obs.motion_case = pure_rotation ? MotionCase::kPureRotation : MotionCase::kGeneral;
-    obs.rotation = true;
-    obs.translation = TranslationObservability::kFull;
     // Pure rotations decouple (paper §3.2): the rotation rows alone give R_X, and the joint
     // system would have a second null vector (t_A = 0 leaves vec(R) out of the translation
     // rows), so both methods take the two-step rotation there.
@@ -615,6 +653,10 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
     const double f = Eq15Factor(V);
     bool ok = f != 0.0;
     if (ok) R_X = ProjectToSO3(f * V);
+    const bool pure_rotation = ok && IsPureRotation(R_X, blocks, hand_t2, options);
+    obs.motion_case = pure_rotation ? MotionCase::kPureRotation : MotionCase::kGeneral;
+    obs.rotation = true;
+    obs.translation = TranslationObservability::kFull;
     if (ok && options.method == LinearMethod::kJoint && !pure_rotation) {
       double w_t = JointTranslationWeight(options, W, hand_t2);
       if (options.known_scale) {
@@ -663,7 +705,7 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
     obs.rotation = true;
     obs.translation = TranslationObservability::kLine;
     obs.free_axis = n_A;
-  } else if (translation_spread) {
+  } else if (translation_spread && TranslationsSignificant(total, W, options.min_translation_f)) {
     obs.motion_case = MotionCase::kPureTranslation;
     obs.rotation = true;
     obs.translation = TranslationObservability::kNone;
@@ -671,8 +713,12 @@ HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOption
   } else {
     obs.motion_case = MotionCase::kInsufficient;
     sol.message = has_rotation ? "insufficient motion"
-                               : "too little motion: no rotation, and translations along fewer "
-                                 "than two directions";
+                               : translation_spread
+                                     ? "too little motion: no rotation, and the camera "
+                                       "translations do not follow the hand's (not significant "
+                                       "against the noise)"
+                                     : "too little motion: no rotation, and translations along "
+                                       "fewer than two directions";
     return sol;
   }
 

@@ -1,6 +1,7 @@
 #include "handeye/core/refinement.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -80,17 +81,47 @@ void Predict(const StationData& d, const Eigen::Isometry3d& X, const Eigen::Isom
   p->r.tail<3>() = scale * d.t_m - p->t_C;
 }
 
-// Noise variances: rotation in rad^2, translation in m^2.
-struct NoiseVariances {
-  double robot_rot;
-  double robot_trans;
-  double camera_rot;
-  double camera_trans;
-};
+// Noise variances: rotation in rad^2, translation in squared length units. The order is that
+// of the covariance parts (CovarianceParts).
+constexpr int kNoiseComponents = 4;
+using NoiseVariances = std::array<double, kNoiseComponents>;  // robot rot, robot trans, camera rot, camera trans
 
 NoiseVariances Variances(const PoseNoise& n) {
   return {n.robot_rot_rad * n.robot_rot_rad, n.robot_trans_m * n.robot_trans_m,
           n.camera_rot_rad * n.camera_rot_rad, n.camera_trans_m * n.camera_trans_m};
+}
+
+PoseNoise Sigmas(const NoiseVariances& v) {
+  PoseNoise n;
+  n.robot_rot_rad = std::sqrt(v[0]);
+  n.robot_trans_m = std::sqrt(v[1]);
+  n.camera_rot_rad = std::sqrt(v[2]);
+  n.camera_trans_m = std::sqrt(v[3]);
+  return n;
+}
+
+// The residual covariance is linear in the four noise variances: S = sum_k var_k P_k, with
+// P_k the contribution of unit noise in component k. Isotropic noise per block makes each
+// P_k a Gram product; the camera translation sigma in camera units is camera_trans_m / scale,
+// which the residual's factor scale turns back into plain camera_trans.
+using CovarianceParts = std::array<Matrix6d, kNoiseComponents>;
+
+void StationCovarianceParts(const StationResidual& sr, CovarianceParts* parts) {
+  const Eigen::Matrix<double, 6, 3> J_rob_rot = sr.J_robot.leftCols<3>();
+  const Eigen::Matrix<double, 6, 3> J_rob_trans = sr.J_robot.rightCols<3>();
+  const Eigen::Matrix3d Jri = sr.J_camera.topLeftCorner<3, 3>();
+  (*parts)[0].noalias() = J_rob_rot * J_rob_rot.transpose();
+  (*parts)[1].noalias() = J_rob_trans * J_rob_trans.transpose();
+  (*parts)[2].setZero();
+  (*parts)[2].topLeftCorner<3, 3>().noalias() = Jri * Jri.transpose();
+  (*parts)[3].setZero();
+  (*parts)[3].bottomRightCorner<3, 3>().setIdentity();
+}
+
+Matrix6d Combine(const CovarianceParts& parts, const NoiseVariances& var) {
+  Matrix6d S = Matrix6d::Zero();
+  for (int k = 0; k < kNoiseComponents; ++k) S += var[static_cast<size_t>(k)] * parts[static_cast<size_t>(k)];
+  return S;
 }
 
 // Residual, Jacobians and covariance at (X, Z, scale). Derivation, with E = R_C^T R_m,
@@ -135,15 +166,9 @@ void LinearizeStation(const StationData& d, const Eigen::Isometry3d& X,
   out->J_camera.block<3, 3>(0, 0) = Jri;
   out->J_camera.block<3, 3>(3, 3) = scale * Eigen::Matrix3d::Identity();
 
-  // Isotropic noise per block, so J S J^T splits into two Gram products per pose; the camera
-  // translation sigma in camera units is camera_trans_m / scale, hence plain camera_trans.
-  const Eigen::Matrix<double, 6, 3> J_rob_rot = out->J_robot.leftCols<3>();
-  const Eigen::Matrix<double, 6, 3> J_rob_trans = out->J_robot.rightCols<3>();
-  Matrix6d& S = out->covariance;
-  S.noalias() = var.robot_rot * J_rob_rot * J_rob_rot.transpose();
-  S.noalias() += var.robot_trans * J_rob_trans * J_rob_trans.transpose();
-  S.block<3, 3>(0, 0).noalias() += var.camera_rot * Jri * Jri.transpose();
-  S.block<3, 3>(3, 3).diagonal().array() += var.camera_trans;
+  CovarianceParts parts;
+  StationCovarianceParts(*out, &parts);
+  out->covariance = Combine(parts, var);
 }
 
 // Robust loss rho(s) on the squared whitened norm s and its derivative (the IRLS weight).
@@ -314,6 +339,9 @@ class Problem {
   }
 
   const std::vector<StationData>& data() const { return data_; }
+  const std::vector<double>& weights() const { return weights_; }
+  const NoiseVariances& noise() const { return var_; }
+  void SetNoise(const NoiseVariances& var) { var_ = var; }
 
  private:
   std::vector<StationData> data_;
@@ -359,6 +387,160 @@ Eigen::Isometry3d InitialZ(const std::vector<StationData>& data, const Eigen::Is
   Z.linear() = ProjectToSO3(R_sum);
   Z.translation() = t_sum / static_cast<double>(data.size());
   return Z;
+}
+
+// Per-station residuals and covariance parts at (X, Z, scales), the input of the noise
+// estimation (held fixed while the variances are estimated).
+struct ResidualSample {
+  Vector6d r;
+  CovarianceParts parts;
+  double weight;
+  Eigen::Matrix<double, 6, Eigen::Dynamic> J;  // d r / d [X, Z, scales]
+};
+
+std::vector<ResidualSample> SampleResiduals(const Problem& problem, const Eigen::Isometry3d& X,
+                                            const Eigen::Isometry3d& Z,
+                                            const std::vector<double>& scales) {
+  std::vector<ResidualSample> samples(problem.data().size());
+  StationResidual sr;
+  for (size_t i = 0; i < samples.size(); ++i) {
+    const StationData& d = problem.data()[i];
+    LinearizeStation(d, X, Z, problem.Scale(scales, d), problem.noise(), &sr);
+    samples[i].r = sr.residual;
+    StationCovarianceParts(sr, &samples[i].parts);
+    samples[i].weight = problem.weights()[i];
+    samples[i].J = Eigen::Matrix<double, 6, Eigen::Dynamic>::Zero(6, problem.Dim());
+    samples[i].J.leftCols<6>() = sr.J_X;
+    samples[i].J.middleCols<6>(6) = sr.J_Z;
+    if (d.scale_index >= 0) samples[i].J.col(kPoseParams + d.scale_index) = sr.J_scale;
+  }
+  return samples;
+}
+
+// A starting point for the variances that does not depend on the length unit: the prior's
+// ratios within the rotation components and within the translation components, each group
+// scaled to the residuals at the seed. Robot rotation noise reaches the translation residual
+// through the lever arm of the target, so the translation group is scaled to what remains.
+NoiseVariances InitialNoise(const std::vector<ResidualSample>& samples, const NoiseVariances& prior) {
+  double rot_sum = 0.0;
+  double rot_pred = 0.0;
+  double trans_sum = 0.0;
+  double trans_from_rot = 0.0;
+  double trans_pred = 0.0;
+  for (const ResidualSample& s : samples) {
+    rot_sum += s.r.head<3>().squaredNorm();
+    trans_sum += s.r.tail<3>().squaredNorm();
+    rot_pred += prior[0] * s.parts[0].topLeftCorner<3, 3>().trace() +
+                prior[2] * s.parts[2].topLeftCorner<3, 3>().trace();
+    trans_from_rot += prior[0] * s.parts[0].bottomRightCorner<3, 3>().trace();
+    trans_pred += prior[1] * s.parts[1].bottomRightCorner<3, 3>().trace() +
+                  prior[3] * s.parts[3].bottomRightCorner<3, 3>().trace();
+  }
+  const double k_rot = rot_pred > 0.0 && rot_sum > 0.0 ? rot_sum / rot_pred : 1.0;
+  double k_trans = 1.0;
+  if (trans_pred > 0.0 && trans_sum > 0.0) {
+    k_trans = std::max(trans_sum - k_rot * trans_from_rot, 1e-2 * trans_sum) / trans_pred;
+  }
+  return {k_rot * prior[0], k_trans * prior[1], k_rot * prior[2], k_trans * prior[3]};
+}
+
+// Weight (information, in log-variance units) of the prior that keeps the robot/camera ratio
+// within the rotation components and within the translation components at its starting
+// value: one unit, a standard deviation of a factor e. Where the residuals tell robot from
+// camera noise (robot rotation noise reaches the translation residual through the lever arm
+// of the target) their information is far larger and the prior hardly matters; where they
+// cannot (robot and camera translation noise enter every residual alike) it fixes the ratio.
+// The levels of rotation and translation noise carry no prior. Unit-free throughout.
+constexpr double kRatioPriorInformation = 1.0;
+constexpr int kMaxNoiseScoringIterations = 50;
+constexpr double kNoiseTolerance = 1e-10;
+
+// Variance components of S_i = sum_k var_k P_ik by restricted maximum likelihood (REML),
+// Fisher scoring in eta = log(var) with the residuals held fixed. The score is
+// g_k = 1/2 var_k sum_i w_i (r_i^T S^-1 P_ik S^-1 r_i - tr(S^-1 P_ik) + tr(N^-1 G_i^T P_ik G_i)),
+// G_i = S_i^-1 J_i and N = sum_i w_i J_i^T S_i^-1 J_i the normal matrix of the fit: the last
+// term is each station's share of the degrees of freedom the fitted X, Z and scales took,
+// which fall mostly on the translation residuals (six of the twelve pose parameters move only
+// those), so that the estimate is unbiased for each component rather than only overall. The
+// information is approximated by F_kl = c/2 var_k var_l sum_i w_i tr(S^-1 P_ik S^-1 P_il),
+// c = dof / (6 n), which sets the speed of the iteration, not its fixed point. The ratio
+// prior (kRatioPriorInformation) is added to both; components with zero variance stay zero.
+NoiseVariances EstimateNoise(const std::vector<ResidualSample>& samples, const NoiseVariances& start,
+                             double c, NoiseVariances* log_variance_var) {
+  using Vector4 = Eigen::Matrix<double, kNoiseComponents, 1>;
+  using Matrix4 = Eigen::Matrix<double, kNoiseComponents, kNoiseComponents>;
+  // Robot against camera, in rotation (0 vs 2) and in translation (1 vs 3).
+  const std::array<std::pair<int, int>, 2> ratios = {{{0, 2}, {1, 3}}};
+  const Eigen::Index dim = samples.empty() ? 0 : samples.front().J.cols();
+  std::vector<Eigen::LLT<Matrix6d>> llts(samples.size());
+  std::vector<Eigen::Matrix<double, 6, Eigen::Dynamic>> G(samples.size());
+  NoiseVariances var = start;
+  for (int iteration = 0; iteration < kMaxNoiseScoringIterations; ++iteration) {
+    Eigen::MatrixXd N = Eigen::MatrixXd::Zero(dim, dim);
+    for (size_t i = 0; i < samples.size(); ++i) {
+      llts[i].compute(Combine(samples[i].parts, var));
+      if (llts[i].info() != Eigen::Success) return start;
+      G[i] = llts[i].solve(samples[i].J);
+      N.noalias() += samples[i].weight * samples[i].J.transpose() * G[i];
+    }
+    const Eigen::LLT<Eigen::MatrixXd> n_llt(N);
+    if (n_llt.info() != Eigen::Success) return start;
+    Vector4 g = Vector4::Zero();
+    Matrix4 F = Matrix4::Zero();
+    for (size_t i = 0; i < samples.size(); ++i) {
+      const ResidualSample& s = samples[i];
+      const Vector6d a = llts[i].solve(s.r);
+      std::array<Matrix6d, kNoiseComponents> Q;
+      for (size_t k = 0; k < Q.size(); ++k) {
+        Q[k] = llts[i].solve(s.parts[k]);
+        const double fitted = (n_llt.solve(G[i].transpose() * s.parts[k] * G[i])).trace();
+        g(static_cast<int>(k)) +=
+            0.5 * s.weight * var[k] * (a.dot(s.parts[k] * a) - Q[k].trace() + fitted);
+      }
+      for (size_t k = 0; k < Q.size(); ++k) {
+        for (size_t l = 0; l <= k; ++l) {
+          const double f = 0.5 * c * s.weight * var[k] * var[l] * (Q[k].cwiseProduct(Q[l].transpose())).sum();
+          F(static_cast<int>(k), static_cast<int>(l)) += f;
+          if (l != k) F(static_cast<int>(l), static_cast<int>(k)) += f;
+        }
+      }
+    }
+    for (const auto& [k, l] : ratios) {
+      if (!(var[static_cast<size_t>(k)] > 0.0 && var[static_cast<size_t>(l)] > 0.0)) continue;
+      Vector4 e = Vector4::Zero();
+      e(k) = 1.0;
+      e(l) = -1.0;
+      const double drift = std::log(var[static_cast<size_t>(k)] / var[static_cast<size_t>(l)]) -
+                           std::log(start[static_cast<size_t>(k)] / start[static_cast<size_t>(l)]);
+      F += kRatioPriorInformation * e * e.transpose();
+      g -= kRatioPriorInformation * drift * e;
+    }
+    // Components held at zero have no row; solve on the others.
+    std::array<int, kNoiseComponents> active{};
+    int m = 0;
+    for (int k = 0; k < kNoiseComponents; ++k) {
+      if (var[static_cast<size_t>(k)] > 0.0) active[static_cast<size_t>(m++)] = k;
+    }
+    Eigen::MatrixXd Fa(m, m);
+    Eigen::VectorXd ga(m);
+    for (int a = 0; a < m; ++a) {
+      ga(a) = g(active[static_cast<size_t>(a)]);
+      for (int b = 0; b < m; ++b) Fa(a, b) = F(active[static_cast<size_t>(a)], active[static_cast<size_t>(b)]);
+    }
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(Fa);
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0.0)) return var;
+    Eigen::VectorXd step = ldlt.solve(ga);
+    if (!step.allFinite()) return var;
+    // The variance of each log-variance estimate: the diagonal of the inverse information.
+    const Eigen::MatrixXd Fa_inv = ldlt.solve(Eigen::MatrixXd::Identity(m, m));
+    log_variance_var->fill(0.0);
+    for (int a = 0; a < m; ++a) (*log_variance_var)[static_cast<size_t>(active[static_cast<size_t>(a)])] = Fa_inv(a, a);
+    const double largest = step.lpNorm<Eigen::Infinity>();
+    if (largest > 1.0) step /= largest;  // at most a factor e per iteration
+    for (int a = 0; a < m; ++a) var[static_cast<size_t>(active[static_cast<size_t>(a)])] *= std::exp(step(a));
+    if (largest < kNoiseTolerance) break;
+  }
+  return var;
 }
 
 std::string NonFiniteStationMessage(const char* what, size_t index, const Station& s) {
@@ -415,29 +597,32 @@ StationResidual EvaluateStationResidual(const Station& station, Setup setup,
   return out;
 }
 
-RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup,
-                               const Eigen::Isometry3d& X0, const std::vector<double>& scales0,
-                               const RefinementOptions& options) {
-  options.Validate();
-  RefinementResult result;
-  result.X = X0;
-  result.scales = scales0;
+namespace {
 
+// Checks the inputs and builds the per-station data; scale k belongs to the k-th smallest
+// segment id. Returns false with the failure in *result.
+bool PrepareStations(const std::vector<Station>& stations, Setup setup,
+                     const Eigen::Isometry3d& X0, const std::vector<double>& scales0,
+                     std::vector<StationData>* data, RefinementResult* result) {
   const size_t n = stations.size();
   if (n < 3) {
-    return Fail(result, "refinement needs at least 3 stations, got " + std::to_string(n));
+    *result = Fail(*result, "refinement needs at least 3 stations, got " + std::to_string(n));
+    return false;
   }
-  if (!IsValidRigid(X0)) return Fail(result, "X0 is not a finite rigid transform");
+  if (!IsValidRigid(X0)) {
+    *result = Fail(*result, "X0 is not a finite rigid transform");
+    return false;
+  }
   for (size_t i = 0; i < n; ++i) {
     if (!IsValidRigid(stations[i].T_base_ee)) {
-      return Fail(result, NonFiniteStationMessage("T_base_ee", i, stations[i]));
+      *result = Fail(*result, NonFiniteStationMessage("T_base_ee", i, stations[i]));
+      return false;
     }
     if (!IsValidRigid(stations[i].T_cam_ref)) {
-      return Fail(result, NonFiniteStationMessage("T_cam_ref", i, stations[i]));
+      *result = Fail(*result, NonFiniteStationMessage("T_cam_ref", i, stations[i]));
+      return false;
     }
   }
-
-  // Unknown-scale mode: scale k belongs to the k-th smallest segment id.
   std::vector<int> segment_ids;
   const bool unknown_scale = !scales0.empty();
   if (unknown_scale) {
@@ -445,129 +630,232 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
     std::sort(segment_ids.begin(), segment_ids.end());
     segment_ids.erase(std::unique(segment_ids.begin(), segment_ids.end()), segment_ids.end());
     if (segment_ids.size() != scales0.size()) {
-      return Fail(result, "scales0 has " + std::to_string(scales0.size()) +
-                              " entries but the stations have " +
-                              std::to_string(segment_ids.size()) + " segments");
+      *result = Fail(*result, "scales0 has " + std::to_string(scales0.size()) +
+                                  " entries but the stations have " +
+                                  std::to_string(segment_ids.size()) + " segments");
+      return false;
     }
     for (size_t k = 0; k < scales0.size(); ++k) {
       if (!(std::isfinite(scales0[k]) && scales0[k] > 0.0)) {
-        return Fail(result, "scales0[" + std::to_string(k) + "] must be finite and > 0, got " +
-                                std::to_string(scales0[k]));
+        *result = Fail(*result, "scales0[" + std::to_string(k) + "] must be finite and > 0, got " +
+                                    std::to_string(scales0[k]));
+        return false;
       }
     }
   }
-  std::vector<StationData> data;
-  data.reserve(n);
+  data->reserve(n);
   for (const Station& s : stations) {
-    data.push_back(MakeStationData(s, setup));
+    data->push_back(MakeStationData(s, setup));
     if (unknown_scale) {
-      data.back().scale_index = static_cast<int>(
+      data->back().scale_index = static_cast<int>(
           std::lower_bound(segment_ids.begin(), segment_ids.end(), s.segment) -
           segment_ids.begin());
     }
   }
+  return true;
+}
 
-  const int num_scales = static_cast<int>(scales0.size());
-  Problem problem(std::move(data), num_scales, options);
-  Eigen::Isometry3d X = X0;
-  Eigen::Isometry3d Z = InitialZ(problem.data(), X0, scales0);
-  std::vector<double> scales = scales0;
-  result.Z = Z;
+// The estimate Levenberg-Marquardt moves.
+struct Estimate {
+  Eigen::Isometry3d X;
+  Eigen::Isometry3d Z;
+  std::vector<double> scales;
+};
 
-  double cost = problem.Linearize(X, Z, scales);
+struct MinimizeOutcome {
+  bool ok = false;
+  bool converged = false;
+  int iterations = 0;
+  double cost = 0.0;
+  std::string message;  // why it failed
+};
+
+// Levenberg-Marquardt with Nielsen's damping update from *estimate, under the problem's
+// current noise. The step is measured in units of each parameter's own scale (the square
+// root of its normal-matrix diagonal), so that the stopping rule does not depend on the
+// length unit.
+MinimizeOutcome Minimize(Problem* problem, const RefinementOptions& options, Estimate* estimate) {
+  MinimizeOutcome out;
+  double cost = problem->Linearize(estimate->X, estimate->Z, estimate->scales);
   if (!std::isfinite(cost)) {
+    out.message = "the station covariance is not positive definite";
+    return out;
+  }
+  Estimate trial = *estimate;
+  double lambda = kInitialDamping;
+  double nu = 2.0;
+  while (out.iterations < options.max_iterations && !out.converged) {
+    if (cost == 0.0 || problem->gradient().lpNorm<Eigen::Infinity>() == 0.0) {
+      out.converged = true;  // exactly at the optimum: nothing to solve
+      break;
+    }
+    ++out.iterations;
+    if (!problem->SolveDamped(lambda)) {
+      lambda *= nu;
+      nu *= 2.0;
+      if (lambda > kMaxDamping) {
+        out.message = "the damped normal equations have no solution";
+        return out;
+      }
+      continue;
+    }
+    const double step_norm =
+        (problem->step().cwiseProduct(problem->normal().diagonal().cwiseMax(0.0).cwiseSqrt()))
+            .lpNorm<Eigen::Infinity>();
+    trial = *estimate;
+    ApplyStep(problem->step(), &trial.X, &trial.Z, &trial.scales);
+    const double trial_cost = problem->Cost(trial.X, trial.Z, trial.scales);
+    const double decrease = cost - trial_cost;
+    if (std::isfinite(trial_cost) && decrease > 0.0) {
+      const double gain = decrease / std::max(problem->PredictedDecrease(), 1e-300);
+      lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * gain - 1.0, 3));
+      nu = 2.0;
+      *estimate = trial;
+      const bool small = decrease <= options.tolerance * cost && step_norm <= options.tolerance;
+      cost = problem->Linearize(estimate->X, estimate->Z, estimate->scales);
+      if (!std::isfinite(cost)) {
+        out.message = "a station covariance became not positive definite";
+        return out;
+      }
+      out.converged = small;
+    } else {
+      // No decrease: either the step is already below the tolerance or no step decreases
+      // the cost (it is at its rounding floor), or the model is poor and the damping grows.
+      lambda *= nu;
+      nu *= 2.0;
+      out.converged = step_norm <= options.tolerance || lambda > kMaxDamping;
+    }
+  }
+  out.ok = true;
+  out.cost = cost;
+  return out;
+}
+
+// Rounds of minimisation and noise estimation: each round re-weights the stations by the
+// noise the previous round's residuals imply, until the variances settle.
+constexpr int kMaxNoiseRounds = 8;
+constexpr double kNoiseRoundTolerance = 1e-8;  // largest relative change of a variance
+
+double LargestRelativeChange(const NoiseVariances& a, const NoiseVariances& b) {
+  double largest = 0.0;
+  for (size_t k = 0; k < a.size(); ++k) {
+    if (a[k] > 0.0) largest = std::max(largest, std::abs(std::log(b[k] / a[k])));
+  }
+  return largest;
+}
+
+// The X block of the inverse normal matrix times the variance factor sum w s / dof (none for
+// dof 0).
+bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance) {
+  const Eigen::LLT<Eigen::MatrixXd> llt(problem.normal());
+  if (llt.info() != Eigen::Success) return false;
+  const double variance_factor =
+      dof > 0 ? problem.WeightedSquaredSum() / static_cast<double>(dof) : 1.0;
+  const Eigen::MatrixXd inverse_cols =
+      llt.solve(Eigen::MatrixXd::Identity(problem.Dim(), problem.Dim()).leftCols(6));
+  *covariance = variance_factor * inverse_cols.topRows(6);
+  *covariance = 0.5 * (*covariance + covariance->transpose()).eval();
+  return true;
+}
+
+}  // namespace
+
+RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup,
+                               const Eigen::Isometry3d& X0, const std::vector<double>& scales0,
+                               const RefinementOptions& options) {
+  options.Validate();
+  RefinementResult result;
+  result.X = X0;
+  result.scales = scales0;
+  result.noise = options.noise;
+
+  std::vector<StationData> data;
+  if (!PrepareStations(stations, setup, X0, scales0, &data, &result)) return result;
+  const int n = static_cast<int>(stations.size());
+  const int num_scales = static_cast<int>(scales0.size());
+  const int dof = 6 * n - kPoseParams - num_scales;
+  Problem problem(std::move(data), num_scales, options);
+  Estimate estimate{X0, InitialZ(problem.data(), X0, scales0), scales0};
+  result.Z = estimate.Z;
+
+  if (options.estimate_noise) {
+    problem.SetNoise(InitialNoise(SampleResiduals(problem, estimate.X, estimate.Z, estimate.scales),
+                                  problem.noise()));
+  }
+  result.initial_cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales);
+  if (!std::isfinite(result.initial_cost)) {
     return Fail(result, "the station covariance is not positive definite at the seed");
   }
-  result.initial_cost = cost;
   if (problem.ScaledMinEigenvalue() < kRankTol) {
     return Fail(result,
                 "the normal matrix is singular at the seed: the stations do not determine X "
                 "(too little rotation, or all rotations about one axis)");
   }
 
-  Eigen::Isometry3d X_trial = X;
-  Eigen::Isometry3d Z_trial = Z;
-  std::vector<double> scales_trial = scales;
-  double lambda = kInitialDamping;
-  double nu = 2.0;
-  bool converged = false;
-  int iterations = 0;
-  while (iterations < options.max_iterations && !converged) {
-    if (cost == 0.0 || problem.gradient().lpNorm<Eigen::Infinity>() == 0.0) {
-      converged = true;  // exactly at the optimum: nothing to solve
-      break;
-    }
-    ++iterations;
-    if (!problem.SolveDamped(lambda)) {
-      lambda *= nu;
-      nu *= 2.0;
-      if (lambda > kMaxDamping) {
-        return Fail(result, "the damped normal equations have no solution");
-      }
-      continue;
-    }
-    const double step_norm = problem.step().lpNorm<Eigen::Infinity>();
-    X_trial = X;
-    Z_trial = Z;
-    scales_trial = scales;
-    ApplyStep(problem.step(), &X_trial, &Z_trial, &scales_trial);
-    const double trial_cost = problem.Cost(X_trial, Z_trial, scales_trial);
-    const double decrease = cost - trial_cost;
-    if (std::isfinite(trial_cost) && decrease > 0.0) {
-      const double gain = decrease / std::max(problem.PredictedDecrease(), 1e-300);
-      lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * gain - 1.0, 3));
-      nu = 2.0;
-      X = X_trial;
-      Z = Z_trial;
-      scales = scales_trial;
-      const bool small = decrease <= options.tolerance * cost && step_norm <= options.tolerance;
-      cost = problem.Linearize(X, Z, scales);
-      if (!std::isfinite(cost)) {
-        return Fail(result, "a station covariance became not positive definite");
-      }
-      converged = small;
-    } else {
-      // No decrease: either the step is already below the tolerance or no step decreases
-      // the cost (it is at its rounding floor), or the model is poor and the damping grows.
-      lambda *= nu;
-      nu *= 2.0;
-      converged = step_norm <= options.tolerance || lambda > kMaxDamping;
-    }
+  MinimizeOutcome outcome;
+  NoiseVariances noise_uncertainty{};  // variance of each estimated log-variance
+  for (int round = 0; round < kMaxNoiseRounds; ++round) {
+    RefinementOptions budget = options;  // max_iterations counts over all rounds
+    budget.max_iterations = options.max_iterations - outcome.iterations;
+    if (budget.max_iterations <= 0) break;
+    const MinimizeOutcome step = Minimize(&problem, budget, &estimate);
+    if (!step.ok) return Fail(result, step.message);
+    outcome.iterations += step.iterations;
+    outcome.converged = step.converged;
+    outcome.cost = step.cost;
+    ++result.noise_rounds;
+    if (!options.estimate_noise) break;
+    const NoiseVariances next =
+        EstimateNoise(SampleResiduals(problem, estimate.X, estimate.Z, estimate.scales),
+                      problem.noise(), static_cast<double>(dof) / (6.0 * n), &noise_uncertainty);
+    const bool settled = LargestRelativeChange(problem.noise(), next) < kNoiseRoundTolerance;
+    problem.SetNoise(next);
+    if (settled) break;
   }
+  // Linearised at the final noise, for the covariance and the statistics.
+  outcome.cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales);
 
-  result.X = X;
-  result.Z = Z;
-  result.scales = scales;
-  result.iterations = iterations;
-  result.final_cost = cost;
+  result.X = estimate.X;
+  result.Z = estimate.Z;
+  result.scales = estimate.scales;
+  result.noise = Sigmas(problem.noise());
+  result.iterations = outcome.iterations;
+  result.final_cost = outcome.cost;
   result.outliers = problem.Outliers();
   double rot_rad = 0.0;
-  problem.RmsResiduals(X, Z, scales, &rot_rad, &result.translation_m_rms);
+  problem.RmsResiduals(estimate.X, estimate.Z, estimate.scales, &rot_rad, &result.translation_m_rms);
   result.rotation_deg_rms = rot_rad * 180.0 / M_PI;
 
   if (problem.ScaledMinEigenvalue() < kRankTol) {
     return Fail(result, "the normal matrix is singular at the solution: X is not determined");
   }
-  const Eigen::LLT<Eigen::MatrixXd> llt(problem.normal());
-  if (llt.info() != Eigen::Success) {
+  int covariance_dof = dof;
+  if (options.estimate_noise) {
+    // The covariance predicts the error of X given the noise, which itself was estimated
+    // from a few dozen residuals: with relative uncertainty v_k on variance k the error
+    // exceeds the plug-in prediction by about 1 + v_k (E[sigma^2 / sigma_hat^2]), so each
+    // variance is inflated by that before the covariance is formed. The estimated noise
+    // already sets the level: no variance factor on top.
+    NoiseVariances inflated = problem.noise();
+    for (size_t k = 0; k < inflated.size(); ++k) inflated[k] *= 1.0 + noise_uncertainty[k];
+    problem.SetNoise(inflated);
+    problem.Linearize(estimate.X, estimate.Z, estimate.scales);
+    covariance_dof = 0;
+  }
+  if (!XCovariance(problem, covariance_dof, &result.covariance)) {
     return Fail(result, "the normal matrix is not positive definite at the solution");
   }
-  const int dof = 6 * static_cast<int>(n) - kPoseParams - num_scales;
-  const double variance_factor = problem.WeightedSquaredSum() / static_cast<double>(dof);
-  const Eigen::MatrixXd inverse_cols =
-      llt.solve(Eigen::MatrixXd::Identity(problem.Dim(), problem.Dim()).leftCols(6));
-  result.covariance = variance_factor * inverse_cols.topRows(6);
-  result.covariance = 0.5 * (result.covariance + result.covariance.transpose()).eval();
 
   std::ostringstream os;
-  if (converged) {
+  if (outcome.converged) {
     result.status = RefinementResult::Status::kConverged;
-    os << "converged after " << iterations << " iterations";
+    os << "converged after " << outcome.iterations << " iterations";
   } else {
     result.status = RefinementResult::Status::kMaxIterations;
     os << "stopped after max_iterations = " << options.max_iterations
        << " before the tolerance was met";
   }
+  if (options.estimate_noise) os << " in " << result.noise_rounds << " noise round(s)";
   os << "; cost " << result.initial_cost << " -> " << result.final_cost << ", " << result.outliers
      << " outlier station(s)";
   result.message = os.str();

@@ -370,7 +370,11 @@ TEST_CASE("Robust losses reject gross outlier stations", "[refinement]") {
   const Eigen::Isometry3d X0 = ParkSeed(data.stations, Setup::kEyeInHand);
   INFO("seed " << seed);
 
+  // The losses are judged with the noise given: estimated from residuals that a far seed and
+  // the outliers dominate, it would be inflated until the outliers fit (CalibrateStations
+  // screens stations by consensus before it estimates the noise).
   RefinementOptions options;
+  options.estimate_noise = false;
   options.loss = RefinementOptions::Loss::kNone;
   const RefinementResult plain = RefineHandEye(data.stations, Setup::kEyeInHand, X0, {}, options);
   REQUIRE(plain.usable());

@@ -115,12 +115,19 @@ struct SolverOptions {
   double min_axis_spread_rad = 1e-4;
   double axis_snr = 10.0;
   /// Pure translations: the translation directions span a plane when the second
-  /// eigenvalue of sum t_B t_B^T exceeds this fraction of the largest.
+  /// eigenvalue of sum t_B t_B^T exceeds this fraction of the largest (and see
+  /// min_translation_f).
   double min_translation_spread = 1e-2;
-  /// Pure rotations: RMS hand translation |t_A| below this, metres (hand poses are metric in
-  /// both scale modes). Below it the hand translations carry no usable metric information:
-  /// with unknown scale, translation and scale are then reported undetermined.
-  double pure_rotation_max_translation_m = 0.005;
+  /// Pure translations count only when the camera translations follow the hand's: the F
+  /// statistic of t_A = lambda R t_B (R and lambda fitted) against the residual variance,
+  /// deflated for the reuse of stations by all-pairs data, must reach this. Noise around a
+  /// robot that did not move gives about 1.
+  double min_translation_f = 20.0;
+  /// Pure rotations: the RMS hand translation |t_A| is below this multiple of the RMS
+  /// residual of the translation rows at the two-step rotation (a ratio, so free of the
+  /// length unit). Below it the hand translations carry no usable metric information: with
+  /// unknown scale, translation and scale are then reported undetermined.
+  double pure_rotation_translation_snr = 3.0;
   /// One rotation axis: the translations fix the rotation psi about the axis (eqs. 16-19)
   /// only when the screw axes of the motions are distinct parallel lines. When the standard
   /// deviation of psi, estimated from the translation residuals (inflated for the reuse of

@@ -14,10 +14,11 @@ namespace handeye::core {
 /// Per-pose measurement noise (1 sigma), used to weight the station residuals. Rotation noise
 /// is modelled as isotropic in the tangent space (R Exp(n), n ~ N(0, sigma^2 I)); noise added
 /// to Rodrigues components, as in the OpenCV protocol, is close to that for angles well below
-/// pi. Translation noise is isotropic in the pose's parent frame; camera_trans_m is in metres
-/// also in unknown-scale mode. With kNone only the ratios between the four numbers matter for
-/// the estimate; the absolute level also places the robust-loss threshold (loss_scale). The
-/// overall level is re-estimated from the residuals for the covariance.
+/// pi. Translation noise is isotropic in the pose's parent frame, in the robot poses' length
+/// unit (the _m names: metres when the poses are in metres); camera_trans_m is in that unit
+/// also in unknown-scale mode. With estimate_noise (the default) these are a prior: only the
+/// ratio of the two rotation and of the two translation components is used, and only where
+/// the residuals cannot tell them apart; a zero component stays zero.
 struct PoseNoise {
   double robot_rot_rad = 0.001;
   double robot_trans_m = 0.001;
@@ -31,8 +32,17 @@ struct RefinementOptions {
   /// Robust-loss threshold in sigmas on the RMS component of the whitened 6-vector residual,
   /// sqrt(|r_w|^2 / 6): the loss departs from least squares where |r_w|^2 > 6 loss_scale^2.
   double loss_scale = 3.0;
-  int max_iterations = 50;
-  /// Stops when the relative cost decrease and the step norm fall below this.
+  /// Estimate the noise components from the residuals (variance components by Fisher
+  /// scoring, alternated with the minimisation) instead of trusting `noise`: the weighting and
+  /// the covariance then follow the data, whatever their length unit and noise ratio. What
+  /// the residuals determine: the rotation and the translation level, and robot against
+  /// camera rotation noise through the lever arm of the target when the stations vary it;
+  /// robot and camera translation noise are never told apart and keep the ratio of `noise`.
+  bool estimate_noise = true;
+  /// Levenberg-Marquardt iterations in all, over the rounds of noise estimation.
+  int max_iterations = 100;
+  /// Stops when the relative cost decrease and the step, each parameter measured in the
+  /// square root of its normal-matrix diagonal (so free of units), fall below this.
   double tolerance = 1e-10;
   PoseNoise noise;
   /// Throws std::invalid_argument naming the offending field.
@@ -67,6 +77,10 @@ struct RefinementResult {
   Matrix6d covariance = Matrix6d::Zero();
   double rotation_deg_rms = 0.0;    ///< camera-pose rotation residual over stations
   double translation_m_rms = 0.0;   ///< camera-pose translation residual over stations, metres
+  /// The noise model of the final weighting: estimated (RefinementOptions::estimate_noise) or
+  /// as given; translation components in the poses' length unit.
+  PoseNoise noise;
+  int noise_rounds = 0;
   int iterations = 0;
   int outliers = 0;  ///< stations whose robust weight fell below 0.5
   /// sum_i rho(|r_w,i|^2) at the seed and at the solution (rho: the robust loss, identity for

@@ -1,0 +1,367 @@
+#include "handeye/core/calibration.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+#include <utility>
+
+#include "handeye/core/lie.h"
+
+namespace handeye::core {
+
+namespace {
+
+// Rounds of refit and re-test before the station set is taken as it stands.
+constexpr int kMaxScreeningRounds = 6;
+
+std::string Number(double v, int digits = 3) {
+  std::ostringstream os;
+  os.precision(digits);
+  os << v;
+  return os.str();
+}
+
+std::vector<Station> Subset(const std::vector<Station>& stations, const std::vector<int>& used) {
+  std::vector<Station> out;
+  out.reserve(used.size());
+  for (int i : used) out.push_back(stations[static_cast<size_t>(i)]);
+  return out;
+}
+
+// The linear solution on a subset of the stations, with the estimator that holds its blocks
+// (for diagnostics of other estimates on the same pairs). The per-pair gate is off: the
+// station screening replaces it.
+struct LinearStage {
+  explicit LinearStage(const EstimatorOptions& options) : estimator(options) {}
+  IncrementalEstimator estimator;
+  HandEyeSolution solution;
+};
+
+LinearStage SolveLinear(const std::vector<Station>& stations, const std::vector<int>& used,
+                        Setup setup, const CalibrationOptions& options, LinearMethod method) {
+  EstimatorOptions eo;
+  eo.solver = options.solver;
+  eo.solver.method = method;
+  eo.gate_enabled = false;
+  LinearStage stage(eo);
+  if (options.pairs == PairPolicy::kAll) {
+    for (int i : used) stage.estimator.AddStation(stations[static_cast<size_t>(i)], setup);
+  } else {
+    for (size_t k = 0; k + 1 < used.size(); ++k) {
+      const Station& a = stations[static_cast<size_t>(used[k])];
+      const Station& b = stations[static_cast<size_t>(used[k + 1])];
+      if (a.segment == b.segment) stage.estimator.AddPair(MakePair(setup, a, b));
+    }
+  }
+  stage.solution = stage.estimator.Solve();
+  return stage;
+}
+
+// The whitened squared residual of every station against a refinement fitted to `used`
+// (stations of a segment without a fitted scale get infinity), with the rotation angle and
+// translation norm of the residual for messages.
+struct StationTest {
+  std::vector<double> squared;  // r^T S^-1 r
+  std::vector<double> rotation_rad;
+  std::vector<double> translation;
+};
+
+StationTest TestStations(const std::vector<Station>& stations, const std::vector<int>& used,
+                         Setup setup, bool known_scale, const RefinementResult& fit) {
+  std::map<int, double> scale_of_segment;
+  if (!known_scale) {
+    std::vector<int> ids;
+    for (int i : used) ids.push_back(stations[static_cast<size_t>(i)].segment);
+    std::sort(ids.begin(), ids.end());
+    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+    for (size_t k = 0; k < ids.size() && k < fit.scales.size(); ++k) scale_of_segment[ids[k]] = fit.scales[k];
+  }
+  StationTest test;
+  for (const Station& s : stations) {
+    double scale = 1.0;
+    if (!known_scale) {
+      const auto it = scale_of_segment.find(s.segment);
+      if (it == scale_of_segment.end()) {
+        test.squared.push_back(std::numeric_limits<double>::infinity());
+        test.rotation_rad.push_back(std::numeric_limits<double>::quiet_NaN());
+        test.translation.push_back(std::numeric_limits<double>::quiet_NaN());
+        continue;
+      }
+      scale = it->second;
+    }
+    const StationResidual r = EvaluateStationResidual(s, setup, fit.X, fit.Z, scale, fit.noise);
+    const Eigen::LLT<Matrix6d> llt(r.covariance);
+    const double squared = llt.info() == Eigen::Success
+                               ? r.residual.dot(llt.solve(r.residual))
+                               : std::numeric_limits<double>::infinity();
+    test.squared.push_back(std::isfinite(squared) ? squared : std::numeric_limits<double>::infinity());
+    test.rotation_rad.push_back(r.residual.head<3>().norm());
+    test.translation.push_back(r.residual.tail<3>().norm());
+  }
+  return test;
+}
+
+// Step 1: the stations that agree with the consensus (all of them when screening is off or
+// there are too few stations to outvote one).
+std::vector<int> ScreenByConsensus(const std::vector<Station>& stations, Setup setup,
+                                   const CalibrationOptions& options, ConsensusResult* consensus,
+                                   std::vector<std::string>* notes) {
+  std::vector<int> used;
+  const bool screen = options.screening.enabled &&
+                      static_cast<int>(stations.size()) >= options.screening.min_stations;
+  if (screen) {
+    SolverOptions solver = options.solver;
+    solver.method = LinearMethod::kJoint;
+    *consensus = FindConsensus(stations, setup, solver, options.screening);
+    if (!consensus->ok) notes->push_back("station screening skipped: " + consensus->message);
+  }
+  for (size_t i = 0; i < stations.size(); ++i) {
+    if (!consensus->ok || consensus->inlier[i]) used.push_back(static_cast<int>(i));
+  }
+  return used;
+}
+
+// Step 3: robust then plain maximum likelihood, with the station test between fits.
+struct FitOutcome {
+  std::vector<int> used;
+  LinearStage linear;
+  RefinementResult fit;
+  bool refined = false;
+  StationTest test;
+  double threshold = 0.0;
+};
+
+FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
+                      const CalibrationOptions& options, std::vector<int> used,
+                      LinearMethod linear_method, std::vector<std::string>* notes) {
+  const bool screen = options.screening.enabled &&
+                      static_cast<int>(stations.size()) >= options.screening.min_stations;
+  const double n = static_cast<double>(stations.size());
+  FitOutcome out{used, SolveLinear(stations, used, setup, options, linear_method), {}, false, {}, 0.0};
+  out.threshold = ChiSquareQuantile(1.0 - options.screening.outlier_probability / n, 6);
+  for (int round = 0; round < kMaxScreeningRounds; ++round) {
+    if (out.linear.solution.status != HandEyeSolution::Status::kFull) return out;
+    // The refinement is seeded by the joint solution, whatever is reported.
+    const HandEyeSolution seed =
+        linear_method == LinearMethod::kJoint
+            ? out.linear.solution
+            : SolveLinear(stations, out.used, setup, options, LinearMethod::kJoint).solution;
+    RefinementOptions ro = options.refinement;
+    if (screen) ro.loss = round == 0 ? RefinementOptions::Loss::kCauchy : RefinementOptions::Loss::kNone;
+    const RefinementResult fit =
+        RefineHandEye(Subset(stations, out.used), setup, seed.X, seed.scales, ro);
+    if (!fit.usable()) {
+      notes->push_back("refinement failed: " + fit.message);
+      return out;
+    }
+    out.fit = fit;
+    out.refined = true;
+    if (!screen) return out;
+    out.test = TestStations(stations, out.used, setup, options.solver.known_scale, fit);
+    std::vector<int> next;
+    for (size_t i = 0; i < stations.size(); ++i) {
+      if (out.test.squared[i] <= out.threshold) next.push_back(static_cast<int>(i));
+    }
+    const bool plain = ro.loss == RefinementOptions::Loss::kNone;
+    if (next == out.used && plain) return out;
+    if (next.size() < 3) {
+      notes->push_back("station test left fewer than 3 stations; kept the previous set");
+      return out;
+    }
+    out.used = std::move(next);
+    out.linear = SolveLinear(stations, out.used, setup, options, linear_method);
+  }
+  notes->push_back("station set did not settle after " + std::to_string(kMaxScreeningRounds) +
+                   " rounds of refit and test");
+  return out;
+}
+
+std::vector<RejectedStation> Rejections(const std::vector<Station>& stations,
+                                        const std::vector<int>& used,
+                                        const ConsensusResult& consensus, const FitOutcome& fit) {
+  std::vector<RejectedStation> rejected;
+  size_t k = 0;
+  for (size_t i = 0; i < stations.size(); ++i) {
+    if (k < used.size() && used[k] == static_cast<int>(i)) {
+      ++k;
+      continue;
+    }
+    RejectedStation r;
+    r.index = static_cast<int>(i);
+    r.utime = stations[i].utime;
+    if (fit.refined && i < fit.test.squared.size()) {
+      r.reason = "whitened residual " + Number(fit.test.squared[i]) +
+                 " above the chi-square(6) threshold " + Number(fit.threshold) + " (rotation " +
+                 Number(fit.test.rotation_rad[i] * 180.0 / M_PI) + " deg, translation " +
+                 Number(fit.test.translation[i]) + " off the fitted model)";
+    } else if (consensus.ok) {
+      r.reason = "disagrees with the consensus of the other stations (rotation " +
+                 Number(consensus.rotation_residual_rad[i] * 180.0 / M_PI) + " deg, translation " +
+                 Number(consensus.translation_residual[i]) + "; robust sigma " +
+                 Number(consensus.rotation_sigma_rad * 180.0 / M_PI) + " deg, " +
+                 Number(consensus.translation_sigma) + ")";
+    } else {
+      r.reason = "left out by the station screening";
+    }
+    rejected.push_back(std::move(r));
+  }
+  return rejected;
+}
+
+// RMS camera-to-target distance over the used stations, metric (after the scale).
+double CameraDistance(const std::vector<Station>& stations, const std::vector<int>& used,
+                      const HandEyeSolution& sol) {
+  double sum = 0.0;
+  for (int i : used) sum += stations[static_cast<size_t>(i)].T_cam_ref.translation().squaredNorm();
+  const double scale = sol.scales.empty() ? 1.0 : sol.scales.front();
+  return used.empty() ? 0.0 : scale * std::sqrt(sum / static_cast<double>(used.size()));
+}
+
+void Downgrade(HandEyeSolution* sol, HandEyeSolution::Status status, const std::string& why,
+               std::vector<std::string>* notes) {
+  if (status == HandEyeSolution::Status::kInsufficient ||
+      sol->status == HandEyeSolution::Status::kFull) {
+    sol->status = status;
+  }
+  if (status == HandEyeSolution::Status::kInsufficient) sol->observability.rotation = false;
+  if (status != HandEyeSolution::Status::kFull) {
+    sol->observability.translation = TranslationObservability::kNone;
+  }
+  notes->push_back(why);
+}
+
+// Step 4: the status test.
+void JudgeStatus(const std::vector<Station>& stations, const Calibration& cal,
+                 const CalibrationOptions& options, HandEyeSolution* sol,
+                 std::vector<std::string>* notes) {
+  if (sol->status == HandEyeSolution::Status::kInsufficient) return;
+  const StatusBounds& b = options.bounds;
+  const double n = static_cast<double>(stations.size());
+  const double rejected_fraction = n > 0.0 ? static_cast<double>(cal.rejected.size()) / n : 0.0;
+  if (rejected_fraction > b.max_rejected_fraction) {
+    Downgrade(sol, HandEyeSolution::Status::kInsufficient,
+              "no clear consensus: " + std::to_string(cal.rejected.size()) + " of " +
+                  std::to_string(stations.size()) + " stations rejected (bound " +
+                  Number(100.0 * b.max_rejected_fraction) + " %)",
+              notes);
+    return;
+  }
+  const double distance = CameraDistance(stations, cal.used, *sol);
+  if (cal.refined) {
+    const PoseNoise& e = cal.noise;
+    const double rot_noise = std::hypot(e.robot_rot_rad, e.camera_rot_rad);
+    const double trans_noise = std::hypot(e.robot_trans_m, e.camera_trans_m);
+    if (!(rot_noise <= b.max_rotation_noise_rad)) {
+      Downgrade(sol, HandEyeSolution::Status::kInsufficient,
+                "the stations do not fit one rigid X: estimated rotation noise " +
+                    Number(rot_noise * 180.0 / M_PI) + " deg per pose (bound " +
+                    Number(b.max_rotation_noise_rad * 180.0 / M_PI) + " deg)",
+                notes);
+      return;
+    }
+    if (!(trans_noise <= b.max_translation_noise_fraction * distance)) {
+      Downgrade(sol, HandEyeSolution::Status::kInsufficient,
+                "the stations do not fit one rigid X: estimated translation noise " +
+                    Number(trans_noise) + " per pose, " + Number(100.0 * trans_noise / distance) +
+                    " % of the camera distance (bound " +
+                    Number(100.0 * b.max_translation_noise_fraction) + " %)",
+                notes);
+      return;
+    }
+  }
+  const Matrix6d& C = sol->covariance;
+  const double rot_std = std::sqrt(std::max(0.0, C.topLeftCorner<3, 3>().trace()));
+  const double trans_std = std::sqrt(std::max(0.0, C.bottomRightCorner<3, 3>().trace()));
+  if (sol->observability.rotation && !(rot_std <= b.max_rotation_std_rad)) {
+    Downgrade(sol, HandEyeSolution::Status::kInsufficient,
+              "rotation not determined: predicted 1-sigma " + Number(rot_std * 180.0 / M_PI) +
+                  " deg (bound " + Number(b.max_rotation_std_rad * 180.0 / M_PI) + " deg)",
+              notes);
+    return;
+  }
+  if (sol->observability.translation != TranslationObservability::kNone &&
+      !(trans_std <= b.max_translation_std_fraction * distance)) {
+    Downgrade(sol, HandEyeSolution::Status::kPartial,
+              "translation not determined: predicted 1-sigma " + Number(trans_std) + ", " +
+                  Number(100.0 * trans_std / distance) + " % of the camera distance (bound " +
+                  Number(100.0 * b.max_translation_std_fraction) + " %)",
+              notes);
+  }
+}
+
+LinearMethod LinearMethodOf(CalibrationMethod m) {
+  return m == CalibrationMethod::kTwoStep ? LinearMethod::kTwoStep : LinearMethod::kJoint;
+}
+
+}  // namespace
+
+void StatusBounds::Validate() const {
+  auto positive = [](double v, const char* name) {
+    if (!(v > 0.0) || !std::isfinite(v)) {
+      throw std::invalid_argument(std::string("bounds.") + name + " must be > 0, got " +
+                                  std::to_string(v));
+    }
+  };
+  positive(max_rotation_std_rad, "max_rotation_std_rad");
+  positive(max_translation_std_fraction, "max_translation_std_fraction");
+  positive(max_rotation_noise_rad, "max_rotation_noise_rad");
+  positive(max_translation_noise_fraction, "max_translation_noise_fraction");
+  if (!(max_rejected_fraction >= 0.0 && max_rejected_fraction < 1.0)) {
+    throw std::invalid_argument("bounds.max_rejected_fraction must be in [0, 1), got " +
+                                std::to_string(max_rejected_fraction));
+  }
+}
+
+void CalibrationOptions::Validate() const {
+  solver.Validate();
+  refinement.Validate();
+  screening.Validate();
+  bounds.Validate();
+}
+
+Calibration CalibrateStations(const std::vector<Station>& stations, Setup setup,
+                              const CalibrationOptions& options) {
+  options.Validate();
+  Calibration cal;
+  ConsensusResult consensus;
+  const std::vector<int> agreeing = ScreenByConsensus(stations, setup, options, &consensus, &cal.notes);
+  const LinearMethod linear_method = LinearMethodOf(options.method);
+  FitOutcome fit = FitAndTest(stations, setup, options, agreeing, linear_method, &cal.notes);
+
+  cal.used = fit.used;
+  cal.rejected = Rejections(stations, cal.used, consensus, fit);
+  cal.pairs_used = fit.linear.estimator.counters().accepted;
+  cal.refined = fit.refined;
+  cal.refinement = fit.fit;
+  cal.noise = fit.refined ? fit.fit.noise : options.refinement.noise;
+  HandEyeSolution& sol = cal.solution;
+  sol = fit.linear.solution;
+  cal.method = ToString(linear_method);
+  if (options.method == CalibrationMethod::kRefined && fit.refined) {
+    sol.X = fit.fit.X;
+    sol.scales = fit.fit.scales;
+    UpdateDiagnostics(fit.linear.estimator.accumulator(), fit.linear.estimator.options().solver, &sol);
+    sol.covariance = fit.fit.covariance;
+    cal.method = "refined";
+  } else if (options.method == CalibrationMethod::kRefined &&
+             sol.status != HandEyeSolution::Status::kFull) {
+    cal.notes.push_back("not refined (the motions do not determine X fully)");
+  }
+  JudgeStatus(stations, cal, options, &sol, &cal.notes);
+  for (const std::string& note : cal.notes) sol.message += "; " + note;
+  return cal;
+}
+
+const char* ToString(CalibrationMethod m) {
+  switch (m) {
+    case CalibrationMethod::kRefined: return "refined";
+    case CalibrationMethod::kJoint: return "joint";
+    case CalibrationMethod::kTwoStep: return "two-step";
+  }
+  return "unknown";
+}
+
+}  // namespace handeye::core
