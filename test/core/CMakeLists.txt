@@ -4,6 +4,7 @@ add_executable(handeye_core_tests
   station_pairs_test.cpp
   refinement_test.cpp
   hand_eye_solver_test.cpp
+  calibration_test.cpp
 )
 target_link_libraries(handeye_core_tests PRIVATE handeye_test_support handeye::warnings)
 catch_discover_tests(handeye_core_tests TEST_PREFIX "core/")

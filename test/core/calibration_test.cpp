@@ -1,0 +1,284 @@
+#include "handeye/core/calibration.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include <catch2/catch.hpp>
+#include <Eigen/Cholesky>
+
+#include "handeye/core/lie.h"
+#include "handeye/core/station_screening.h"
+#include "handeye/core/synthetic.h"
+#include "support/matchers.h"
+
+namespace handeye::core {
+namespace {
+
+using test::IsometryNear;
+using test::RotationError;
+using test::TranslationError;
+
+constexpr double kDeg = M_PI / 180.0;
+// Exact data: every step is a linear solve or a converged LM on exact residuals.
+constexpr double kExactTol = 1e-8;
+
+SyntheticDataset Protocol(uint64_t seed, int stations = 15) {
+  ProtocolOptions po;
+  po.stations = stations;
+  return MakeProtocolDataset(po, seed);
+}
+
+// The data set without the stations in `drop`.
+std::vector<Station> Without(const std::vector<Station>& stations, const std::vector<int>& drop) {
+  std::vector<Station> out;
+  for (size_t i = 0; i < stations.size(); ++i) {
+    if (std::find(drop.begin(), drop.end(), static_cast<int>(i)) == drop.end()) out.push_back(stations[i]);
+  }
+  return out;
+}
+
+std::vector<int> RejectedIndices(const Calibration& c) {
+  std::vector<int> out;
+  for (const RejectedStation& r : c.rejected) out.push_back(r.index);
+  return out;
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+// Normalised estimation error squared of X against the truth under the reported covariance:
+// X_true = X Exp(d) with the refinement's right perturbation (R Exp(w), t + R v).
+double Nees(const Eigen::Isometry3d& X, const Eigen::Isometry3d& truth, const Matrix6d& cov) {
+  Vector6d d;
+  d.head<3>() = LogSO3(X.linear().transpose() * truth.linear());
+  d.tail<3>() = X.linear().transpose() * (truth.translation() - X.translation());
+  return d.dot(cov.ldlt().solve(d));
+}
+
+TEST_CASE("chi-square quantiles match tabulated values", "[calibration]") {
+  // Tabulated: chi2(6) 0.99 = 16.8119, 0.999 = 22.4577; chi2(2) 0.95 = 5.9915;
+  // chi2(3) 0.99 = 11.3449 (Wilson-Hilferty within 1 %).
+  CHECK(ChiSquareQuantile(0.99, 6) == Approx(16.8119).epsilon(1e-5));
+  CHECK(ChiSquareQuantile(0.999, 6) == Approx(22.4577).epsilon(1e-5));
+  CHECK(ChiSquareQuantile(0.95, 2) == Approx(5.9915).epsilon(1e-4));
+  CHECK(ChiSquareQuantile(0.99, 3) == Approx(11.3449).epsilon(1e-2));
+  CHECK_THROWS_AS(ChiSquareQuantile(1.0, 6), std::invalid_argument);
+}
+
+TEST_CASE("exact data calibrates to the truth with no station rejected", "[calibration]") {
+  const uint64_t seed = GENERATE(range(1, 6));
+  SyntheticDataset data = Protocol(seed);
+  data.stations = data.truth;
+  for (CalibrationMethod m :
+       {CalibrationMethod::kRefined, CalibrationMethod::kJoint, CalibrationMethod::kTwoStep}) {
+    CalibrationOptions options;
+    options.method = m;
+    const Calibration c = CalibrateStations(data.stations, data.setup, options);
+    INFO(ToString(m) << ": " << c.solution.message);
+    CHECK(c.solution.status == HandEyeSolution::Status::kFull);
+    CHECK(c.rejected.empty());
+    CHECK_THAT(c.solution.X, IsometryNear(data.X, kExactTol, kExactTol));
+  }
+}
+
+enum class Corruption { kRobotShift, kCameraTurn };
+
+// Corrupts station i: its robot x translation shifted by `amount` (metres), or its camera
+// rotation turned by `amount` (rad) about the camera's optical axis.
+void Corrupt(Station* s, Corruption kind, double amount) {
+  if (kind == Corruption::kRobotShift) {
+    s->T_base_ee.translation().x() += amount;
+  } else {
+    s->T_cam_ref.linear() = ExpSO3(Eigen::Vector3d(0.0, 0.0, amount)) * s->T_cam_ref.linear();
+  }
+}
+
+// Errors of the calibration of corrupted data and of the same data without the corrupted
+// stations, over seeds.
+struct ErrorsAgainstClean {
+  std::vector<double> rot, rot_clean, trans, trans_clean;
+
+  // Calibrates both and records their errors; returns the calibration of the corrupted data.
+  Calibration Add(const SyntheticDataset& data, const std::vector<int>& bad) {
+    const Calibration c = CalibrateStations(data.stations, data.setup, CalibrationOptions{});
+    const Calibration clean =
+        CalibrateStations(Without(data.stations, bad), data.setup, CalibrationOptions{});
+    rot.push_back(RotationError(c.solution.X, data.X));
+    rot_clean.push_back(RotationError(clean.solution.X, data.X));
+    trans.push_back(TranslationError(c.solution.X, data.X));
+    trans_clean.push_back(TranslationError(clean.solution.X, data.X));
+    return c;
+  }
+  double RotationRatio() const { return Median(rot) / Median(rot_clean); }
+  double TranslationRatio() const { return Median(trans) / Median(trans_clean); }
+};
+
+TEST_CASE("one grossly wrong station is named, left out, and does not move the result",
+          "[calibration]") {
+  const auto [kind, amount] = GENERATE(table<Corruption, double>({
+      {Corruption::kRobotShift, 0.3},
+      {Corruption::kRobotShift, 2.0},
+      {Corruption::kRobotShift, 1e6},
+      {Corruption::kCameraTurn, 30.0 * kDeg},
+  }));
+  int exact_rejections = 0;
+  constexpr int kSeeds = 20;
+  ErrorsAgainstClean errors;
+  for (uint64_t seed = 1; seed <= kSeeds; ++seed) {
+    SyntheticDataset data = Protocol(seed);
+    const int bad = static_cast<int>(seed % 15);
+    Corrupt(&data.stations[static_cast<size_t>(bad)], kind, amount);
+    const Calibration c = errors.Add(data, {bad});
+    INFO("seed " << seed << ": " << c.solution.message);
+    REQUIRE(c.solution.status == HandEyeSolution::Status::kFull);
+    const std::vector<int> rejected = RejectedIndices(c);
+    CHECK(std::find(rejected.begin(), rejected.end(), bad) != rejected.end());
+    if (rejected == std::vector<int>{bad}) ++exact_rejections;
+  }
+  // Good stations are rejected at the test's false-alarm rate (1 % per set), so nearly
+  // every set loses exactly the corrupted station, and the result is the clean one.
+  CHECK(exact_rejections >= kSeeds - 2);
+  CHECK(errors.RotationRatio() <= 1.1);
+  CHECK(errors.TranslationRatio() <= 1.1);
+}
+
+TEST_CASE("three gross outliers among 15 stations are all left out", "[calibration]") {
+  ErrorsAgainstClean errors;
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    SyntheticDataset data = Protocol(seed);
+    const std::vector<int> bad = {1, 7, 12};
+    Corrupt(&data.stations[1], Corruption::kRobotShift, 0.5);
+    Corrupt(&data.stations[7], Corruption::kCameraTurn, 30.0 * kDeg);
+    Corrupt(&data.stations[12], Corruption::kRobotShift, -1e3);
+    const Calibration c = errors.Add(data, bad);
+    INFO("seed " << seed << ": " << c.solution.message);
+    REQUIRE(c.solution.status == HandEyeSolution::Status::kFull);
+    const std::vector<int> rejected = RejectedIndices(c);
+    for (int b : bad) CHECK(std::find(rejected.begin(), rejected.end(), b) != rejected.end());
+  }
+  CHECK(errors.RotationRatio() <= 1.25);
+  CHECK(errors.TranslationRatio() <= 1.25);
+}
+
+TEST_CASE("a mildly wrong station moves the result little", "[calibration]") {
+  ErrorsAgainstClean errors;
+  for (uint64_t seed = 1; seed <= 40; ++seed) {
+    SyntheticDataset data = Protocol(seed);
+    const int bad = static_cast<int>(seed % 15);
+    Corrupt(&data.stations[static_cast<size_t>(bad)], Corruption::kRobotShift, 0.05);
+    errors.Add(data, {bad});
+  }
+  INFO("median error ratios: rotation " << errors.RotationRatio() << ", translation "
+                                        << errors.TranslationRatio());
+  CHECK(errors.RotationRatio() <= 1.35);
+  CHECK(errors.TranslationRatio() <= 1.35);
+}
+
+TEST_CASE("the same data in millimetres give the same rotation and 1000x the translation",
+          "[calibration][units]") {
+  const uint64_t seed = GENERATE(range(1, 6));
+  const SyntheticDataset data = Protocol(seed);
+  std::vector<Station> mm = data.stations;
+  for (Station& s : mm) {
+    s.T_base_ee.translation() *= 1000.0;
+    s.T_cam_ref.translation() *= 1000.0;
+  }
+  for (CalibrationMethod m :
+       {CalibrationMethod::kRefined, CalibrationMethod::kJoint, CalibrationMethod::kTwoStep}) {
+    CalibrationOptions options;
+    options.method = m;
+    const Calibration a = CalibrateStations(data.stations, data.setup, options);
+    const Calibration b = CalibrateStations(mm, data.setup, options);
+    INFO(ToString(m) << ": " << a.solution.message << " / " << b.solution.message);
+    REQUIRE(a.solution.status == b.solution.status);
+    CHECK(RotationError(a.solution.X, b.solution.X) <= 1e-3 * kDeg);
+    const Eigen::Vector3d t_a = a.solution.X.translation();
+    const Eigen::Vector3d t_b = b.solution.X.translation() / 1000.0;
+    CHECK((t_a - t_b).norm() <= 1e-4 * t_a.norm());
+    CHECK(RejectedIndices(a) == RejectedIndices(b));
+  }
+}
+
+// The covariance is calibrated: over seeded trials the mean NEES is close to 6, and the
+// truth lies within the chi-square(6) 99 % ellipsoid in at least 95 % of the runs.
+TEST_CASE("the published covariance is calibrated at any noise level and ratio",
+          "[calibration][covariance]") {
+  const auto [rot_factor, trans_factor] = GENERATE(table<double, double>({
+      {1.0, 1.0},
+      {0.1, 1.0},
+      {1.0, 0.1},
+      {0.25, 0.25},
+      {4.0, 4.0},
+  }));
+  constexpr int kTrials = 150;
+  const double inside_bound = ChiSquareQuantile(0.99, 6);
+  double nees_sum = 0.0;
+  int inside = 0;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    ProtocolOptions po;
+    po.stations = 15;
+    po.robot_rot_noise_rad *= rot_factor;
+    po.camera_rot_noise_rad *= rot_factor;
+    po.robot_trans_noise_m *= trans_factor;
+    po.camera_trans_noise_m *= trans_factor;
+    const SyntheticDataset data = MakeProtocolDataset(po, 1000 + static_cast<uint64_t>(trial));
+    const Calibration c = CalibrateStations(data.stations, data.setup, CalibrationOptions{});
+    REQUIRE(c.solution.status == HandEyeSolution::Status::kFull);
+    const double nees = Nees(c.solution.X, data.X, c.solution.covariance);
+    nees_sum += nees;
+    if (nees <= inside_bound) ++inside;
+  }
+  const double mean_nees = nees_sum / kTrials;
+  INFO("rotation noise x" << rot_factor << ", translation noise x" << trans_factor
+                          << ": mean NEES " << mean_nees << ", inside " << inside << " / " << kTrials);
+  CHECK(mean_nees >= 4.5);
+  CHECK(mean_nees <= 8.0);
+  CHECK(inside >= 0.95 * kTrials);
+}
+
+TEST_CASE("a robot that never moves is insufficient, not pure translation", "[calibration]") {
+  // Every station at the same pose, measured with the protocol's noise.
+  ProtocolOptions po;
+  po.stations = 15;
+  const SyntheticDataset base = MakeProtocolDataset(po, 7);
+  std::vector<Station> still;
+  uint64_t state = 99;
+  for (int i = 0; i < 15; ++i) {
+    Station s = base.truth.front();
+    s.utime = i * 1'000'000;
+    const Eigen::Vector3d w(StandardNormal(&state), StandardNormal(&state), StandardNormal(&state));
+    const Eigen::Vector3d v(StandardNormal(&state), StandardNormal(&state), StandardNormal(&state));
+    s.T_base_ee.linear() = s.T_base_ee.linear() * ExpSO3(0.0005 * w);
+    s.T_base_ee.translation() += 0.0005 * v;
+    still.push_back(s);
+  }
+  const Calibration c = CalibrateStations(still, base.setup, CalibrationOptions{});
+  INFO(c.solution.message);
+  CHECK(c.solution.status == HandEyeSolution::Status::kInsufficient);
+  CHECK_FALSE(c.solution.observability.rotation);
+}
+
+TEST_CASE("eye-to-hand and unknown scale are screened alike", "[calibration]") {
+  FamilyOptions fo;
+  fo.setup = GENERATE(Setup::kEyeInHand, Setup::kEyeToHand);
+  fo.stations = 15;
+  fo.rot_noise_rad = 0.001;
+  fo.trans_noise_m = 0.001;
+  fo.camera_unit_m = GENERATE(1.0, 0.25);
+  const SyntheticDataset data = MakeFamilyDataset(fo, 3);
+  std::vector<Station> stations = data.stations;
+  stations[4].T_base_ee.translation().x() += 1.0;
+  CalibrationOptions options;
+  options.solver.known_scale = fo.camera_unit_m == 1.0;
+  const Calibration c = CalibrateStations(stations, data.setup, options);
+  INFO(c.solution.message);
+  REQUIRE(c.solution.status == HandEyeSolution::Status::kFull);
+  CHECK(RejectedIndices(c) == std::vector<int>{4});
+  CHECK_THAT(c.solution.X, IsometryNear(data.X, 0.5 * kDeg, 0.01));
+}
+
+}  // namespace
+}  // namespace handeye::core
