@@ -35,8 +35,9 @@ add_library(handeye::warnings ALIAS handeye_warnings)
 target_compile_options(handeye_warnings INTERFACE "-ffile-prefix-map=${PROJECT_SOURCE_DIR}/=")
 
 # handeye_module(<name> [STATIC] SOURCES ... [PUBLIC_LIBS ...] [PRIVATE_LIBS ...]): the library of
-# one module of DESIGN.md §2, target handeye_<name> with alias handeye::<name> (the name it is
-# exported under), public headers in include/handeye/<name>/, C++17, the project warnings.
+# one module (docs/architecture.md, "Module graph"), target handeye_<name> with alias
+# handeye::<name> (the name it is exported under), public headers in include/handeye/<name>/,
+# C++17, the project warnings.
 # Shared by default (the SDK's libraries, shared by `handeye` and its vision module); STATIC
 # for modules linked into the executables that need them.
 function(handeye_module name)

@@ -1,5 +1,6 @@
-# LCM message types (DESIGN.md §6): lcm-gen runs at build time and writes C++ headers into
-# ${CMAKE_BINARY_DIR}/lcmtypes/cpp and Python packages into ${CMAKE_BINARY_DIR}/lcmtypes/python.
+# LCM message types (docs/architecture.md, "Libraries and executables"): lcm-gen runs at build
+# time and writes C++ headers into ${CMAKE_BINARY_DIR}/lcmtypes/cpp and Python packages into
+# ${CMAKE_BINARY_DIR}/lcmtypes/python.
 # LCM 1.3.1 ships no CMake helpers, hence pkg-config and find_program.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LCM REQUIRED lcm)

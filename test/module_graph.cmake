@@ -1,7 +1,8 @@
 cmake_minimum_required(VERSION 3.16)
-# Checks the module graph of DESIGN.md §2 on the sources: which project modules and which
-# third-party headers each module may include. <lcm/...>, <visp3/...> and <opencv2/...> are on
-# the default include path, so only this test stops `core` from including them.
+# Checks the module graph (docs/architecture.md, "Module graph") on the sources: which project
+# modules and which third-party headers each module may include. <lcm/...>, <visp3/...> and
+# <opencv2/...> are on the default include path, so only this test stops `core` from including
+# them.
 # Run: cmake -DSOURCE_DIR=<repo> -P module_graph.cmake
 set(allowed_core "")
 set(allowed_robot "core")
@@ -63,6 +64,6 @@ endforeach()
 
 if(violations)
   string(REPLACE ";" "\n" text "${violations}")
-  message(FATAL_ERROR "module graph violated (DESIGN.md §2):\n${text}")
+  message(FATAL_ERROR "module graph violated (docs/architecture.md, \"Module graph\"):\n${text}")
 endif()
-message(STATUS "module graph of DESIGN.md §2 holds")
+message(STATUS "module graph of docs/architecture.md holds")

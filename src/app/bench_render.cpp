@@ -32,8 +32,8 @@ double ThreadCpuMs() {
   return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
 }
 
-// The scene of the "typical" case: the chessboard in the middle, boxes around and in
-// front of it at several depths, a textured wall behind, all in the board frame `ref`.
+// The scene of the benchmark's "typical" case: the chessboard in the middle, boxes around and
+// in front of it at several depths, a textured wall behind, all in the board frame `ref`.
 vision::Scene BenchScene(uint64_t seed, const vision::ChessboardTarget& board) {
   vision::Scene scene;
   scene.quads.push_back(

@@ -47,7 +47,7 @@ struct ScenarioSummary {
 };
 ScenarioSummary Summarise(const ScenarioResult& result);
 
-/// The benchmark's thresholds (the targets).
+/// The benchmark's thresholds (the targets of the README's "Benchmark" table).
 inline constexpr double kRefinedMaxRatio = 1.0;        ///< refined vs best peer, every scenario
 inline constexpr double kRefinedMaxGeoMean = 0.8;      ///< refined vs best peer, geometric mean
 inline constexpr double kLinearMaxRatio = 1.1;         ///< linear vs best peer, every scenario

@@ -15,10 +15,11 @@ namespace handeye::vision {
 /// The reference ("peer") solvers handeyed is compared with: the five methods of OpenCV's
 /// cv::calibrateHandEye and ViSP's vpHandEyeCalibration::calibrate.
 ///
-/// They all solve A X = X B (DESIGN.md §3) from absolute poses. OpenCV is given
-/// R_gripper2base, t_gripper2base = the hand pose (T_base_ee eye-in-hand, T_ee_base
-/// eye-to-hand, see core::HandPose) and R_target2cam, t_target2cam = T_cam_ref, and returns
-/// cam2gripper = X. ViSP is given rMe = the hand pose, cMo = T_cam_ref and returns eMc = X.
+/// They all solve A X = X B (docs/architecture.md, "Frames and units") from absolute poses.
+/// OpenCV is given R_gripper2base, t_gripper2base = the hand pose (T_base_ee eye-in-hand,
+/// T_ee_base eye-to-hand, see core::HandPose) and R_target2cam, t_target2cam = T_cam_ref, and
+/// returns cam2gripper = X. ViSP is given rMe = the hand pose, cMo = T_cam_ref and returns
+/// eMc = X.
 /// So one call serves both setups: X = T_ee_cam (eye-in-hand) or T_base_cam (eye-to-hand).
 enum class PeerMethod {
   kTsai,        ///< OpenCV CALIB_HAND_EYE_TSAI (Tsai and Lenz 1989)
