@@ -335,6 +335,78 @@ void ReadConditioning(Reader* reader, const Json& j, core::Conditioning* out,
   }
 }
 
+// "stations", "noise" and "time_offset": optional, checked when present.
+void ReadOptionalSections(Reader* reader, const Json& doc, CalibrationReport* report) {
+  if (doc.contains("stations")) {
+    if (const Json* v = reader->Object(doc, "", "stations")) {
+      if (const Json* n = reader->Member(*v, "stations", "total")) {
+        reader->Count(*n, "stations.total", &report->stations_total);
+      }
+      if (const Json* n = reader->Member(*v, "stations", "used")) {
+        reader->Count(*n, "stations.used", &report->stations_used);
+      }
+      if (const Json* list = reader->Member(*v, "stations", "rejected")) {
+        if (!list->is_array()) {
+          reader->Problem("stations.rejected", "expected an array, got " + list->dump());
+        } else {
+          for (size_t k = 0; k < list->size(); ++k) {
+            const std::string key = "stations.rejected[" + std::to_string(k) + "]";
+            const Json& item = (*list)[k];
+            if (!item.is_object()) {
+              reader->Problem(key, "expected an object, got " + item.dump());
+              continue;
+            }
+            core::RejectedStation r;
+            int64_t index = 0;
+            if (const Json* x = reader->Member(item, key, "index")) reader->Count(*x, key + ".index", &index);
+            r.index = static_cast<int>(index);
+            if (const Json* x = reader->Member(item, key, "utime")) {
+              if (x->is_number_integer()) {
+                r.utime = x->get<int64_t>();
+              } else {
+                reader->Problem(key + ".utime", "expected an integer, got " + x->dump());
+              }
+            }
+            if (const Json* x = reader->Member(item, key, "reason")) reader->String(*x, key + ".reason", &r.reason);
+            report->stations_rejected.push_back(std::move(r));
+          }
+        }
+      }
+    }
+  }
+  if (doc.contains("noise") && !doc.at("noise").is_null()) {
+    if (const Json* v = reader->Object(doc, "", "noise")) {
+      core::PoseNoise n;
+      const std::pair<const char*, double*> fields[] = {{"robot_rot_rad", &n.robot_rot_rad},
+                                                        {"robot_trans", &n.robot_trans_m},
+                                                        {"camera_rot_rad", &n.camera_rot_rad},
+                                                        {"camera_trans", &n.camera_trans_m}};
+      for (const auto& [name, out] : fields) {
+        if (const Json* x = reader->Member(*v, "noise", name)) {
+          reader->Number(*x, std::string("noise.") + name, NullIs::kError, out);
+        }
+      }
+      if (const Json* x = reader->Member(*v, "noise", "estimated")) {
+        reader->Bool(*x, "noise.estimated", &report->noise_estimated);
+      }
+      report->noise = n;
+    }
+  }
+  if (doc.contains("time_offset")) {
+    if (const Json* v = reader->Object(doc, "", "time_offset")) {
+      if (const Json* x = reader->Member(*v, "time_offset", "seconds")) {
+        reader->Number(*x, "time_offset.seconds", NullIs::kError, &report->time_offset_s);
+      }
+      if (const Json* x = reader->Member(*v, "time_offset", "std_seconds")) {
+        reader->Number(*x, "time_offset.std_seconds", NullIs::kNaN, &report->time_offset_std_s);
+      }
+      if (const Json* x = reader->Member(*v, "time_offset", "estimated")) {
+        reader->Bool(*x, "time_offset.estimated", &report->time_offset_estimated);
+      }
+    }
+  }
+}
+
 }  // namespace
 
 std::string ToJson(const CalibrationReport& report) {
@@ -375,6 +447,27 @@ std::string ToJson(const CalibrationReport& report) {
   doc["covariance"] = RowsJson(report.covariance);
   doc["motions"] = {{"used", report.motions_used}, {"rejected", report.motions_rejected}};
   doc["method"] = report.method;
+  OrderedJson rejected = OrderedJson::array();
+  for (const core::RejectedStation& r : report.stations_rejected) {
+    rejected.push_back({{"index", r.index}, {"utime", r.utime}, {"reason", r.reason}});
+  }
+  doc["stations"] = {{"total", report.stations_total},
+                     {"used", report.stations_used},
+                     {"rejected", std::move(rejected)}};
+  if (report.noise) {
+    doc["noise"] = {{"robot_rot_rad", report.noise->robot_rot_rad},
+                    {"robot_trans", report.noise->robot_trans_m},
+                    {"camera_rot_rad", report.noise->camera_rot_rad},
+                    {"camera_trans", report.noise->camera_trans_m},
+                    {"estimated", report.noise_estimated}};
+  } else {
+    doc["noise"] = nullptr;
+  }
+  doc["time_offset"] = {{"seconds", report.time_offset_s},
+                        {"std_seconds", std::isfinite(report.time_offset_std_s)
+                                            ? OrderedJson(report.time_offset_std_s)
+                                            : OrderedJson(nullptr)},
+                        {"estimated", report.time_offset_estimated}};
   return doc.dump(2) + "\n";
 }
 
@@ -449,6 +542,7 @@ CalibrationReport ParseCalibrationJson(const std::string& text, const std::strin
   if (const Json* v = reader.Member(doc, "", "method")) {
     reader.String(*v, "method", &report.method);
   }
+  ReadOptionalSections(&reader, doc, &report);
   reader.ThrowIfAny();
   return report;
 }

@@ -52,6 +52,14 @@ CalibrationReport SampleReport(core::Setup setup) {
   r.motions_used = 42;
   r.motions_rejected = 3;
   r.method = "two-step";
+  r.stations_total = 15;
+  r.stations_used = 14;
+  r.stations_rejected = {{4, 4'000'000, "whitened residual 3.1e+09 above the chi-square(6) threshold 24.1"}};
+  r.noise = core::PoseNoise{0.0011, 0.0009, 0.0021, 0.0048};
+  r.noise_estimated = true;
+  r.time_offset_s = -0.0123;
+  r.time_offset_std_s = 0.0004;
+  r.time_offset_estimated = true;
   return r;
 }
 
@@ -105,6 +113,22 @@ void CheckSameReport(const CalibrationReport& actual, const CalibrationReport& e
   CHECK(actual.motions_used == expected.motions_used);
   CHECK(actual.motions_rejected == expected.motions_rejected);
   CHECK(actual.method == expected.method);
+  CHECK(actual.stations_total == expected.stations_total);
+  CHECK(actual.stations_used == expected.stations_used);
+  REQUIRE(actual.stations_rejected.size() == expected.stations_rejected.size());
+  for (size_t k = 0; k < actual.stations_rejected.size(); ++k) {
+    CHECK(actual.stations_rejected[k].index == expected.stations_rejected[k].index);
+    CHECK(actual.stations_rejected[k].utime == expected.stations_rejected[k].utime);
+    CHECK(actual.stations_rejected[k].reason == expected.stations_rejected[k].reason);
+  }
+  REQUIRE(actual.noise.has_value() == expected.noise.has_value());
+  if (actual.noise) {
+    CHECK(actual.noise->robot_rot_rad == expected.noise->robot_rot_rad);
+    CHECK(actual.noise->camera_trans_m == expected.noise->camera_trans_m);
+  }
+  CHECK(actual.noise_estimated == expected.noise_estimated);
+  CHECK(actual.time_offset_s == expected.time_offset_s);
+  CHECK(actual.time_offset_estimated == expected.time_offset_estimated);
 }
 
 // The sample report's JSON after `edit`.
@@ -127,6 +151,23 @@ std::string ParseError(const std::string& text) {
 
 std::string Problem(const std::string& reason) { return std::string(kOrigin) + ": " + reason; }
 
+TEST_CASE("Files without stations, noise and time offset still parse", "[calibration_json]") {
+  const std::string text = Edited([](Json& doc) {
+    doc.erase("stations");
+    doc.erase("noise");
+    doc.erase("time_offset");
+  });
+  const CalibrationReport r = ParseCalibrationJson(text, kOrigin);
+  CHECK(r.stations_rejected.empty());
+  CHECK_FALSE(r.noise.has_value());
+  CHECK_FALSE(r.time_offset_estimated);
+}
+
+TEST_CASE("A rejected station without its reason is named in the problem", "[calibration_json]") {
+  const std::string text = Edited([](Json& doc) { doc["stations"]["rejected"][0].erase("reason"); });
+  CHECK_THAT(ParseError(text), Catch::Contains("stations.rejected[0]"));
+}
+
 TEST_CASE("ToJson writes the calibration.json schema", "[calibration_json]") {
   const CalibrationReport r = SampleReport(core::Setup::kEyeInHand);
   const std::string text = ToJson(r);
@@ -138,8 +179,9 @@ TEST_CASE("ToJson writes the calibration.json schema", "[calibration_json]") {
   for (const auto& item : doc.items()) keys.push_back(item.key());
   std::sort(keys.begin(), keys.end());
   CHECK(keys == std::vector<std::string>{"T_ee_cam", "conditioning", "covariance", "message",
-                                         "method", "motions", "observability", "residuals",
-                                         "scale", "setup", "status"});
+                                         "method", "motions", "noise", "observability",
+                                         "residuals", "scale", "setup", "stations", "status",
+                                         "time_offset"});
   CHECK(doc["status"] == "full");
   CHECK(doc["message"] == r.message);
 

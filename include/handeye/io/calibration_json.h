@@ -1,14 +1,18 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <Eigen/Geometry>
 
 #include "handeye/core/hand_eye_solver.h"
 #include "handeye/core/lie.h"
 #include "handeye/core/motion.h"
+#include "handeye/core/refinement.h"
+#include "handeye/core/station_screening.h"
 #include "handeye/io/pose_file.h"
 
 namespace handeye::io {
@@ -32,6 +36,19 @@ struct CalibrationReport {
   int64_t motions_used = 0;      ///< motion pairs that passed the gate
   int64_t motions_rejected = 0;  ///< motion pairs the gate rejected
   std::string method;            ///< how X was computed, e.g. "two-step" or "joint"
+  /// Stations given, stations the estimate rests on, and those left out with the reason.
+  int64_t stations_total = 0;
+  int64_t stations_used = 0;
+  std::vector<core::RejectedStation> stations_rejected;
+  /// The noise model the estimate was weighted with (1 sigma per pose; translations in the
+  /// poses' length unit); nullopt when no refinement ran.
+  std::optional<core::PoseNoise> noise;
+  bool noise_estimated = false;  ///< noise came from the residuals, not from the options
+  /// Camera-to-robot clock offset added to camera stamps, seconds; std_seconds NaN unless
+  /// estimated.
+  double time_offset_s = 0.0;
+  double time_offset_std_s = std::numeric_limits<double>::quiet_NaN();
+  bool time_offset_estimated = false;
 };
 
 /// The calibration.json text of `report`: a JSON object, 2-space indent, doubles with enough
@@ -45,13 +62,17 @@ struct CalibrationReport {
 /// "rotation_excitation_rad", "axis_spread_rad", "unobservable": [[6], ...], "motion_case":
 /// "insufficient" | "pure-translation" | "single-axis" | "pure-rotation" | "general"};
 /// "residuals": {"rotation_deg_rms", "translation_m_rms"}; "covariance": 6 rows of 6, rotation
-/// first, radians and metres; "motions": {"used", "rejected"}; "method": string.
+/// first, radians and metres; "motions": {"used", "rejected"}; "method": string; "stations":
+/// {"total", "used", "rejected": [{"index", "utime", "reason"}, ...]}; "noise":
+/// {"robot_rot_rad", "robot_trans", "camera_rot_rad", "camera_trans", "estimated"} or null;
+/// "time_offset": {"seconds", "std_seconds" (null unless estimated), "estimated"}.
 /// JSON has no NaN or infinity: a non-finite number is written as null. ParseCalibrationJson
 /// reads null back as NaN in conditioning, residuals and covariance, and rejects it elsewhere.
 std::string ToJson(const CalibrationReport& report);
 
 /// Parses the text ToJson writes. `origin` (usually the file path) prefixes every problem.
-/// Keys not listed above are ignored; "message" may be absent. Throws InputError listing every
+/// Keys not listed above are ignored; "message", "stations", "noise" and "time_offset" may be
+/// absent (files written before they existed). Throws InputError listing every
 /// problem at once: JSON syntax errors with their line, missing keys and values of the wrong
 /// type, size or name with the dotted key (e.g. "conditioning.rotation_eigenvalues"), a
 /// quaternion norm more than 1e-3 from 1 and a matrix that disagrees with translation and
