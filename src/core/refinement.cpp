@@ -453,7 +453,7 @@ NoiseVariances InitialNoise(const std::vector<ResidualSample>& samples, const No
 // The levels of rotation and translation noise carry no prior. Unit-free throughout.
 constexpr double kRatioPriorInformation = 1.0;
 constexpr int kMaxNoiseScoringIterations = 50;
-constexpr double kNoiseTolerance = 1e-10;
+constexpr double kNoiseTolerance = 1e-7;
 
 // Variance components of S_i = sum_k var_k P_ik by restricted maximum likelihood (REML),
 // Fisher scoring in eta = log(var) with the residuals held fixed. The score is
@@ -490,10 +490,12 @@ NoiseVariances EstimateNoise(const std::vector<ResidualSample>& samples, const N
     for (size_t i = 0; i < samples.size(); ++i) {
       const ResidualSample& s = samples[i];
       const Vector6d a = llts[i].solve(s.r);
+      // tr(N^-1 G^T P G) = tr(P L) with L = G N^-1 G^T, formed once per station.
+      const Matrix6d L = G[i] * n_llt.solve(G[i].transpose());
       std::array<Matrix6d, kNoiseComponents> Q;
       for (size_t k = 0; k < Q.size(); ++k) {
         Q[k] = llts[i].solve(s.parts[k]);
-        const double fitted = (n_llt.solve(G[i].transpose() * s.parts[k] * G[i])).trace();
+        const double fitted = s.parts[k].cwiseProduct(L).sum();
         g(static_cast<int>(k)) +=
             0.5 * s.weight * var[k] * (a.dot(s.parts[k] * a) - Q[k].trace() + fitted);
       }
@@ -734,7 +736,7 @@ MinimizeOutcome Minimize(Problem* problem, const RefinementOptions& options, Est
 // Rounds of minimisation and noise estimation: each round re-weights the stations by the
 // noise the previous round's residuals imply, until the variances settle.
 constexpr int kMaxNoiseRounds = 8;
-constexpr double kNoiseRoundTolerance = 1e-8;  // largest relative change of a variance
+constexpr double kNoiseRoundTolerance = 1e-4;  // largest relative change of a variance
 
 double LargestRelativeChange(const NoiseVariances& a, const NoiseVariances& b) {
   double largest = 0.0;
