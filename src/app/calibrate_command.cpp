@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "commands.h"
+#include "handeye/core/calibration.h"
 #include "handeye/core/incremental_estimator.h"
 #include "handeye/core/refinement.h"
 #include "handeye/io/atomic_file.h"
@@ -22,6 +23,7 @@
 #include "handeye/io/scenario_file.h"
 #include "handeye/robot/kinematics.h"
 #include "handeye/robot/pose_interpolation.h"
+#include "handeye/robot/time_offset.h"
 #include "handeye/vision/peer_solvers.h"
 #include "log_stations.h"
 #include "vision_module.h"
@@ -43,13 +45,16 @@ struct CalibrateArgs {
   std::string scale = "known";
   std::string pairs = "all";
   double max_dt_s = 0.02;
-  double time_offset_s = 0.0;
+  std::string time_offset = "0";  // seconds, or "auto"
+  double time_offset_s = 0.0;     // the number, once parsed (or estimated)
   double still_window_s = 0.1;
   double still_tolerance_rad = 2e-4;
   std::string output;
   std::string method = "refined";
   std::string truth;
   core::PoseNoise noise;
+  std::string noise_model = "estimate";
+  std::string screening = "on";
 };
 
 // A user mistake in the options: reported like a bad file, exit 2.
@@ -60,7 +65,9 @@ struct UsageError : std::runtime_error {
 std::vector<io::StampedPose> ReadPoses(const std::string& path, const std::string& format,
                                        bool invert, std::vector<io::InputProblem>* problems) {
   try {
-    std::vector<io::StampedPose> poses = io::ReadPoseFile(path, io::ParsePoseFormat(format));
+    io::PoseFileStats stats;
+    std::vector<io::StampedPose> poses = io::ReadPoseFile(path, io::ParsePoseFormat(format), &stats);
+    for (const std::string& w : stats.warnings) std::cerr << "handeye calibrate: warning: " << w << "\n";
     if (invert) {
       for (io::StampedPose& p : poses) p.T = p.T.inverse();
     }
@@ -89,8 +96,9 @@ void PrintSummary(const io::CalibrationReport& r, size_t stations, int64_t camer
                   std::ostream& os) {
   const char* name = r.setup == core::Setup::kEyeInHand ? "T_ee_cam" : "T_base_cam";
   os << "handeye calibrate: " << (r.setup == core::Setup::kEyeInHand ? "eye-in-hand" : "eye-to-hand")
-     << ", " << stations << " stations (" << camera_dropped << " camera samples dropped), "
-     << r.motions_used << " motion pairs used, " << r.motions_rejected << " rejected by the gate\n";
+     << ", " << stations << " stations (" << camera_dropped << " camera samples dropped, "
+     << r.stations_rejected.size() << " rejected by the screening), " << r.motions_used
+     << " motion pairs used\n";
   os << "  motions:     " << core::ToString(r.observability.motion_case) << ": " << r.message << "\n";
   os << "  status:      " << core::ToString(r.status) << " (method " << r.method << ")\n";
   if (r.status == core::HandEyeSolution::Status::kInsufficient) return;
@@ -125,17 +133,19 @@ std::string ReadTextFile(const std::string& path) {
 }
 
 // Stations from two pose files, associated by time.
-std::vector<core::Station> StationsFromPoseFiles(const CalibrateArgs& args,
+// With `offset`, the camera-to-robot clock offset is estimated from the streams first.
+std::vector<core::Station> StationsFromPoseFiles(const CalibrateArgs& args, core::Setup setup,
                                                  std::vector<io::InputProblem>* problems,
-                                                 int64_t* dropped) {
+                                                 int64_t* dropped,
+                                                 robot::TimeOffsetEstimate* offset) {
   const bool robot_inverse = args.base_T_ee.empty();
   const bool camera_inverse = args.cam_T_target.empty();
+  const std::string& robot_path = robot_inverse ? args.ee_T_base : args.base_T_ee;
+  const std::string& camera_path = camera_inverse ? args.target_T_cam : args.cam_T_target;
   const std::vector<io::StampedPose> robot_poses =
-      ReadPoses(robot_inverse ? args.ee_T_base : args.base_T_ee, args.robot_format, robot_inverse,
-                problems);
+      ReadPoses(robot_path, args.robot_format, robot_inverse, problems);
   const std::vector<io::StampedPose> camera_poses =
-      ReadPoses(camera_inverse ? args.target_T_cam : args.cam_T_target, args.camera_format,
-                camera_inverse, problems);
+      ReadPoses(camera_path, args.camera_format, camera_inverse, problems);
   if (!problems->empty()) return {};
   std::vector<robot::RobotSample> robot_samples;
   for (const io::StampedPose& p : robot_poses) robot_samples.push_back({p.utime, p.T});
@@ -144,10 +154,25 @@ std::vector<core::Station> StationsFromPoseFiles(const CalibrateArgs& args,
   robot::AssociationOptions assoc;
   assoc.max_dt_us = std::llround(args.max_dt_s * 1e6);
   assoc.time_offset_us = std::llround(args.time_offset_s * 1e6);
+  if (offset) {
+    robot::TimeOffsetOptions oo;
+    oo.max_dt_us = assoc.max_dt_us;
+    oo.Validate();
+    *offset = robot::EstimateTimeOffset(robot_samples, camera_samples, setup, oo);
+    if (!offset->usable()) {
+      throw UsageError("--time-offset auto: " + robot_path + " and " + camera_path + ": " +
+                       offset->message);
+    }
+    assoc.time_offset_us = offset->offset_us();
+    std::cerr << "handeye calibrate: camera-to-robot time offset " << Fixed(offset->seconds * 1e3, 3)
+              << " ms (1-sigma " << Fixed(offset->std_seconds * 1e3, 3) << " ms) from "
+              << offset->stations << " samples and " << offset->pairs << " motion pairs\n";
+  }
   robot::AssociationResult matched = robot::AssociateByTime(robot_samples, camera_samples, assoc);
   if (matched.stations.size() < 3) {
     std::ostringstream os;
-    os << "too few stations: " << matched.stations.size() << " of " << camera_samples.size()
+    os << "too few stations from " << robot_path << " and " << camera_path << ": "
+       << matched.stations.size() << " of " << camera_samples.size()
        << " camera samples matched a robot pose (need at least 3; dropped "
        << matched.dropped_before_first << " before the first robot sample, "
        << matched.dropped_after_last << " after the last, " << matched.dropped_gap
@@ -190,7 +215,7 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
   return found.stations;
 }
 
-int RunCalibrate(const CalibrateArgs& args) {
+int RunCalibrate(CalibrateArgs args) {
   // --- Options.
   const bool from_log = !args.log.empty();
   const bool from_files = !args.base_T_ee.empty() || !args.ee_T_base.empty() ||
@@ -231,8 +256,8 @@ int RunCalibrate(const CalibrateArgs& args) {
   }
   const core::PairPolicy policy =
       args.pairs == "all" ? core::PairPolicy::kAll : core::PairPolicy::kConsecutive;
-  const bool refined = args.method == "refined";
-  const bool ours = refined || args.method == "two-step" || args.method == "joint";
+  const bool ours =
+      args.method == "refined" || args.method == "two-step" || args.method == "joint";
   std::unique_ptr<vision::PeerMethod> peer;
   if (!ours) {
     try {
@@ -249,16 +274,35 @@ int RunCalibrate(const CalibrateArgs& args) {
   if (!(args.max_dt_s >= 0.0 && args.max_dt_s <= 3600.0)) {
     throw UsageError("--max-dt must be a number of seconds in [0, 3600]");
   }
-  if (!(std::abs(args.time_offset_s) <= 3600.0)) {
-    throw UsageError("--time-offset must be a number of seconds within +-3600");
+  if (args.noise_model != "estimate" && args.noise_model != "fixed") {
+    throw UsageError("--noise-model must be estimate or fixed, got '" + args.noise_model + "'");
+  }
+  if (args.screening != "on" && args.screening != "off") {
+    throw UsageError("--screening must be on or off, got '" + args.screening + "'");
+  }
+  const bool auto_offset = args.time_offset == "auto";
+  if (auto_offset && from_log) {
+    throw UsageError("--time-offset auto needs continuous pose streams (pose files); with --log "
+                     "give the offset in seconds");
+  }
+  if (!auto_offset) {
+    char* end = nullptr;
+    args.time_offset_s = std::strtod(args.time_offset.c_str(), &end);
+    if (args.time_offset.empty() || *end != '\0' || !(std::abs(args.time_offset_s) <= 3600.0)) {
+      throw UsageError("--time-offset must be auto or a number of seconds within +-3600, got '" +
+                       args.time_offset + "'");
+    }
   }
 
   // --- Inputs, every problem of all files at once.
   std::vector<io::InputProblem> problems;
   int64_t dropped = 0;
+  std::optional<robot::TimeOffsetEstimate> offset;
+  if (auto_offset) offset.emplace();
   const std::vector<core::Station> stations =
       from_log ? StationsFromLogFile(args, *config, &dropped)
-               : StationsFromPoseFiles(args, &problems, &dropped);
+               : StationsFromPoseFiles(args, setup, &problems, &dropped,
+                                       offset ? &*offset : nullptr);
   std::optional<Eigen::Isometry3d> truth;
   if (!args.truth.empty()) {
     try {
@@ -269,45 +313,42 @@ int RunCalibrate(const CalibrateArgs& args) {
   }
   if (!problems.empty()) throw io::InputError(problems);
 
-  // --- Linear solution through the on-line estimator.
-  core::EstimatorOptions eo;
-  eo.solver.known_scale = known_scale;
-  eo.solver.method = args.method == "two-step" || peer ? core::LinearMethod::kTwoStep
-                                                       : core::LinearMethod::kJoint;
-  core::IncrementalEstimator estimator(eo);
-  for (const core::MotionPair& p : core::MakePairs(setup, stations, policy)) estimator.AddPair(p);
-  core::HandEyeSolution sol = estimator.Solve();
-  std::string method = core::ToString(eo.solver.method);
-
-  if (refined && sol.status == core::HandEyeSolution::Status::kFull) {
-    core::RefinementOptions ro;
-    ro.noise = args.noise;
-    const core::RefinementResult r = core::RefineHandEye(stations, setup, sol.X, sol.scales, ro);
-    if (r.usable()) {
-      sol.X = r.X;
-      sol.scales = r.scales;
-      core::UpdateDiagnostics(estimator.accumulator(), eo.solver, &sol);
-      sol.covariance = r.covariance;
-      method = "refined";
-    } else {
-      std::cerr << "handeye calibrate: warning: refinement failed (" << r.message
-                << "); reporting the joint linear solution\n";
-      sol.message += "; refinement failed: " + r.message;
-    }
-  } else if (refined) {
-    sol.message += "; not refined (the motions do not determine X fully)";
-  }
+  // --- Screening, linear solution, refinement and the status test, in the core.
+  core::CalibrationOptions co;
+  co.solver.known_scale = known_scale;
+  co.pairs = policy;
+  co.method = args.method == "two-step" || peer ? core::CalibrationMethod::kTwoStep
+              : args.method == "joint"          ? core::CalibrationMethod::kJoint
+                                                : core::CalibrationMethod::kRefined;
+  co.refinement.noise = args.noise;
+  co.refinement.estimate_noise = args.noise_model == "estimate";
+  co.screening.enabled = args.screening == "on";
+  const core::Calibration cal = core::CalibrateStations(stations, setup, co);
+  core::HandEyeSolution sol = cal.solution;
+  std::string method = cal.method;
   if (peer) {
+    // The reference method on the stations the screening kept, judged on their pairs.
+    std::vector<core::Station> used;
+    for (int i : cal.used) used.push_back(stations[static_cast<size_t>(i)]);
     const vision::PeerResult pr =
-        LoadVisionModule("--method " + args.method).solve_with_peer(*peer, setup, stations);
+        LoadVisionModule("--method " + args.method).solve_with_peer(*peer, setup, used);
     if (!pr.ok) {
       std::cerr << "handeye calibrate: " << args.method << " failed: " << pr.message << "\n";
       return kExitInternal;
     }
+    core::EstimatorOptions eo;
+    eo.solver = co.solver;
+    eo.gate_enabled = false;
+    core::IncrementalEstimator estimator(eo);
+    for (const core::Station& st : used) estimator.AddStation(st, setup);
     sol.X = pr.X;
     core::UpdateDiagnostics(estimator.accumulator(), eo.solver, &sol);
     method = std::string(vision::ToString(*peer)) +
              (*peer == vision::PeerMethod::kVisp ? " (ViSP)" : " (OpenCV)");
+  }
+  for (const core::RejectedStation& r : cal.rejected) {
+    std::cerr << "handeye calibrate: station " << r.index << " (t = " << Fixed(r.utime * 1e-6, 6)
+              << " s) rejected: " << r.reason << "\n";
   }
 
   // --- Output: JSON written atomically, then the summary.
@@ -321,9 +362,21 @@ int RunCalibrate(const CalibrateArgs& args) {
   report.conditioning = sol.conditioning;
   report.residuals = sol.residuals;
   report.covariance = sol.covariance;
-  report.motions_used = estimator.counters().accepted;
-  report.motions_rejected = estimator.counters().rejected();
+  report.motions_used = cal.pairs_used;
+  report.motions_rejected = 0;
   report.method = method;
+  report.stations_total = static_cast<int64_t>(stations.size());
+  report.stations_used = static_cast<int64_t>(cal.used.size());
+  report.stations_rejected = cal.rejected;
+  if (cal.refined) {
+    report.noise = cal.noise;
+    report.noise_estimated = co.refinement.estimate_noise;
+  }
+  report.time_offset_s = offset ? offset->seconds : args.time_offset_s;
+  if (offset) {
+    report.time_offset_std_s = offset->std_seconds;
+    report.time_offset_estimated = true;
+  }
   if (!args.output.empty()) io::WriteFileAtomically(args.output, io::ToJson(report));
   PrintSummary(report, stations.size(), dropped, std::cout);
   if (truth) {
@@ -386,7 +439,9 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
                   "seconds: a camera sample farther than this from the robot samples on either "
                   "side is dropped")
       ->capture_default_str();
-  cmd->add_option("--time-offset", args->time_offset_s, "seconds added to camera stamps")
+  cmd->add_option("--time-offset", args->time_offset,
+                  "seconds added to camera stamps, or auto: estimated from continuous pose "
+                  "streams (searched within +-0.5 s)")
       ->capture_default_str();
   cmd->add_option("--output", args->output, "write the result as JSON to this file (atomically)");
   cmd->add_option("--method", args->method,
@@ -406,6 +461,14 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--camera-trans-noise", args->noise.camera_trans_m,
                   "refinement noise model: camera translation, m")
+      ->capture_default_str();
+  cmd->add_option("--noise-model", args->noise_model,
+                  "estimate: the four noise levels above are a prior, the levels come from the "
+                  "residuals; fixed: use them as given")
+      ->capture_default_str();
+  cmd->add_option("--screening", args->screening,
+                  "on: stations that disagree with the consensus and fail the chi-square test "
+                  "are left out and listed; off: every station is used")
       ->capture_default_str();
   cmd->callback([args, exit_code]() {
     try {

@@ -161,6 +161,85 @@ TEST_CASE("Partial calibrations exit 3 and say what is observable", "[cli]") {
   }
 }
 
+// --- Data as real robots produce it ----------------------------------------------------------
+
+// The generated data set with every translation multiplied by `factor` and station `bad`'s
+// robot x translation moved by `shift` (in the new unit).
+void WriteScaledProtocol(const TempDir& dir, double factor, int bad, double shift) {
+  core::ProtocolOptions po;
+  po.stations = 15;
+  const core::SyntheticDataset data = core::MakeProtocolDataset(po, 11);
+  std::vector<io::StampedPose> robot;
+  std::vector<io::StampedPose> camera;
+  for (size_t i = 0; i < data.stations.size(); ++i) {
+    Eigen::Isometry3d H = data.stations[i].T_base_ee;
+    Eigen::Isometry3d C = data.stations[i].T_cam_ref;
+    H.translation() *= factor;
+    C.translation() *= factor;
+    if (static_cast<int>(i) == bad) H.translation().x() += shift;
+    robot.push_back({data.stations[i].utime, H});
+    camera.push_back({data.stations[i].utime, C});
+  }
+  dir.Write("base_T_ee.tum", io::FormatTum(robot, "robot"));
+  dir.Write("cam_T_target.tum", io::FormatTum(camera, "camera"));
+}
+
+TEST_CASE("A station with a wrong robot pose is named, left out, and the result stays full",
+          "[cli][outliers]") {
+  TempDir dir("handeye_cli_test");
+  WriteScaledProtocol(dir, 1.0, 6, 1e6);
+  const RunResult r = Handeye("calibrate " + Files(dir) + " --output " + dir.Path("out.json"));
+  INFO(r.output);
+  CHECK(r.exit_code == 0);
+  CHECK_THAT(r.output, Contains("station 6 (t = "));
+  CHECK_THAT(r.output, Contains("rejected: "));
+  const io::CalibrationReport got = ReadReport(dir.Path("out.json"));
+  CHECK(got.stations_total == 15);
+  CHECK(got.stations_used == 14);
+  REQUIRE(got.stations_rejected.size() == 1);
+  CHECK(got.stations_rejected[0].index == 6);
+  CHECK(got.stations_rejected[0].utime == 6'000'000);
+  CHECK(got.noise_estimated);
+}
+
+TEST_CASE("Millimetre files give the metre result in millimetres", "[cli][units]") {
+  TempDir m("handeye_cli_test");
+  TempDir mm("handeye_cli_test");
+  WriteScaledProtocol(m, 1.0, -1, 0.0);
+  WriteScaledProtocol(mm, 1000.0, -1, 0.0);
+  for (const char* method : {"refined", "joint", "two-step"}) {
+    INFO(method);
+    REQUIRE(Handeye("calibrate " + Files(m) + " --method " + method + " --output " + m.Path("o.json")).exit_code == 0);
+    REQUIRE(Handeye("calibrate " + Files(mm) + " --method " + method + " --output " + mm.Path("o.json")).exit_code == 0);
+    const io::CalibrationReport a = ReadReport(m.Path("o.json"));
+    const io::CalibrationReport b = ReadReport(mm.Path("o.json"));
+    CHECK(test::RotationError(a.X, b.X) <= 1e-3 * M_PI / 180.0);
+    CHECK((a.X.translation() - b.X.translation() / 1000.0).norm() <= 1e-4 * a.X.translation().norm());
+  }
+}
+
+TEST_CASE("An absurd translation is bad input with file and line", "[cli][bad-input]") {
+  TempDir dir("handeye_cli_test");
+  REQUIRE(Handeye("generate --out " + dir.path().string()).exit_code == 0);
+  dir.Write("base_T_ee.tum", "0 0 0 0 0 0 0 1\n1 1e308 0 0 0 0 0 1\n2 0 0 0 0 0 0 1\n");
+  const RunResult r = Handeye("calibrate " + Files(dir));
+  INFO(r.output);
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains(dir.Path("base_T_ee.tum") + ":2"));
+}
+
+TEST_CASE("The time offset is auto or a number of seconds, and auto needs pose files", "[cli][bad-input]") {
+  TempDir dir("handeye_cli_test");
+  REQUIRE(Handeye("generate --out " + dir.path().string()).exit_code == 0);
+  const RunResult bad = Handeye("calibrate " + Files(dir) + " --time-offset soon");
+  CHECK(bad.exit_code == 2);
+  CHECK_THAT(bad.output, Contains("--time-offset must be auto or a number"));
+  // Fifteen still stations are no continuous stream: the estimator says why it cannot.
+  const RunResult few = Handeye("calibrate " + Files(dir) + " --time-offset auto");
+  CHECK(few.exit_code == 2);
+  CHECK_THAT(few.output, Contains("--time-offset auto: " + dir.Path("base_T_ee.tum")));
+}
+
 // --- Bad input -------------------------------------------------------------------------------
 
 struct BadCase {
@@ -177,7 +256,8 @@ TEST_CASE("Every kind of bad input exits 2 with file, line and reason, and write
       BadCase{"infinite", "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n2 0 inf 0 0 0 0 1\n", "finite", 3},
       BadCase{"quaternion norm", "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 2\n2 0 0 0 0 0 0 1\n", "quaternion", 2},
       BadCase{"unsorted", "0 0 0 0 0 0 0 1\n2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", "not sorted", 3},
-      BadCase{"duplicate", "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", "duplicate", 3},
+      BadCase{"conflicting duplicate", "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n1 0.5 0 0 0 0 0 1\n",
+              "duplicate", 3},
       BadCase{"field count", "0 0 0 0 0 0 0 1\n1 0 0 0 0 0 1\n2 0 0 0 0 0 0 1\n", "field", 2},
       BadCase{"garbage number", "0 0 0 0 0 0 0 1\n1 0 0 x 0 0 0 1\n2 0 0 0 0 0 0 1\n", "number", 2},
       BadCase{"empty", "# nothing here\n", "no ", 0});
@@ -197,7 +277,7 @@ TEST_CASE("Problems of both files are reported together", "[cli][bad-input]") {
   TempDir dir("handeye_cli_test");
   REQUIRE(Handeye("generate --out " + dir.path().string()).exit_code == 0);
   dir.Write("base_T_ee.tum", "0 0 0 0 0 0 0 1\n1 nan 0 0 0 0 0 1\n");
-  dir.Write("cam_T_target.tum", "0 0 0 0 0 0 0 1\n0 0 0 0 0 0 0 1\n");
+  dir.Write("cam_T_target.tum", "0 0 0 0 0 0 0 1\n0 0.5 0 0 0 0 0 1\n");
   const RunResult r = Handeye("calibrate " + Files(dir));
   INFO(r.output);
   CHECK(r.exit_code == 2);
