@@ -132,6 +132,9 @@ struct FitOutcome {
   bool refined = false;
   StationTest test;
   double threshold = 0.0;
+  std::vector<int> fit_used;  // the set `fit` was made on
+  bool verified = true;       // the fit passed the station test on a settled set
+  bool no_fit = false;        // the test rejected nearly everything
 };
 
 FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
@@ -139,11 +142,21 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
                       LinearMethod linear_method, std::vector<std::string>* notes) {
   const bool screen = options.screening.enabled &&
                       static_cast<int>(stations.size()) >= options.screening.min_stations;
-  const double n = static_cast<double>(stations.size());
+  const double n = static_cast<double>(std::max<size_t>(stations.size(), 1));
   FitOutcome out{used, SolveLinear(stations, used, setup, options, linear_method), {}, false, {}, 0.0};
   out.threshold = ChiSquareQuantile(1.0 - options.screening.outlier_probability / n, 6);
   for (int round = 0; round < kMaxScreeningRounds; ++round) {
-    if (out.linear.solution.status != HandEyeSolution::Status::kFull) return out;
+    if (out.linear.solution.status != HandEyeSolution::Status::kFull) {
+      if (out.refined) {
+        // The new set lost what the previous fit had: report that fit on its own set.
+        out.used = out.fit_used;
+        out.linear = SolveLinear(stations, out.used, setup, options, linear_method);
+        out.verified = false;
+        notes->push_back("the station set after the test no longer determines X; reporting the "
+                         "previous fit");
+      }
+      return out;
+    }
     // The refinement is seeded by the joint solution, whatever is reported.
     const HandEyeSolution seed =
         linear_method == LinearMethod::kJoint
@@ -155,12 +168,29 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
         RefineHandEye(Subset(stations, out.used), setup, seed.X, seed.scales, ro);
     if (!fit.usable()) {
       notes->push_back("refinement failed: " + fit.message);
+      if (out.refined) {
+        out.used = out.fit_used;
+        out.linear = SolveLinear(stations, out.used, setup, options, linear_method);
+      }
+      out.verified = false;
       return out;
     }
     out.fit = fit;
+    out.fit_used = out.used;
     out.refined = true;
-    if (!screen) return out;
     out.test = TestStations(stations, out.used, setup, options.solver.known_scale, fit);
+    if (!screen) {
+      // Too few stations to outvote one, or screening off: the test still judges the fit.
+      for (size_t i = 0; i < stations.size(); ++i) {
+        if (!(out.test.squared[i] <= out.threshold)) {
+          out.verified = false;
+          notes->push_back("station " + std::to_string(i) + " does not fit the model (whitened "
+                           "residual " + Number(out.test.squared[i]) + " above " +
+                           Number(out.threshold) + "), and it is not screened");
+        }
+      }
+      return out;
+    }
     std::vector<int> next;
     for (size_t i = 0; i < stations.size(); ++i) {
       if (out.test.squared[i] <= out.threshold) next.push_back(static_cast<int>(i));
@@ -168,12 +198,18 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
     const bool plain = ro.loss == RefinementOptions::Loss::kNone;
     if (next == out.used && plain) return out;
     if (next.size() < 3) {
-      notes->push_back("station test left fewer than 3 stations; kept the previous set");
+      out.verified = false;
+      out.no_fit = true;
+      notes->push_back("the station test left fewer than 3 stations: no set of stations fits one X");
       return out;
     }
     out.used = std::move(next);
     out.linear = SolveLinear(stations, out.used, setup, options, linear_method);
   }
+  // Not settled: report the last fit on the set it was made on.
+  out.used = out.fit_used;
+  out.linear = SolveLinear(stations, out.used, setup, options, linear_method);
+  out.verified = false;
   notes->push_back("station set did not settle after " + std::to_string(kMaxScreeningRounds) +
                    " rounds of refit and test");
   return out;
@@ -211,13 +247,22 @@ std::vector<RejectedStation> Rejections(const std::vector<Station>& stations,
   return rejected;
 }
 
-// RMS camera-to-target distance over the used stations, metric (after the scale).
+// RMS camera-to-target distance over the used stations, metric (each station after its
+// segment's scale).
 double CameraDistance(const std::vector<Station>& stations, const std::vector<int>& used,
                       const HandEyeSolution& sol) {
+  std::map<int, double> scale_of_segment;
+  for (size_t k = 0; k < sol.scales.size() && k < sol.scale_segments.size(); ++k) {
+    scale_of_segment[sol.scale_segments[k]] = sol.scales[k];
+  }
   double sum = 0.0;
-  for (int i : used) sum += stations[static_cast<size_t>(i)].T_cam_ref.translation().squaredNorm();
-  const double scale = sol.scales.empty() ? 1.0 : sol.scales.front();
-  return used.empty() ? 0.0 : scale * std::sqrt(sum / static_cast<double>(used.size()));
+  for (int i : used) {
+    const Station& s = stations[static_cast<size_t>(i)];
+    const auto it = scale_of_segment.find(s.segment);
+    const double scale = it == scale_of_segment.end() ? 1.0 : it->second;
+    sum += scale * scale * s.T_cam_ref.translation().squaredNorm();
+  }
+  return used.empty() ? 0.0 : std::sqrt(sum / static_cast<double>(used.size()));
 }
 
 void Downgrade(HandEyeSolution* sol, HandEyeSolution::Status status, const std::string& why,
@@ -235,9 +280,18 @@ void Downgrade(HandEyeSolution* sol, HandEyeSolution::Status status, const std::
 
 // Step 4: the status test.
 void JudgeStatus(const std::vector<Station>& stations, const Calibration& cal,
-                 const CalibrationOptions& options, HandEyeSolution* sol,
+                 const FitOutcome& fit, const CalibrationOptions& options, HandEyeSolution* sol,
                  std::vector<std::string>* notes) {
   if (sol->status == HandEyeSolution::Status::kInsufficient) return;
+  if (fit.no_fit) {
+    Downgrade(sol, HandEyeSolution::Status::kInsufficient, "the stations do not fit one rigid X", notes);
+    return;
+  }
+  if (!fit.verified || (options.method == CalibrationMethod::kRefined &&
+                        sol->status == HandEyeSolution::Status::kFull && !cal.refined)) {
+    Downgrade(sol, HandEyeSolution::Status::kPartial,
+              "not verified against the station noise model (see above)", notes);
+  }
   const StatusBounds& b = options.bounds;
   const double n = static_cast<double>(stations.size());
   const double rejected_fraction = n > 0.0 ? static_cast<double>(cal.rejected.size()) / n : 0.0;
@@ -250,6 +304,11 @@ void JudgeStatus(const std::vector<Station>& stations, const Calibration& cal,
     return;
   }
   const double distance = CameraDistance(stations, cal.used, *sol);
+  if (!(std::isfinite(distance) && distance > 0.0)) {
+    Downgrade(sol, HandEyeSolution::Status::kInsufficient,
+              "the camera-to-target distance is not a positive number", notes);
+    return;
+  }
   if (cal.refined) {
     const PoseNoise& e = cal.noise;
     const double rot_noise = std::hypot(e.robot_rot_rad, e.camera_rot_rad);
@@ -273,8 +332,14 @@ void JudgeStatus(const std::vector<Station>& stations, const Calibration& cal,
     }
   }
   const Matrix6d& C = sol->covariance;
-  const double rot_std = std::sqrt(std::max(0.0, C.topLeftCorner<3, 3>().trace()));
-  const double trans_std = std::sqrt(std::max(0.0, C.bottomRightCorner<3, 3>().trace()));
+  // A covariance that could not be formed (NaN) says nothing: not determined.
+  auto block_std = [](const Eigen::Matrix3d& block) {
+    const double trace = block.trace();
+    return block.allFinite() && trace >= 0.0 ? std::sqrt(trace)
+                                             : std::numeric_limits<double>::infinity();
+  };
+  const double rot_std = block_std(C.topLeftCorner<3, 3>());
+  const double trans_std = block_std(C.bottomRightCorner<3, 3>());
   if (sol->observability.rotation && !(rot_std <= b.max_rotation_std_rad)) {
     Downgrade(sol, HandEyeSolution::Status::kInsufficient,
               "rotation not determined: predicted 1-sigma " + Number(rot_std * 180.0 / M_PI) +
@@ -326,6 +391,11 @@ Calibration CalibrateStations(const std::vector<Station>& stations, Setup setup,
                               const CalibrationOptions& options) {
   options.Validate();
   Calibration cal;
+  if (stations.size() < 3) {
+    cal.solution.message = "too few stations: " + std::to_string(stations.size()) + " (need at least 3)";
+    cal.method = ToString(options.method);
+    return cal;
+  }
   ConsensusResult consensus;
   const std::vector<int> agreeing = ScreenByConsensus(stations, setup, options, &consensus, &cal.notes);
   const LinearMethod linear_method = LinearMethodOf(options.method);
@@ -350,7 +420,7 @@ Calibration CalibrateStations(const std::vector<Station>& stations, Setup setup,
              sol.status != HandEyeSolution::Status::kFull) {
     cal.notes.push_back("not refined (the motions do not determine X fully)");
   }
-  JudgeStatus(stations, cal, options, &sol, &cal.notes);
+  JudgeStatus(stations, cal, fit, options, &sol, &cal.notes);
   for (const std::string& note : cal.notes) sol.message += "; " + note;
   return cal;
 }
