@@ -104,14 +104,19 @@ StationTest TestStations(const std::vector<Station>& stations, const std::vector
   return test;
 }
 
+// Whether the stations are screened: enabled, and enough of them to outvote one.
+bool Screens(const std::vector<Station>& stations, const CalibrationOptions& options) {
+  return options.screening.enabled &&
+         static_cast<int>(stations.size()) >= options.screening.min_stations;
+}
+
 // Step 1: the stations that agree with the consensus (all of them when screening is off or
 // there are too few stations to outvote one).
 std::vector<int> ScreenByConsensus(const std::vector<Station>& stations, Setup setup,
                                    const CalibrationOptions& options, ConsensusResult* consensus,
                                    std::vector<std::string>* notes) {
   std::vector<int> used;
-  const bool screen = options.screening.enabled &&
-                      static_cast<int>(stations.size()) >= options.screening.min_stations;
+  const bool screen = Screens(stations, options);
   if (screen) {
     SolverOptions solver = options.solver;
     solver.method = LinearMethod::kJoint;
@@ -140,8 +145,7 @@ struct FitOutcome {
 FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
                       const CalibrationOptions& options, std::vector<int> used,
                       LinearMethod linear_method, std::vector<std::string>* notes) {
-  const bool screen = options.screening.enabled &&
-                      static_cast<int>(stations.size()) >= options.screening.min_stations;
+  const bool screen = Screens(stations, options);
   const double n = static_cast<double>(std::max<size_t>(stations.size(), 1));
   FitOutcome out{used, SolveLinear(stations, used, setup, options, linear_method), {}, false, {}, 0.0};
   out.threshold = ChiSquareQuantile(1.0 - options.screening.outlier_probability / n, 6);
