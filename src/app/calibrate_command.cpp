@@ -347,7 +347,7 @@ int RunCalibrate(CalibrateArgs args) {
              (*peer == vision::PeerMethod::kVisp ? " (ViSP)" : " (OpenCV)");
   }
   for (const core::RejectedStation& r : cal.rejected) {
-    std::cerr << "handeye calibrate: station " << r.index << " (t = " << Fixed(r.utime * 1e-6, 6)
+    std::cerr << "handeye calibrate: station " << r.index << " (t = " << Fixed(static_cast<double>(r.utime) * 1e-6, 6)
               << " s) rejected: " << r.reason << "\n";
   }
 

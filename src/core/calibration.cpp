@@ -31,6 +31,15 @@ std::vector<Station> Subset(const std::vector<Station>& stations, const std::vec
   return out;
 }
 
+// The segment ids of the used stations, ascending: the order of a refinement's scales.
+std::vector<int> SegmentIds(const std::vector<Station>& stations, const std::vector<int>& used) {
+  std::vector<int> ids;
+  for (int i : used) ids.push_back(stations[static_cast<size_t>(i)].segment);
+  std::sort(ids.begin(), ids.end());
+  ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+  return ids;
+}
+
 // The linear solution on a subset of the stations, with the estimator that holds its blocks
 // (for diagnostics of other estimates on the same pairs). The per-pair gate is off: the
 // station screening replaces it.
@@ -73,10 +82,7 @@ StationTest TestStations(const std::vector<Station>& stations, const std::vector
                          Setup setup, bool known_scale, const RefinementResult& fit) {
   std::map<int, double> scale_of_segment;
   if (!known_scale) {
-    std::vector<int> ids;
-    for (int i : used) ids.push_back(stations[static_cast<size_t>(i)].segment);
-    std::sort(ids.begin(), ids.end());
-    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+    const std::vector<int> ids = SegmentIds(stations, used);
     for (size_t k = 0; k < ids.size() && k < fit.scales.size(); ++k) scale_of_segment[ids[k]] = fit.scales[k];
   }
   StationTest test;
@@ -147,7 +153,7 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
                       LinearMethod linear_method, std::vector<std::string>* notes) {
   const bool screen = Screens(stations, options);
   const double n = static_cast<double>(std::max<size_t>(stations.size(), 1));
-  FitOutcome out{used, SolveLinear(stations, used, setup, options, linear_method), {}, false, {}, 0.0};
+  FitOutcome out{used, SolveLinear(stations, used, setup, options, linear_method), {}, false, {}, 0.0, {}};
   out.threshold = ChiSquareQuantile(1.0 - options.screening.outlier_probability / n, 6);
   for (int round = 0; round < kMaxScreeningRounds; ++round) {
     if (out.linear.solution.status != HandEyeSolution::Status::kFull) {
@@ -161,15 +167,26 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
       }
       return out;
     }
-    // The refinement is seeded by the joint solution, whatever is reported.
-    const HandEyeSolution seed =
-        linear_method == LinearMethod::kJoint
-            ? out.linear.solution
-            : SolveLinear(stations, out.used, setup, options, LinearMethod::kJoint).solution;
+    // The first fit is seeded by the joint solution, whatever is reported; a refit on the
+    // tested set starts where the previous fit ended, with its noise estimate.
     RefinementOptions ro = options.refinement;
+    Eigen::Isometry3d X0;
+    std::vector<double> scales0;
+    if (out.refined && (options.solver.known_scale ||
+                        SegmentIds(stations, out.used).size() == out.fit.scales.size())) {
+      X0 = out.fit.X;
+      scales0 = out.fit.scales;
+      if (ro.estimate_noise) ro.initial_noise = out.fit.noise;
+    } else {
+      const HandEyeSolution seed =
+          linear_method == LinearMethod::kJoint
+              ? out.linear.solution
+              : SolveLinear(stations, out.used, setup, options, LinearMethod::kJoint).solution;
+      X0 = seed.X;
+      scales0 = seed.scales;
+    }
     if (screen) ro.loss = round == 0 ? RefinementOptions::Loss::kCauchy : RefinementOptions::Loss::kNone;
-    const RefinementResult fit =
-        RefineHandEye(Subset(stations, out.used), setup, seed.X, seed.scales, ro);
+    const RefinementResult fit = RefineHandEye(Subset(stations, out.used), setup, X0, scales0, ro);
     if (!fit.usable()) {
       notes->push_back("refinement failed: " + fit.message);
       if (out.refined) {
@@ -207,8 +224,10 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
       notes->push_back("the station test left fewer than 3 stations: no set of stations fits one X");
       return out;
     }
-    out.used = std::move(next);
-    out.linear = SolveLinear(stations, out.used, setup, options, linear_method);
+    if (next != out.used) {
+      out.used = std::move(next);
+      out.linear = SolveLinear(stations, out.used, setup, options, linear_method);
+    }
   }
   // Not settled: report the last fit on the set it was made on.
   out.used = out.fit_used;

@@ -16,6 +16,10 @@ namespace {
 
 using Matrix3x13d = Eigen::Matrix<double, 3, 13>;
 
+// Products of these fixed-size blocks are written lazyProduct: beyond 20 in rows + columns +
+// depth Eigen otherwise takes its blocked matrix-product path, whose set-up costs more than
+// the product at this size.
+
 // A (x) B for 3x3 factors: block (a, b) is A(a, b) B.
 Matrix9d Kron(const Eigen::Matrix3d& A, const Eigen::Matrix3d& B) {
   Matrix9d K;
@@ -168,8 +172,8 @@ bool KroneckerAccumulator::Add(const MotionPair& pair) {
   rotation_.diagonal().array() += 2.0;
   const Matrix3x13d K_X = TranslationRows(t_B, R_A, t_A);
   const Matrix3x13d K_Y = TranslationRows(t_A, R_B, t_B);
-  it->N_X.noalias() += K_X.transpose() * K_X;
-  it->N_Y.noalias() += K_Y.transpose() * K_Y;
+  it->N_X.noalias() += K_X.transpose().lazyProduct(K_X);
+  it->N_Y.noalias() += K_Y.transpose().lazyProduct(K_Y);
   return true;
 }
 
@@ -183,10 +187,10 @@ void KroneckerAccumulator::TranslationSums::Add(const Eigen::Isometry3d& H,
   a_i.block<3, 3>(0, 9) = R_H;
   a_i.col(12) = H.translation();
   const Matrix9d F_i = Kron(R_C.transpose(), R_H);
-  aa.noalias() += a_i.transpose() * a_i;
+  aa.noalias() += a_i.transpose().lazyProduct(a_i);
   a += a_i;
   cc += Kron(R_C, R_C);
-  for (int c = 0; c < 3; ++c) aef[c].noalias() += a_i.transpose() * F_i.middleRows<3>(3 * c);
+  for (int c = 0; c < 3; ++c) aef[c].noalias() += a_i.transpose().lazyProduct(F_i.middleRows<3>(3 * c));
   f += F_i;
 }
 
@@ -202,15 +206,16 @@ Matrix13d KroneckerAccumulator::TranslationSums::PairBlock(const Eigen::Isometry
   for (int c = 0; c < 3; ++c) G.block<3, 3>(0, 3 * c) = -u(c) * Eigen::Matrix3d::Identity();
 
   // Q_j = (sum a_i)^T b_j + [-sum_c u_c (sum a_i^T E_c F_i) + b_j^T G_j (sum F_i), 0].
-  Matrix13d Q = a.transpose() * b;
-  Matrix13x9d QF = b.transpose() * (G * f);
+  Matrix13d Q = a.transpose().lazyProduct(b);
+  const Eigen::Matrix<double, 3, 9> Gf = G.lazyProduct(f);
+  Matrix13x9d QF = b.transpose().lazyProduct(Gf);
   for (int c = 0; c < 3; ++c) QF -= u(c) * aef[c];
   Q.leftCols<9>() += QF;
 
   // sum_i F_i^T G_j^T G_j F_i = V (x) I3, V = sum_i R_Ci u u^T R_Ci^T.
   const Eigen::Matrix3d V = UnvecC(cc * VecC(u * u.transpose()));
   Matrix13d N = aa + Q + Q.transpose();
-  N.noalias() += weight * (b.transpose() * b);
+  N.noalias() += weight * b.transpose().lazyProduct(b);
   N.topLeftCorner<9, 9>() += Kron(V, Eigen::Matrix3d::Identity());
   return N;
 }
@@ -256,7 +261,7 @@ bool KroneckerAccumulator::AddStation(const Station& station, Setup setup) {
     bring_to_now(&*sums);
     const double w = sums->weight;
     // 2 w I - S P_j^T - P_j S^T.
-    const Matrix9d SP = sums->P * P_j.transpose();
+    const Matrix9d SP = sums->P.lazyProduct(P_j.transpose());
     Matrix9d d_rotation = -(SP + SP.transpose());
     d_rotation.diagonal().array() += 2.0 * w;
     const Matrix13d d_N_X = sums->X.PairBlock(H, C, w);

@@ -19,6 +19,9 @@ namespace {
 constexpr int kPoseParams = 12;
 
 using Matrix6x12d = Eigen::Matrix<double, 6, kPoseParams>;
+// Products of these small fixed-size blocks are written lazyProduct: beyond 20 in rows +
+// columns + depth Eigen otherwise takes its blocked matrix-product path, whose set-up costs
+// more than the product at this size (the per-station loops are the refinement's hot path).
 
 // Jacobi-scaled normal matrices whose smallest eigenvalue is below this are rank deficient:
 // an unobservable direction leaves only rounding there (~1e-16), while weakly excited but
@@ -122,6 +125,35 @@ Matrix6d Combine(const CovarianceParts& parts, const NoiseVariances& var) {
   Matrix6d S = Matrix6d::Zero();
   for (int k = 0; k < kNoiseComponents; ++k) S += var[static_cast<size_t>(k)] * parts[static_cast<size_t>(k)];
   return S;
+}
+
+// Inverse of a symmetric positive-definite 6x6 matrix through its Cholesky factor, written out
+// for the fixed size: LLT::solve with a matrix right-hand side takes Eigen's blocked
+// triangular-solve path, several times slower here. False when S is not positive definite.
+bool InvertSpd(const Matrix6d& S, Matrix6d* inverse) {
+  Matrix6d L = Matrix6d::Zero();
+  for (int j = 0; j < 6; ++j) {
+    double d = S(j, j);
+    for (int k = 0; k < j; ++k) d -= L(j, k) * L(j, k);
+    if (!(d > 0.0)) return false;
+    L(j, j) = std::sqrt(d);
+    for (int i = j + 1; i < 6; ++i) {
+      double v = S(i, j);
+      for (int k = 0; k < j; ++k) v -= L(i, k) * L(j, k);
+      L(i, j) = v / L(j, j);
+    }
+  }
+  Matrix6d L_inv = Matrix6d::Zero();  // lower triangular
+  for (int j = 0; j < 6; ++j) {
+    L_inv(j, j) = 1.0 / L(j, j);
+    for (int i = j + 1; i < 6; ++i) {
+      double v = 0.0;
+      for (int k = j; k < i; ++k) v -= L(i, k) * L_inv(k, j);
+      L_inv(i, j) = v / L(i, i);
+    }
+  }
+  inverse->noalias() = L_inv.transpose() * L_inv;
+  return inverse->allFinite();
 }
 
 // Residual, Jacobians and covariance at (X, Z, scale). Derivation, with E = R_C^T R_m,
@@ -232,14 +264,13 @@ class Problem {
                    const std::vector<double>& scales) {
     normal_.setZero();
     gradient_.setZero();
+    normal_pose_.setZero();
     double cost = 0.0;
     StationResidual sr;
     for (size_t i = 0; i < data_.size(); ++i) {
       const StationData& d = data_[i];
       LinearizeStation(d, X, Z, Scale(scales, d), var_, &sr);
-      const Eigen::LLT<Matrix6d> llt(sr.covariance);
-      if (llt.info() != Eigen::Success) return std::nan("");
-      information_[i] = llt.solve(Matrix6d::Identity());
+      if (!InvertSpd(sr.covariance, &information_[i])) return std::nan("");
       const double s = sr.residual.dot(information_[i] * sr.residual);
       const double w = loss_.Weight(s);
       squared_norms_[i] = s;
@@ -249,8 +280,8 @@ class Problem {
       Matrix6x12d J;
       J.leftCols<6>() = sr.J_X;
       J.rightCols<6>() = sr.J_Z;
-      const Eigen::Matrix<double, kPoseParams, 6> JtW = w * J.transpose() * information_[i];
-      normal_.topLeftCorner<kPoseParams, kPoseParams>().noalias() += JtW * J;
+      const Eigen::Matrix<double, kPoseParams, 6> JtW = w * J.transpose().lazyProduct(information_[i]);
+      normal_pose_.noalias() += JtW.lazyProduct(J);
       gradient_.head<kPoseParams>().noalias() += JtW * sr.residual;
       if (d.scale_index >= 0) {
         const int k = kPoseParams + d.scale_index;
@@ -260,6 +291,7 @@ class Problem {
         gradient_(k) += WJs.dot(sr.residual);
       }
     }
+    normal_.topLeftCorner<kPoseParams, kPoseParams>() = normal_pose_;
     for (int k = kPoseParams; k < dim_; ++k) {
       normal_.block(k, 0, 1, kPoseParams) = normal_.block(0, k, kPoseParams, 1).transpose();
     }
@@ -352,6 +384,7 @@ class Problem {
   std::vector<double> weights_;
   std::vector<double> squared_norms_;
   Eigen::MatrixXd normal_;
+  Eigen::Matrix<double, kPoseParams, kPoseParams> normal_pose_;  // its pose block, accumulated
   Eigen::VectorXd gradient_;
   Eigen::MatrixXd damped_;
   Eigen::VectorXd step_;
@@ -395,7 +428,9 @@ struct ResidualSample {
   Vector6d r;
   CovarianceParts parts;
   double weight;
-  Eigen::Matrix<double, 6, Eigen::Dynamic> J;  // d r / d [X, Z, scales]
+  Matrix6x12d J_pose;  // d r / d [X, Z]
+  Vector6d J_scale;    // d r / d scale of the station's segment
+  int scale_index;     // -1 in metric mode
 };
 
 std::vector<ResidualSample> SampleResiduals(const Problem& problem, const Eigen::Isometry3d& X,
@@ -406,13 +441,14 @@ std::vector<ResidualSample> SampleResiduals(const Problem& problem, const Eigen:
   for (size_t i = 0; i < samples.size(); ++i) {
     const StationData& d = problem.data()[i];
     LinearizeStation(d, X, Z, problem.Scale(scales, d), problem.noise(), &sr);
-    samples[i].r = sr.residual;
-    StationCovarianceParts(sr, &samples[i].parts);
-    samples[i].weight = problem.weights()[i];
-    samples[i].J = Eigen::Matrix<double, 6, Eigen::Dynamic>::Zero(6, problem.Dim());
-    samples[i].J.leftCols<6>() = sr.J_X;
-    samples[i].J.middleCols<6>(6) = sr.J_Z;
-    if (d.scale_index >= 0) samples[i].J.col(kPoseParams + d.scale_index) = sr.J_scale;
+    ResidualSample& s = samples[i];
+    s.r = sr.residual;
+    StationCovarianceParts(sr, &s.parts);
+    s.weight = problem.weights()[i];
+    s.J_pose.leftCols<6>() = sr.J_X;
+    s.J_pose.rightCols<6>() = sr.J_Z;
+    s.J_scale = sr.J_scale;
+    s.scale_index = d.scale_index;
   }
   return samples;
 }
@@ -445,15 +481,15 @@ NoiseVariances InitialNoise(const std::vector<ResidualSample>& samples, const No
 }
 
 // Weight (information, in log-variance units) of the prior that keeps the robot/camera ratio
-// within the rotation components and within the translation components at its starting
-// value: one unit, a standard deviation of a factor e. Where the residuals tell robot from
+// within the rotation components and within the translation components at that of the
+// prior (RefinementOptions::noise), in every round alike: one unit, a standard deviation of a factor e. Where the residuals tell robot from
 // camera noise (robot rotation noise reaches the translation residual through the lever arm
 // of the target) their information is far larger and the prior hardly matters; where they
 // cannot (robot and camera translation noise enter every residual alike) it fixes the ratio.
 // The levels of rotation and translation noise carry no prior. Unit-free throughout.
 constexpr double kRatioPriorInformation = 1.0;
 constexpr int kMaxNoiseScoringIterations = 50;
-constexpr double kNoiseTolerance = 1e-7;
+constexpr double kNoiseTolerance = 1e-5;
 
 // Variance components of S_i = sum_k var_k P_ik by restricted maximum likelihood (REML),
 // Fisher scoring in eta = log(var) with the residuals held fixed. The score is
@@ -466,35 +502,65 @@ constexpr double kNoiseTolerance = 1e-7;
 // c = dof / (6 n), which sets the speed of the iteration, not its fixed point. The ratio
 // prior (kRatioPriorInformation) is added to both; components with zero variance stay zero.
 NoiseVariances EstimateNoise(const std::vector<ResidualSample>& samples, const NoiseVariances& start,
-                             double c, NoiseVariances* log_variance_var) {
+                             const NoiseVariances& anchor, double c,
+                             NoiseVariances* log_variance_var) {
   using Vector4 = Eigen::Matrix<double, kNoiseComponents, 1>;
   using Matrix4 = Eigen::Matrix<double, kNoiseComponents, kNoiseComponents>;
   // Robot against camera, in rotation (0 vs 2) and in translation (1 vs 3).
   const std::array<std::pair<int, int>, 2> ratios = {{{0, 2}, {1, 3}}};
-  const Eigen::Index dim = samples.empty() ? 0 : samples.front().J.cols();
-  std::vector<Eigen::LLT<Matrix6d>> llts(samples.size());
-  std::vector<Eigen::Matrix<double, 6, Eigen::Dynamic>> G(samples.size());
+  int num_scales = 0;
+  for (const ResidualSample& s : samples) num_scales = std::max(num_scales, s.scale_index + 1);
+  const int dim = kPoseParams + num_scales;
+  // Per station: S^-1 and G = S^-1 J in its pose and scale columns; fixed sizes throughout,
+  // the scale columns being one per station.
+  std::vector<Matrix6d> S_inv(samples.size());
+  std::vector<Matrix6x12d> G_pose(samples.size());
+  std::vector<Vector6d> G_scale(samples.size());
+  Eigen::MatrixXd N(dim, dim);
+  Eigen::MatrixXd N_inv(dim, dim);
+  Eigen::Matrix<double, kPoseParams, kPoseParams> N_pose;
   NoiseVariances var = start;
   for (int iteration = 0; iteration < kMaxNoiseScoringIterations; ++iteration) {
-    Eigen::MatrixXd N = Eigen::MatrixXd::Zero(dim, dim);
+    N.setZero();
+    N_pose.setZero();
     for (size_t i = 0; i < samples.size(); ++i) {
-      llts[i].compute(Combine(samples[i].parts, var));
-      if (llts[i].info() != Eigen::Success) return start;
-      G[i] = llts[i].solve(samples[i].J);
-      N.noalias() += samples[i].weight * samples[i].J.transpose() * G[i];
+      const ResidualSample& s = samples[i];
+      if (!InvertSpd(Combine(s.parts, var), &S_inv[i])) return start;
+      G_pose[i].noalias() = S_inv[i] * s.J_pose;
+      N_pose.noalias() += s.weight * s.J_pose.transpose().lazyProduct(G_pose[i]);
+      if (s.scale_index >= 0) {
+        const int k = kPoseParams + s.scale_index;
+        G_scale[i].noalias() = S_inv[i] * s.J_scale;
+        N.block<kPoseParams, 1>(0, k).noalias() += s.weight * s.J_pose.transpose() * G_scale[i];
+        N(k, k) += s.weight * s.J_scale.dot(G_scale[i]);
+      }
+    }
+    N.topLeftCorner<kPoseParams, kPoseParams>() = N_pose;
+    for (int k = kPoseParams; k < dim; ++k) {
+      N.block(k, 0, 1, kPoseParams) = N.block(0, k, kPoseParams, 1).transpose();
     }
     const Eigen::LLT<Eigen::MatrixXd> n_llt(N);
     if (n_llt.info() != Eigen::Success) return start;
+    N_inv = n_llt.solve(Eigen::MatrixXd::Identity(dim, dim));
+    const Eigen::Matrix<double, kPoseParams, kPoseParams> N_inv_pose =
+        N_inv.topLeftCorner<kPoseParams, kPoseParams>();
     Vector4 g = Vector4::Zero();
     Matrix4 F = Matrix4::Zero();
     for (size_t i = 0; i < samples.size(); ++i) {
       const ResidualSample& s = samples[i];
-      const Vector6d a = llts[i].solve(s.r);
+      const Vector6d a = S_inv[i] * s.r;
       // tr(N^-1 G^T P G) = tr(P L) with L = G N^-1 G^T, formed once per station.
-      const Matrix6d L = G[i] * n_llt.solve(G[i].transpose());
+      const Matrix6x12d GN = G_pose[i].lazyProduct(N_inv_pose);
+      Matrix6d L = GN.lazyProduct(G_pose[i].transpose());
+      if (s.scale_index >= 0) {
+        const int k = kPoseParams + s.scale_index;
+        const Vector6d cross = G_pose[i] * N_inv.block<kPoseParams, 1>(0, k);
+        L += cross * G_scale[i].transpose() + G_scale[i] * cross.transpose() +
+             N_inv(k, k) * G_scale[i] * G_scale[i].transpose();
+      }
       std::array<Matrix6d, kNoiseComponents> Q;
       for (size_t k = 0; k < Q.size(); ++k) {
-        Q[k] = llts[i].solve(s.parts[k]);
+        Q[k].noalias() = S_inv[i] * s.parts[k];
         const double fitted = s.parts[k].cwiseProduct(L).sum();
         g(static_cast<int>(k)) +=
             0.5 * s.weight * var[k] * (a.dot(s.parts[k] * a) - Q[k].trace() + fitted);
@@ -513,7 +579,7 @@ NoiseVariances EstimateNoise(const std::vector<ResidualSample>& samples, const N
       e(k) = 1.0;
       e(l) = -1.0;
       const double drift = std::log(var[static_cast<size_t>(k)] / var[static_cast<size_t>(l)]) -
-                           std::log(start[static_cast<size_t>(k)] / start[static_cast<size_t>(l)]);
+                           std::log(anchor[static_cast<size_t>(k)] / anchor[static_cast<size_t>(l)]);
       F += kRatioPriorInformation * e * e.transpose();
       g -= kRatioPriorInformation * drift * e;
     }
@@ -572,19 +638,24 @@ void RefinementOptions::Validate() const {
   require(finite(loss_scale) && loss_scale > 0.0, "loss_scale", loss_scale, "must be > 0");
   require(max_iterations >= 1, "max_iterations", max_iterations, "must be >= 1");
   require(finite(tolerance) && tolerance > 0.0, "tolerance", tolerance, "must be > 0");
-  require(finite(noise.robot_rot_rad) && noise.robot_rot_rad >= 0.0, "noise.robot_rot_rad",
-          noise.robot_rot_rad, "must be >= 0");
-  require(finite(noise.robot_trans_m) && noise.robot_trans_m >= 0.0, "noise.robot_trans_m",
-          noise.robot_trans_m, "must be >= 0");
-  require(finite(noise.camera_rot_rad) && noise.camera_rot_rad >= 0.0, "noise.camera_rot_rad",
-          noise.camera_rot_rad, "must be >= 0");
-  require(finite(noise.camera_trans_m) && noise.camera_trans_m >= 0.0, "noise.camera_trans_m",
-          noise.camera_trans_m, "must be >= 0");
-  // A station covariance is positive definite only if some noise reaches each block.
-  require(noise.camera_rot_rad > 0.0 || noise.robot_rot_rad > 0.0, "noise.camera_rot_rad",
-          noise.camera_rot_rad, "must be > 0 when noise.robot_rot_rad is 0");
-  require(noise.camera_trans_m > 0.0 || noise.robot_trans_m > 0.0, "noise.camera_trans_m",
-          noise.camera_trans_m, "must be > 0 when noise.robot_trans_m is 0");
+  auto require_noise = [&](const PoseNoise& n, const std::string& name) {
+    const auto field = [&name](const char* f) { return name + "." + f; };
+    require(finite(n.robot_rot_rad) && n.robot_rot_rad >= 0.0, field("robot_rot_rad").c_str(),
+            n.robot_rot_rad, "must be >= 0");
+    require(finite(n.robot_trans_m) && n.robot_trans_m >= 0.0, field("robot_trans_m").c_str(),
+            n.robot_trans_m, "must be >= 0");
+    require(finite(n.camera_rot_rad) && n.camera_rot_rad >= 0.0, field("camera_rot_rad").c_str(),
+            n.camera_rot_rad, "must be >= 0");
+    require(finite(n.camera_trans_m) && n.camera_trans_m >= 0.0, field("camera_trans_m").c_str(),
+            n.camera_trans_m, "must be >= 0");
+    // A station covariance is positive definite only if some noise reaches each block.
+    require(n.camera_rot_rad > 0.0 || n.robot_rot_rad > 0.0, field("camera_rot_rad").c_str(),
+            n.camera_rot_rad, "must be > 0 when robot_rot_rad is 0");
+    require(n.camera_trans_m > 0.0 || n.robot_trans_m > 0.0, field("camera_trans_m").c_str(),
+            n.camera_trans_m, "must be > 0 when robot_trans_m is 0");
+  };
+  require_noise(noise, "noise");
+  if (initial_noise) require_noise(*initial_noise, "initial_noise");
   if (problems.empty()) return;
   std::string message = problems.front();
   for (size_t k = 1; k < problems.size(); ++k) message += "; " + problems[k];
@@ -780,9 +851,12 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   Estimate estimate{X0, InitialZ(problem.data(), X0, scales0), scales0};
   result.Z = estimate.Z;
 
+  const NoiseVariances prior = problem.noise();  // its ratios anchor the estimation
   if (options.estimate_noise) {
-    problem.SetNoise(InitialNoise(SampleResiduals(problem, estimate.X, estimate.Z, estimate.scales),
-                                  problem.noise()));
+    problem.SetNoise(options.initial_noise
+                         ? Variances(*options.initial_noise)
+                         : InitialNoise(SampleResiduals(problem, estimate.X, estimate.Z, estimate.scales),
+                                        prior));
   }
   result.initial_cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales);
   if (!std::isfinite(result.initial_cost)) {
@@ -809,7 +883,8 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
     if (!options.estimate_noise) break;
     const NoiseVariances next =
         EstimateNoise(SampleResiduals(problem, estimate.X, estimate.Z, estimate.scales),
-                      problem.noise(), static_cast<double>(dof) / (6.0 * n), &noise_uncertainty);
+                      problem.noise(), prior, static_cast<double>(dof) / (6.0 * n),
+                      &noise_uncertainty);
     const bool settled = LargestRelativeChange(problem.noise(), next) < kNoiseRoundTolerance;
     problem.SetNoise(next);
     if (settled) break;

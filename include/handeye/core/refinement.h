@@ -1,5 +1,6 @@
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -43,8 +44,12 @@ struct RefinementOptions {
   int max_iterations = 100;
   /// Stops when the relative cost decrease and the step, each parameter measured in the
   /// square root of its normal-matrix diagonal (so free of units), fall below this.
-  double tolerance = 1e-10;
+  double tolerance = 1e-7;
   PoseNoise noise;
+  /// With estimate_noise: where the estimation starts, instead of `noise` rescaled to the
+  /// residuals at the seed; a previous fit's estimate on nearly the same stations saves
+  /// rounds. The robot/camera ratios the prior holds stay those of `noise`.
+  std::optional<PoseNoise> initial_noise;
   /// Throws std::invalid_argument naming the offending field.
   void Validate() const;
 };
