@@ -1,5 +1,6 @@
 handeye_module(core
   SOURCES
+    error.cpp
     lie.cpp
     motion.cpp
     kronecker_accumulator.cpp

@@ -1,4 +1,5 @@
 add_executable(handeye_core_tests
+  error_test.cpp
   lie_test.cpp
   kronecker_accumulator_test.cpp
   station_pairs_test.cpp

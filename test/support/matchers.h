@@ -7,6 +7,7 @@
 #include <catch2/catch.hpp>
 #include <Eigen/Geometry>
 
+#include "handeye/core/error.h"
 #include "handeye/core/lie.h"
 
 namespace handeye::test {
@@ -77,5 +78,28 @@ template <typename M>
 MatrixNear<M> IsMatrixNear(const M& expected, double tol) {
   return MatrixNear<M>(expected, tol);
 }
+
+/// Matches a handeye::Error of the given kind (for CHECK_THROWS_MATCHES(expr, Error, ...)); on
+/// failure prints the expected kind, the actual one and the message.
+class HasErrorKind : public Catch::MatcherBase<Error> {
+ public:
+  explicit HasErrorKind(ErrorKind expected) : expected_(expected) {}
+
+  bool match(const Error& actual) const override {
+    actual_kind_ = actual.kind();
+    actual_message_ = actual.what();
+    return actual.kind() == expected_;
+  }
+
+  std::string describe() const override {
+    return std::string("has kind '") + ToString(expected_) + "'; actual kind '" +
+           ToString(actual_kind_) + "', message: " + actual_message_;
+  }
+
+ private:
+  ErrorKind expected_;
+  mutable ErrorKind actual_kind_ = ErrorKind::kBadInput;
+  mutable std::string actual_message_;
+};
 
 }  // namespace handeye::test
