@@ -6,6 +6,7 @@ handeye_module(core
     kronecker_accumulator.cpp
     screw_gate.cpp
     hand_eye_solver.cpp
+    table1.h
     incremental_estimator.cpp
     refinement.cpp
     station_screening.cpp

@@ -8,6 +8,8 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
+#include "table1.h"
+
 namespace handeye::core {
 
 namespace {
@@ -433,7 +435,521 @@ bool IsPureRotation(const Eigen::Matrix3d& R_X, const BlockView& blocks, double 
 
 double EquivalentAngle(double eigenvalue) { return std::sqrt(std::max(eigenvalue, 0.0) / 4.0); }
 
+// --- SolveHandEye's steps -----------------------------------------------------------------
+
+// Observability promised by a row of Table 1: general motion and pure rotation determine R_X
+// and t_X; one axis R_X and t_X up to t_perp + alpha n, n = axis; pure translation R_X only;
+// insufficient nothing. The scale is the translation step's to decide.
+Observability RowDetermines(MotionCase motion_case, const Eigen::Vector3d& axis) {
+  Observability obs;
+  obs.motion_case = motion_case;
+  switch (motion_case) {
+    case MotionCase::kGeneral:
+    case MotionCase::kPureRotation:
+      obs.rotation = true;
+      obs.translation = TranslationObservability::kFull;
+      break;
+    case MotionCase::kSingleAxis:
+      obs.rotation = true;
+      obs.translation = TranslationObservability::kLine;
+      obs.free_axis = axis;
+      break;
+    case MotionCase::kPureTranslation:
+      obs.rotation = true;
+      obs.translation = TranslationObservability::kNone;
+      break;
+    case MotionCase::kInsufficient: break;
+  }
+  return obs;
+}
+
+// The spectra Table 1 reads, per pair weight W: e0 <= ... <= e8 of RotationBlock() / W =
+// sum M^T M / W (clamped at 0) with its null vector v0 ~ vec_c(R_X); the eigenvalues of
+// G_A = sum (I - R_A)^T (I - R_A) / W, whose smallest eigenvector n_A is the common axis of
+// one-axis motions; and the eigenvalues of sum t_B t_B^T, the spread of the camera
+// translations.
+struct MotionSpectra {
+  Vector9d rotation = Vector9d::Zero();
+  Vector9d null_vector = Vector9d::Zero();
+  Eigen::Vector3d hand = Eigen::Vector3d::Zero();
+  Eigen::Vector3d hand_axis = Eigen::Vector3d::Zero();
+  Eigen::Vector3d camera_translation = Eigen::Vector3d::Zero();
+};
+
+MotionSpectra ComputeSpectra(const KroneckerAccumulator& acc, const SegmentBlocks& total) {
+  const double W = acc.Weight();
+  MotionSpectra spectra;
+  Eigen::SelfAdjointEigenSolver<Matrix9d> rot_es(acc.RotationBlock() / W);
+  spectra.rotation = rot_es.eigenvalues().cwiseMax(0.0);
+  spectra.null_vector = rot_es.eigenvectors().col(0);
+  const Eigen::Matrix3d G_A = total.N_X.block<3, 3>(9, 9) / W;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> t_es(G_A);
+  spectra.hand = t_es.eigenvalues();
+  spectra.hand_axis = t_es.eigenvectors().col(0);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> tb_es(CameraTranslationGram(total.N_X));
+  spectra.camera_translation = tb_es.eigenvalues();
+  return spectra;
+}
+
+// The conditioning reported with the solution: the spectra, the gap e1 - e0, and the
+// equivalent angles sqrt(e8 / 4) (rotation excitation) and sqrt(e1 / 4) (axis spread).
+Conditioning ConditioningOf(const MotionSpectra& spectra) {
+  const Vector9d& e = spectra.rotation;
+  Conditioning cond;
+  cond.rotation_eigenvalues = e;
+  cond.rotation_gap = e(1) - e(0);
+  cond.rotation_excitation_rad = EquivalentAngle(e(8));
+  cond.axis_spread_rad = EquivalentAngle(e(1));
+  cond.translation_eigenvalues = spectra.hand;
+  return cond;
+}
+
+// The spectral tests of Table 1. The noise floor is e0 (the null vector's eigenvalue), kept
+// above roundoff of e8: rotation is present when angle(e8) >= min_rotation_rad and
+// e8 >= rotation_snr floor; two or more axes when also angle(e1) >= min_axis_spread_rad and
+// e1 >= axis_snr (1 + 30 / W) floor, a larger margin with few pairs, where the three noise
+// eigenvalues of a one-axis spectrum scatter more. The camera translations spread over a
+// plane when the eigenvalues tb0 <= tb1 <= tb2 of sum t_B t_B^T have tb2 > 0 and
+// tb1 >= min_translation_spread tb2. The RMS residual of the best rotation is
+// sqrt(1.5 e0): for the null vector v = vec_c(R_X) / sqrt(3), each pair contributes
+// |R_X - R_A R_X R_B^T|^2 / 3 ~ 2 |delta|^2 / 3 for a residual rotation delta.
+struct SpectralTests {
+  bool has_rotation = false;
+  bool multi_axis = false;
+  bool translation_spread = false;
+  double rotation_residual_rms_rad = 0.0;
+};
+
+SpectralTests ReadSpectra(const MotionSpectra& spectra, const Conditioning& cond, double W,
+                          const SolverOptions& options) {
+  const Vector9d& e = spectra.rotation;
+  const Eigen::Vector3d& tb = spectra.camera_translation;
+  SpectralTests tests;
+  const double floor = std::max(e(0), 1e-12 * e(8));
+  tests.has_rotation = cond.rotation_excitation_rad >= options.min_rotation_rad &&
+                       e(8) >= options.rotation_snr * floor;
+  const double axis_snr = options.axis_snr * (1.0 + 30.0 / W);
+  tests.multi_axis = tests.has_rotation && cond.axis_spread_rad >= options.min_axis_spread_rad &&
+                     e(1) >= axis_snr * floor;
+  tests.translation_spread = tb(2) > 0.0 && tb(1) >= options.min_translation_spread * tb(2);
+  tests.rotation_residual_rms_rad = std::sqrt(1.5 * e(0));
+  return tests;
+}
+
+// Two or more axes: the two-step rotation, V = unvec_c(v0) normalised by eq. (15) and
+// projected onto SO(3), and at it the pure-rotation test (IsPureRotation). Pure rotations
+// decouple (paper §3.2): the rotation rows alone give R_X. With det V = 0 there is no
+// rotation, and no pure-rotation test either.
+void ClassifyMultiAxis(const Vector9d& null_vector, const BlockView& blocks,
+                       const SolverOptions& options, MotionClassification* motion) {
+  const Eigen::Matrix3d V = UnvecC(null_vector);
+  const double f = Eq15Factor(V);
+  motion->two_step_ok = f != 0.0;
+  if (motion->two_step_ok) motion->two_step_rotation = ProjectToSO3(f * V);
+  const double hand_t2 = blocks.total().N_X(12, 12);
+  const bool pure_rotation =
+      motion->two_step_ok && IsPureRotation(motion->two_step_rotation, blocks, hand_t2, options);
+  motion->observability = RowDetermines(
+      pure_rotation ? MotionCase::kPureRotation : MotionCase::kGeneral, Eigen::Vector3d::Zero());
+}
+
+std::string InconsistentMessage(double rotation_residual_rms_rad) {
+  return "inconsistent motions: no rotation fits them (RMS residual " +
+         std::to_string(rotation_residual_rms_rad * 180.0 / M_PI) +
+         " deg): wrong setup, inverted or mismatched poses, or a time offset?";
+}
+
+std::string TooLittleMotionMessage(const SpectralTests& tests) {
+  if (tests.has_rotation) return "insufficient motion";
+  return tests.translation_spread
+             ? "too little motion: no rotation, and the camera translations do not follow the "
+               "hand's (not significant against the noise)"
+             : "too little motion: no rotation, and translations along fewer than two "
+               "directions";
+}
+
+// Table 1 (ClassifyMotions, table1.h): the tests in their documented order. Inconsistent
+// motions, which no row explains (and whose huge noise floor would hide the rotations), are
+// told apart first.
+MotionClassification Classify(const KroneckerAccumulator& acc, const BlockView& blocks,
+                              const SolverOptions& options) {
+  MotionClassification motion;
+  const double W = acc.Weight();
+  if (!(W > 0.0)) {
+    motion.undetermined = "no motion pairs";
+    return motion;
+  }
+  const SegmentBlocks& total = blocks.total();
+  const MotionSpectra spectra = ComputeSpectra(acc, total);
+  motion.conditioning = ConditioningOf(spectra);
+  const SpectralTests tests = ReadSpectra(spectra, motion.conditioning, W, options);
+  if (tests.rotation_residual_rms_rad > options.max_rotation_residual_rad) {
+    motion.inconsistent = true;
+    motion.undetermined = InconsistentMessage(tests.rotation_residual_rms_rad);
+  } else if (tests.multi_axis) {
+    ClassifyMultiAxis(spectra.null_vector, blocks, options, &motion);
+  } else if (tests.has_rotation) {
+    motion.observability = RowDetermines(MotionCase::kSingleAxis, spectra.hand_axis);
+  } else if (tests.translation_spread &&
+             TranslationsSignificant(total, W, options.min_translation_f)) {
+    motion.observability = RowDetermines(MotionCase::kPureTranslation, Eigen::Vector3d::Zero());
+  } else {
+    motion.undetermined = TooLittleMotionMessage(tests);
+  }
+  return motion;
+}
+
+// One pass of the joint solution at weight w_t: minimises rotation rows^2 + w_t translation
+// rows^2 from R_X, over SO(3) x R^3 in metric mode (RefineJointOnSO3), by the eq. (21)
+// eigenvector with unknown scale (JointRotation, which can fail).
+bool JointRotationAtWeight(const KroneckerAccumulator& acc, const BlockView& blocks, double w_t,
+                           Eigen::Matrix3d* R_X) {
+  if (blocks.metric()) {
+    RefineJointOnSO3(acc, blocks.total(), w_t, R_X);
+    return true;
+  }
+  return JointRotation(acc, blocks, w_t, R_X);
+}
+
+// The maximum-likelihood translation-row weight at R_X: the ratio of the two row sets'
+// residual variances (per pair, a rotation residual spreads 2 |delta|^2 over three
+// dimensions, a translation residual sigma_t^2 over three), so
+// w_t = r^T (sum M^T M) r / min_t sum |R_X t_B + (I - R_A) t - t_A|^2 with r = vec_c(R_X),
+// still free of the length unit. false when the translation fit fails or a cost is zero.
+bool MaximumLikelihoodWeight(const KroneckerAccumulator& acc, const BlockView& blocks,
+                             const Eigen::Matrix3d& R_X, double* w_t) {
+  const TranslationFit first = FitTranslation(R_X, blocks, Eigen::Matrix3d::Identity());
+  const Vector9d r = VecC(R_X);
+  const double rot_cost = r.dot(acc.RotationBlock() * r);
+  if (!(first.ok && first.cost > 0.0 && rot_cost > 0.0)) return false;
+  *w_t = rot_cost / first.cost;
+  return true;
+}
+
+// The joint solution (LinearMethod::kJoint) from the two-step R_X: a first pass at
+// JointTranslationWeight (the option, or 1 / mean |t_A|^2), then, with the automatic weight,
+// a second pass at the maximum-likelihood weight of the first solution, kept when it
+// succeeds. *w_t is the weight of the rotation returned; false when the first pass fails.
+bool JointSolution(const KroneckerAccumulator& acc, const BlockView& blocks,
+                   const SolverOptions& options, Eigen::Matrix3d* R_X, double* w_t) {
+  *w_t = JointTranslationWeight(options, acc.Weight(), blocks.total().N_X(12, 12));
+  if (!JointRotationAtWeight(acc, blocks, *w_t, R_X)) return false;
+  double w_ml = 0.0;
+  if (options.translation_weight == 0.0 && MaximumLikelihoodWeight(acc, blocks, *R_X, &w_ml)) {
+    Eigen::Matrix3d R_second = *R_X;
+    if (JointRotationAtWeight(acc, blocks, w_ml, &R_second)) {
+      *w_t = w_ml;
+      *R_X = R_second;
+    }
+  }
+  return true;
+}
+
+// Two or more axes: the two-step rotation, refined by the joint solution for general motion
+// when options.method is kJoint. Pure rotations keep the two-step rotation whatever the
+// method: t_A = 0 leaves vec(R) out of the translation rows, so the joint system has a second
+// null vector there.
+bool MultiAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks,
+                       const MotionClassification& motion, const SolverOptions& options,
+                       HandEyeSolution* sol, Eigen::Matrix3d* R_X) {
+  *R_X = motion.two_step_rotation;
+  bool ok = motion.two_step_ok;
+  if (ok && options.method == LinearMethod::kJoint &&
+      sol->observability.motion_case == MotionCase::kGeneral) {
+    ok = JointSolution(acc, blocks, options, R_X, &sol->translation_weight);
+  }
+  if (!ok) sol->message = "rotation null vector is degenerate (det = 0)";
+  return ok;
+}
+
+// One axis: R_X = R_psi(n_A) R_0 with psi from the translation rows (eqs. 16-19,
+// SingleAxisRotation). When they do not fix psi (all motions about one line) nothing is
+// determined; free_axis keeps n_A, about which R_X is unknown.
+bool OneAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks,
+                     const SolverOptions& options, HandEyeSolution* sol, Eigen::Matrix3d* R_X) {
+  Observability& obs = sol->observability;
+  if (SingleAxisRotation(acc, blocks, obs.free_axis, options.single_axis_max_angle_std_rad,
+                         options.single_axis_min_camera_f, R_X)) {
+    return true;
+  }
+  obs.rotation = false;
+  obs.translation = TranslationObservability::kNone;
+  sol->message = "rotations share one axis and the translations do not fix the rotation "
+                 "about it (motions about one line?): X not determined";
+  return false;
+}
+
+// Pure translations, t_A = R_X t_B: R_X by orthogonal Procrustes on sum t_A t_B^T.
+Eigen::Matrix3d TranslationRotation(const SegmentBlocks& total) {
+  return ProjectToSO3(HandCameraCorrelation(total.N_X));
+}
+
+// R_X by the method the row of Table 1 allows. false (with the message) when it fails.
+bool EstimateRotation(const KroneckerAccumulator& acc, const BlockView& blocks,
+                      const MotionClassification& motion, const SolverOptions& options,
+                      HandEyeSolution* sol, Eigen::Matrix3d* R_X) {
+  switch (sol->observability.motion_case) {
+    case MotionCase::kGeneral:
+    case MotionCase::kPureRotation:
+      return MultiAxisRotation(acc, blocks, motion, options, sol, R_X);
+    case MotionCase::kSingleAxis: return OneAxisRotation(acc, blocks, options, sol, R_X);
+    case MotionCase::kPureTranslation: *R_X = TranslationRotation(blocks.total()); return true;
+    case MotionCase::kInsufficient: break;
+  }
+  return false;
+}
+
+// t_X and the scales given R_X (FitTranslation in the subspace the row allows: R^3, the plane
+// orthogonal to free_axis, or nothing), stored in X with R_X. With unknown scale the scales
+// are undetermined when the fit says so (non-positive or ill-conditioned), and for pure
+// rotations, where lambda R_X t_B + (I - R_A) t_X = 0 is homogeneous in (t_X, lambda);
+// an undetermined scale leaves the translation undetermined (and zero). false (with the
+// message) when the translation normal equations are singular.
+bool EstimateTranslation(const KroneckerAccumulator& acc, const BlockView& blocks,
+                         const Eigen::Matrix3d& R_X, const SolverOptions& options,
+                         HandEyeSolution* sol) {
+  Observability& obs = sol->observability;
+  const TranslationFit fit = FitTranslation(R_X, blocks, TranslationBasis(obs));
+  if (!fit.ok) {
+    sol->message = "translation normal equations are singular";
+    obs.translation = TranslationObservability::kNone;
+    return false;
+  }
+  obs.scale = options.known_scale || fit.scale_observable;
+  if (!options.known_scale && obs.motion_case == MotionCase::kPureRotation) obs.scale = false;
+  if (!obs.scale) obs.translation = TranslationObservability::kNone;
+  sol->X.linear() = R_X;
+  sol->X.translation() = fit.t;
+  if (!obs.scale) {
+    sol->X.translation().setZero();
+  } else if (!options.known_scale) {
+    sol->scales = fit.scales;
+    for (int k = 0; k < acc.SegmentCount(); ++k) {
+      sol->scale_segments.push_back(acc.SegmentAt(k).segment);
+    }
+  }
+  return true;
+}
+
+// Status and message of a solution whose rotation and translation steps succeeded: full when
+// the translation is full and every scale determined, partial otherwise.
+void StateOutcome(HandEyeSolution* sol) {
+  const Observability& obs = sol->observability;
+  sol->status = obs.translation == TranslationObservability::kFull && obs.scale
+                    ? HandEyeSolution::Status::kFull
+                    : HandEyeSolution::Status::kPartial;
+  switch (obs.motion_case) {
+    case MotionCase::kGeneral: sol->message = "general motion: rotation and translation determined"; break;
+    case MotionCase::kPureRotation: sol->message = "pure rotations: decoupled full solution"; break;
+    case MotionCase::kSingleAxis: sol->message = "rotations about one axis: translation known up to a line along the free axis"; break;
+    case MotionCase::kPureTranslation: sol->message = "pure translations: rotation only"; break;
+    case MotionCase::kInsufficient: break;
+  }
+  if (!obs.scale) sol->message += "; scale not determined";
+}
+
+// --- UpdateDiagnostics' steps -------------------------------------------------------------
+
+// Scale lambda_k of block k: 1 in metric mode, and where the solution carries none.
+double BlockScale(const HandEyeSolution& sol, const BlockView& blocks, int k) {
+  const bool has_scales = !blocks.metric() && static_cast<int>(sol.scales.size()) == blocks.size();
+  return has_scales ? sol.scales[static_cast<size_t>(k)] : 1.0;
+}
+
+// Residual costs at X and the scales, forgetting-weighted over pairs: of the rotation rows
+// per pair, r^T (sum M^T M) r / W with r = vec_c(R_X), and of the translation rows,
+// sum_k z_k^T N_X,k z_k with z_k = [lambda_k r; t_X; 1].
+struct ResidualCosts {
+  double rotation_per_pair = 0.0;
+  double translation = 0.0;
+};
+
+ResidualCosts ResidualCostsAt(const KroneckerAccumulator& acc, const BlockView& blocks,
+                              const HandEyeSolution& sol) {
+  const Eigen::Matrix3d R_X = sol.X.linear();
+  ResidualCosts costs;
+  for (int k = 0; k < blocks.size(); ++k) {
+    Eigen::Matrix<double, 13, 1> z;
+    z << BlockScale(sol, blocks, k) * VecC(R_X), sol.X.translation(), 1.0;
+    costs.translation += std::max(0.0, z.dot(blocks.at(k).N_X * z));
+  }
+  const Vector9d r = VecC(R_X);
+  costs.rotation_per_pair = std::max(0.0, r.dot(acc.RotationBlock() * r)) / acc.Weight();
+  return costs;
+}
+
+// Per-pair RMS residuals: a rotation residual delta has |R_X - R_A R_X R_B^T|_F^2 =
+// 8 sin^2(delta / 2), so the angle is 2 asin(sqrt(cost / 8)); the translation residual is
+// sqrt(cost / W).
+Residuals RmsResiduals(const ResidualCosts& costs, double W) {
+  Residuals res;
+  res.rotation_deg_rms =
+      2.0 * std::asin(std::min(1.0, std::sqrt(costs.rotation_per_pair / 8.0))) * 180.0 / M_PI;
+  res.translation_m_rms = std::sqrt(costs.translation / W);
+  return res;
+}
+
+// Information of the two row sets on p = [omega; v; lambda_1..K] (the right perturbation
+// X Exp(d), d = [omega; v], and the scales with unknown scale). With
+// D_r = d vec_c(R_X Exp(omega)) / d omega = (I3 (x) R_X) G:
+//   I_r = D_r^T (sum M^T M) D_r / var_r, on omega only;
+//   I_t = sum_k E_k^T N_X,k[0:12, 0:12] E_k / var_t,
+//         E_k = [lambda_k D_r, 0, r e_k^T; 0, R_X, 0] on [omega; v; lambda].
+// A pair's rotation residual is, to first order, a rotation error: three degrees of freedom
+// in its nine rows, with |E|_F^2 = 2 |delta|^2 spread over them. So
+// var_r = cost_r / (3 W - 3), var_t = cost_t / (3 W - 3 - K), both at least 1e-300.
+struct RowInformation {
+  MatB rotation;
+  MatB translation;
+  double var_r = 0.0;
+  double var_t = 0.0;
+  int np = 0;  // 6 + K
+};
+
+RowInformation InformationAt(const KroneckerAccumulator& acc, const BlockView& blocks,
+                             const HandEyeSolution& sol, const ResidualCosts& costs) {
+  const double W = acc.Weight();
+  const Eigen::Matrix3d R_X = sol.X.linear();
+  const Vector9d r = VecC(R_X);
+  const Matrix9x3d G = HatVecJacobian();
+  Matrix9d IkronR = Matrix9d::Zero();
+  for (int b = 0; b < 3; ++b) IkronR.block<3, 3>(3 * b, 3 * b) = R_X;
+  const Matrix9x3d D_r = IkronR * G;
+  const int K = blocks.metric() ? 0 : blocks.size();
+  RowInformation info;
+  info.np = 6 + K;
+  const double dof_r = std::max(1.0, 3.0 * W - 3.0);
+  const double dof_t = std::max(1.0, 3.0 * W - 3.0 - K);
+  info.var_r = std::max(costs.rotation_per_pair * W / dof_r, 1e-300);
+  info.var_t = std::max(costs.translation / dof_t, 1e-300);
+  info.rotation = MatB::Zero(info.np, info.np);
+  info.rotation.topLeftCorner<3, 3>() = D_r.transpose() * acc.RotationBlock() * D_r / info.var_r;
+  info.translation = MatB::Zero(info.np, info.np);
+  for (int k = 0; k < blocks.size(); ++k) {
+    const double lambda = BlockScale(sol, blocks, k);
+    MatB E = MatB::Zero(12, info.np);
+    E.block<9, 3>(0, 0) = lambda * D_r;
+    E.block<3, 3>(9, 3) = R_X;
+    if (!blocks.metric()) E.block<9, 1>(0, 6 + k) = r;
+    info.translation += E.transpose() * blocks.at(k).N_X.topLeftCorner<12, 12>() * E / info.var_t;
+  }
+  return info;
+}
+
+// The observable subspace of p: omega, and of the translation-like parameters (v, scales)
+// all but the directions Table 1 leaves free: the free axis for kLine, brought into the frame
+// of v as R_X^T n, and all of v for kNone. Returns T = [I3, 0; 0, U], p = T q, with U an
+// orthonormal basis of the complement of the free directions, and appends each free
+// direction as the unit 6-vector [0; v] to *unobservable.
+MatB ObservableBasis(const Observability& obs, const Eigen::Matrix3d& R_X, int np,
+                     std::vector<Vector6d>* unobservable) {
+  const int nv = np - 3;
+  MatB basis = MatB::Identity(nv, nv);
+  if (obs.translation != TranslationObservability::kFull) {
+    const int n_free = obs.translation == TranslationObservability::kLine ? 1 : 3;
+    MatB free = MatB::Zero(nv, n_free);
+    if (n_free == 1) {
+      free.block<3, 1>(0, 0) = R_X.transpose() * obs.free_axis;  // v is in the camera frame
+    } else {
+      free.block<3, 3>(0, 0) = Eigen::Matrix3d::Identity();
+    }
+    for (int c = 0; c < n_free; ++c) {
+      Vector6d u = Vector6d::Zero();
+      u.tail<3>() = free.block<3, 1>(0, c).normalized();
+      unobservable->push_back(u);
+    }
+    Eigen::JacobiSVD<MatB> svd(free, Eigen::ComputeFullU);
+    basis = svd.matrixU().rightCols(nv - n_free);
+  }
+  MatB T = MatB::Zero(np, 3 + basis.cols());
+  T.topLeftCorner<3, 3>().setIdentity();
+  T.bottomRightCorner(nv, basis.cols()) = basis;
+  return T;
+}
+
+// S_w from both row sets, [(I_r + I_t)^-1]_ww: for one axis (the rotation about the common
+// axis) and pure translation (all of it) omega is informed by the translation rows,
+// whichever method ran.
+bool OmegaCovarianceBothRowSets(const MatB& Ir, const MatB& It, Eigen::Matrix3d* Sw) {
+  Eigen::FullPivLU<MatB> lu(MatB(Ir + It));
+  if (!lu.isInvertible()) return false;
+  *Sw = lu.inverse().topLeftCorner<3, 3>();
+  return true;
+}
+
+// S_w of the joint solution, which minimises rotation rows + w_t translation rows: with the
+// unscaled normal matrices A_r = I_r var_r and A_t = I_t var_t, its Hessian is
+// H = A_r + w_t A_t and its sandwich covariance H^-1 (var_r A_r + w_t^2 var_t A_t) H^-1.
+bool OmegaCovarianceJoint(const MatB& Ir, const MatB& It, double var_r, double var_t, double w,
+                          Eigen::Matrix3d* Sw) {
+  const MatB A_r = Ir * var_r;
+  const MatB A_t = It * var_t;
+  const MatB H = A_r + w * A_t;
+  Eigen::FullPivLU<MatB> lu(H);
+  if (!lu.isInvertible()) return false;
+  const MatB H_inv = lu.inverse();
+  const MatB C = H_inv * (var_r * A_r + w * w * var_t * A_t) * H_inv;
+  *Sw = C.topLeftCorner<3, 3>();
+  return true;
+}
+
+// S_w of the two-step rotation, from the rotation rows alone: (I_r,ww)^-1.
+bool OmegaCovarianceRotationRows(const MatB& Ir, Eigen::Matrix3d* Sw) {
+  const Eigen::Matrix3d Ir_w = Ir.topLeftCorner<3, 3>();
+  if (!(Ir_w.determinant() > 0.0)) return false;
+  *Sw = Ir_w.inverse();
+  return true;
+}
+
+// omega's covariance S_w as the solution was computed: both row sets for one axis and pure
+// translation, the joint sandwich (at the solution's translation weight, or the one
+// JointTranslationWeight gives) for kJoint, the rotation rows alone for two-step. false when
+// the matrix to invert is singular.
+bool OmegaCovariance(const KroneckerAccumulator& acc, const BlockView& blocks,
+                     const SolverOptions& options, const HandEyeSolution& sol,
+                     const RowInformation& info, const MatB& Ir, const MatB& It,
+                     Eigen::Matrix3d* Sw) {
+  const MotionCase motion_case = sol.observability.motion_case;
+  if (motion_case == MotionCase::kSingleAxis || motion_case == MotionCase::kPureTranslation) {
+    return OmegaCovarianceBothRowSets(Ir, It, Sw);
+  }
+  if (options.method == LinearMethod::kJoint) {
+    const double hand_t2 = blocks.total().N_X(12, 12);
+    const double w = sol.translation_weight > 0.0
+                         ? sol.translation_weight
+                         : JointTranslationWeight(options, acc.Weight(), hand_t2);
+    return OmegaCovarianceJoint(Ir, It, info.var_r, info.var_t, w, Sw);
+  }
+  return OmegaCovarianceRotationRows(Ir, Sw);
+}
+
+// Covariance of q = [omega; q_p]: given omega, the translation-like parameters q_p minimise
+// the translation rows, so dq_p = J domega + noise, J = -I_pp^-1 I_pw, for both methods:
+//   cov = [S_w, S_w J^T; J S_w, J S_w J^T + I_pp^-1].
+// false when I_pp is singular.
+bool ParameterCovariance(const Eigen::Matrix3d& Sw, const MatB& It, MatB* cov) {
+  const int m = static_cast<int>(It.cols()) - 3;
+  const MatB Ipp = It.bottomRightCorner(m, m);
+  const MatB Ipw = It.bottomLeftCorner(m, 3);
+  if (!(m == 0 || Ipp.determinant() > 0.0)) return false;
+  *cov = MatB::Zero(3 + m, 3 + m);
+  cov->topLeftCorner<3, 3>() = Sw;
+  if (m > 0) {
+    const MatB Ipp_inv = Ipp.inverse();
+    const MatB J = -Ipp_inv * Ipw;
+    cov->bottomLeftCorner(m, 3) = J * Sw;
+    cov->topRightCorner(3, m) = (J * Sw).transpose();
+    cov->bottomRightCorner(m, m) = J * Sw * J.transpose() + Ipp_inv;
+  }
+  return true;
+}
+
 }  // namespace
+
+MotionClassification ClassifyMotions(const KroneckerAccumulator& acc,
+                                     const SolverOptions& options) {
+  return Classify(acc, BlockView(acc, options.known_scale), options);
+}
 
 void SolverOptions::Validate() const {
   auto positive = [](double v, const char* name) {
@@ -461,303 +977,44 @@ void SolverOptions::Validate() const {
 void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& options,
                        HandEyeSolution* solution) {
   HandEyeSolution& sol = *solution;
-  const Observability& obs = sol.observability;
-  Conditioning& cond = sol.conditioning;
-  cond.unobservable.clear();
+  sol.conditioning.unobservable.clear();
   sol.covariance.setZero();
   const double W = acc.Weight();
   if (!(W > 0.0)) return;
   const BlockView blocks(acc, options.known_scale);
-  const Eigen::Matrix3d R_X = sol.X.linear();
-  const double hand_t2 = blocks.total().N_X(12, 12);
-  // Scale of block k: 1 in metric mode, and where the solution carries none.
-  const bool has_scales = !options.known_scale && static_cast<int>(sol.scales.size()) == blocks.size();
-  auto scale = [&](int k) { return has_scales ? sol.scales[static_cast<size_t>(k)] : 1.0; };
-  double translation_cost = 0.0;
-  for (int k = 0; k < blocks.size(); ++k) {
-    Eigen::Matrix<double, 13, 1> z;
-    z << scale(k) * VecC(R_X), sol.X.translation(), 1.0;
-    translation_cost += std::max(0.0, z.dot(blocks.at(k).N_X * z));
-  }
-
-  // Residuals (per pair, forgetting-weighted RMS).
-  const Vector9d r = VecC(R_X);
-  const double rot_sq = std::max(0.0, r.dot(acc.RotationBlock() * r)) / W;
-  sol.residuals.rotation_deg_rms =
-      2.0 * std::asin(std::min(1.0, std::sqrt(rot_sq / 8.0))) * 180.0 / M_PI;
-  sol.residuals.translation_m_rms = std::sqrt(translation_cost / W);
-
-  // --- Covariance of X Exp(d) on the observable subspace.
-  const Matrix9x3d G = HatVecJacobian();
-  Matrix9d IkronR = Matrix9d::Zero();
-  for (int b = 0; b < 3; ++b) IkronR.block<3, 3>(3 * b, 3 * b) = R_X;
-  const Matrix9x3d D_r = IkronR * G;  // d vec(R Exp(w)) / dw
-  const int K = options.known_scale ? 0 : blocks.size();
-  const int np = 6 + K;
-  // A pair's rotation residual R_X - R_A R_X R_B^T is, to first order, a rotation error: three
-  // degrees of freedom in its nine rows, with |E|_F^2 = 2 |delta|^2 spread over them.
-  const double dof_r = std::max(1.0, 3.0 * W - 3.0);
-  const double dof_t = std::max(1.0, 3.0 * W - 3.0 - K);
-  const double var_r = std::max(rot_sq * W / dof_r, 1e-300);
-  const double var_t = std::max(translation_cost / dof_t, 1e-300);
-  // Information of the rotation rows (on omega) and of the translation rows (on all).
-  MatB info_r = MatB::Zero(np, np);
-  info_r.topLeftCorner<3, 3>() = D_r.transpose() * acc.RotationBlock() * D_r / var_r;
-  MatB info_t = MatB::Zero(np, np);
-  for (int k = 0; k < blocks.size(); ++k) {
-    const double lambda = scale(k);
-    MatB E = MatB::Zero(12, np);
-    E.block<9, 3>(0, 0) = lambda * D_r;
-    E.block<3, 3>(9, 3) = R_X;
-    if (!options.known_scale) E.block<9, 1>(0, 6 + k) = r;
-    info_t += E.transpose() * blocks.at(k).N_X.topLeftCorner<12, 12>() * E / var_t;
-  }
-  // Observable subspace of the translation-like parameters (v, scales): all but the
-  // directions Table 1 says are free.
-  const int nv = np - 3;
-  MatB basis = MatB::Identity(nv, nv);
-  if (obs.translation != TranslationObservability::kFull) {
-    const int n_free = obs.translation == TranslationObservability::kLine ? 1 : 3;
-    MatB free = MatB::Zero(nv, n_free);
-    if (n_free == 1) {
-      free.block<3, 1>(0, 0) = R_X.transpose() * obs.free_axis;  // v is in the camera frame
-    } else {
-      free.block<3, 3>(0, 0) = Eigen::Matrix3d::Identity();
-    }
-    for (int c = 0; c < n_free; ++c) {
-      Vector6d u = Vector6d::Zero();
-      u.tail<3>() = free.block<3, 1>(0, c).normalized();
-      cond.unobservable.push_back(u);
-    }
-    Eigen::JacobiSVD<MatB> svd(free, Eigen::ComputeFullU);
-    basis = svd.matrixU().rightCols(nv - n_free);
-  }
-  MatB T = MatB::Zero(np, 3 + basis.cols());
-  T.topLeftCorner<3, 3>().setIdentity();
-  T.bottomRightCorner(nv, basis.cols()) = basis;
-  const MatB Ir = T.transpose() * info_r * T;
-  const MatB It = T.transpose() * info_t * T;
-  // omega's covariance: two-step takes it from the rotation rows alone; the joint solution
-  // minimises rotation rows + w_t translation rows, whose sandwich covariance is
-  // H^-1 (I_r + w_t^2 var_t^2 I_t ...) H^-1 written in information form below. Then the
-  // translation-like parameters p minimise the translation rows given omega, so
-  // dp = -I_pp^-1 I_pw domega + noise, for both methods.
+  const ResidualCosts costs = ResidualCostsAt(acc, blocks, sol);
+  sol.residuals = RmsResiduals(costs, W);
+  // Covariance of X Exp(d) on the observable subspace q of p = T q, mapped back by T.
+  const RowInformation info = InformationAt(acc, blocks, sol, costs);
+  const MatB T = ObservableBasis(sol.observability, sol.X.linear(), info.np,
+                                 &sol.conditioning.unobservable);
+  const MatB Ir = T.transpose() * info.rotation * T;
+  const MatB It = T.transpose() * info.translation * T;
+  Eigen::Matrix3d Sw;
   MatB cov;
-  const int m = static_cast<int>(T.cols()) - 3;
-  const Eigen::Matrix3d Ir_w = Ir.topLeftCorner<3, 3>();
-  Eigen::Matrix3d Sw = Eigen::Matrix3d::Zero();
-  bool ok_w = false;
-  if (obs.motion_case == MotionCase::kSingleAxis ||
-      obs.motion_case == MotionCase::kPureTranslation) {
-    // The rotation about the common axis (all of it, without rotation) comes from the
-    // translation rows: both row sets inform omega, whichever method ran.
-    Eigen::FullPivLU<MatB> lu(MatB(Ir + It));
-    if (lu.isInvertible()) {
-      Sw = lu.inverse().topLeftCorner<3, 3>();
-      ok_w = true;
-    }
-  } else if (options.method == LinearMethod::kJoint) {
-    // Unscaled normal matrices A = I * var; the estimator's Hessian is A_r + w A_t.
-    const double w = sol.translation_weight > 0.0 ? sol.translation_weight
-                                                  : JointTranslationWeight(options, W, hand_t2);
-    const MatB A_r = Ir * var_r;
-    const MatB A_t = It * var_t;
-    const MatB H = A_r + w * A_t;
-    Eigen::FullPivLU<MatB> lu(H);
-    if (lu.isInvertible()) {
-      const MatB H_inv = lu.inverse();
-      const MatB C = H_inv * (var_r * A_r + w * w * var_t * A_t) * H_inv;
-      Sw = C.topLeftCorner<3, 3>();
-      ok_w = true;
-    }
-  } else if (Ir_w.determinant() > 0.0) {
-    Sw = Ir_w.inverse();
-    ok_w = true;
-  }
-  const MatB Ipp = It.bottomRightCorner(m, m);
-  const MatB Ipw = It.bottomLeftCorner(m, 3);
-  if (ok_w && (m == 0 || Ipp.determinant() > 0.0)) {
-    cov = MatB::Zero(3 + m, 3 + m);
-    cov.topLeftCorner<3, 3>() = Sw;
-    if (m > 0) {
-      const MatB Ipp_inv = Ipp.inverse();
-      const MatB J = -Ipp_inv * Ipw;
-      cov.bottomLeftCorner(m, 3) = J * Sw;
-      cov.topRightCorner(3, m) = (J * Sw).transpose();
-      cov.bottomRightCorner(m, m) = J * Sw * J.transpose() + Ipp_inv;
-    }
-  }
-  if (cov.size() > 0) {
-    const MatB full = T * cov * T.transpose();
-    sol.covariance = full.topLeftCorner<6, 6>();
-  }
-
+  if (!OmegaCovariance(acc, blocks, options, sol, info, Ir, It, &Sw)) return;
+  if (!ParameterCovariance(Sw, It, &cov)) return;
+  const MatB full = T * cov * T.transpose();
+  sol.covariance = full.topLeftCorner<6, 6>();
 }
 
 HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOptions& options) {
   HandEyeSolution sol;
   sol.method = options.method;
   sol.pair_weight = acc.Weight();
-  const double W = acc.Weight();
-  if (!(W > 0.0)) {
-    sol.message = "no motion pairs";
-    return sol;
-  }
   const BlockView blocks(acc, options.known_scale);
-  const SegmentBlocks& total = blocks.total();
-
-  // --- Spectra and the Table 1 classification.
-  Eigen::SelfAdjointEigenSolver<Matrix9d> rot_es(acc.RotationBlock() / W);
-  const Vector9d e = rot_es.eigenvalues().cwiseMax(0.0);
-  Conditioning& cond = sol.conditioning;
-  cond.rotation_eigenvalues = e;
-  cond.rotation_gap = e(1) - e(0);
-  cond.rotation_excitation_rad = EquivalentAngle(e(8));
-  cond.axis_spread_rad = EquivalentAngle(e(1));
-  const Eigen::Matrix3d G_A = total.N_X.block<3, 3>(9, 9) / W;  // sum (I - R_A)^T (I - R_A)
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> t_es(G_A);
-  cond.translation_eigenvalues = t_es.eigenvalues();
-
-  // The noise floor is e0 (the null vector's eigenvalue), kept above roundoff of e8. The
-  // axis test needs a larger margin with few pairs, where the three noise eigenvalues of a
-  // one-axis spectrum scatter more.
-  const double floor = std::max(e(0), 1e-12 * e(8));
-  const bool has_rotation = cond.rotation_excitation_rad >= options.min_rotation_rad &&
-                            e(8) >= options.rotation_snr * floor;
-  const double axis_snr = options.axis_snr * (1.0 + 30.0 / W);
-  const bool multi_axis = has_rotation && cond.axis_spread_rad >= options.min_axis_spread_rad &&
-                          e(1) >= axis_snr * floor;
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> tb_es(CameraTranslationGram(total.N_X));
-  const Eigen::Vector3d tb = tb_es.eigenvalues();
-  const bool translation_spread = tb(2) > 0.0 && tb(1) >= options.min_translation_spread * tb(2);
-  const double hand_t2 = total.N_X(12, 12);
-
-  Observability& obs = sol.observability;
-  // A rotation that fits no X: for the null vector v = vec_c(R_X) / sqrt(3), each pair
-  // contributes |R_X - R_A R_X R_B^T|^2 / 3 ~ 2 |delta|^2 / 3 for a residual rotation delta,
-  // so e0 = 2 delta_rms^2 / 3. Large means the motions are inconsistent, which no motion
-  // class of Table 1 explains (and whose huge noise floor would hide the rotations).
-  const double rotation_residual_rms_rad = std::sqrt(1.5 * e(0));
-  if (rotation_residual_rms_rad > options.max_rotation_residual_rad) {
-    sol.message = "inconsistent motions: no rotation fits them (RMS residual " +
-                  std::to_string(rotation_residual_rms_rad * 180.0 / M_PI) +
-                  " deg): wrong setup, inverted or mismatched poses, or a time offset?";
+  const MotionClassification motion = Classify(acc, blocks, options);
+  sol.conditioning = motion.conditioning;
+  sol.observability = motion.observability;
+  if (!motion.undetermined.empty()) {
+    sol.message = motion.undetermined;
     return sol;
   }
   Eigen::Matrix3d R_X = Eigen::Matrix3d::Identity();
-  if (multi_axis) {
-    // Pure rotations decouple (paper §3.2): the rotation rows alone give R_X, and the joint
-    // system would have a second null vector (t_A = 0 leaves vec(R) out of the translation
-    // rows), so both methods take the two-step rotation there.
-    const Eigen::Matrix3d V = UnvecC(rot_es.eigenvectors().col(0));
-    const double f = Eq15Factor(V);
-    bool ok = f != 0.0;
-    if (ok) R_X = ProjectToSO3(f * V);
-    const bool pure_rotation = ok && IsPureRotation(R_X, blocks, hand_t2, options);
-    obs.motion_case = pure_rotation ? MotionCase::kPureRotation : MotionCase::kGeneral;
-    obs.rotation = true;
-    obs.translation = TranslationObservability::kFull;
-    if (ok && options.method == LinearMethod::kJoint && !pure_rotation) {
-      double w_t = JointTranslationWeight(options, W, hand_t2);
-      if (options.known_scale) {
-        // Metric: minimise the joint quadratic over SO(3) x R^3 from the two-step rotation.
-        RefineJointOnSO3(acc, total, w_t, &R_X);
-      } else {
-        ok = JointRotation(acc, blocks, w_t, &R_X);
-      }
-      if (ok && options.translation_weight == 0.0) {
-        // Second pass with the maximum-likelihood weight: the ratio of the two row sets'
-        // residual variances at the first solution (per pair, a rotation residual spreads
-        // 2 |delta|^2 over three dimensions, a translation residual sigma_t^2 over three), so
-        // w_t = rotation cost / translation cost. Still free of the length unit.
-        const TranslationFit first = FitTranslation(R_X, blocks, Eigen::Matrix3d::Identity());
-        const Vector9d r = VecC(R_X);
-        const double rot_cost = r.dot(acc.RotationBlock() * r);
-        if (first.ok && first.cost > 0.0 && rot_cost > 0.0) {
-          Eigen::Matrix3d R_second = R_X;
-          if (options.known_scale) {
-            RefineJointOnSO3(acc, total, rot_cost / first.cost, &R_second);
-            w_t = rot_cost / first.cost;
-            R_X = R_second;
-          } else if (JointRotation(acc, blocks, rot_cost / first.cost, &R_second)) {
-            w_t = rot_cost / first.cost;
-            R_X = R_second;
-          }
-        }
-      }
-      sol.translation_weight = w_t;
-    }
-    if (!ok) {
-      sol.message = "rotation null vector is degenerate (det = 0)";
-      return sol;
-    }
-  } else if (has_rotation) {
-    obs.motion_case = MotionCase::kSingleAxis;
-    const Eigen::Vector3d n_A = t_es.eigenvectors().col(0);
-    if (!SingleAxisRotation(acc, blocks, n_A, options.single_axis_max_angle_std_rad,
-                            options.single_axis_min_camera_f, &R_X)) {
-      // Still the single-axis case, but R_X is known only up to a rotation about the axis.
-      obs.free_axis = n_A;
-      sol.message = "rotations share one axis and the translations do not fix the rotation "
-                    "about it (motions about one line?): X not determined";
-      return sol;
-    }
-    obs.rotation = true;
-    obs.translation = TranslationObservability::kLine;
-    obs.free_axis = n_A;
-  } else if (translation_spread && TranslationsSignificant(total, W, options.min_translation_f)) {
-    obs.motion_case = MotionCase::kPureTranslation;
-    obs.rotation = true;
-    obs.translation = TranslationObservability::kNone;
-    R_X = ProjectToSO3(HandCameraCorrelation(total.N_X));
-  } else {
-    obs.motion_case = MotionCase::kInsufficient;
-    sol.message = has_rotation ? "insufficient motion"
-                               : translation_spread
-                                     ? "too little motion: no rotation, and the camera "
-                                       "translations do not follow the hand's (not significant "
-                                       "against the noise)"
-                                     : "too little motion: no rotation, and translations along "
-                                       "fewer than two directions";
-    return sol;
-  }
-
-  // --- Translation and scales given R_X.
-  const TranslationFit fit = FitTranslation(R_X, blocks, TranslationBasis(obs));
-  if (!fit.ok) {
-    sol.message = "translation normal equations are singular";
-    obs.translation = TranslationObservability::kNone;
-    return sol;
-  }
-  obs.scale = options.known_scale || fit.scale_observable;
-  if (!options.known_scale && obs.motion_case == MotionCase::kPureRotation) {
-    // Without hand translation nothing metric enters: lambda R_X u_B + (I - R_A) t_X = 0 is
-    // homogeneous in (t_X, lambda), so neither is determined.
-    obs.scale = false;
-  }
-  if (!obs.scale) obs.translation = TranslationObservability::kNone;
-  sol.X.linear() = R_X;
-  sol.X.translation() = fit.t;
-  if (!obs.scale) {
-    sol.X.translation().setZero();
-  } else if (!options.known_scale) {
-    sol.scales = fit.scales;
-    for (int k = 0; k < acc.SegmentCount(); ++k) sol.scale_segments.push_back(acc.SegmentAt(k).segment);
-  }
-
+  if (!EstimateRotation(acc, blocks, motion, options, &sol, &R_X)) return sol;
+  if (!EstimateTranslation(acc, blocks, R_X, options, &sol)) return sol;
   UpdateDiagnostics(acc, options, &sol);
-
-  sol.status = obs.translation == TranslationObservability::kFull && obs.scale
-                   ? HandEyeSolution::Status::kFull
-                   : HandEyeSolution::Status::kPartial;
-  switch (obs.motion_case) {
-    case MotionCase::kGeneral: sol.message = "general motion: rotation and translation determined"; break;
-    case MotionCase::kPureRotation: sol.message = "pure rotations: decoupled full solution"; break;
-    case MotionCase::kSingleAxis: sol.message = "rotations about one axis: translation known up to a line along the free axis"; break;
-    case MotionCase::kPureTranslation: sol.message = "pure translations: rotation only"; break;
-    case MotionCase::kInsufficient: break;
-  }
-  if (!obs.scale) sol.message += "; scale not determined";
+  StateOutcome(&sol);
   return sol;
 }
 
