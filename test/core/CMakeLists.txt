@@ -8,4 +8,6 @@ add_executable(handeye_core_tests
   calibration_test.cpp
 )
 target_link_libraries(handeye_core_tests PRIVATE handeye_test_support handeye::warnings)
+# Internal headers of core (src/core/table1.h), included as "core/<name>.h".
+target_include_directories(handeye_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)
 catch_discover_tests(handeye_core_tests TEST_PREFIX "core/")

@@ -5,6 +5,7 @@
 
 #include <catch2/catch.hpp>
 
+#include "core/table1.h"
 #include "handeye/core/incremental_estimator.h"
 #include "handeye/core/synthetic.h"
 #include "support/matchers.h"
@@ -20,11 +21,15 @@ using test::TranslationError;
 // ask for 1e-9, which also covers the translation solve at metre scale.
 constexpr double kExactTol = 1e-9;
 
-HandEyeSolution SolveDataset(const SyntheticDataset& data, PairPolicy policy,
-                             const SolverOptions& options) {
+KroneckerAccumulator Accumulate(const SyntheticDataset& data, PairPolicy policy) {
   KroneckerAccumulator acc;
   for (const MotionPair& p : MakePairs(data.setup, data.stations, policy)) REQUIRE(acc.Add(p));
-  return SolveHandEye(acc, options);
+  return acc;
+}
+
+HandEyeSolution SolveDataset(const SyntheticDataset& data, PairPolicy policy,
+                             const SolverOptions& options) {
+  return SolveHandEye(Accumulate(data, policy), options);
 }
 
 double Median(std::vector<double> v) {
@@ -108,6 +113,19 @@ TEST_CASE("Several scale segments each get their own scale", "[solver]") {
 
 // --- Table 1 -----------------------------------------------------------------------------
 
+// Two pure translations along one direction (and the camera's along another).
+KroneckerAccumulator TranslationsAlongOneDirection() {
+  KroneckerAccumulator acc;
+  MotionPair p;
+  p.A.translation() = Eigen::Vector3d(0.1, 0.0, 0.0);
+  p.B.translation() = Eigen::Vector3d(0.0, 0.1, 0.0);
+  acc.Add(p);
+  p.A.translation() *= 2.0;
+  p.B.translation() *= 2.0;
+  acc.Add(p);
+  return acc;
+}
+
 struct CaseExpectation {
   MotionFamily family;
   MotionCase motion_case;
@@ -175,6 +193,106 @@ TEST_CASE("Table 1: each motion family is classified and solved as the paper say
   if (!known_scale && c.family != MotionFamily::kPureRotation) {
     REQUIRE(sol.scales.size() == 1);
     CHECK(sol.scales[0] == Approx(0.25).epsilon(noise == 0.0 ? kExactTol : 0.05));
+  }
+}
+
+struct RowExpectation {
+  MotionFamily family;
+  MotionCase motion_case;
+  TranslationObservability translation;
+};
+
+TEST_CASE("ClassifyMotions puts each exact motion family in its Table 1 row", "[solver][table1]") {
+  const RowExpectation row = GENERATE(
+      RowExpectation{MotionFamily::kGeneral, MotionCase::kGeneral, TranslationObservability::kFull},
+      RowExpectation{MotionFamily::kPureRotation, MotionCase::kPureRotation,
+                     TranslationObservability::kFull},
+      RowExpectation{MotionFamily::kSingleAxis, MotionCase::kSingleAxis,
+                     TranslationObservability::kLine},
+      RowExpectation{MotionFamily::kPureTranslation, MotionCase::kPureTranslation,
+                     TranslationObservability::kNone});
+  const Setup setup = GENERATE(Setup::kEyeInHand, Setup::kEyeToHand);
+  const bool known_scale = GENERATE(true, false);
+  const int seed = GENERATE(range(0, 5));
+  FamilyOptions fo;
+  fo.family = row.family;
+  fo.setup = setup;
+  fo.stations = 12;
+  fo.axis = Eigen::Vector3d(0.3, -0.5, 0.8).normalized();
+  fo.camera_unit_m = known_scale ? 1.0 : 0.25;
+  const SyntheticDataset data = MakeFamilyDataset(fo, static_cast<uint64_t>(seed) + 2000);
+  const KroneckerAccumulator acc = Accumulate(data, PairPolicy::kAll);
+  SolverOptions so;
+  so.known_scale = known_scale;
+  const MotionClassification c = ClassifyMotions(acc, so);
+  INFO("family " << static_cast<int>(row.family) << " setup " << static_cast<int>(setup)
+                 << " known_scale " << known_scale << " seed " << seed << ": " << c.undetermined
+                 << " eig " << c.conditioning.rotation_eigenvalues.transpose());
+  CHECK(c.undetermined.empty());
+  CHECK_FALSE(c.inconsistent);
+  CHECK(c.observability.motion_case == row.motion_case);
+  CHECK(c.observability.rotation);
+  // What the row promises; the scale (undetermined for pure rotations with unknown scale) is
+  // the translation step's.
+  CHECK(c.observability.translation == row.translation);
+  CHECK(c.observability.scale);
+  const bool multi_axis =
+      row.motion_case == MotionCase::kGeneral || row.motion_case == MotionCase::kPureRotation;
+  if (multi_axis) {
+    // Exact data: the two-step rotation is R_X.
+    REQUIRE(c.two_step_ok);
+    CHECK(RotationAngle(c.two_step_rotation.transpose() * data.X.linear()) < kExactTol);
+    CHECK(c.conditioning.axis_spread_rad >= so.min_axis_spread_rad);
+  } else {
+    CHECK_FALSE(c.two_step_ok);
+  }
+  if (row.motion_case == MotionCase::kSingleAxis) {
+    // One axis leaves three null eigenvalues: rotation present, no axis spread; the free axis
+    // is the common axis in the hand frame.
+    CHECK(c.conditioning.rotation_excitation_rad >= so.min_rotation_rad);
+    CHECK(c.conditioning.axis_spread_rad < so.min_axis_spread_rad);
+    CHECK(std::abs(c.observability.free_axis.dot(fo.axis)) > 1.0 - 1e-12);
+  } else {
+    CHECK(c.observability.free_axis == Eigen::Vector3d::Zero());
+  }
+  if (row.motion_case == MotionCase::kPureTranslation) {
+    CHECK(c.conditioning.rotation_excitation_rad < so.min_rotation_rad);
+  }
+  // SolveHandEye reports this classification and these spectra.
+  const HandEyeSolution sol = SolveHandEye(acc, so);
+  CHECK(sol.observability.motion_case == c.observability.motion_case);
+  CHECK(sol.conditioning.rotation_eigenvalues == c.conditioning.rotation_eigenvalues);
+  CHECK(sol.conditioning.translation_eigenvalues == c.conditioning.translation_eigenvalues);
+}
+
+TEST_CASE("ClassifyMotions says why nothing is determined", "[solver][table1]") {
+  SolverOptions so;
+  SECTION("no pairs") {
+    const MotionClassification c = ClassifyMotions(KroneckerAccumulator(), so);
+    CHECK(c.undetermined == "no motion pairs");
+    CHECK(c.observability.motion_case == MotionCase::kInsufficient);
+  }
+  SECTION("translations along one direction") {
+    const MotionClassification c = ClassifyMotions(TranslationsAlongOneDirection(), so);
+    CHECK(c.observability.motion_case == MotionCase::kInsufficient);
+    CHECK_FALSE(c.observability.rotation);
+    CHECK_FALSE(c.inconsistent);
+    CHECK_THAT(c.undetermined, Catch::Contains("fewer than two directions"));
+  }
+  SECTION("eye-in-hand data paired as eye-to-hand") {
+    ProtocolOptions po;
+    po.stations = 10;
+    po.noise_scale = 0.0;
+    const SyntheticDataset data = MakeProtocolDataset(po, 31);
+    KroneckerAccumulator acc;
+    for (const MotionPair& p : MakePairs(Setup::kEyeToHand, data.stations, PairPolicy::kAll)) {
+      acc.Add(p);
+    }
+    const MotionClassification c = ClassifyMotions(acc, so);
+    CHECK(c.inconsistent);
+    CHECK(c.observability.motion_case == MotionCase::kInsufficient);
+    CHECK_FALSE(c.observability.rotation);
+    CHECK_THAT(c.undetermined, Catch::Contains("inconsistent motions"));
   }
 }
 
@@ -248,15 +366,7 @@ TEST_CASE("Too little motion determines nothing and says so", "[solver][table1]"
   SolverOptions so;
   CHECK(SolveHandEye(acc, so).status == HandEyeSolution::Status::kInsufficient);
   CHECK_THAT(SolveHandEye(acc, so).message, Catch::Contains("no motion pairs"));
-  // Translations along a single direction.
-  MotionPair p;
-  p.A.translation() = Eigen::Vector3d(0.1, 0.0, 0.0);
-  p.B.translation() = Eigen::Vector3d(0.0, 0.1, 0.0);
-  acc.Add(p);
-  p.A.translation() *= 2.0;
-  p.B.translation() *= 2.0;
-  acc.Add(p);
-  const HandEyeSolution sol = SolveHandEye(acc, so);
+  const HandEyeSolution sol = SolveHandEye(TranslationsAlongOneDirection(), so);
   CHECK(sol.status == HandEyeSolution::Status::kInsufficient);
   CHECK(sol.observability.motion_case == MotionCase::kInsufficient);
   CHECK_FALSE(sol.observability.rotation);
