@@ -6,25 +6,16 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <stdexcept>
 #include <string>
 
+#include "handeye/core/error.h"
 #include "handeye/io/atomic_file.h"
 
 namespace handeye::io {
 namespace {
-
-// A broken internal precondition: prints where and aborts (docs/architecture.md, "Errors").
-#define HANDEYE_LOG_DEMAND(condition)                                                    \
-  do {                                                                                   \
-    if (!(condition)) {                                                                  \
-      std::fprintf(stderr, "%s:%d: demand failed: %s\n", __FILE__, __LINE__, #condition); \
-      std::abort();                                                                      \
-    }                                                                                    \
-  } while (0)
 
 // Resynchronisation reads the file in chunks of this many bytes.
 constexpr size_t kScanChunkBytes = 64 * 1024;
@@ -59,7 +50,7 @@ LogWriter::~LogWriter() {
 
 void LogWriter::Write(int64_t utime, const std::string& channel, const uint8_t* data,
                       size_t size) {
-  HANDEYE_LOG_DEMAND(file_ != nullptr);
+  HANDEYE_CHECK(file_ != nullptr, "LogWriter::Write after Close");
   if (channel.empty() || channel.size() > static_cast<size_t>(kLcmLogMaxChannelBytes)) {
     throw std::invalid_argument("LogWriter " + path_ + ": channel '" + channel + "' has " +
                                 std::to_string(channel.size()) + " bytes, allowed 1 to " +
@@ -84,7 +75,7 @@ void LogWriter::Write(int64_t utime, const std::string& channel, const uint8_t* 
 }
 
 void LogWriter::Flush() {
-  HANDEYE_LOG_DEMAND(file_ != nullptr);
+  HANDEYE_CHECK(file_ != nullptr, "LogWriter::Flush after Close");
   if (std::fflush(file_) != 0) throw IoError("flush", path_, errno);
 }
 
@@ -246,7 +237,7 @@ void LogReader::Index() {
 }
 
 const LogEventInfo& LogReader::Info(size_t i) const {
-  HANDEYE_LOG_DEMAND(i < order_.size());
+  HANDEYE_CHECK(i < order_.size(), "LogReader: event index out of range");
   return events_[order_[i]];
 }
 

@@ -1,7 +1,5 @@
 #include "handeye/io/lcm_messages.h"
 
-#include <cstdio>
-#include <cstdlib>
 #include <cstring>
 #include <limits>
 #include <new>
@@ -12,6 +10,7 @@
 
 #include "bot_core/image_t.hpp"
 #include "bot_core/joint_state_t.hpp"
+#include "handeye/core/error.h"
 
 namespace handeye::io {
 namespace {
@@ -187,12 +186,10 @@ template <typename Lcm>
 std::vector<uint8_t> EncodeLcm(const Lcm& msg) {
   std::vector<uint8_t> bytes(static_cast<size_t>(msg.getEncodedSize()));
   const int written = msg.encode(bytes.data(), 0, static_cast<int>(bytes.size()));
-  if (written != static_cast<int>(bytes.size())) {
-    // The buffer has the size the type itself computed: a mismatch is a bug in LCM.
-    std::fprintf(stderr, "%s:%d: %s encoder wrote %d of %zu bytes\n", __FILE__, __LINE__,
-                 Lcm::getTypeName(), written, bytes.size());
-    std::abort();
-  }
+  // The buffer has the size the type itself computed: a mismatch is a bug in LCM.
+  HANDEYE_CHECK(written == static_cast<int>(bytes.size()),
+                std::string(Lcm::getTypeName()) + " encoder wrote " + std::to_string(written) +
+                    " of " + std::to_string(bytes.size()) + " bytes");
   return bytes;
 }
 

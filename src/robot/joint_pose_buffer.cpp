@@ -4,7 +4,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "demand.h"
+#include "handeye/core/error.h"
 
 namespace handeye::robot {
 namespace {
@@ -17,7 +17,7 @@ bool OptionsValid(const JointPoseBuffer::Options& options) {
 // The options of the buffer's resolver; checks the buffer's options first (the earliest point
 // of the constructor).
 JointResolverOptions ResolverOptions(const JointPoseBuffer::Options& options) {
-  HANDEYE_ROBOT_DEMAND(OptionsValid(options), "JointPoseBuffer::Options must be valid (Validate)");
+  HANDEYE_CHECK(OptionsValid(options), "JointPoseBuffer::Options must be valid (Validate)");
   JointResolverOptions resolver;
   resolver.limit_tolerance = options.limit_tolerance;
   return resolver;
@@ -117,12 +117,12 @@ JointRejection JointPoseBuffer::Add(const JointState& state) {
 }
 
 int64_t JointPoseBuffer::FirstUtime() const {
-  HANDEYE_ROBOT_DEMAND(size_ > 0, "FirstUtime of an empty buffer");
+  HANDEYE_CHECK(size_ > 0, "FirstUtime of an empty buffer");
   return utimes_[Slot(0)];
 }
 
 int64_t JointPoseBuffer::LastUtime() const {
-  HANDEYE_ROBOT_DEMAND(size_ > 0, "LastUtime of an empty buffer");
+  HANDEYE_CHECK(size_ > 0, "LastUtime of an empty buffer");
   return utimes_[Slot(size_ - 1)];
 }
 

@@ -7,7 +7,7 @@
 
 #include <Eigen/LU>
 
-#include "demand.h"
+#include "handeye/core/error.h"
 
 namespace handeye::robot {
 namespace {
@@ -76,12 +76,12 @@ JointTrajectory::JointTrajectory(std::vector<JointWaypoint> waypoints, Trajector
 }
 
 double JointTrajectory::ArrivalS(int i) const {
-  HANDEYE_ROBOT_DEMAND(i >= 0 && i < WaypointCount(), "waypoint index out of range");
+  HANDEYE_CHECK(i >= 0 && i < WaypointCount(), "waypoint index out of range");
   return arrival_[static_cast<size_t>(i)];
 }
 
 Eigen::VectorXd JointTrajectory::Position(double t_s) const {
-  HANDEYE_ROBOT_DEMAND(std::isfinite(t_s), "JointTrajectory::Position needs a finite time");
+  HANDEYE_CHECK(std::isfinite(t_s), "JointTrajectory::Position needs a finite time");
   const double t = std::clamp(t_s, 0.0, DurationS());
   if (waypoints_.size() == 1) return waypoints_[0].q;
   if (profile_ == TrajectoryProfile::kContinuous) {
@@ -104,7 +104,7 @@ Eigen::VectorXd JointTrajectory::Position(double t_s) const {
 }
 
 Eigen::VectorXd JointTrajectory::Velocity(double t_s) const {
-  HANDEYE_ROBOT_DEMAND(std::isfinite(t_s), "JointTrajectory::Velocity needs a finite time");
+  HANDEYE_CHECK(std::isfinite(t_s), "JointTrajectory::Velocity needs a finite time");
   const Eigen::Index dof = waypoints_[0].q.size();
   if (waypoints_.size() == 1 || t_s < 0.0 || t_s > DurationS()) {
     return Eigen::VectorXd::Zero(dof);

@@ -13,8 +13,8 @@
 #include <console_bridge/console.h>
 #include <urdf_parser/urdf_parser.h>
 
+#include "handeye/core/error.h"
 #include "handeye/core/lie.h"
-#include "demand.h"
 
 namespace handeye::robot {
 namespace {
@@ -307,13 +307,13 @@ SerialChain SerialChain::FromUrdfString(const std::string& xml, const std::strin
 }
 
 void SerialChain::SetTool(const Eigen::Isometry3d& T_flange_tool) {
-  HANDEYE_ROBOT_DEMAND(core::IsValidRigid(T_flange_tool, kRigidTol),
-                       "tool transform must be a finite rigid transform");
+  HANDEYE_CHECK(core::IsValidRigid(T_flange_tool, kRigidTol),
+                "tool transform must be a finite rigid transform");
   T_flange_tool_ = T_flange_tool;
 }
 
 Eigen::Isometry3d SerialChain::Forward(const Eigen::Ref<const Eigen::VectorXd>& q) const {
-  HANDEYE_ROBOT_DEMAND(q.size() == JointCount(), "q must have one entry per joint");
+  HANDEYE_CHECK(q.size() == JointCount(), "q must have one entry per joint");
   Eigen::Isometry3d T = fixed_[0];
   for (int i = 0; i < JointCount(); ++i) {
     T = T * Motion(types_[i], axes_[i], q[i]) * fixed_[i + 1];
@@ -323,7 +323,7 @@ Eigen::Isometry3d SerialChain::Forward(const Eigen::Ref<const Eigen::VectorXd>& 
 
 Eigen::Matrix<double, 6, Eigen::Dynamic> SerialChain::Jacobian(
     const Eigen::Ref<const Eigen::VectorXd>& q) const {
-  HANDEYE_ROBOT_DEMAND(q.size() == JointCount(), "q must have one entry per joint");
+  HANDEYE_CHECK(q.size() == JointCount(), "q must have one entry per joint");
   Eigen::Matrix<double, 6, Eigen::Dynamic> J(6, JointCount());
   Eigen::Isometry3d T = fixed_[0];
   // First pass: each joint's axis (base frame) into the angular rows and a point on the axis
@@ -349,10 +349,10 @@ Eigen::Matrix<double, 6, Eigen::Dynamic> SerialChain::Jacobian(
 IkResult SerialChain::InverseKinematics(const Eigen::Isometry3d& T_base_ee,
                                         const Eigen::VectorXd& q_seed,
                                         const IkOptions& options) const {
-  HANDEYE_ROBOT_DEMAND(q_seed.size() == JointCount(), "q_seed must have one entry per joint");
-  HANDEYE_ROBOT_DEMAND(options.max_iterations >= 1 && options.initial_damping > 0.0 &&
-                           options.min_damping > 0.0 && options.max_damping > 0.0,
-                       "IkOptions must be valid (IkOptions::Validate)");
+  HANDEYE_CHECK(q_seed.size() == JointCount(), "q_seed must have one entry per joint");
+  HANDEYE_CHECK(options.max_iterations >= 1 && options.initial_damping > 0.0 &&
+                    options.min_damping > 0.0 && options.max_damping > 0.0,
+                "IkOptions must be valid (IkOptions::Validate)");
   const auto clamp = [&](Eigen::VectorXd* q) {
     if (options.respect_limits) *q = q->cwiseMax(lower_).cwiseMin(upper_);
   };
@@ -471,8 +471,8 @@ JointResolver::JointResolver(const SerialChain& chain, const JointResolverOption
       lower_(chain.LowerLimits()),
       upper_(chain.UpperLimits()),
       options_(options) {
-  HANDEYE_ROBOT_DEMAND(options.limit_tolerance >= 0.0 && std::isfinite(options.limit_tolerance),
-                       "JointResolverOptions must be valid (JointResolverOptions::Validate)");
+  HANDEYE_CHECK(options.limit_tolerance >= 0.0 && std::isfinite(options.limit_tolerance),
+                "JointResolverOptions must be valid (JointResolverOptions::Validate)");
   for (size_t i = 0; i < chain_names_.size(); ++i) {
     chain_index_.emplace(chain_names_[i], static_cast<int>(i));
   }

@@ -4,8 +4,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "handeye/core/error.h"
 #include "handeye/core/lie.h"
-#include "demand.h"
 
 namespace handeye::robot {
 
@@ -34,8 +34,8 @@ AssociationResult AssociateByTime(const std::vector<RobotSample>& robot,
   const auto by_time = [](const RobotSample& a, const RobotSample& b) {
     return a.utime < b.utime;
   };
-  HANDEYE_ROBOT_DEMAND(std::is_sorted(robot.begin(), robot.end(), by_time),
-                       "robot samples must be sorted by utime");
+  HANDEYE_CHECK(std::is_sorted(robot.begin(), robot.end(), by_time),
+                "robot samples must be sorted by utime");
 
   AssociationResult result;
   result.stations.reserve(camera.size());

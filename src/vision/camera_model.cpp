@@ -8,7 +8,7 @@
 
 #include <Eigen/LU>
 
-#include "vision_check.h"
+#include "handeye/core/error.h"
 
 namespace handeye::vision {
 namespace {
@@ -99,7 +99,7 @@ Eigen::Vector2d Distort(const CameraModel& camera, const Eigen::Vector2d& xy) {
 }
 
 Eigen::Vector2d Project(const CameraModel& camera, const Eigen::Vector3d& p_cam) {
-  HANDEYE_VISION_CHECK(p_cam.z() > 0.0, "Project: point not in front of the camera");
+  HANDEYE_CHECK(p_cam.z() > 0.0, "Project: point not in front of the camera");
   const Eigen::Vector2d d = Distort(camera, p_cam.head<2>() / p_cam.z());
   return Eigen::Vector2d(camera.fx * d.x() + camera.cx, camera.fy * d.y() + camera.cy);
 }

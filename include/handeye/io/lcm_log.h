@@ -31,11 +31,13 @@ class LogWriter {
   ~LogWriter();
 
   /// Appends one event. `channel` must be 1 to kLcmLogMaxChannelBytes bytes and `size` below
-  /// 2^31 (std::invalid_argument otherwise); IoError when the write fails.
+  /// 2^31 (std::invalid_argument otherwise); IoError when the write fails. Precondition: not
+  /// closed (checked; a violation aborts).
   void Write(int64_t utime, const std::string& channel, const uint8_t* data, size_t size);
-  /// Pushes buffered events to the operating system.
+  /// Pushes buffered events to the operating system. Precondition: not closed (checked; a
+  /// violation aborts).
   void Flush();
-  /// Flushes and closes; further writes are bugs. Idempotent.
+  /// Flushes and closes; Write and Flush are then bugs. Idempotent.
   void Close();
 
   const std::string& path() const { return path_; }
@@ -93,10 +95,12 @@ class LogReader {
 
   /// Number of complete events.
   size_t size() const { return order_.size(); }
-  /// The i-th event in replay (time) order, 0 <= i < size().
+  /// The i-th event in replay (time) order. Precondition: i < size() (checked; a violation
+  /// aborts).
   const LogEventInfo& Info(size_t i) const;
   /// Reads the payload of the i-th event in replay order into `data` (its capacity is reused).
-  /// Throws IoError when the read fails.
+  /// Throws IoError when the read fails. Precondition: i < size() (checked; a violation
+  /// aborts).
   void ReadData(size_t i, std::vector<uint8_t>* data);
 
   /// Replays: fills `event` with the next event in time order and returns true, or returns
