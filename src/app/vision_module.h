@@ -11,10 +11,10 @@
 // its directory (the install tree: bin/../lib/handeye/).
 
 #include <cstdint>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "handeye/core/error.h"
 #include "handeye/core/motion.h"
 #include "handeye/io/scenario_file.h"
 #include "handeye/vision/peer_solvers.h"
@@ -49,9 +49,11 @@ struct VisionModuleApi {
                                    const std::string& out_dir) = nullptr;
 };
 
-/// The module cannot be found, opened or does not match this executable.
-struct VisionModuleError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+/// The module cannot be found, opened or does not match this executable; kind() is
+/// ErrorKind::kMissingModule.
+struct VisionModuleError : Error {
+  explicit VisionModuleError(const std::string& message)
+      : Error(ErrorKind::kMissingModule, message) {}
 };
 
 /// The module, opened on the first call (thread-safe) and kept for the life of the process.

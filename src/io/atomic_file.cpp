@@ -9,6 +9,7 @@
 #include <cstring>
 #include <filesystem>
 #include <string>
+#include <system_error>
 #include <utility>
 
 namespace handeye::io {
@@ -80,7 +81,7 @@ void SyncDirectory(const std::string& directory) {
 }  // namespace
 
 IoError::IoError(const std::string& operation, const std::string& path, int error_number)
-    : std::runtime_error(path + ": " + operation + " failed: " + std::strerror(error_number)),
+    : Error(ErrorKind::kIo, path + ": " + operation + " failed: " + std::strerror(error_number)),
       path_(path),
       error_number_(error_number) {}
 
@@ -103,6 +104,12 @@ void WriteFileAtomically(const std::string& path, const std::string& content) {
   if (::rename(temp.path().c_str(), path.c_str()) != 0) throw IoError("rename", path, errno);
   temp.Release();
   SyncDirectory(directory);
+}
+
+void CreateDirectories(const std::string& path) {
+  std::error_code error;
+  std::filesystem::create_directories(path, error);
+  if (error) throw IoError("create directory", path, error.value());
 }
 
 }  // namespace handeye::io

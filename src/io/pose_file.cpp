@@ -550,7 +550,7 @@ std::string InputProblem::ToString() const {
 }
 
 InputError::InputError(std::vector<InputProblem> problems)
-    : std::runtime_error(JoinProblems(problems)), problems_(std::move(problems)) {}
+    : Error(ErrorKind::kBadInput, JoinProblems(problems)), problems_(std::move(problems)) {}
 
 const char* ToString(PoseFormat format) {
   switch (format) {

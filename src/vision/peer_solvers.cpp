@@ -21,6 +21,7 @@
 #include <visp3/core/vpHomogeneousMatrix.h>
 #include <visp3/vision/vpHandEyeCalibration.h>
 
+#include "handeye/core/error.h"
 #include "handeye/core/lie.h"
 
 namespace handeye::vision {
@@ -110,8 +111,7 @@ cv::HandEyeCalibrationMethod ToCvMethod(PeerMethod method) {
     case PeerMethod::kDaniilidis: return cv::CALIB_HAND_EYE_DANIILIDIS;
     case PeerMethod::kVisp: break;
   }
-  std::fprintf(stderr, "%s:%d: ToCvMethod: not an OpenCV method\n", __FILE__, __LINE__);
-  std::abort();
+  HANDEYE_CHECK(false, std::string("ToCvMethod: ") + ToString(method) + " is not an OpenCV method");
 }
 
 PeerResult SolveOpenCv(PeerMethod method, core::Setup setup,
@@ -316,8 +316,8 @@ class LineReader {
   }
 
   [[noreturn]] void Fail(const std::string& what) const {
-    throw std::runtime_error("line " + std::to_string(number_) + ": " + what + ": '" +
-                             OneLine(text_) + "'");
+    throw Error(ErrorKind::kBadInput,
+                "line " + std::to_string(number_) + ": " + what + ": '" + OneLine(text_) + "'");
   }
 
   double Number(const std::string& token) const {
@@ -446,8 +446,10 @@ std::vector<PeerTrial> ParsePeerTrials(const std::string& text) {
     if (n < 0) reader.Fail("negative station count");
     for (long i = 0; i < n; ++i) {
       if (!reader.NextLine(&tokens)) {
-        throw std::runtime_error("trial '" + trial.id + "': expected " + std::to_string(n) +
-                                 " stations, the input ends after " + std::to_string(i));
+        throw Error(ErrorKind::kBadInput, "trial '" + trial.id + "': expected " +
+                                              std::to_string(n) +
+                                              " stations, the input ends after " +
+                                              std::to_string(i));
       }
       if (tokens.size() != 24) reader.Fail("expected 24 numbers in a station line");
       core::Station s;
@@ -564,7 +566,7 @@ PeerHarnessRun RunPeerHarness(const PeerHarnessOptions& options,
   }
   try {
     run.output = ParsePeerResults(text);
-  } catch (const std::runtime_error& e) {
+  } catch (const Error& e) {
     run.message = std::string("harness output: ") + e.what();
     return run;
   }

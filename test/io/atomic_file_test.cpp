@@ -13,6 +13,7 @@
 
 #include <catch2/catch.hpp>
 
+#include "support/matchers.h"
 #include "support/temp_dir.h"
 
 namespace handeye::io {
@@ -100,7 +101,34 @@ TEST_CASE("WriteFileAtomically rejects a path without a file name", "[atomic_fil
   TempDir dir;
   const std::string path = dir.path().string() + "/";
   CHECK_THROWS_AS(WriteFileAtomically(path, "x"), IoError);
+  CHECK_THROWS_MATCHES(WriteFileAtomically(path, "x"), Error, test::HasErrorKind(ErrorKind::kIo));
   CHECK(Entries(dir.path()).empty());
+}
+
+TEST_CASE("CreateDirectories makes the missing parents and accepts an existing directory",
+          "[atomic_file]") {
+  TempDir dir;
+  const fs::path nested = dir.path() / "a" / "b" / "c";
+  CreateDirectories(nested.string());
+  CHECK(fs::is_directory(nested));
+  CHECK_NOTHROW(CreateDirectories(nested.string()));
+  CHECK(Entries(dir.path()) == std::vector<std::string>{"a"});
+}
+
+TEST_CASE("CreateDirectories under a file throws IoError naming the path", "[atomic_file]") {
+  TempDir dir;
+  const std::string file = dir.Write("plain", "x");
+  const std::string path = file + "/out";
+  try {
+    CreateDirectories(path);
+    FAIL("no IoError");
+  } catch (const IoError& e) {
+    CHECK(e.kind() == ErrorKind::kIo);
+    CHECK(e.path() == path);
+    CHECK(e.error_number() == ENOTDIR);
+    CHECK_THAT(std::string(e.what()), Contains(path) && Contains("create directory failed"));
+  }
+  CHECK(Entries(dir.path()) == std::vector<std::string>{"plain"});
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 
 #include "handeye/io/atomic_file.h"
 #include "handeye/io/lcm_log.h"
+#include "support/matchers.h"
 #include "support/temp_dir.h"
 
 namespace handeye::io {
@@ -86,6 +87,8 @@ TEST_CASE("an alternation matches whole channels, and an invalid regex is refuse
   CHECK(got[0].channel == "JOINT");
   CHECK(got[1].channel == "CAMERA");
   CHECK_THROWS_AS(bus.Subscribe("(", Collect(&got)), BusError);
+  CHECK_THROWS_MATCHES(bus.Subscribe("(", Collect(&got)), Error,
+                       test::HasErrorKind(ErrorKind::kBus));
   CHECK_THROWS_AS(bus.HandleOne(-1), std::invalid_argument);
 }
 
@@ -105,6 +108,7 @@ TEST_CASE("a handler that throws is counted, never propagated", "[bus]") {
 
 TEST_CASE("an LCM URL that cannot be opened is an error naming it", "[bus]") {
   CHECK_THROWS_AS(LcmBus("nonsense://x"), BusError);
+  CHECK_THROWS_MATCHES(LcmBus("nonsense://x"), Error, test::HasErrorKind(ErrorKind::kBus));
   CHECK_THROWS_WITH(LcmBus("nonsense://x"), Contains("'nonsense://x'"));
 }
 

@@ -114,6 +114,18 @@ TEST_CASE("TUM pose file: wrong field count", "[pose_file]") {
                    "expected 8 fields (timestamp tx ty tz qx qy qz qw), found 7");
 }
 
+TEST_CASE("InputError is an Error of kind bad input that keeps every problem", "[pose_file]") {
+  const InputError error({{"a.tum", 2, "not finite"}, {"b.tum", 0, "cannot open"}});
+  const Error& base = error;
+  CHECK(base.kind() == ErrorKind::kBadInput);
+  REQUIRE(error.problems().size() == 2);
+  CHECK(error.problems()[1].path == "b.tum");
+  CHECK(std::string(base.what()) == "a.tum:2: not finite\nb.tum: cannot open");
+  TempDir dir;
+  CHECK_THROWS_MATCHES(ReadPoseFile(dir.Path("absent.tum"), PoseFormat::kTum), Error,
+                       test::HasErrorKind(ErrorKind::kBadInput));
+}
+
 TEST_CASE("TUM pose file: unparsable number", "[pose_file]") {
   TempDir dir;
   const std::string path = dir.Write("poses.txt", "0 0 0 0 0 0 0 1\n1 0 0.5x 0 0 0 0 1\n");

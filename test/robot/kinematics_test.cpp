@@ -469,6 +469,8 @@ TEST_CASE("URDF: malformed XML names the file", "[kinematics][urdf]") {
   test::TempDir dir("robot_urdf");
   const std::string path = dir.Write("broken.urdf", "<robot name=\"x\"><link name=\"a\">");
   CHECK_THROWS_AS(SerialChain::FromUrdfFile(path, "a", "a"), KinematicsError);
+  CHECK_THROWS_MATCHES(SerialChain::FromUrdfFile(path, "a", "a"), Error,
+                       test::HasErrorKind(ErrorKind::kKinematics));
   CHECK_THROWS_WITH(SerialChain::FromUrdfFile(path, "a", "a"),
                     Contains(path) && Contains("parse failure"));
 }
@@ -476,6 +478,8 @@ TEST_CASE("URDF: malformed XML names the file", "[kinematics][urdf]") {
 TEST_CASE("URDF: unreadable file names the file", "[kinematics][urdf]") {
   test::TempDir dir("robot_urdf");
   const std::string path = dir.Path("absent.urdf");
+  CHECK_THROWS_MATCHES(SerialChain::FromUrdfFile(path, "a", "b"), Error,
+                       test::HasErrorKind(ErrorKind::kKinematics));
   CHECK_THROWS_WITH(SerialChain::FromUrdfFile(path, "a", "b"),
                     Contains(path) && Contains("cannot open"));
 }

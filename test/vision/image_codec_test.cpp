@@ -6,6 +6,7 @@
 #include <catch2/catch.hpp>
 
 #include "handeye/core/synthetic.h"
+#include "support/matchers.h"
 
 namespace handeye::vision {
 namespace {
@@ -81,6 +82,7 @@ TEST_CASE("Malformed images give ImageDecodeError naming the problem", "[image_c
   const EncodedImage good = Encode(TestImage(8, 4, 1), PixelFormat::kGray, 0);
   auto expect = [](const EncodedImage& e, const std::string& text) {
     CHECK_THROWS_AS(Decode(e), ImageDecodeError);
+    CHECK_THROWS_MATCHES(Decode(e), Error, test::HasErrorKind(ErrorKind::kImageDecode));
     CHECK_THROWS_WITH(Decode(e), Catch::Contains(text));
   };
   EncodedImage e = good;

@@ -388,6 +388,10 @@ TEST_CASE("Malformed harness text is rejected with its line number", "[peer][har
   CHECK_THROWS_WITH(ParsePeerTrials("t 0 2\n" + std::string(47, ' ') + "\n"),
                     Catch::Contains("expected 2 stations"));
   CHECK_THROWS_WITH(ParsePeerTrials("t 0 x\n"), Catch::Contains("not an integer 'x'"));
+  CHECK_THROWS_MATCHES(ParsePeerResults("0 tsai ok 1 0 0\n"), Error,
+                       test::HasErrorKind(ErrorKind::kBadInput));
+  CHECK_THROWS_MATCHES(ParsePeerTrials("t 0 2\n"), Error,
+                       test::HasErrorKind(ErrorKind::kBadInput));
   CHECK_THROWS_AS(FormatPeerTrials({{"has blank", core::Setup::kEyeInHand, {}}}),
                   std::invalid_argument);
   CHECK_THROWS_AS(FormatPeerTrials({{"", core::Setup::kEyeInHand, {}}}), std::invalid_argument);

@@ -1,12 +1,14 @@
 #pragma once
 
-#include <stdexcept>
 #include <string>
+
+#include "handeye/core/error.h"
 
 namespace handeye::io {
 
-/// A failed file-system operation: what() names the operation, the path and the errno text.
-class IoError : public std::runtime_error {
+/// A failed file-system operation: what() names the operation, the path and the errno text;
+/// kind() is ErrorKind::kIo.
+class IoError : public Error {
  public:
   IoError(const std::string& operation, const std::string& path, int error_number);
   const std::string& path() const { return path_; }
@@ -25,5 +27,10 @@ class IoError : public std::runtime_error {
 /// except when only the final directory fsync fails (the new content is then in place but
 /// its durability is not guaranteed).
 void WriteFileAtomically(const std::string& path, const std::string& content);
+
+/// Creates the directory `path` and its missing parents; an existing directory is fine.
+/// Throws IoError naming the path and the errno when it cannot be created (a file in the way,
+/// no permission).
+void CreateDirectories(const std::string& path);
 
 }  // namespace handeye::io

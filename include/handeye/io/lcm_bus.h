@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "handeye/core/error.h"
 #include "handeye/io/lcm_log.h"
 
 namespace lcm {
@@ -21,10 +22,10 @@ namespace handeye::io {
 /// The production bus: UDP multicast that never leaves the host (ttl=0).
 constexpr const char* kDefaultLcmUrl = "udpm://239.255.76.67:7667?ttl=0";
 
-/// The bus cannot be set up or used; what() names the URL or log.
-class BusError : public std::runtime_error {
+/// The bus cannot be set up or used; what() names the URL or log, kind() is ErrorKind::kBus.
+class BusError : public Error {
  public:
-  using std::runtime_error::runtime_error;
+  explicit BusError(const std::string& message) : Error(ErrorKind::kBus, message) {}
 };
 
 /// One received message, valid only during the handler call.

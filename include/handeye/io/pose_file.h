@@ -7,6 +7,8 @@
 
 #include <Eigen/Geometry>
 
+#include "handeye/core/error.h"
+
 namespace handeye::io {
 
 /// One problem found in an input: where (file and 1-based line, 0 when it concerns the whole
@@ -19,9 +21,10 @@ struct InputProblem {
   std::string ToString() const;
 };
 
-/// Bad input at a public boundary (pose files, calibration JSON): carries every problem found,
-/// so the user can fix them all at once. what() lists them, one ToString() per line.
-class InputError : public std::runtime_error {
+/// Bad input at a public boundary (pose files, calibration JSON, scenario files): carries every
+/// problem found, so the user can fix them all at once. what() lists them, one ToString() per
+/// line; kind() is ErrorKind::kBadInput.
+class InputError : public Error {
  public:
   /// Precondition: problems is not empty.
   explicit InputError(std::vector<InputProblem> problems);

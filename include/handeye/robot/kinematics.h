@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "handeye/core/error.h"
 #include "handeye/robot/joint_state.h"
 
 namespace handeye::robot {
@@ -55,10 +56,10 @@ struct DhTable {
 };
 
 /// A problem with a kinematic description (URDF file or string): the message names the source
-/// and what is wrong.
-class KinematicsError : public std::runtime_error {
+/// and what is wrong; kind() is ErrorKind::kKinematics.
+class KinematicsError : public Error {
  public:
-  explicit KinematicsError(const std::string& message) : std::runtime_error(message) {}
+  explicit KinematicsError(const std::string& message) : Error(ErrorKind::kKinematics, message) {}
 };
 
 struct IkOptions {

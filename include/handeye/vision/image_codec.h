@@ -4,15 +4,17 @@
 #include <stdexcept>
 #include <string>
 
+#include "handeye/core/error.h"
 #include "handeye/vision/image.h"
 
 namespace handeye::vision {
 
 /// A malformed EncodedImage: the message names the field and value (width, height, row_stride,
-/// data size, pixel format) or says the JPEG stream is corrupt.
-class ImageDecodeError : public std::runtime_error {
+/// data size, pixel format) or says the JPEG stream is corrupt; kind() is
+/// ErrorKind::kImageDecode.
+class ImageDecodeError : public Error {
  public:
-  explicit ImageDecodeError(const std::string& message) : std::runtime_error(message) {}
+  explicit ImageDecodeError(const std::string& message) : Error(ErrorKind::kImageDecode, message) {}
 };
 
 /// Encodes a grey image for the bus: kGray as is (row_stride = width), kRgb / kBgr with the grey

@@ -8,6 +8,7 @@
 
 #include <Eigen/Geometry>
 
+#include "handeye/core/error.h"
 #include "handeye/core/motion.h"
 
 namespace handeye::vision {
@@ -126,13 +127,14 @@ struct PeerHarnessOutput {
 std::string FormatPeerTrials(const std::vector<PeerTrial>& trials);
 
 /// Reads the input format back (for tests and for feeding recorded trials to the C++ peers).
-/// Throws std::runtime_error naming the line number and the offending text.
+/// Throws Error (ErrorKind::kBadInput) naming the line number and the offending text.
 std::vector<PeerTrial> ParsePeerTrials(const std::string& text);
 
 /// Writes results in the output format under a `# cv2 <version>` header.
 std::string FormatPeerResults(const PeerHarnessOutput& output);
 
-/// Reads the output format. Throws std::runtime_error naming the line number and text.
+/// Reads the output format. Throws Error (ErrorKind::kBadInput) naming the line number and
+/// text.
 PeerHarnessOutput ParsePeerResults(const std::string& text);
 
 /// Where to find the harness.
