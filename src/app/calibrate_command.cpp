@@ -215,8 +215,19 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
   return found.stations;
 }
 
-int RunCalibrate(CalibrateArgs args) {
-  // --- Options.
+// What the options ask for, once checked, and the configuration they name.
+struct CalibratePlan {
+  bool from_log = false;  // --log, else pose files
+  std::optional<io::Scenario> config;
+  core::Setup setup = core::Setup::kEyeInHand;
+  bool known_scale = true;
+  core::PairPolicy pairs = core::PairPolicy::kAll;
+  std::optional<vision::PeerMethod> peer;  // a reference method instead of ours
+  bool auto_offset = false;                // --time-offset auto
+};
+
+// Whether the stations come from a log (else from pose files); refuses any other combination.
+bool FromLog(const CalibrateArgs& args) {
   const bool from_log = !args.log.empty();
   const bool from_files = !args.base_T_ee.empty() || !args.ee_T_base.empty() ||
                           !args.cam_T_target.empty() || !args.target_T_cam.empty();
@@ -231,8 +242,12 @@ int RunCalibrate(CalibrateArgs args) {
     throw UsageError("give exactly one of --base-T-ee and --ee-T-base, and exactly one of "
                      "--cam-T-target and --target-T-cam");
   }
-  std::optional<io::Scenario> config;
-  if (!args.config.empty()) config = io::ReadScenarioFile(args.config);
+  return from_log;
+}
+
+// --setup, else the configuration's, else eye-in-hand; a --setup the configuration
+// contradicts is refused.
+core::Setup ResolveSetup(const CalibrateArgs& args, const std::optional<io::Scenario>& config) {
   core::Setup setup = config ? config->setup : core::Setup::kEyeInHand;
   if (args.setup == "eye-to-hand") {
     setup = core::Setup::kEyeToHand;
@@ -246,154 +261,227 @@ int RunCalibrate(CalibrateArgs args) {
     throw UsageError("--setup " + args.setup + " contradicts " + args.config + ", which says " +
                      (config->setup == core::Setup::kEyeInHand ? "eye-in-hand" : "eye-to-hand"));
   }
+  return setup;
+}
 
-  if (args.scale != "known" && args.scale != "unknown") {
-    throw UsageError("--scale must be known or unknown, got '" + args.scale + "'");
+// The reference method --method names, or none for ours (refined, two-step, joint).
+std::optional<vision::PeerMethod> ReferenceMethod(const CalibrateArgs& args, bool known_scale) {
+  if (args.method == "refined" || args.method == "two-step" || args.method == "joint") {
+    return std::nullopt;
   }
-  const bool known_scale = args.scale == "known";
-  if (args.pairs != "all" && args.pairs != "consecutive") {
-    throw UsageError("--pairs must be all or consecutive, got '" + args.pairs + "'");
+  vision::PeerMethod peer;
+  try {
+    peer = vision::ParsePeerMethod(args.method);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(std::string("--method: ") + e.what() + " (or refined, two-step, joint)");
   }
-  const core::PairPolicy policy =
-      args.pairs == "all" ? core::PairPolicy::kAll : core::PairPolicy::kConsecutive;
-  const bool ours =
-      args.method == "refined" || args.method == "two-step" || args.method == "joint";
-  std::unique_ptr<vision::PeerMethod> peer;
-  if (!ours) {
-    try {
-      peer = std::make_unique<vision::PeerMethod>(vision::ParsePeerMethod(args.method));
-    } catch (const std::invalid_argument& e) {
-      throw UsageError(std::string("--method: ") + e.what() + " (or refined, two-step, joint)");
-    }
-    if (!known_scale) {
-      throw UsageError("--method " + args.method +
-                       " needs metric camera poses; with --scale unknown use refined, two-step "
-                       "or joint");
-    }
+  if (!known_scale) {
+    throw UsageError("--method " + args.method +
+                         " needs metric camera poses; with --scale unknown use refined, two-step "
+                         "or joint");
   }
-  if (!(args.max_dt_s >= 0.0 && args.max_dt_s <= 3600.0)) {
-    throw UsageError("--max-dt must be a number of seconds in [0, 3600]");
-  }
-  if (args.noise_model != "estimate" && args.noise_model != "fixed") {
-    throw UsageError("--noise-model must be estimate or fixed, got '" + args.noise_model + "'");
-  }
-  if (args.screening != "on" && args.screening != "off") {
-    throw UsageError("--screening must be on or off, got '" + args.screening + "'");
-  }
-  const bool auto_offset = args.time_offset == "auto";
+  return peer;
+}
+
+// Whether --time-offset is auto; otherwise sets args->time_offset_s to its seconds.
+bool ParseTimeOffset(bool from_log, CalibrateArgs* args) {
+  const bool auto_offset = args->time_offset == "auto";
   if (auto_offset && from_log) {
     throw UsageError("--time-offset auto needs continuous pose streams (pose files); with --log "
                      "give the offset in seconds");
   }
   if (!auto_offset) {
     char* end = nullptr;
-    args.time_offset_s = std::strtod(args.time_offset.c_str(), &end);
-    if (args.time_offset.empty() || *end != '\0' || !(std::abs(args.time_offset_s) <= 3600.0)) {
+    args->time_offset_s = std::strtod(args->time_offset.c_str(), &end);
+    if (args->time_offset.empty() || *end != '\0' || !(std::abs(args->time_offset_s) <= 3600.0)) {
       throw UsageError("--time-offset must be auto or a number of seconds within +-3600, got '" +
-                       args.time_offset + "'");
+                           args->time_offset + "'");
     }
   }
+  return auto_offset;
+}
 
-  // --- Inputs, every problem of all files at once.
+// Checks every option, in the order of the command line's help, and reads --config.
+CalibratePlan PlanCalibration(CalibrateArgs* args) {
+  CalibratePlan plan;
+  plan.from_log = FromLog(*args);
+  if (!args->config.empty()) plan.config = io::ReadScenarioFile(args->config);
+  plan.setup = ResolveSetup(*args, plan.config);
+  if (args->scale != "known" && args->scale != "unknown") {
+    throw UsageError("--scale must be known or unknown, got '" + args->scale + "'");
+  }
+  plan.known_scale = args->scale == "known";
+  if (args->pairs != "all" && args->pairs != "consecutive") {
+    throw UsageError("--pairs must be all or consecutive, got '" + args->pairs + "'");
+  }
+  plan.pairs = args->pairs == "all" ? core::PairPolicy::kAll : core::PairPolicy::kConsecutive;
+  plan.peer = ReferenceMethod(*args, plan.known_scale);
+  if (!(args->max_dt_s >= 0.0 && args->max_dt_s <= 3600.0)) {
+    throw UsageError("--max-dt must be a number of seconds in [0, 3600]");
+  }
+  if (args->noise_model != "estimate" && args->noise_model != "fixed") {
+    throw UsageError("--noise-model must be estimate or fixed, got '" + args->noise_model + "'");
+  }
+  if (args->screening != "on" && args->screening != "off") {
+    throw UsageError("--screening must be on or off, got '" + args->screening + "'");
+  }
+  plan.auto_offset = ParseTimeOffset(plan.from_log, args);
+  return plan;
+}
+
+// The stations, the clock offset when estimated and the truth to compare with.
+struct CalibrationInputs {
+  std::vector<core::Station> stations;
+  int64_t dropped = 0;  // camera samples without a robot pose, or images without the target
+  std::optional<robot::TimeOffsetEstimate> offset;  // with --time-offset auto
+  std::optional<Eigen::Isometry3d> truth;           // with --truth
+};
+
+// Reads the inputs; throws io::InputError listing every problem of all files at once.
+CalibrationInputs ReadInputs(const CalibrateArgs& args, const CalibratePlan& plan) {
   std::vector<io::InputProblem> problems;
-  int64_t dropped = 0;
-  std::optional<robot::TimeOffsetEstimate> offset;
-  if (auto_offset) offset.emplace();
-  const std::vector<core::Station> stations =
-      from_log ? StationsFromLogFile(args, *config, &dropped)
-               : StationsFromPoseFiles(args, setup, &problems, &dropped,
-                                       offset ? &*offset : nullptr);
-  std::optional<Eigen::Isometry3d> truth;
+  CalibrationInputs inputs;
+  if (plan.auto_offset) inputs.offset.emplace();
+  inputs.stations =
+      plan.from_log ? StationsFromLogFile(args, *plan.config, &inputs.dropped)
+                    : StationsFromPoseFiles(args, plan.setup, &problems, &inputs.dropped,
+                                            inputs.offset ? &*inputs.offset : nullptr);
   if (!args.truth.empty()) {
     try {
-      truth = io::ParseCalibrationJson(ReadTextFile(args.truth), args.truth).X;
+      inputs.truth = io::ParseCalibrationJson(ReadTextFile(args.truth), args.truth).X;
     } catch (const io::InputError& e) {
       problems.insert(problems.end(), e.problems().begin(), e.problems().end());
     }
   }
   if (!problems.empty()) throw io::InputError(problems);
+  return inputs;
+}
 
-  // --- Screening, linear solution, refinement and the status test, in the core.
+// Screening, linear solution, refinement and the status test, as the options ask.
+core::CalibrationOptions CalibrationOptionsOf(const CalibrateArgs& args,
+                                              const CalibratePlan& plan) {
   core::CalibrationOptions co;
-  co.solver.known_scale = known_scale;
-  co.pairs = policy;
-  co.method = args.method == "two-step" || peer ? core::CalibrationMethod::kTwoStep
-              : args.method == "joint"          ? core::CalibrationMethod::kJoint
-                                                : core::CalibrationMethod::kRefined;
+  co.solver.known_scale = plan.known_scale;
+  co.pairs = plan.pairs;
+  co.method = args.method == "two-step" || plan.peer ? core::CalibrationMethod::kTwoStep
+              : args.method == "joint"               ? core::CalibrationMethod::kJoint
+                                                     : core::CalibrationMethod::kRefined;
   co.refinement.noise = args.noise;
   co.refinement.estimate_noise = args.noise_model == "estimate";
   co.screening.enabled = args.screening == "on";
-  const core::Calibration cal = core::CalibrateStations(stations, setup, co);
-  core::HandEyeSolution sol = cal.solution;
-  std::string method = cal.method;
-  if (peer) {
-    // The reference method on the stations the screening kept, judged on their pairs.
-    std::vector<core::Station> used;
-    for (int i : cal.used) used.push_back(stations[static_cast<size_t>(i)]);
-    const vision::PeerResult pr =
-        LoadVisionModule("--method " + args.method).solve_with_peer(*peer, setup, used);
-    if (!pr.ok) {
-      std::cerr << "handeye calibrate: " << args.method << " failed: " << pr.message << "\n";
-      return kExitInternal;
-    }
-    core::EstimatorOptions eo;
-    eo.solver = co.solver;
-    eo.gate_enabled = false;
-    core::IncrementalEstimator estimator(eo);
-    for (const core::Station& st : used) estimator.AddStation(st, setup);
-    sol.X = pr.X;
-    core::UpdateDiagnostics(estimator.accumulator(), eo.solver, &sol);
-    method = std::string(vision::ToString(*peer)) +
-             (*peer == vision::PeerMethod::kVisp ? " (ViSP)" : " (OpenCV)");
-  }
-  for (const core::RejectedStation& r : cal.rejected) {
-    std::cerr << "handeye calibrate: station " << r.index << " (t = " << Fixed(static_cast<double>(r.utime) * 1e-6, 6)
-              << " s) rejected: " << r.reason << "\n";
-  }
+  return co;
+}
 
-  // --- Output: JSON written atomically, then the summary.
+// The estimate reported: ours, or a reference method's.
+struct Estimate {
+  core::HandEyeSolution solution;
+  std::string method;
+};
+
+// The reference method on the stations the screening kept, judged on their pairs; nothing
+// (the reason on stderr) when it fails.
+std::optional<Estimate> ReferenceEstimate(const CalibrateArgs& args, vision::PeerMethod peer,
+                                          core::Setup setup,
+                                          const std::vector<core::Station>& stations,
+                                          const core::Calibration& cal,
+                                          const core::SolverOptions& solver) {
+  std::vector<core::Station> used;
+  for (int i : cal.used) used.push_back(stations[static_cast<size_t>(i)]);
+  const vision::PeerResult pr =
+      LoadVisionModule("--method " + args.method).solve_with_peer(peer, setup, used);
+  if (!pr.ok) {
+    std::cerr << "handeye calibrate: " << args.method << " failed: " << pr.message << "\n";
+    return std::nullopt;
+  }
+  core::EstimatorOptions eo;
+  eo.solver = solver;
+  eo.gate_enabled = false;
+  core::IncrementalEstimator estimator(eo);
+  for (const core::Station& st : used) estimator.AddStation(st, setup);
+  Estimate estimate{cal.solution, std::string(vision::ToString(peer)) +
+                                      (peer == vision::PeerMethod::kVisp ? " (ViSP)"
+                                                                         : " (OpenCV)")};
+  estimate.solution.X = pr.X;
+  core::UpdateDiagnostics(estimator.accumulator(), eo.solver, &estimate.solution);
+  return estimate;
+}
+
+void PrintRejectedStations(const std::vector<core::RejectedStation>& rejected) {
+  for (const core::RejectedStation& r : rejected) {
+    std::cerr << "handeye calibrate: station " << r.index << " (t = "
+              << Fixed(static_cast<double>(r.utime) * 1e-6, 6) << " s) rejected: " << r.reason
+              << "\n";
+  }
+}
+
+io::CalibrationReport MakeReport(const CalibrateArgs& args, const CalibratePlan& plan,
+                                 const CalibrationInputs& inputs,
+                                 const core::CalibrationOptions& options,
+                                 const core::Calibration& cal, const Estimate& estimate) {
+  const core::HandEyeSolution& sol = estimate.solution;
   io::CalibrationReport report;
-  report.setup = setup;
+  report.setup = plan.setup;
   report.status = sol.status;
   report.message = sol.message;
   report.X = sol.X;
-  if (!known_scale && !sol.scales.empty()) report.scale = sol.scales.front();
+  if (!plan.known_scale && !sol.scales.empty()) report.scale = sol.scales.front();
   report.observability = sol.observability;
   report.conditioning = sol.conditioning;
   report.residuals = sol.residuals;
   report.covariance = sol.covariance;
   report.motions_used = cal.pairs_used;
   report.motions_rejected = 0;
-  report.method = method;
-  report.stations_total = static_cast<int64_t>(stations.size());
+  report.method = estimate.method;
+  report.stations_total = static_cast<int64_t>(inputs.stations.size());
   report.stations_used = static_cast<int64_t>(cal.used.size());
   report.stations_rejected = cal.rejected;
   if (cal.refined) {
     report.noise = cal.noise;
-    report.noise_estimated = co.refinement.estimate_noise;
+    report.noise_estimated = options.refinement.estimate_noise;
   }
-  report.time_offset_s = offset ? offset->seconds : args.time_offset_s;
-  if (offset) {
-    report.time_offset_std_s = offset->std_seconds;
+  report.time_offset_s = inputs.offset ? inputs.offset->seconds : args.time_offset_s;
+  if (inputs.offset) {
+    report.time_offset_std_s = inputs.offset->std_seconds;
     report.time_offset_estimated = true;
   }
-  if (!args.output.empty()) io::WriteFileAtomically(args.output, io::ToJson(report));
-  PrintSummary(report, stations.size(), dropped, std::cout);
-  if (truth) {
-    const double rot_err = core::RotationAngle(truth->linear().transpose() * report.X.linear());
-    const double trans_err = (truth->translation() - report.X.translation()).norm();
-    std::cout << "  vs truth:    rotation error " << Fixed(rot_err * 180.0 / M_PI, 4)
-              << " deg, translation error " << Fixed(trans_err * 1000.0, 3) << " mm ("
-              << args.truth << ")\n";
-    if (report.observability.translation == core::TranslationObservability::kLine) {
-      // Only t_perp is determined; its error is what the estimate can be judged by.
-      const Eigen::Vector3d n = report.observability.free_axis;
-      const Eigen::Vector3d d = truth->translation() - report.X.translation();
-      std::cout << "  vs truth:    translation error orthogonal to the free axis "
-                << Fixed((d - n.dot(d) * n).norm() * 1000.0, 3) << " mm\n";
-    }
+  return report;
+}
+
+void PrintTruthError(const io::CalibrationReport& report, const Eigen::Isometry3d& truth,
+                     const std::string& truth_path, std::ostream& os) {
+  const double rot_err = core::RotationAngle(truth.linear().transpose() * report.X.linear());
+  const double trans_err = (truth.translation() - report.X.translation()).norm();
+  os << "  vs truth:    rotation error " << Fixed(rot_err * 180.0 / M_PI, 4)
+     << " deg, translation error " << Fixed(trans_err * 1000.0, 3) << " mm (" << truth_path
+     << ")\n";
+  if (report.observability.translation == core::TranslationObservability::kLine) {
+    // Only t_perp is determined; its error is what the estimate can be judged by.
+    const Eigen::Vector3d n = report.observability.free_axis;
+    const Eigen::Vector3d d = truth.translation() - report.X.translation();
+    os << "  vs truth:    translation error orthogonal to the free axis "
+       << Fixed((d - n.dot(d) * n).norm() * 1000.0, 3) << " mm\n";
   }
-  return sol.status == core::HandEyeSolution::Status::kFull ? kExitFull : kExitPartial;
+}
+
+int RunCalibrate(CalibrateArgs args) {
+  const CalibratePlan plan = PlanCalibration(&args);
+  const CalibrationInputs inputs = ReadInputs(args, plan);
+  const core::CalibrationOptions options = CalibrationOptionsOf(args, plan);
+  const core::Calibration cal = core::CalibrateStations(inputs.stations, plan.setup, options);
+  Estimate estimate{cal.solution, cal.method};
+  if (plan.peer) {
+    const std::optional<Estimate> reference =
+        ReferenceEstimate(args, *plan.peer, plan.setup, inputs.stations, cal, options.solver);
+    if (!reference) return kExitInternal;
+    estimate = *reference;
+  }
+  PrintRejectedStations(cal.rejected);
+  const io::CalibrationReport report = MakeReport(args, plan, inputs, options, cal, estimate);
+  if (!args.output.empty()) io::WriteFileAtomically(args.output, io::ToJson(report));
+  PrintSummary(report, inputs.stations.size(), inputs.dropped, std::cout);
+  if (inputs.truth) PrintTruthError(report, *inputs.truth, args.truth, std::cout);
+  return estimate.solution.status == core::HandEyeSolution::Status::kFull ? kExitFull
+                                                                          : kExitPartial;
 }
 
 }  // namespace
