@@ -4,24 +4,26 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <memory>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "commands.h"
 #include "handeye/core/calibration.h"
+#include "handeye/core/error.h"
 #include "handeye/core/incremental_estimator.h"
 #include "handeye/core/refinement.h"
 #include "handeye/io/atomic_file.h"
 #include "handeye/io/calibration_json.h"
 #include "handeye/io/pose_file.h"
 #include "handeye/io/scenario_file.h"
-#include "handeye/robot/kinematics.h"
 #include "handeye/robot/pose_interpolation.h"
 #include "handeye/robot/time_offset.h"
 #include "handeye/vision/peer_solvers.h"
@@ -55,11 +57,6 @@ struct CalibrateArgs {
   core::PoseNoise noise;
   std::string noise_model = "estimate";
   std::string screening = "on";
-};
-
-// A user mistake in the options: reported like a bad file, exit 2.
-struct UsageError : std::runtime_error {
-  using std::runtime_error::runtime_error;
 };
 
 std::vector<io::StampedPose> ReadPoses(const std::string& path, const std::string& format,
@@ -160,8 +157,8 @@ std::vector<core::Station> StationsFromPoseFiles(const CalibrateArgs& args, core
     oo.Validate();
     *offset = robot::EstimateTimeOffset(robot_samples, camera_samples, setup, oo);
     if (!offset->usable()) {
-      throw UsageError("--time-offset auto: " + robot_path + " and " + camera_path + ": " +
-                       offset->message);
+      throw Error(ErrorKind::kBadOption, "--time-offset auto: " + robot_path + " and " +
+                                             camera_path + ": " + offset->message);
     }
     assoc.time_offset_us = offset->offset_us();
     std::cerr << "handeye calibrate: camera-to-robot time offset " << Fixed(offset->seconds * 1e3, 3)
@@ -177,7 +174,7 @@ std::vector<core::Station> StationsFromPoseFiles(const CalibrateArgs& args, core
        << matched.dropped_before_first << " before the first robot sample, "
        << matched.dropped_after_last << " after the last, " << matched.dropped_gap
        << " in robot gaps longer than --max-dt)";
-    throw UsageError(os.str());
+    throw Error(ErrorKind::kBadOption, os.str());
   }
   *dropped = matched.dropped();
   return std::move(matched.stations);
@@ -195,7 +192,8 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
   try {
     lo.Validate();
   } catch (const std::invalid_argument& e) {
-    throw UsageError(std::string("--still-window / --still-tolerance: ") + e.what());
+    throw Error(ErrorKind::kBadOption,
+                std::string("--still-window / --still-tolerance: ") + e.what());
   }
   const LogStations found =
       LoadVisionModule("calibrate --log").stations_from_log(args.log, config, lo);
@@ -208,8 +206,9 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
             << found.stations.size() << " stations (target not found in "
             << found.target_not_found << ")\n";
   if (found.stations.size() < 3) {
-    throw UsageError("too few stations from " + args.log + ": " +
-                     std::to_string(found.stations.size()) + " (need at least 3)");
+    throw Error(ErrorKind::kBadOption, "too few stations from " + args.log + ": " +
+                                           std::to_string(found.stations.size()) +
+                                           " (need at least 3)");
   }
   *dropped = found.target_not_found;
   return found.stations;
@@ -232,15 +231,18 @@ bool FromLog(const CalibrateArgs& args) {
   const bool from_files = !args.base_T_ee.empty() || !args.ee_T_base.empty() ||
                           !args.cam_T_target.empty() || !args.target_T_cam.empty();
   if (from_log == from_files) {
-    throw UsageError("give either --log with --config, or robot and camera pose files");
+    throw Error(ErrorKind::kBadOption,
+                "give either --log with --config, or robot and camera pose files");
   }
   if (from_log && args.config.empty()) {
-    throw UsageError("--log needs --config (robot, camera and target, e.g. the scenario file)");
+    throw Error(ErrorKind::kBadOption,
+                "--log needs --config (robot, camera and target, e.g. the scenario file)");
   }
   if (from_files && (args.base_T_ee.empty() == args.ee_T_base.empty() ||
                      args.cam_T_target.empty() == args.target_T_cam.empty())) {
-    throw UsageError("give exactly one of --base-T-ee and --ee-T-base, and exactly one of "
-                     "--cam-T-target and --target-T-cam");
+    throw Error(ErrorKind::kBadOption,
+                "give exactly one of --base-T-ee and --ee-T-base, and exactly one of "
+                "--cam-T-target and --target-T-cam");
   }
   return from_log;
 }
@@ -254,12 +256,14 @@ core::Setup ResolveSetup(const CalibrateArgs& args, const std::optional<io::Scen
   } else if (args.setup == "eye-in-hand") {
     setup = core::Setup::kEyeInHand;
   } else if (!args.setup.empty()) {
-    throw UsageError("--setup must be eye-in-hand or eye-to-hand, got '" + args.setup + "'");
+    throw Error(ErrorKind::kBadOption,
+                "--setup must be eye-in-hand or eye-to-hand, got '" + args.setup + "'");
   }
   if (config && setup != config->setup) {
     // The wrong setup fits nothing; say so instead of solving the wrong equations.
-    throw UsageError("--setup " + args.setup + " contradicts " + args.config + ", which says " +
-                     (config->setup == core::Setup::kEyeInHand ? "eye-in-hand" : "eye-to-hand"));
+    throw Error(ErrorKind::kBadOption,
+                "--setup " + args.setup + " contradicts " + args.config + ", which says " +
+                    (config->setup == core::Setup::kEyeInHand ? "eye-in-hand" : "eye-to-hand"));
   }
   return setup;
 }
@@ -273,12 +277,14 @@ std::optional<vision::PeerMethod> ReferenceMethod(const CalibrateArgs& args, boo
   try {
     peer = vision::ParsePeerMethod(args.method);
   } catch (const std::invalid_argument& e) {
-    throw UsageError(std::string("--method: ") + e.what() + " (or refined, two-step, joint)");
+    throw Error(ErrorKind::kBadOption,
+                std::string("--method: ") + e.what() + " (or refined, two-step, joint)");
   }
   if (!known_scale) {
-    throw UsageError("--method " + args.method +
-                         " needs metric camera poses; with --scale unknown use refined, two-step "
-                         "or joint");
+    throw Error(ErrorKind::kBadOption,
+                "--method " + args.method +
+                    " needs metric camera poses; with --scale unknown use refined, two-step "
+                    "or joint");
   }
   return peer;
 }
@@ -287,15 +293,17 @@ std::optional<vision::PeerMethod> ReferenceMethod(const CalibrateArgs& args, boo
 bool ParseTimeOffset(bool from_log, CalibrateArgs* args) {
   const bool auto_offset = args->time_offset == "auto";
   if (auto_offset && from_log) {
-    throw UsageError("--time-offset auto needs continuous pose streams (pose files); with --log "
-                     "give the offset in seconds");
+    throw Error(ErrorKind::kBadOption,
+                "--time-offset auto needs continuous pose streams (pose files); with --log "
+                "give the offset in seconds");
   }
   if (!auto_offset) {
     char* end = nullptr;
     args->time_offset_s = std::strtod(args->time_offset.c_str(), &end);
     if (args->time_offset.empty() || *end != '\0' || !(std::abs(args->time_offset_s) <= 3600.0)) {
-      throw UsageError("--time-offset must be auto or a number of seconds within +-3600, got '" +
-                           args->time_offset + "'");
+      throw Error(ErrorKind::kBadOption,
+                  "--time-offset must be auto or a number of seconds within +-3600, got '" +
+                      args->time_offset + "'");
     }
   }
   return auto_offset;
@@ -308,22 +316,26 @@ CalibratePlan PlanCalibration(CalibrateArgs* args) {
   if (!args->config.empty()) plan.config = io::ReadScenarioFile(args->config);
   plan.setup = ResolveSetup(*args, plan.config);
   if (args->scale != "known" && args->scale != "unknown") {
-    throw UsageError("--scale must be known or unknown, got '" + args->scale + "'");
+    throw Error(ErrorKind::kBadOption,
+                "--scale must be known or unknown, got '" + args->scale + "'");
   }
   plan.known_scale = args->scale == "known";
   if (args->pairs != "all" && args->pairs != "consecutive") {
-    throw UsageError("--pairs must be all or consecutive, got '" + args->pairs + "'");
+    throw Error(ErrorKind::kBadOption,
+                "--pairs must be all or consecutive, got '" + args->pairs + "'");
   }
   plan.pairs = args->pairs == "all" ? core::PairPolicy::kAll : core::PairPolicy::kConsecutive;
   plan.peer = ReferenceMethod(*args, plan.known_scale);
   if (!(args->max_dt_s >= 0.0 && args->max_dt_s <= 3600.0)) {
-    throw UsageError("--max-dt must be a number of seconds in [0, 3600]");
+    throw Error(ErrorKind::kBadOption, "--max-dt must be a number of seconds in [0, 3600]");
   }
   if (args->noise_model != "estimate" && args->noise_model != "fixed") {
-    throw UsageError("--noise-model must be estimate or fixed, got '" + args->noise_model + "'");
+    throw Error(ErrorKind::kBadOption,
+                "--noise-model must be estimate or fixed, got '" + args->noise_model + "'");
   }
   if (args->screening != "on" && args->screening != "off") {
-    throw UsageError("--screening must be on or off, got '" + args->screening + "'");
+    throw Error(ErrorKind::kBadOption,
+                "--screening must be on or off, got '" + args->screening + "'");
   }
   plan.auto_offset = ParseTimeOffset(plan.from_log, args);
   return plan;
@@ -558,26 +570,7 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
                   "on: stations that disagree with the consensus and fail the chi-square test "
                   "are left out and listed; off: every station is used")
       ->capture_default_str();
-  cmd->callback([args, exit_code]() {
-    try {
-      *exit_code = RunCalibrate(*args);
-    } catch (const io::InputError& e) {
-      std::cerr << "handeye calibrate: bad input:\n" << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const UsageError& e) {
-      std::cerr << "handeye calibrate: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const io::IoError& e) {
-      std::cerr << "handeye calibrate: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const robot::KinematicsError& e) {
-      std::cerr << "handeye calibrate: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const std::invalid_argument& e) {
-      std::cerr << "handeye calibrate: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    }
-  });
+  SetCommandRun(cmd, exit_code, [args]() { return RunCalibrate(*args); });
 }
 
 }  // namespace handeye::app

@@ -1,7 +1,6 @@
 // `handeye generate`: a synthetic data set as pose files plus its ground truth, for the demo,
 // the CLI tests and users who want to see the tool work before they have data.
 
-#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -51,7 +50,7 @@ int RunGenerate(const GenerateArgs& args) {
   truth.observability.translation = core::TranslationObservability::kFull;
   truth.method = "truth";
 
-  std::filesystem::create_directories(args.out_dir);
+  io::CreateDirectories(args.out_dir);
   const std::string dir = args.out_dir + "/";
   const std::string what = " (OpenCV calibrateHandEye protocol, seed " + std::to_string(args.seed) +
                            ", noise x" + std::to_string(args.noise_scale) + ")";
@@ -87,17 +86,7 @@ void AddGenerateCommand(CLI::App& app, int* exit_code) {
                   "data for --scale unknown)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  cmd->callback([args, exit_code]() {
-    try {
-      *exit_code = RunGenerate(*args);
-    } catch (const io::IoError& e) {
-      std::cerr << "handeye generate: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const std::filesystem::filesystem_error& e) {
-      std::cerr << "handeye generate: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    }
-  });
+  SetCommandRun(cmd, exit_code, [args]() { return RunGenerate(*args); });
 }
 
 }  // namespace handeye::app

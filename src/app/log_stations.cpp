@@ -2,12 +2,12 @@
 
 #include <cmath>
 #include <cstdlib>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "handeye/io/lcm_log.h"
 #include "handeye/io/lcm_messages.h"
+#include "handeye/io/pose_file.h"
 #include "handeye/robot/joint_pose_buffer.h"
 #include "handeye/vision/image_codec.h"
 #include "handeye/vision/target_detector.h"
@@ -34,8 +34,9 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
                             const LogStationOptions& options) {
   options.Validate();
   if (config.scene.chessboards.empty()) {
-    throw std::invalid_argument(config.path + ": scene.chessboards is empty: calibrating from a "
-                                "log needs the chessboard's geometry");
+    throw io::InputError({{config.path, 0,
+                           "scene.chessboards is empty: calibrating from a log needs the "
+                           "chessboard's geometry"}});
   }
   const vision::ChessboardTarget& board = config.scene.chessboards.front().target;
   const robot::SerialChain chain = io::BuildChain(config.robot);

@@ -54,7 +54,9 @@ struct LogStations {
 /// first defines the target frame). An image whose stillness cannot be judged (joint states
 /// missing around it) neither extends nor ends a still period. Channels, intrinsics and robot are taken
 /// from config (a scenario file or a daemon configuration with the same sections). Throws
-/// io::IoError when the log cannot be read; everything else is counted.
+/// io::IoError when the log cannot be read, io::InputError naming config.path when it has no
+/// chessboard, std::invalid_argument when options.Validate() does; everything else is
+/// counted.
 LogStations StationsFromLog(const std::string& log_path, const io::Scenario& config,
                             const LogStationOptions& options);
 

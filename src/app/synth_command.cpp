@@ -1,6 +1,5 @@
 // `handeye synth SCENARIO.yaml --out DIR`: the synthetic robot world as an LCM log.
 
-#include <filesystem>
 #include <iomanip>
 #include <iostream>
 #include <memory>
@@ -8,9 +7,8 @@
 #include <string>
 
 #include "commands.h"
-#include "handeye/io/atomic_file.h"
+#include "handeye/io/pose_file.h"
 #include "handeye/io/scenario_file.h"
-#include "handeye/robot/kinematics.h"
 #include "synth_world.h"
 #include "vision_module.h"
 
@@ -24,7 +22,14 @@ struct SynthArgs {
 
 int RunSynth(const SynthArgs& args) {
   const io::Scenario scenario = io::ReadScenarioFile(args.scenario);
-  const SynthSummary s = LoadVisionModule("synth").synthesize_world(scenario, args.out_dir);
+  const VisionModuleApi& vision = LoadVisionModule("synth");
+  SynthSummary s;
+  try {
+    s = vision.synthesize_world(scenario, args.out_dir);
+  } catch (const std::invalid_argument& e) {
+    // A value of the scenario that the parser lets through but the world refuses.
+    throw io::InputError({{args.scenario, 0, e.what()}});
+  }
   std::cout << "handeye synth: " << args.scenario << " -> " << s.log_path << "\n"
             << "  " << std::fixed << std::setprecision(2) << s.duration_s << " s, "
             << s.waypoints << " waypoints (" << s.redraws << " preset draws discarded), "
@@ -44,32 +49,7 @@ void AddSynthCommand(CLI::App& app, int* exit_code) {
                "(joint states and rendered images) plus truth.json. Examples: config/scenarios/.");
   cmd->add_option("scenario", args->scenario, "scenario YAML file")->required();
   cmd->add_option("--out", args->out_dir, "output directory (synth.lcm, truth.json)")->required();
-  cmd->callback([args, exit_code]() {
-    try {
-      *exit_code = RunSynth(*args);
-    } catch (const VisionModuleError& e) {
-      std::cerr << "handeye: " << e.what() << "\n";
-      *exit_code = kExitInternal;
-    } catch (const io::InputError& e) {
-      std::cerr << "handeye synth: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const robot::KinematicsError& e) {
-      std::cerr << "handeye synth: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const std::invalid_argument& e) {
-      std::cerr << "handeye synth: " << args->scenario << ": " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const io::IoError& e) {
-      std::cerr << "handeye synth: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const std::filesystem::filesystem_error& e) {
-      std::cerr << "handeye synth: " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    } catch (const std::runtime_error& e) {
-      std::cerr << "handeye synth: " << args->scenario << ": " << e.what() << "\n";
-      *exit_code = kExitBadInput;
-    }
-  });
+  SetCommandRun(cmd, exit_code, [args]() { return RunSynth(*args); });
 }
 
 }  // namespace handeye::app

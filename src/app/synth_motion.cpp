@@ -1,11 +1,11 @@
 #include "synth_motion.h"
 
 #include <cmath>
-#include <stdexcept>
 #include <string>
 
 #include "handeye/core/lie.h"
 #include "handeye/core/synthetic.h"
+#include "handeye/io/pose_file.h"
 
 namespace handeye::app {
 namespace {
@@ -144,9 +144,10 @@ PlannedMotion PlanMotion(const io::Scenario& scenario, const robot::SerialChain&
 
   const Eigen::Isometry3d T0 = chain.Forward(traj.home);
   if (!AnchorsVisible(scenario.camera.model, frames.CameraFromRef(T0), anchors, kViewMarginPx)) {
-    throw std::runtime_error(std::string("trajectory preset ") + io::ToString(traj.preset) +
-                             ": the scene is not in view at home (check scene.pose or "
-                             "trajectory.home)");
+    throw io::InputError({{scenario.path, 0,
+                           std::string("trajectory preset ") + io::ToString(traj.preset) +
+                               ": the scene is not in view at home (check scene.pose or "
+                               "trajectory.home)"}});
   }
   const Eigen::Isometry3d T_base_cam0 =
       frames.setup == core::Setup::kEyeInHand ? T0 * frames.X : frames.X;
@@ -241,11 +242,12 @@ PlannedMotion PlanMotion(const io::Scenario& scenario, const robot::SerialChain&
       found = true;
     }
     if (!found) {
-      throw std::runtime_error(std::string("trajectory preset ") + io::ToString(traj.preset) +
-                               ": no reachable station " + std::to_string(i + 1) +
-                               " keeps the scene in view after " +
-                               std::to_string(kMaxDrawsPerStation) +
-                               " draws; reduce max_angle_deg / max_translation_m or move home");
+      throw io::InputError(
+          {{scenario.path, 0,
+            std::string("trajectory preset ") + io::ToString(traj.preset) +
+                ": no reachable station " + std::to_string(i + 1) +
+                " keeps the scene in view after " + std::to_string(kMaxDrawsPerStation) +
+                " draws; reduce max_angle_deg / max_translation_m or move home"}});
     }
   }
   return plan;

@@ -47,8 +47,8 @@ WorldFrames PlaceScene(const io::Scenario& scenario, const robot::SerialChain& c
 
 /// The joint waypoints of the scenario's trajectory: the explicit ones (preset none), or home
 /// followed by the preset's stations, each found by IK from the previous one and redrawn until
-/// the scene stays in view. Throws std::runtime_error naming the preset and station when no
-/// reachable view is found.
+/// the scene stays in view. Throws io::InputError naming the scenario file, the preset and
+/// the station when no reachable view is found, or when the scene is not in view at home.
 struct PlannedMotion {
   std::vector<robot::JointWaypoint> waypoints;
   int redraws = 0;  ///< candidate stations discarded (unreachable or scene out of view)

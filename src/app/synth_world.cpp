@@ -8,6 +8,7 @@
 #include <cmath>
 #include <filesystem>
 #include <memory>
+#include <system_error>
 #include <utility>
 #include <vector>
 
@@ -120,7 +121,7 @@ SynthSummary SynthesizeWorld(const io::Scenario& input, const std::string& out_d
   const vision::Scene scene = BuildScene(scenario.scene);
   const vision::Renderer renderer(scenario.camera.model, scenario.camera.render);
 
-  std::filesystem::create_directories(out_dir);
+  io::CreateDirectories(out_dir);
   SynthSummary summary;
   summary.log_path = (std::filesystem::path(out_dir) / "synth.lcm").string();
   summary.truth_path = (std::filesystem::path(out_dir) / "truth.json").string();
@@ -256,7 +257,9 @@ SynthSummary SynthesizeWorld(const io::Scenario& input, const std::string& out_d
       {"frames", truth_frames},
       {"scenario", scenario.text}};
   io::WriteFileAtomically(summary.truth_path, truth.dump(1) + "\n");
-  std::filesystem::rename(log_tmp, summary.log_path);
+  std::error_code renamed;
+  std::filesystem::rename(log_tmp, summary.log_path, renamed);
+  if (renamed) throw io::IoError("rename", summary.log_path, renamed.value());
   tmp_guard.keep = true;
 
   if (!render_ms.empty()) {

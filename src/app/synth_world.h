@@ -32,8 +32,8 @@ constexpr int64_t kSynthStartUtime = 1'765'000'000'000'000;
 /// Throws io::InputError for a scenario that does not fit its robot (joint counts, limits;
 /// see io::ResolveTrajectory), std::invalid_argument for a log that would exceed an hour of
 /// frames or 3.6 million joint states, robot::KinematicsError for a bad URDF,
-/// std::runtime_error for a preset without reachable views or a home that does not see the
-/// scene, io::IoError when the output cannot be written (files are written to temporaries
+/// io::InputError for a preset without reachable views or a home that does not see the
+/// scene (see PlanMotion), io::IoError when the output cannot be written (files are written to temporaries
 /// first and renamed, so a failure leaves no half-written output).
 SynthSummary SynthesizeWorld(const io::Scenario& scenario, const std::string& out_dir);
 

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <string>
+#include <utility>
 
 #include <catch2/catch.hpp>
 
@@ -319,6 +320,50 @@ TEST_CASE("Missing files, too few stations and bad options exit 2", "[cli][bad-i
     CHECK(r.exit_code == 2);
     CHECK_THAT(r.output, Contains("no/such/dir"));
   }
+}
+
+// A failure of one kind: the command line for the data set in a directory, and what its
+// message must contain.
+struct FailureCase {
+  const char* kind;
+  std::pair<std::string, std::string> (*make)(const TempDir& dir);
+};
+
+TEST_CASE("Each kind of failure exits 2 and names the command that failed", "[cli][bad-input]") {
+  using Made = std::pair<std::string, std::string>;
+  const FailureCase c = GENERATE(
+      FailureCase{"bad input, one problem per line",
+                  [](const TempDir& dir) -> Made {
+                    dir.Write("base_T_ee.tum", "0 0 0 0 0 0 0 1\n1 nan 0 0 0 0 0 1\n");
+                    return {"calibrate " + Files(dir), "handeye calibrate: bad input:\n" +
+                                                           dir.Path("base_T_ee.tum") + ":2: "};
+                  }},
+      FailureCase{"bad option",
+                  [](const TempDir& dir) -> Made {
+                    return {"calibrate " + Files(dir) + " --pairs some",
+                            "handeye calibrate: --pairs must be all or consecutive, got 'some'"};
+                  }},
+      FailureCase{"a value an options struct's Validate() refuses",
+                  [](const TempDir& dir) -> Made {
+                    return {"calibrate " + Files(dir) + " --robot-rot-noise=-1",
+                            "handeye calibrate: refinement.noise.robot_rot_rad must be >= 0"};
+                  }},
+      FailureCase{"I/O: an output directory that cannot be made",
+                  [](const TempDir& dir) -> Made {
+                    const std::string path = dir.Write("plain", "x") + "/data";
+                    return {"generate --out " + path,
+                            "handeye generate: " + path + ": create directory failed"};
+                  }},
+      FailureCase{"a command line that does not parse", [](const TempDir& dir) -> Made {
+                    return {"calibrate " + Files(dir) + " --no-such-option", "--no-such-option"};
+                  }});
+  TempDir dir("handeye_cli_test");
+  REQUIRE(Handeye("generate --out " + dir.path().string()).exit_code == 0);
+  const Made made = c.make(dir);
+  const RunResult r = Handeye(made.first);
+  INFO(c.kind << ":\n" << r.output);
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains(made.second));
 }
 
 }  // namespace

@@ -326,6 +326,29 @@ TEST_CASE("a malformed scenario is named with key and line, nothing is written",
     CHECK(w.exit_code == 2);
     CHECK_THAT(w.output, Contains("wrong.yaml:30: 'trajectory.home' has 5 joints but the robot has 6"));
   }
+  SECTION("a robot whose URDF cannot be read") {
+    std::string urdf = Scenario("general", 2, 4.0);
+    const size_t from = urdf.find("robot:\n");
+    const size_t to = urdf.find("joint_states:");
+    urdf.replace(from, to - from, "robot:\n  urdf: {file: absent.urdf, base_link: base, tip_link: tool0}\n");
+    const test::RunResult k =
+        Handeye("synth " + dir.Write("urdf.yaml", urdf) + " --out " + dir.Path("out"));
+    INFO(k.output);
+    CHECK(k.exit_code == 2);
+    CHECK_THAT(k.output, Contains("handeye synth: " + dir.Path("absent.urdf") + ": cannot open URDF file"));
+  }
+  SECTION("a scene the camera does not see at home") {
+    std::string away = Scenario("general", 2, 4.0);
+    away.replace(away.find("scene:\n"), 7,
+                 "scene:\n  pose: {translation_m: [50, 50, 50], rpy_deg: [0, 0, 0]}\n");
+    const std::string path = dir.Write("away.yaml", away);
+    const test::RunResult a = Handeye("synth " + path + " --out " + dir.Path("out"));
+    INFO(a.output);
+    CHECK(a.exit_code == 2);
+    CHECK_THAT(a.output, Contains("handeye synth: bad input:\n" + path +
+                                  ": trajectory preset general: the scene is not in view at home"));
+  }
+  CHECK_FALSE(std::filesystem::exists(dir.Path("out/synth.lcm")));
 }
 
 TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]") {
