@@ -154,7 +154,7 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
   const bool screen = Screens(stations, options);
   const double n = static_cast<double>(std::max<size_t>(stations.size(), 1));
   FitOutcome out{used, SolveLinear(stations, used, setup, options, linear_method), {}, false, {}, 0.0, {}};
-  out.threshold = ChiSquareQuantile(1.0 - options.screening.outlier_probability / n, 6);
+  const double p = 1.0 - options.screening.outlier_probability / n;
   for (int round = 0; round < kMaxScreeningRounds; ++round) {
     if (out.linear.solution.status != HandEyeSolution::Status::kFull) {
       if (out.refined) {
@@ -198,6 +198,12 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
     }
     out.fit = fit;
     out.fit_used = out.used;
+    // With the noise estimated from the fit's residuals the test is studentized: 6 F(6, dof)
+    // instead of chi-square(6), which matters with few stations (dof = 6 n - 12 - scales).
+    const double dof = 6.0 * static_cast<double>(out.used.size()) - 12.0 -
+                       static_cast<double>(fit.scales.size());
+    out.threshold = ro.estimate_noise && dof > 0.0 ? StudentizedStationQuantile(p, dof)
+                                                   : ChiSquareQuantile(p, 6);
     out.refined = true;
     out.test = TestStations(stations, out.used, setup, options.solver.known_scale, fit);
     if (!screen) {
@@ -253,7 +259,7 @@ std::vector<RejectedStation> Rejections(const std::vector<Station>& stations,
     r.utime = stations[i].utime;
     if (fit.refined && i < fit.test.squared.size()) {
       r.reason = "whitened residual " + Number(fit.test.squared[i]) +
-                 " above the chi-square(6) threshold " + Number(fit.threshold) + " (rotation " +
+                 " above the station-test threshold " + Number(fit.threshold) + " (rotation " +
                  Number(fit.test.rotation_rad[i] * 180.0 / M_PI) + " deg, translation " +
                  Number(fit.test.translation[i]) + " off the fitted model)";
     } else if (consensus.ok) {

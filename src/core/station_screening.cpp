@@ -288,4 +288,28 @@ double ChiSquareQuantile(double p, int k) {
   return k * c * c * c;
 }
 
+double StudentizedStationQuantile(double p, double dof) {
+  if (!(p > 0.0 && p < 1.0) || !(dof > 0.0) || !std::isfinite(dof)) {
+    throw std::invalid_argument("StudentizedStationQuantile: need p in (0, 1) and dof > 0");
+  }
+  const double b = 0.5 * dof;
+  auto tail = [b, dof](double q) {  // P(6 F > q), q = 6 f
+    const double x = q / (q + dof);
+    return std::pow(1.0 - x, b) * (1.0 + b * x + 0.5 * b * (b + 1.0) * x * x);
+  };
+  const double target = 1.0 - p;
+  double lo = 0.0;
+  double hi = ChiSquareQuantile(p, 6);
+  while (tail(hi) > target) hi *= 2.0;  // heavier than chi-square: the quantile is above it
+  for (int i = 0; i < 200 && hi - lo > 1e-13 * hi; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    if (tail(mid) > target) {
+      lo = mid;
+    } else {
+      hi = mid;
+    }
+  }
+  return 0.5 * (lo + hi);
+}
+
 }  // namespace handeye::core

@@ -68,6 +68,17 @@ TEST_CASE("chi-square quantiles match tabulated values", "[calibration]") {
   CHECK_THROWS_AS(ChiSquareQuantile(1.0, 6), std::invalid_argument);
 }
 
+TEST_CASE("studentized station quantiles are 6 F(6, dof) and tend to chi-square(6)",
+          "[calibration]") {
+  // Tabulated F quantiles: F(6, 12) 0.99 = 4.821, F(6, 30) 0.95 = 2.421, F(6, 60) 0.99 = 3.119.
+  CHECK(StudentizedStationQuantile(0.99, 12) == Approx(6 * 4.821).epsilon(1e-3));
+  CHECK(StudentizedStationQuantile(0.95, 30) == Approx(6 * 2.421).epsilon(1e-3));
+  CHECK(StudentizedStationQuantile(0.99, 60) == Approx(6 * 3.119).epsilon(1e-3));
+  CHECK(StudentizedStationQuantile(0.999, 1e7) == Approx(ChiSquareQuantile(0.999, 6)).epsilon(1e-4));
+  CHECK(StudentizedStationQuantile(0.999, 24) > ChiSquareQuantile(0.999, 6));
+  CHECK_THROWS_AS(StudentizedStationQuantile(0.99, 0.0), std::invalid_argument);
+}
+
 TEST_CASE("exact data calibrates to the truth with no station rejected", "[calibration]") {
   const uint64_t seed = GENERATE(range(1, 6));
   SyntheticDataset data = Protocol(seed);

@@ -76,4 +76,12 @@ ConsensusResult FindConsensus(const std::vector<Station>& stations, Setup setup,
 /// Wilson-Hilferty approximation (about 1 % in the far tail) for odd k.
 double ChiSquareQuantile(double p, int k);
 
+/// The p-quantile of 6 F(6, dof), p in (0, 1), dof > 0: the distribution of a station's
+/// whitened squared residual r^T S^-1 r when S was scaled by noise estimated from residuals
+/// with dof degrees of freedom (the studentized station test; it tends to ChiSquareQuantile(p,
+/// 6) as dof grows). Exact when the noise estimate is independent of the station tested; the
+/// fit's estimate includes it, which makes the threshold slightly conservative. Exact to 1e-12 relative: the tail of F(6, dof) has the closed form
+/// (1 - x)^b (1 + b x + b (b + 1) x^2 / 2), b = dof / 2, x = 6 f / (6 f + dof).
+double StudentizedStationQuantile(double p, double dof);
+
 }  // namespace handeye::core
