@@ -430,27 +430,9 @@ io::CalibrationReport MakeReport(const CalibrateArgs& args, const CalibratePlan&
                                  const CalibrationInputs& inputs,
                                  const core::CalibrationOptions& options,
                                  const core::Calibration& cal, const Estimate& estimate) {
-  const core::HandEyeSolution& sol = estimate.solution;
-  io::CalibrationReport report;
-  report.setup = plan.setup;
-  report.status = sol.status;
-  report.message = sol.message;
-  report.X = sol.X;
-  if (!plan.known_scale && !sol.scales.empty()) report.scale = sol.scales.front();
-  report.observability = sol.observability;
-  report.conditioning = sol.conditioning;
-  report.residuals = sol.residuals;
-  report.covariance = sol.covariance;
-  report.motions_used = cal.pairs_used;
-  report.motions_rejected = 0;
-  report.method = estimate.method;
-  report.stations_total = static_cast<int64_t>(inputs.stations.size());
-  report.stations_used = static_cast<int64_t>(cal.used.size());
-  report.stations_rejected = cal.rejected;
-  if (cal.refined) {
-    report.noise = cal.noise;
-    report.noise_estimated = options.refinement.estimate_noise;
-  }
+  io::CalibrationReport report = io::MakeCalibrationReport(
+      cal, estimate.solution, estimate.method, plan.setup, plan.known_scale,
+      static_cast<int64_t>(inputs.stations.size()), options.refinement.estimate_noise);
   report.time_offset_s = inputs.offset ? inputs.offset->seconds : args.time_offset_s;
   if (inputs.offset) {
     report.time_offset_std_s = inputs.offset->std_seconds;

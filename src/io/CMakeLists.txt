@@ -2,9 +2,11 @@ handeye_module(io
   SOURCES
     atomic_file.cpp
     calibration_json.cpp
+    daemon_state.cpp
     lcm_bus.cpp
     lcm_log.cpp
     lcm_messages.cpp
+    lcm_outputs.cpp
     pose_file.cpp
     scenario_file.cpp
   PUBLIC_LIBS handeye::core handeye::robot handeye::vision_types

@@ -409,6 +409,35 @@ void ReadOptionalSections(Reader* reader, const Json& doc, CalibrationReport* re
 
 }  // namespace
 
+CalibrationReport MakeCalibrationReport(const core::Calibration& calibration,
+                                        const core::HandEyeSolution& solution,
+                                        const std::string& method, core::Setup setup,
+                                        bool known_scale, int64_t stations_total,
+                                        bool noise_estimated) {
+  const core::HandEyeSolution& sol = solution;
+  CalibrationReport report;
+  report.setup = setup;
+  report.status = sol.status;
+  report.message = sol.message;
+  report.X = sol.X;
+  if (!known_scale && !sol.scales.empty()) report.scale = sol.scales.front();
+  report.observability = sol.observability;
+  report.conditioning = sol.conditioning;
+  report.residuals = sol.residuals;
+  report.covariance = sol.covariance;
+  report.motions_used = calibration.pairs_used;
+  report.motions_rejected = 0;
+  report.method = method;
+  report.stations_total = stations_total;
+  report.stations_used = static_cast<int64_t>(calibration.used.size());
+  report.stations_rejected = calibration.rejected;
+  if (calibration.refined) {
+    report.noise = calibration.noise;
+    report.noise_estimated = noise_estimated;
+  }
+  return report;
+}
+
 std::string ToJson(const CalibrationReport& report) {
   OrderedJson doc;
   doc["setup"] = SetupName(report.setup);

@@ -477,8 +477,53 @@ void ReadScene(YamlReader& y, const YAML::Node& root, SceneConfig* scene) {
   }
 }
 
-void ReadTrajectory(YamlReader& y, const YAML::Node& root, TrajectoryConfig* traj) {
-  const YAML::Node node = y.Section(root, "trajectory", "", true);
+void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
+  const YAML::Node node = y.Section(root, "daemon", "", false);
+  if (!node.IsDefined()) return;
+  const std::string w = "daemon";
+  y.CheckKeys(node, w, {"estimate_channel", "conditioning_channel", "status_channel",
+                        "command_channel", "state_dir", "status_rate_hz", "save_every",
+                        "log_level", "time_offset_s", "still_window_s", "still_tolerance_rad",
+                        "settle_s", "min_rotation_deg", "min_translation_m", "max_pending_frames",
+                        "max_reprojection_px", "screening", "estimate_noise",
+                        "max_rotation_sigma_deg", "max_translation_sigma_rel", "degraded_after",
+                        "auto_restart", "max_stations"});
+  for (const auto& [key, out] : {std::pair<const char*, std::string*>{"estimate_channel", &d->estimate_channel},
+                                 {"conditioning_channel", &d->conditioning_channel},
+                                 {"status_channel", &d->status_channel},
+                                 {"command_channel", &d->command_channel}}) {
+    if (y.Read(node, key, w, out) && out->empty()) {
+      y.Problem(node[key], "'daemon." + std::string(key) + "' must not be empty");
+    }
+  }
+  if (y.Read(node, "state_dir", w, &d->state_dir) && d->state_dir.empty()) {
+    y.Problem(node["state_dir"], "'daemon.state_dir' must not be empty");
+  }
+  y.ReadNumber(node, "status_rate_hz", w, &d->status_rate_hz, 0.01, 100.0);
+  int64_t v = 0;
+  if (y.ReadInt(node, "save_every", w, &v, 1, 1000000)) d->save_every = static_cast<int>(v);
+  int level = 0;
+  const std::vector<std::string> levels = {"error", "warning", "info", "debug"};
+  if (y.ReadChoice(node, "log_level", w, levels, &level)) d->log_level = levels[static_cast<size_t>(level)];
+  y.ReadNumber(node, "time_offset_s", w, &d->time_offset_s, -3600.0, 3600.0);
+  y.ReadNumber(node, "still_window_s", w, &d->still_window_s, 1e-3, 10.0);
+  y.ReadNumber(node, "still_tolerance_rad", w, &d->still_tolerance_rad, 1e-9, 1.0);
+  y.ReadNumber(node, "settle_s", w, &d->settle_s, 0.0, 60.0);
+  y.ReadNumber(node, "min_rotation_deg", w, &d->min_rotation_deg, 0.0, 180.0);
+  y.ReadNumber(node, "min_translation_m", w, &d->min_translation_m, 0.0, 100.0);
+  if (y.ReadInt(node, "max_pending_frames", w, &v, 1, 10000)) d->max_pending_frames = static_cast<int>(v);
+  y.ReadNumber(node, "max_reprojection_px", w, &d->max_reprojection_px, 1e-3, 100.0);
+  y.Read(node, "screening", w, &d->screening);
+  y.Read(node, "estimate_noise", w, &d->estimate_noise);
+  y.ReadNumber(node, "max_rotation_sigma_deg", w, &d->max_rotation_sigma_deg, 1e-6, 180.0);
+  y.ReadNumber(node, "max_translation_sigma_rel", w, &d->max_translation_sigma_rel, 1e-9, 10.0);
+  if (y.ReadInt(node, "degraded_after", w, &v, 1, 1000)) d->degraded_after = static_cast<int>(v);
+  y.Read(node, "auto_restart", w, &d->auto_restart);
+  if (y.ReadInt(node, "max_stations", w, &v, 3, 100000)) d->max_stations = static_cast<int>(v);
+}
+
+void ReadTrajectory(YamlReader& y, const YAML::Node& root, bool required, TrajectoryConfig* traj) {
+  const YAML::Node node = y.Section(root, "trajectory", "", required);
   if (!node.IsDefined()) return;
   const std::string w = "trajectory";
   y.CheckKeys(node, w, {"profile", "home_deg", "home", "preset", "stations", "move_s", "dwell_s",
@@ -617,7 +662,7 @@ robot::SerialChain BuildChain(const RobotConfig& config) {
   return chain;
 }
 
-Scenario ParseScenario(const std::string& text, const std::string& path) {
+Scenario ParseScenario(const std::string& text, const std::string& path, ScenarioUse use) {
   YamlReader y(path);
   YAML::Node root;
   try {
@@ -632,7 +677,8 @@ Scenario ParseScenario(const std::string& text, const std::string& path) {
   s.path = path;
   s.text = text;
   y.CheckKeys(root, "", {"seed", "setup", "hand_eye", "robot", "joint_states", "camera", "scene",
-                         "trajectory"});
+                         "trajectory", "daemon"});
+  const bool synthesis = use == ScenarioUse::kSynthesis;
   int64_t seed = 1;
   if (y.ReadInt(root, "seed", "", &seed, 0, std::numeric_limits<int64_t>::max())) {
     s.seed = static_cast<uint64_t>(seed);
@@ -641,13 +687,16 @@ Scenario ParseScenario(const std::string& text, const std::string& path) {
   if (y.ReadChoice(root, "setup", "", {"eye-in-hand", "eye-to-hand"}, &setup)) {
     s.setup = setup == 0 ? core::Setup::kEyeInHand : core::Setup::kEyeToHand;
   }
-  y.ReadPose(root, "hand_eye", "", &s.X, true);
+  s.has_hand_eye = synthesis || root["hand_eye"].IsDefined();
+  if (s.has_hand_eye) y.ReadPose(root, "hand_eye", "", &s.X, true);
+  s.has_trajectory = synthesis || root["trajectory"].IsDefined();
   const std::filesystem::path folder = std::filesystem::path(path).parent_path();
   ReadRobot(y, root, folder, &s.robot);
   ReadJointStream(y, root, &s.joint_states);
   ReadCamera(y, root, &s.camera);
   ReadScene(y, root, &s.scene);
-  ReadTrajectory(y, root, &s.trajectory);
+  if (s.has_trajectory) ReadTrajectory(y, root, synthesis, &s.trajectory);
+  ReadDaemon(y, root, &s.daemon);
   if (!y.problems().empty()) {
     std::vector<InputProblem> problems = std::move(y.problems());
     std::stable_sort(problems.begin(), problems.end(),
@@ -657,13 +706,13 @@ Scenario ParseScenario(const std::string& text, const std::string& path) {
   return s;
 }
 
-Scenario ReadScenarioFile(const std::string& path) {
+Scenario ReadScenarioFile(const std::string& path, ScenarioUse use) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError({{path, 0, "cannot open scenario file"}});
   std::ostringstream text;
   text << in.rdbuf();
   if (in.bad()) throw InputError({{path, 0, "read error"}});
-  return ParseScenario(text.str(), path);
+  return ParseScenario(text.str(), path, use);
 }
 
 }  // namespace handeye::io

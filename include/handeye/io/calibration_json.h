@@ -8,6 +8,7 @@
 
 #include <Eigen/Geometry>
 
+#include "handeye/core/calibration.h"
 #include "handeye/core/hand_eye_solver.h"
 #include "handeye/core/lie.h"
 #include "handeye/core/motion.h"
@@ -50,6 +51,17 @@ struct CalibrationReport {
   double time_offset_std_s = std::numeric_limits<double>::quiet_NaN();
   bool time_offset_estimated = false;
 };
+
+/// calibration.json's content (and `handeye calibrate --output`'s) for a calibration over
+/// `stations_total` stations: `solution` and `method` (the calibration's own, or a reference
+/// method's on the stations it kept), the stations used and rejected and the pair count of
+/// `calibration`, and its noise when refined (estimated when `noise_estimated`). Time offset
+/// fields keep their defaults.
+CalibrationReport MakeCalibrationReport(const core::Calibration& calibration,
+                                        const core::HandEyeSolution& solution,
+                                        const std::string& method, core::Setup setup,
+                                        bool known_scale, int64_t stations_total,
+                                        bool noise_estimated);
 
 /// The calibration.json text of `report`: a JSON object, 2-space indent, doubles with enough
 /// digits to read back exactly, trailing newline. Keys in order: "setup" ("eye-in-hand" |

@@ -122,7 +122,48 @@ struct TrajectoryConfig {
   std::vector<JointValuesSource> waypoint_sources;  ///< one per waypoint
 };
 
-/// A synthetic world for `handeye synth` (documented in config/scenarios/README.md).
+/// The daemon's own settings (YAML section `daemon`, optional everywhere; every key is
+/// documented in config/handeyed.yaml). Times in seconds, angles in degrees unless named.
+struct DaemonSettings {
+  // Output and command channels.
+  std::string estimate_channel = "HANDEYE_ESTIMATE";
+  std::string conditioning_channel = "HANDEYE_CONDITIONING";
+  std::string status_channel = "HANDEYE_STATUS";
+  std::string command_channel = "HANDEYE_COMMAND";
+  /// Where calibration.json and the state file live (`--state-dir` overrides it).
+  std::string state_dir = "/var/lib/handeyed";
+  /// Heartbeat rate of status_t (also sent on every change), Hz.
+  double status_rate_hz = 1.0;
+  /// Stations between two writes of the state (it is also written on SIGTERM and on save).
+  int save_every = 1;
+  /// "error", "warning", "info" or "debug".
+  std::string log_level = "info";
+  // Station policy (pipeline::StationPolicy).
+  double time_offset_s = 0.0;       ///< added to image stamps to put them on the robot clock
+  double still_window_s = 0.1;      ///< stillness is judged over t +- this
+  double still_tolerance_rad = 2e-4;
+  double settle_s = 0.3;            ///< still this long before a station is taken
+  double min_rotation_deg = 2.0;    ///< moved at least this much since the last station ...
+  double min_translation_m = 0.01;  ///< ... or this much
+  int max_pending_frames = 64;
+  double max_reprojection_px = 2.0; ///< target observations above this RMS are not used
+  // Estimation.
+  bool screening = true;            ///< station screening (consensus and test)
+  bool estimate_noise = true;       ///< noise estimated from the residuals
+  double max_rotation_sigma_deg = 1.0;      ///< converged only below these 1-sigma bounds
+  double max_translation_sigma_rel = 0.02;  ///< fraction of the RMS camera-target distance
+  int degraded_after = 3;           ///< newest stations disagreeing in a row: degraded
+  bool auto_restart = false;        ///< on degraded, restart from the disagreeing stations
+  int max_stations = 200;           ///< beyond this the oldest station is forgotten
+};
+
+/// What a scenario file is read for: a synthetic world (`handeye synth`: `hand_eye` and
+/// `trajectory` required) or a configuration of the daemon or of `handeye calibrate --log`
+/// (both optional: the truth and the motion are not known there).
+enum class ScenarioUse { kSynthesis, kConfiguration };
+
+/// A synthetic world for `handeye synth` (documented in config/scenarios/README.md), or a
+/// configuration with the same sections.
 struct Scenario {
   std::string path;         ///< where it was read from
   std::string text;         ///< the file as read, echoed into truth.json
@@ -135,6 +176,9 @@ struct Scenario {
   CameraStreamConfig camera;
   SceneConfig scene;
   TrajectoryConfig trajectory;
+  bool has_hand_eye = false;   ///< `hand_eye` was given (always for kSynthesis)
+  bool has_trajectory = false; ///< `trajectory` was given (always for kSynthesis)
+  DaemonSettings daemon;
 };
 
 /// Converts the trajectory's joint values to the chain's units (degrees to radians for the
@@ -147,9 +191,10 @@ void ResolveTrajectory(const robot::SerialChain& chain, Scenario* scenario);
 /// value) is reported with the file and line of the key; throws InputError listing all of
 /// them, in line order. Relative file names (robot.urdf.file) are resolved against path's
 /// folder. Joint values need ResolveTrajectory once the robot is built.
-Scenario ParseScenario(const std::string& text, const std::string& path);
+Scenario ParseScenario(const std::string& text, const std::string& path,
+                       ScenarioUse use = ScenarioUse::kSynthesis);
 
 /// Reads and parses the file at path; an unreadable file is an InputError naming it.
-Scenario ReadScenarioFile(const std::string& path);
+Scenario ReadScenarioFile(const std::string& path, ScenarioUse use = ScenarioUse::kSynthesis);
 
 }  // namespace handeye::io

@@ -1,0 +1,29 @@
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "handeye/core/motion.h"
+
+namespace handeye::io {
+
+/// What the daemon persists between runs: its stations (the accumulators and the estimate are
+/// recomputed from them, deterministically) and the counters a restart should not lose.
+struct DaemonState {
+  core::Setup setup = core::Setup::kEyeInHand;
+  std::vector<core::Station> stations;
+  int64_t estimates_published = 0;  ///< the estimate_t sequence continues from here
+};
+
+/// The state file's text: a JSON object {"format": "handeyed-state", "version": 1, "setup",
+/// "estimates_published", "stations": [{"utime", "segment", "T_base_ee", "T_cam_ref"}, ...],
+/// "checksum"}, poses as 16 numbers row-major, the checksum the FNV-1a 64 hash (16 hex digits)
+/// of the text of the other members; doubles with enough digits to read back exactly.
+std::string DaemonStateToJson(const DaemonState& state);
+
+/// Parses the text DaemonStateToJson writes; checks format, version, checksum and that every
+/// pose is a finite rigid transform. Throws InputError naming `origin` and what is wrong.
+DaemonState ParseDaemonState(const std::string& text, const std::string& origin);
+
+}  // namespace handeye::io
