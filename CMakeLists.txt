@@ -65,6 +65,8 @@ add_subdirectory(src/vision)
 add_subdirectory(src/robot)
 add_subdirectory(lcmtypes)
 add_subdirectory(src/io)
+add_subdirectory(src/pipeline)
+add_subdirectory(src/daemon)
 add_subdirectory(src/app)
 
 if(HANDEYE_BUILD_TESTS)

@@ -7,6 +7,7 @@ add_subdirectory(vision)
 add_subdirectory(robot)
 add_subdirectory(io)
 add_subdirectory(app)
+add_subdirectory(daemon)
 
 add_test(NAME module_graph
          COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P

@@ -8,11 +8,15 @@ set(allowed_core "")
 set(allowed_robot "core")
 set(allowed_vision "core")
 set(allowed_io "core;robot;vision")
-set(allowed_app "core;robot;vision;io;app")
+set(allowed_pipeline "core;robot;vision;io")
+set(allowed_daemon "core;robot;vision;io;pipeline")
+set(allowed_app "core;robot;vision;io;pipeline;app")
 set(forbidden_core "lcm/;visp;opencv2/;CLI/;nlohmann/;yaml-cpp/;urdf")
 set(forbidden_robot "lcm/;visp;opencv2/;CLI/")
 set(forbidden_vision "lcm/;CLI/")
 set(forbidden_io "visp;opencv2/;CLI/")
+set(forbidden_pipeline "lcm/;visp;opencv2/;CLI/")
+set(forbidden_daemon "lcm/;visp;opencv2/")
 set(forbidden_app "")
 # io links vision's header-only data types (handeye::vision_types), not the vision library: it
 # may include only these headers, and they include nothing of vision beyond each other.
@@ -21,10 +25,10 @@ set(vision_types_users io)
 # The generated LCM types (lcmtypes/, included as "bot_core/x_t.hpp" or "handeye/x_t.hpp")
 # stay inside io: the other modules see plain structs only.
 set(lcm_generated_regex "[<\"](bot_core/|handeye/[a-z0-9_]+_t\\.hpp)")
-set(no_lcm_generated core robot vision)
+set(no_lcm_generated core robot vision pipeline daemon)
 
 set(violations "")
-foreach(module core robot vision io app)
+foreach(module core robot vision io pipeline daemon app)
   file(GLOB_RECURSE files
        "${SOURCE_DIR}/src/${module}/*.cpp" "${SOURCE_DIR}/src/${module}/*.h"
        "${SOURCE_DIR}/include/handeye/${module}/*.h")

@@ -1,0 +1,80 @@
+# handeyed configuration (installed as /etc/handeyed/handeyed.yaml). Run:
+#   handeyed --config /etc/handeyed/handeyed.yaml [--lcm-url URL] [--state-dir DIR]
+#   handeyed --config FILE --replay LOG [--record OUT.lcm]     (a recorded log, as fast as it can)
+# The sections robot, joint_states, camera and scene are those of a `handeye synth` scenario
+# (config/scenarios/README.md), so a scenario file is also a valid configuration; hand_eye and
+# trajectory are then ignored. Every key of `daemon` is optional; the values below are the
+# defaults. A bad configuration is refused at start with every problem listed (file, line,
+# key, why), exit status 2.
+setup: eye-in-hand          # eye-in-hand (camera on the flange) or eye-to-hand (camera fixed)
+
+robot:
+  # The arm whose joint states arrive on joint_states.channel: a DH table (as here, a UR5e)
+  # or `urdf: {file, base_link, tip_link}`; optional `tool` (a fixed flange-to-tool pose).
+  dh:
+    convention: standard
+    joints:
+      - {name: shoulder_pan_joint,  d_m: 0.1625,  alpha_deg: 90,  lower: -360, upper: 360}
+      - {name: shoulder_lift_joint, a_m: -0.425,                   lower: -360, upper: 360}
+      - {name: elbow_joint,         a_m: -0.3922,                  lower: -180, upper: 180}
+      - {name: wrist_1_joint,       d_m: 0.1333,  alpha_deg: 90,  lower: -360, upper: 360}
+      - {name: wrist_2_joint,       d_m: 0.0997,  alpha_deg: -90, lower: -360, upper: 360}
+      - {name: wrist_3_joint,       d_m: 0.0996,                   lower: -360, upper: 360}
+
+joint_states:
+  channel: JOINT_STATES     # bot_core.joint_state_t, joints matched by name
+
+camera:
+  # Intrinsics (pixels) and distortion [k1, k2, p1, p2, k3] of the images on `channel`
+  # (bot_core.image_t: GRAY, RGB, BGR or MJPEG); an image of another size is refused.
+  width: 640
+  height: 480
+  fx: 610.0
+  fy: 610.0
+  cx: 321.3
+  cy: 238.7
+  distortion: [-0.08, 0.05, 0.0004, -0.0003, 0.0]
+  channel: CAMERA
+
+scene:
+  # The calibration target: the first chessboard defines the reference frame.
+  chessboards:
+    - {inner_cols: 9, inner_rows: 6, square_m: 0.025}
+
+daemon:
+  # Output channels (handeye.estimate_t, conditioning_t, status_t) and the command channel
+  # (handeye.command_t: reset, save, pause, resume; acknowledged in status_t.last_request_id).
+  estimate_channel: HANDEYE_ESTIMATE
+  conditioning_channel: HANDEYE_CONDITIONING
+  status_channel: HANDEYE_STATUS
+  command_channel: HANDEYE_COMMAND
+  # calibration.json (the latest result, schema of `handeye calibrate --output`) and
+  # state.json (the stations, versioned and checksummed) live here; --state-dir overrides it.
+  state_dir: /var/lib/handeyed
+  status_rate_hz: 1.0       # status_t heartbeat (bus clock), also sent on every change
+  save_every: 1             # stations between state writes (also on save, SIGTERM, SIGINT)
+  log_level: info           # error, warning, info or debug; plain lines on stderr
+  # Station policy: a station is taken when the arm has been still for settle_s (stillness:
+  # every joint within still_tolerance_rad, rad or m, of its value at t over t +- still_window_s)
+  # and has moved at least min_rotation_deg or min_translation_m since the previous station.
+  time_offset_s: 0.0        # camera clock minus robot clock is -this: added to image stamps
+  still_window_s: 0.1
+  still_tolerance_rad: 2.0e-4
+  settle_s: 0.3
+  min_rotation_deg: 2.0
+  min_translation_m: 0.01
+  max_pending_frames: 64    # frames waiting for their joint states; the oldest is dropped
+  max_reprojection_px: 2.0  # target observations with a larger RMS reprojection are not used
+  # Estimation: station screening (consensus and chi-square test), the noise estimated from the
+  # residuals, and the bounds on the predicted 1-sigma below which the status is converged
+  # (rotation in degrees, translation as a fraction of the RMS camera-to-target distance).
+  screening: true
+  estimate_noise: true
+  max_rotation_sigma_deg: 1.0
+  max_translation_sigma_rel: 0.02
+  # Degraded: once converged, this many newest stations in a row disagreeing with the estimate
+  # (a bumped camera, a moved target). With auto_restart the daemon then forgets the older
+  # stations and starts again from the disagreeing ones; otherwise it waits for a reset command.
+  degraded_after: 3
+  auto_restart: false
+  max_stations: 200         # beyond this the oldest station is forgotten

@@ -1,0 +1,159 @@
+#pragma once
+
+#include <cstdint>
+#include <deque>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "handeye/core/motion.h"
+#include "handeye/robot/joint_pose_buffer.h"
+#include "handeye/robot/joint_state.h"
+#include "handeye/robot/kinematics.h"
+#include "handeye/vision/camera_model.h"
+#include "handeye/vision/image.h"
+#include "handeye/vision/scene.h"
+
+namespace handeye::pipeline {
+
+/// What a front end saw in one image: the pose of the reference (target) in the camera.
+struct FrontEndObservation {
+  bool found = false;
+  std::string message;  ///< why not found
+  Eigen::Isometry3d T_cam_ref = Eigen::Isometry3d::Identity();
+  double reprojection_rms_px = 0.0;
+};
+
+/// The replaceable stage that turns an image into a camera pose: a calibration target today,
+/// point tracking and reconstruction up to scale in the targetless mode.
+class FrontEnd {
+ public:
+  virtual ~FrontEnd() = default;
+  /// Observes one decoded image. Never throws for image content.
+  virtual FrontEndObservation Observe(const vision::GrayImage& image) = 0;
+  /// "chessboard", ... for logs and status.
+  virtual const char* Name() const = 0;
+};
+
+/// A chessboard seen through the camera model (vision::DetectChessboard), with a gate on the
+/// reprojection error.
+class ChessboardFrontEnd final : public FrontEnd {
+ public:
+  /// Throws std::invalid_argument when the target or camera is invalid or the gate is not
+  /// positive.
+  ChessboardFrontEnd(const vision::ChessboardTarget& target, const vision::CameraModel& camera,
+                     double max_reprojection_rms_px);
+  FrontEndObservation Observe(const vision::GrayImage& image) override;
+  const char* Name() const override { return "chessboard"; }
+
+ private:
+  vision::ChessboardTarget target_;
+  vision::CameraModel camera_;
+  double max_reprojection_rms_px_;
+};
+
+/// When a station is taken from the streams. Times in microseconds on the robot clock.
+struct StationPolicy {
+  /// Added to every image stamp to express it on the robot clock.
+  int64_t time_offset_us = 0;
+  /// The arm counts as still at t when the joints at t - w, t - w/2, t + w/2 and t + w
+  /// (w = still_window_us) all lie within still_tolerance_rad (rad or m) of those at t.
+  int64_t still_window_us = 100'000;
+  double still_tolerance_rad = 2e-4;
+  /// A station is taken once the arm has been still this long ...
+  int64_t settle_us = 300'000;
+  /// ... and has moved at least this much (either) since the previous station.
+  double min_rotation_deg = 2.0;
+  double min_translation_m = 0.01;
+  /// Still frames of one still period on which detection is tried before it counts as not
+  /// found.
+  int detection_tries = 5;
+  /// Frames waiting for the joint states that judge their stillness; the oldest is dropped
+  /// (and counted) beyond this.
+  int max_pending_frames = 64;
+  /// Joint states held, and the largest interval interpolated across.
+  int joint_capacity = 2048;
+  int64_t max_gap_us = 20'000;
+  /// Throws std::invalid_argument naming the field.
+  void Validate() const;
+};
+
+/// What happened to the input, by kind.
+struct StationTakerCounters {
+  int64_t joint_states_accepted = 0;
+  int64_t joint_states_rejected = 0;   ///< by the kinematics (names, counts, NaN, limits, time)
+  int64_t frames = 0;                  ///< images given
+  int64_t frames_dropped = 0;          ///< pending frames dropped, oldest first
+  int64_t frames_no_pose = 0;          ///< stillness could not be judged (no joints around)
+  int64_t frames_out_of_order = 0;     ///< stamp not after the previous frame's
+  int64_t frames_undecodable = 0;      ///< the pixels could not be decoded
+  int64_t detections = 0;              ///< front-end runs
+  int64_t target_not_found = 0;        ///< still periods without a usable observation
+  int64_t too_close = 0;               ///< still periods too near the previous station
+  int64_t stations = 0;
+};
+
+/// Turns joint states and images into stations, on line: robot poses from the joints
+/// (JointPoseBuffer: joints interpolated at the image stamp, then forward kinematics), the
+/// stillness of each frame judged once the joints around it have arrived, and one station
+/// per still period: the first frame after the arm has been still for settle_us with a
+/// usable observation, provided the arm moved enough since the previous station. The front
+/// end runs only on frames that can become stations. No threads, no clocks: the caller feeds
+/// it. Allocates only when a frame is queued (its bytes) and when the front end runs.
+class StationTaker {
+ public:
+  /// Precondition (aborts): policy valid, front_end not null.
+  StationTaker(const robot::SerialChain& chain, std::unique_ptr<FrontEnd> front_end,
+               const StationPolicy& policy);
+
+  /// Adds one joint state; a rejected one is counted and changes nothing.
+  robot::JointRejection AddJointState(const robot::JointState& state);
+  /// The last rejection's reason.
+  const std::string& LastJointRejection() const { return buffer_.LastRejectionMessage(); }
+  /// Queues one image (stamped on the camera clock). Frames whose stamp is not after the
+  /// previous frame's are counted and dropped.
+  void AddImage(const vision::EncodedImage& image);
+  /// Judges every queued frame whose joints have arrived; appends the stations taken.
+  void Process(std::vector<core::Station>* stations);
+
+  /// Forgets the previous station and the current still period (after a reset).
+  void Restart();
+
+  const StationTakerCounters& counters() const { return counters_; }
+  int PendingFrames() const { return static_cast<int>(pending_.size()); }
+  /// Whether the last front-end run found its target (nullopt before the first run).
+  std::optional<bool> LastObservationFound() const { return last_found_; }
+  const std::string& LastNotFoundMessage() const { return last_not_found_; }
+  const FrontEnd& front_end() const { return *front_end_; }
+
+ private:
+  enum class Stillness { kMoving, kStill, kUnknown };
+  struct PendingFrame {
+    int64_t robot_utime;
+    vision::EncodedImage image;
+  };
+  Stillness Judge(int64_t robot_utime);
+  void HandleFrame(PendingFrame* frame, std::vector<core::Station>* stations);
+  bool MovedEnough(const Eigen::Isometry3d& T_base_ee) const;
+
+  robot::JointPoseBuffer buffer_;
+  std::unique_ptr<FrontEnd> front_end_;
+  StationPolicy policy_;
+  std::deque<PendingFrame> pending_;
+  int64_t last_frame_utime_ = std::numeric_limits<int64_t>::min();
+  // The current still period.
+  std::optional<int64_t> still_since_;
+  bool period_done_ = false;
+  int period_tries_ = 0;
+  std::optional<Eigen::Isometry3d> last_station_pose_;
+  std::optional<bool> last_found_;
+  std::string last_not_found_;
+  Eigen::VectorXd q_at_, q_near_;
+  StationTakerCounters counters_;
+};
+
+}  // namespace handeye::pipeline

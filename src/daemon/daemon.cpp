@@ -1,0 +1,327 @@
+#include "daemon.h"
+
+#include <cerrno>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include "handeye/io/atomic_file.h"
+#include "handeye/io/calibration_json.h"
+#include "handeye/io/daemon_state.h"
+#include "handeye/io/lcm_messages.h"
+
+namespace handeye::daemon {
+namespace {
+
+int64_t Micros(double seconds) { return static_cast<int64_t>(std::llround(seconds * 1e6)); }
+
+pipeline::StationPolicy MakeStationPolicy(const io::DaemonSettings& d) {
+  pipeline::StationPolicy p;
+  p.time_offset_us = Micros(d.time_offset_s);
+  p.still_window_us = Micros(d.still_window_s);
+  p.still_tolerance_rad = d.still_tolerance_rad;
+  p.settle_us = Micros(d.settle_s);
+  p.min_rotation_deg = d.min_rotation_deg;
+  p.min_translation_m = d.min_translation_m;
+  p.max_pending_frames = d.max_pending_frames;
+  p.Validate();
+  return p;
+}
+
+pipeline::EstimatorPolicy MakeEstimatorPolicy(const io::DaemonSettings& d) {
+  pipeline::EstimatorPolicy p;
+  p.calibration.screening.enabled = d.screening;
+  p.calibration.refinement.estimate_noise = d.estimate_noise;
+  p.calibration.bounds.max_rotation_std_rad = d.max_rotation_sigma_deg * M_PI / 180.0;
+  p.calibration.bounds.max_translation_std_fraction = d.max_translation_sigma_rel;
+  p.degraded_after = d.degraded_after;
+  p.auto_restart = d.auto_restart;
+  p.max_stations = d.max_stations;
+  p.Validate();
+  return p;
+}
+
+std::unique_ptr<pipeline::FrontEnd> MakeFrontEnd(const io::Scenario& config) {
+  if (config.scene.chessboards.empty()) {
+    throw std::invalid_argument(config.path +
+                                ": scene.chessboards is empty: target mode needs the chessboard's "
+                                "geometry");
+  }
+  return std::make_unique<pipeline::ChessboardFrontEnd>(config.scene.chessboards.front().target,
+                                                        config.camera.model,
+                                                        config.daemon.max_reprojection_px);
+}
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw io::IoError("open", path, errno);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+}  // namespace
+
+Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, Log* log)
+    : config_(config),
+      bus_(bus),
+      state_dir_(std::move(state_dir)),
+      log_(log),
+      taker_(io::BuildChain(config.robot), MakeFrontEnd(config), MakeStationPolicy(config.daemon)),
+      estimator_(config.setup, MakeEstimatorPolicy(config.daemon)) {}
+
+void Daemon::LoadState() {
+  std::error_code ec;
+  std::filesystem::create_directories(state_dir_, ec);
+  if (ec) throw io::IoError("create directory", state_dir_, ec.value());
+  const std::string path = state_path();
+  if (!std::filesystem::exists(path)) {
+    log_->Info("no state in " + state_dir_ + ": starting fresh");
+    return;
+  }
+  try {
+    const io::DaemonState state = io::ParseDaemonState(ReadFile(path), path);
+    if (state.setup != config_.setup) {
+      throw std::invalid_argument(path + ": the state is for another setup than the configuration");
+    }
+    counters_.estimates_published = state.estimates_published;
+    estimator_.Restore(state.stations);
+    log_->Info("restored " + std::to_string(state.stations.size()) + " stations from " + path);
+  } catch (const std::exception& e) {
+    // Moved aside, never deleted: a human may want to look at it.
+    std::string aside = path + ".corrupt";
+    for (int k = 1; std::filesystem::exists(aside); ++k) aside = path + ".corrupt." + std::to_string(k);
+    std::filesystem::rename(path, aside, ec);
+    log_->Error(std::string("state file unusable (") + e.what() + "); moved to " + aside +
+                ", starting fresh");
+    estimator_.Reset();
+    counters_.estimates_published = 0;
+  }
+}
+
+void Daemon::Start() {
+  LoadState();
+  bus_->Subscribe(config_.joint_states.channel,
+                  [this](const io::BusMessage& m) { OnJointState(m); });
+  bus_->Subscribe(config_.camera.channel, [this](const io::BusMessage& m) { OnImage(m); });
+  bus_->Subscribe(config_.daemon.command_channel, [this](const io::BusMessage& m) { OnCommand(m); });
+  if (!estimator_.stations().empty()) PublishEstimate(std::chrono::steady_clock::now());
+  PublishStatus();
+}
+
+void Daemon::OnJointState(const io::BusMessage& m) {
+  ++counters_.joint_states_received;
+  const io::DecodeResult<robot::JointState> js = io::DecodeJointState(m.data, m.size);
+  if (!js.ok()) {
+    ++counters_.rejected_decode;
+    log_->Repeated("undecodable joint states", m.channel + ": " + js.message, m.utime);
+    return;
+  }
+  if (taker_.AddJointState(js.value) != robot::JointRejection::kNone) {
+    ++counters_.rejected_invalid;
+    log_->Repeated("invalid joint states", m.channel + ": " + taker_.LastJointRejection(), m.utime);
+    return;
+  }
+  ProcessStations(std::chrono::steady_clock::now());
+}
+
+void Daemon::OnImage(const io::BusMessage& m) {
+  const auto received = std::chrono::steady_clock::now();
+  ++counters_.frames_received;
+  const io::DecodeResult<vision::EncodedImage> image = io::DecodeImage(m.data, m.size);
+  if (!image.ok()) {
+    const bool malformed = image.status == io::DecodeStatus::kMalformed;
+    ++(malformed ? counters_.rejected_decode : counters_.rejected_invalid);
+    log_->Repeated(malformed ? "undecodable images" : "invalid images", m.channel + ": " + image.message,
+                   m.utime);
+    return;
+  }
+  const int64_t out_of_order = taker_.counters().frames_out_of_order;
+  taker_.AddImage(image.value);
+  if (taker_.counters().frames_out_of_order != out_of_order) {
+    ++counters_.rejected_invalid;
+    log_->Repeated("images out of order", m.channel + ": image stamp " +
+                                              std::to_string(image.value.utime) +
+                                              " not after the previous one", m.utime);
+    return;
+  }
+  ProcessStations(received);
+}
+
+void Daemon::OnCommand(const io::BusMessage& m) {
+  const io::DecodeResult<io::CommandMessage> c = io::DecodeCommand(m.data, m.size);
+  if (!c.ok()) {
+    ++(c.status == io::DecodeStatus::kMalformed ? counters_.rejected_decode
+                                                 : counters_.rejected_invalid);
+    log_->Repeated("bad commands", m.channel + ": " + c.message, m.utime);
+    return;
+  }
+  ++counters_.commands_received;
+  switch (c.value.command) {
+    case io::CommandMessage::Command::kReset:
+      estimator_.Reset();
+      taker_.Restart();
+      last_estimate_status_ = io::EstimateStatus::kInitialising;
+      Save();
+      break;
+    case io::CommandMessage::Command::kSave:
+      Save();
+      break;
+    case io::CommandMessage::Command::kPause:
+      paused_ = true;
+      break;
+    case io::CommandMessage::Command::kResume:
+      paused_ = false;
+      break;
+  }
+  last_request_id_ = c.value.request_id;
+  log_->Info(std::string("command ") + io::ToString(c.value.command) + " (request " +
+             std::to_string(c.value.request_id) + ") done");
+  PublishStatus();
+}
+
+void Daemon::ProcessStations(std::chrono::steady_clock::time_point received) {
+  new_stations_.clear();
+  taker_.Process(&new_stations_);
+  for (const core::Station& s : new_stations_) OnStation(s, received);
+}
+
+void Daemon::OnStation(const core::Station& station,
+                       std::chrono::steady_clock::time_point received) {
+  if (paused_) {
+    ++counters_.stations_paused;
+    return;
+  }
+  const pipeline::EstimatorUpdate& u = estimator_.Add(station);
+  const core::HandEyeSolution& sol = u.calibration.solution;
+  std::ostringstream line;
+  line << "station " << estimator_.stations().size() << " at utime " << station.utime << ": "
+       << io::ToString(u.status) << " (" << u.calibration.method << ", "
+       << u.calibration.used.size() << " used, " << u.calibration.rejected.size() << " rejected)";
+  if (!u.note.empty()) line << "; " << u.note;
+  log_->Info(line.str());
+  if (u.status != last_estimate_status_) {
+    log_->Info(std::string("status ") + io::ToString(last_estimate_status_) + " -> " +
+               io::ToString(u.status) + ": " + sol.message);
+  }
+  PublishEstimate(received);
+  if (++stations_since_save_ >= config_.daemon.save_every) Save();
+  if (u.status != last_estimate_status_) {
+    last_estimate_status_ = u.status;
+    PublishStatus();
+  }
+}
+
+void Daemon::PublishEstimate(std::chrono::steady_clock::time_point received) {
+  const pipeline::EstimatorUpdate& u = estimator_.latest();
+  const core::HandEyeSolution& sol = u.calibration.solution;
+  const int64_t sequence = ++counters_.estimates_published;
+  io::EstimateMessage e = io::MakeEstimateMessage(
+      sol, config_.setup, known_scale_, u.status,
+      u.calibration.refined ? io::EstimateSolver::kRefined : io::EstimateSolver::kLinear,
+      u.calibration.pairs_used);
+  e.utime = u.utime;
+  e.sequence = sequence;
+  e.motions_rejected = 0;
+  io::ConditioningMessage c = io::MakeConditioningMessage(sol, known_scale_);
+  c.utime = u.utime;
+  c.sequence = sequence;
+  const std::vector<uint8_t> eb = io::EncodeEstimate(e);
+  const std::vector<uint8_t> cb = io::EncodeConditioning(c);
+  bus_->Publish(config_.daemon.estimate_channel, eb.data(), eb.size(), bus_->NowUtime());
+  bus_->Publish(config_.daemon.conditioning_channel, cb.data(), cb.size(), bus_->NowUtime());
+  const int64_t latency_us = std::chrono::duration_cast<std::chrono::microseconds>(
+                                 std::chrono::steady_clock::now() - received)
+                                 .count();
+  latency_sum_us_ += latency_us;
+  ++latency_count_;
+  latency_max_us_ = std::max(latency_max_us_, latency_us);
+}
+
+io::StatusMessage Daemon::CurrentStatus() const {
+  const pipeline::StationTakerCounters& t = taker_.counters();
+  io::StatusMessage s;
+  s.utime = bus_->NowUtime();
+  s.frames_received = counters_.frames_received;
+  s.joint_states_received = counters_.joint_states_received;
+  s.frames_dropped = t.frames_dropped;
+  s.joint_states_dropped = 0;  // joint states are handled as they arrive, never queued
+  s.rejected_decode = counters_.rejected_decode;
+  s.rejected_invalid = counters_.rejected_invalid;
+  s.rejected_no_pose = t.frames_no_pose;
+  s.rejected_gate = static_cast<int64_t>(estimator_.latest().calibration.rejected.size());
+  const std::optional<bool> found = taker_.LastObservationFound();
+  s.tracker_state = !found ? io::StatusMessage::Tracker::kIdle
+                    : *found ? io::StatusMessage::Tracker::kTracking
+                             : io::StatusMessage::Tracker::kLost;
+  s.paused = paused_;
+  s.last_request_id = last_request_id_;
+  s.image_queue_depth = taker_.PendingFrames();
+  s.station_queue_depth = 0;  // stations are estimated as they are taken
+  s.latency_mean_us = latency_mean_reported_us_;
+  s.latency_max_us = latency_max_reported_us_;
+  return s;
+}
+
+void Daemon::PublishStatus() {
+  if (latency_count_ > 0) {
+    latency_mean_reported_us_ = latency_sum_us_ / latency_count_;
+    latency_max_reported_us_ = latency_max_us_;
+    latency_sum_us_ = latency_count_ = latency_max_us_ = 0;
+  }
+  const io::StatusMessage s = CurrentStatus();
+  const std::vector<uint8_t> b = io::EncodeStatus(s);
+  bus_->Publish(config_.daemon.status_channel, b.data(), b.size(), bus_->NowUtime());
+  last_status_utime_ = s.utime;
+  status_sent_ = true;
+  last_status_ = s;
+}
+
+void Daemon::Tick() {
+  const int64_t period_us = Micros(1.0 / config_.daemon.status_rate_hz);
+  if (!status_sent_ || bus_->NowUtime() - last_status_utime_ >= period_us ||
+      bus_->NowUtime() < last_status_utime_) {
+    PublishStatus();
+  }
+}
+
+void Daemon::Save() {
+  io::DaemonState state;
+  state.setup = config_.setup;
+  state.stations = estimator_.stations();
+  state.estimates_published = counters_.estimates_published;
+  const pipeline::EstimatorUpdate& u = estimator_.latest();
+  try {
+    io::WriteFileAtomically(state_path(), io::DaemonStateToJson(state));
+    io::WriteFileAtomically(
+        calibration_path(),
+        io::ToJson(io::MakeCalibrationReport(u.calibration, u.calibration.solution,
+                                             u.calibration.method, config_.setup, known_scale_,
+                                             static_cast<int64_t>(state.stations.size()),
+                                             config_.daemon.estimate_noise)));
+    ++counters_.state_writes;
+    stations_since_save_ = 0;
+  } catch (const std::exception& e) {
+    log_->Error(std::string("cannot save the state: ") + e.what());
+  }
+}
+
+void Daemon::Stop() {
+  PublishStatus();
+  Save();
+}
+
+std::string Daemon::Summary() const {
+  const pipeline::EstimatorUpdate& u = estimator_.latest();
+  std::ostringstream os;
+  os << io::ToString(u.status) << ", " << estimator_.stations().size() << " stations, "
+     << counters_.frames_received << " frames";
+  if (paused_) os << ", paused";
+  return os.str();
+}
+
+}  // namespace handeye::daemon

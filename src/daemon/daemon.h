@@ -1,0 +1,99 @@
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "daemon_log.h"
+#include "handeye/io/lcm_bus.h"
+#include "handeye/io/lcm_outputs.h"
+#include "handeye/io/scenario_file.h"
+#include "handeye/pipeline/station_estimator.h"
+#include "handeye/pipeline/station_taker.h"
+
+namespace handeye::daemon {
+
+/// Counters of what the daemon received and refused, by kind (status_t carries them).
+struct DaemonCounters {
+  int64_t joint_states_received = 0;
+  int64_t frames_received = 0;
+  int64_t commands_received = 0;
+  int64_t rejected_decode = 0;   ///< undecodable or truncated messages, any input channel
+  int64_t rejected_invalid = 0;  ///< decoded but unusable: joint names/counts/NaN, image content
+  int64_t stations_paused = 0;   ///< stations seen while paused (not used)
+  int64_t estimates_published = 0;
+  int64_t state_writes = 0;
+};
+
+/// handeyed's logic on an io::Bus (LCM on UDP, or a replayed log): joint states and images in,
+/// stations out of pipeline::StationTaker, estimates out of pipeline::StationEstimator, and on
+/// the bus estimate_t and conditioning_t after every station, status_t at status_rate_hz (bus
+/// clock) and on every change, command_t obeyed. The state (stations) and calibration.json are
+/// written atomically to the state directory every save_every stations, on save and on Stop().
+/// Handlers never throw: bad messages are counted by kind and logged at a limited rate.
+/// Single-threaded: everything runs in the bus's HandleOne().
+class Daemon {
+ public:
+  /// Builds the chain and the front end from `config` (robot, camera, scene.chessboards[0],
+  /// joint_states.channel, camera.channel, daemon). Throws handeye errors or
+  /// std::invalid_argument naming what in the configuration cannot be used.
+  Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, Log* log);
+
+  /// Loads the state directory (a damaged or foreign state file is moved aside with one log
+  /// line and the daemon starts fresh), subscribes and publishes the first status.
+  void Start();
+  /// Periodic work on the bus clock: the heartbeat. Call after every HandleOne.
+  void Tick();
+  /// Writes the state and calibration.json (the last state write's errors are logged, not
+  /// thrown: the daemon keeps running on a full disk).
+  void Save();
+  /// The last status, then Save(): what SIGTERM, SIGINT and the end of a replay do.
+  void Stop();
+
+  const DaemonCounters& counters() const { return counters_; }
+  const pipeline::StationTaker& taker() const { return taker_; }
+  const pipeline::StationEstimator& estimator() const { return estimator_; }
+  io::StatusMessage CurrentStatus() const;
+  /// One line for systemd's STATUS=.
+  std::string Summary() const;
+
+  std::string state_path() const { return state_dir_ + "/state.json"; }
+  std::string calibration_path() const { return state_dir_ + "/calibration.json"; }
+
+ private:
+  void OnJointState(const io::BusMessage& m);
+  void OnImage(const io::BusMessage& m);
+  void OnCommand(const io::BusMessage& m);
+  void ProcessStations(std::chrono::steady_clock::time_point received);
+  void OnStation(const core::Station& station, std::chrono::steady_clock::time_point received);
+  void PublishEstimate(std::chrono::steady_clock::time_point received);
+  void PublishStatus();
+  void LoadState();
+
+  io::Scenario config_;
+  io::Bus* bus_;
+  std::string state_dir_;
+  Log* log_;
+  bool known_scale_ = true;
+  pipeline::StationTaker taker_;
+  pipeline::StationEstimator estimator_;
+  DaemonCounters counters_;
+  bool paused_ = false;
+  int64_t last_request_id_ = -1;
+  int64_t last_status_utime_ = 0;
+  bool status_sent_ = false;
+  io::StatusMessage last_status_;
+  int stations_since_save_ = 0;
+  io::EstimateStatus last_estimate_status_ = io::EstimateStatus::kInitialising;
+  std::vector<core::Station> new_stations_;  // reused between messages
+  // Latency from an image's receipt to the estimate it produced, over the heartbeat period.
+  int64_t latency_sum_us_ = 0;
+  int64_t latency_count_ = 0;
+  int64_t latency_max_us_ = 0;
+  int64_t latency_mean_reported_us_ = 0;
+  int64_t latency_max_reported_us_ = 0;
+};
+
+}  // namespace handeye::daemon

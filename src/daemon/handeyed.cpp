@@ -1,0 +1,130 @@
+#include "handeyed.h"
+
+#include <csignal>
+#include <chrono>
+#include <exception>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "daemon.h"
+#include "daemon_log.h"
+#include "handeye/core/error.h"
+#include "handeye/io/lcm_bus.h"
+#include "handeye/io/scenario_file.h"
+#include "systemd_notify.h"
+
+#ifndef HANDEYE_VERSION
+#define HANDEYE_VERSION "unknown"
+#endif
+
+namespace handeye::daemon {
+namespace {
+
+volatile std::sig_atomic_t g_stop_signal = 0;
+
+extern "C" void OnStopSignal(int signal) { g_stop_signal = signal; }
+
+struct Arguments {
+  std::string config;
+  std::string lcm_url = io::kDefaultLcmUrl;
+  std::string state_dir;
+  std::string replay;
+  std::string record;
+};
+
+// Runs the daemon on the bus until a stop signal or the end of a replay.
+int Run(const Arguments& args) {
+  const io::Scenario config = io::ReadScenarioFile(args.config, io::ScenarioUse::kConfiguration);
+  Log log(&std::cerr, Log::ParseLevel(config.daemon.log_level));
+  const std::string state_dir = args.state_dir.empty() ? config.daemon.state_dir : args.state_dir;
+
+  std::unique_ptr<io::Bus> bus;
+  io::LogReplayBus* replay = nullptr;
+  if (!args.replay.empty()) {
+    io::LogReplayOptions ro;
+    ro.record_path = args.record;
+    auto r = std::make_unique<io::LogReplayBus>(args.replay, ro);
+    replay = r.get();
+    bus = std::move(r);
+  } else {
+    if (!args.record.empty()) {
+      throw Error(ErrorKind::kBadOption, "--record needs --replay (record a live run with lcm-logger)");
+    }
+    bus = std::make_unique<io::LcmBus>(args.lcm_url);
+  }
+
+  Daemon daemon(config, bus.get(), state_dir, &log);
+  std::signal(SIGTERM, OnStopSignal);
+  std::signal(SIGINT, OnStopSignal);
+  daemon.Start();
+  SystemdNotifier notifier;
+  notifier.Notify("READY=1\nSTATUS=" + daemon.Summary());
+  log.Info(std::string("running: ") + (replay ? "replaying " + args.replay : "on " + args.lcm_url) +
+           ", state in " + state_dir);
+
+  using Clock = std::chrono::steady_clock;
+  const auto ping_every = std::chrono::microseconds(notifier.watchdog_usec() / 2);
+  auto last_ping = Clock::now();
+  while (g_stop_signal == 0) {
+    int handled = 0;
+    try {
+      handled = bus->HandleOne(replay ? 0 : 100);
+    } catch (const io::BusError&) {
+      if (g_stop_signal != 0) break;  // the signal interrupted the wait
+      throw;
+    }
+    if (handled < 0) break;  // the replay is over
+    daemon.Tick();
+    if (notifier.watchdog_usec() > 0 && Clock::now() - last_ping >= ping_every) {
+      notifier.Notify("WATCHDOG=1\nSTATUS=" + daemon.Summary());
+      last_ping = Clock::now();
+    }
+  }
+  notifier.Notify("STOPPING=1");
+  if (g_stop_signal != 0) log.Info("signal " + std::to_string(g_stop_signal) + ": saving and stopping");
+  daemon.Stop();
+  if (replay) replay->CloseRecord();
+  log.Info("stopped: " + daemon.Summary());
+  return kExitOk;
+}
+
+}  // namespace
+
+int RunHandeyed(int argc, char** argv) {
+  CLI::App app{"handeyed: on-line hand-eye calibration daemon on LCM"};
+  app.set_version_flag("--version", std::string("handeyed ") + HANDEYE_VERSION);
+  Arguments args;
+  app.add_option("--config", args.config,
+                 "configuration (config/handeyed.yaml, or a scenario of handeye synth)")
+      ->required();
+  app.add_option("--lcm-url", args.lcm_url, "LCM URL (default " + std::string(io::kDefaultLcmUrl) + ")");
+  app.add_option("--state-dir", args.state_dir, "state directory (default: daemon.state_dir)");
+  app.add_option("--replay", args.replay,
+                 "replay this LCM log on its own clock, as fast as possible, then exit");
+  app.add_option("--record", args.record, "with --replay: write everything published to this log");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? kExitOk : kExitBadInput;
+  }
+  try {
+    return Run(args);
+  } catch (const Error& e) {
+    std::cerr << "handeyed: " << e.what() << "\n";
+    const bool bad_input = e.kind() == ErrorKind::kBadInput || e.kind() == ErrorKind::kBadOption ||
+                           e.kind() == ErrorKind::kKinematics;
+    return bad_input ? kExitBadInput : kExitInternal;
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "handeyed: " << e.what() << "\n";
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::cerr << "handeyed: internal error: " << e.what() << "\n";
+    return kExitInternal;
+  }
+}
+
+}  // namespace handeye::daemon

@@ -1,0 +1,3 @@
+#include "handeyed.h"
+
+int main(int argc, char** argv) { return handeye::daemon::RunHandeyed(argc, argv); }

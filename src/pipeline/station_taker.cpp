@@ -1,0 +1,210 @@
+#include "handeye/pipeline/station_taker.h"
+
+#include <cmath>
+#include <cstdlib>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include "handeye/core/error.h"
+#include "handeye/core/lie.h"
+#include "handeye/vision/image_codec.h"
+#include "handeye/vision/target_detector.h"
+
+namespace handeye::pipeline {
+
+ChessboardFrontEnd::ChessboardFrontEnd(const vision::ChessboardTarget& target,
+                                       const vision::CameraModel& camera,
+                                       double max_reprojection_rms_px)
+    : target_(target), camera_(camera), max_reprojection_rms_px_(max_reprojection_rms_px) {
+  target_.Validate();
+  camera_.Validate();
+  if (!(max_reprojection_rms_px_ > 0.0) || !std::isfinite(max_reprojection_rms_px_)) {
+    throw std::invalid_argument("max_reprojection_rms_px must be a positive number");
+  }
+}
+
+FrontEndObservation ChessboardFrontEnd::Observe(const vision::GrayImage& image) {
+  FrontEndObservation out;
+  if (image.width != camera_.width || image.height != camera_.height) {
+    out.message = "image " + std::to_string(image.width) + "x" + std::to_string(image.height) +
+                  " but the camera is " + std::to_string(camera_.width) + "x" +
+                  std::to_string(camera_.height);
+    return out;
+  }
+  const vision::TargetObservation obs = vision::DetectChessboard(image, target_, camera_);
+  if (!obs.found) {
+    out.message = obs.message;
+    return out;
+  }
+  if (!(obs.reprojection_rms_px <= max_reprojection_rms_px_)) {
+    out.message = "reprojection error " + std::to_string(obs.reprojection_rms_px) +
+                  " px above the gate of " + std::to_string(max_reprojection_rms_px_) + " px";
+    return out;
+  }
+  out.found = true;
+  out.T_cam_ref = obs.T_cam_target;
+  out.reprojection_rms_px = obs.reprojection_rms_px;
+  return out;
+}
+
+void StationPolicy::Validate() const {
+  auto fail = [](const std::string& what) { throw std::invalid_argument(what); };
+  if (still_window_us <= 0) fail("still_window_us must be positive");
+  if (!(still_tolerance_rad > 0.0) || !std::isfinite(still_tolerance_rad)) {
+    fail("still_tolerance_rad must be a positive number");
+  }
+  if (settle_us < 0) fail("settle_us must be >= 0");
+  if (!(min_rotation_deg >= 0.0) || !std::isfinite(min_rotation_deg)) {
+    fail("min_rotation_deg must be a number >= 0");
+  }
+  if (!(min_translation_m >= 0.0) || !std::isfinite(min_translation_m)) {
+    fail("min_translation_m must be a number >= 0");
+  }
+  if (detection_tries < 1) fail("detection_tries must be >= 1");
+  if (max_pending_frames < 1) fail("max_pending_frames must be >= 1");
+  if (joint_capacity < 2) fail("joint_capacity must be >= 2");
+  if (max_gap_us <= 0) fail("max_gap_us must be positive");
+  if (std::llabs(time_offset_us) > 3'600'000'000LL) fail("time_offset_us must be within an hour");
+}
+
+namespace {
+
+robot::JointPoseBuffer::Options BufferOptions(const StationPolicy& policy) {
+  robot::JointPoseBuffer::Options o;
+  o.capacity = policy.joint_capacity;
+  o.max_gap_us = policy.max_gap_us;
+  return o;
+}
+
+}  // namespace
+
+StationTaker::StationTaker(const robot::SerialChain& chain, std::unique_ptr<FrontEnd> front_end,
+                           const StationPolicy& policy)
+    : buffer_(chain, BufferOptions(policy)), front_end_(std::move(front_end)), policy_(policy) {
+  HANDEYE_CHECK(front_end_ != nullptr, "StationTaker needs a front end");
+  policy_.Validate();
+}
+
+robot::JointRejection StationTaker::AddJointState(const robot::JointState& state) {
+  const robot::JointRejection r = buffer_.Add(state);
+  if (r == robot::JointRejection::kNone) {
+    ++counters_.joint_states_accepted;
+  } else {
+    ++counters_.joint_states_rejected;
+  }
+  return r;
+}
+
+void StationTaker::AddImage(const vision::EncodedImage& image) {
+  ++counters_.frames;
+  if (image.utime <= last_frame_utime_) {
+    ++counters_.frames_out_of_order;
+    return;
+  }
+  last_frame_utime_ = image.utime;
+  if (static_cast<int>(pending_.size()) >= policy_.max_pending_frames) {
+    pending_.pop_front();
+    ++counters_.frames_dropped;
+  }
+  pending_.push_back({image.utime + policy_.time_offset_us, image});
+}
+
+StationTaker::Stillness StationTaker::Judge(int64_t t) {
+  if (buffer_.JointsAt(t, &q_at_) != robot::PoseStatus::kOk) return Stillness::kUnknown;
+  const int64_t w = policy_.still_window_us;
+  Stillness verdict = Stillness::kStill;
+  for (const int64_t dt : {-w, -w / 2, w / 2, w}) {
+    if (buffer_.JointsAt(t + dt, &q_near_) != robot::PoseStatus::kOk) return Stillness::kUnknown;
+    if ((q_near_ - q_at_).cwiseAbs().maxCoeff() > policy_.still_tolerance_rad) {
+      verdict = Stillness::kMoving;
+    }
+  }
+  return verdict;
+}
+
+bool StationTaker::MovedEnough(const Eigen::Isometry3d& T_base_ee) const {
+  if (!last_station_pose_) return true;
+  const Eigen::Isometry3d d = last_station_pose_->inverse() * T_base_ee;
+  const double angle_deg = core::RotationAngle(d.linear()) * 180.0 / M_PI;
+  return angle_deg >= policy_.min_rotation_deg ||
+         d.translation().norm() >= policy_.min_translation_m;
+}
+
+void StationTaker::HandleFrame(PendingFrame* frame, std::vector<core::Station>* stations) {
+  const Stillness stillness = Judge(frame->robot_utime);
+  if (stillness == Stillness::kUnknown) {
+    // Neither extends nor ends a still period.
+    ++counters_.frames_no_pose;
+    return;
+  }
+  if (stillness == Stillness::kMoving) {
+    if (still_since_ && !period_done_ && period_tries_ > 0) ++counters_.target_not_found;
+    still_since_.reset();
+    period_done_ = false;
+    period_tries_ = 0;
+    return;
+  }
+  if (!still_since_) still_since_ = frame->robot_utime;
+  if (period_done_ || frame->robot_utime - *still_since_ < policy_.settle_us) return;
+
+  const robot::PoseAtResult pose = buffer_.PoseAt(frame->robot_utime);
+  if (pose.status != robot::PoseStatus::kOk) {  // judged still, so joints are around it
+    ++counters_.frames_no_pose;
+    return;
+  }
+  if (!MovedEnough(pose.T_base_ee)) {
+    ++counters_.too_close;
+    period_done_ = true;
+    return;
+  }
+  vision::GrayImage gray;
+  try {
+    gray = vision::Decode(frame->image);
+  } catch (const std::exception& e) {
+    ++counters_.frames_undecodable;
+    last_not_found_ = e.what();
+    return;
+  }
+  ++counters_.detections;
+  ++period_tries_;
+  const FrontEndObservation obs = front_end_->Observe(gray);
+  last_found_ = obs.found;
+  if (!obs.found) {
+    last_not_found_ = obs.message;
+    if (period_tries_ >= policy_.detection_tries) {
+      ++counters_.target_not_found;
+      period_done_ = true;
+    }
+    return;
+  }
+  core::Station station;
+  station.utime = frame->robot_utime;
+  station.T_base_ee = pose.T_base_ee;
+  station.T_cam_ref = obs.T_cam_ref;
+  stations->push_back(station);
+  ++counters_.stations;
+  last_station_pose_ = pose.T_base_ee;
+  period_done_ = true;
+}
+
+void StationTaker::Process(std::vector<core::Station>* stations) {
+  while (!pending_.empty()) {
+    PendingFrame& frame = pending_.front();
+    // Its stillness needs the joints up to t + w.
+    if (buffer_.Size() == 0 || buffer_.LastUtime() < frame.robot_utime + policy_.still_window_us) {
+      return;
+    }
+    HandleFrame(&frame, stations);
+    pending_.pop_front();
+  }
+}
+
+void StationTaker::Restart() {
+  still_since_.reset();
+  period_done_ = false;
+  period_tries_ = 0;
+  last_station_pose_.reset();
+}
+
+}  // namespace handeye::pipeline

@@ -1,0 +1,464 @@
+#include "daemon.h"
+
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <catch2/catch.hpp>
+
+#include "daemon_log.h"
+#include "handeye/io/calibration_json.h"
+#include "handeye/io/daemon_state.h"
+#include "handeye/io/lcm_bus.h"
+#include "handeye/io/lcm_log.h"
+#include "handeye/io/lcm_messages.h"
+#include "handeye/io/lcm_outputs.h"
+#include "handeye/io/scenario_file.h"
+#include "support/matchers.h"
+#include "support/run_handeye.h"
+#include "daemon/synth_fixture.h"
+#include "support/temp_dir.h"
+
+namespace handeye::daemon {
+namespace {
+
+using test::RewriteLog;
+using test::ShortChessboardLog;
+using test::Slurp;
+using test::TempDir;
+
+// The accuracy the daemon must reach on the synthetic log (documented synthetic noise: 1.5
+// grey levels of pixel noise, 1e-5 rad encoder noise): 0.1 deg and 1 mm.
+constexpr double kRotationTolRad = 0.1 * M_PI / 180.0;
+constexpr double kTranslationTolM = 1e-3;
+
+// What one replay published, decoded from its record log.
+struct Published {
+  std::vector<io::EstimateMessage> estimates;
+  std::vector<io::ConditioningMessage> conditioning;
+  std::vector<io::StatusMessage> statuses;
+  std::string log_text;
+};
+
+Published ReadPublished(const std::string& record) {
+  Published p;
+  io::LogReader reader(record);
+  std::vector<uint8_t> data;
+  for (size_t i = 0; i < reader.size(); ++i) {
+    reader.ReadData(i, &data);
+    const std::string& channel = reader.Info(i).channel;
+    if (channel == "HANDEYE_ESTIMATE") {
+      const auto e = io::DecodeEstimate(data.data(), data.size());
+      REQUIRE(e.ok());
+      p.estimates.push_back(e.value);
+    } else if (channel == "HANDEYE_CONDITIONING") {
+      const auto c = io::DecodeConditioning(data.data(), data.size());
+      REQUIRE(c.ok());
+      p.conditioning.push_back(c.value);
+    } else if (channel == "HANDEYE_STATUS") {
+      const auto s = io::DecodeStatus(data.data(), data.size());
+      REQUIRE(s.ok());
+      p.statuses.push_back(s.value);
+    }
+  }
+  return p;
+}
+
+// Replays `log` through a Daemon in this process, as `handeyed --replay` does.
+struct ReplayRun {
+  Published published;
+  std::string log_text;
+  DaemonCounters counters;
+  pipeline::StationTakerCounters taker;
+  io::StatusMessage status;
+  std::vector<core::Station> stations;
+  pipeline::EstimatorUpdate latest;
+};
+
+ReplayRun Replay(const std::string& config_path, const std::string& log, const std::string& state_dir,
+                 const std::string& record) {
+  const io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
+  io::LogReplayOptions ro;
+  ro.record_path = record;
+  io::LogReplayBus bus(log, ro);
+  std::ostringstream text;
+  Log daemon_log(&text, Log::Level::kInfo);
+  Daemon d(config, &bus, state_dir, &daemon_log);
+  d.Start();
+  while (bus.HandleOne(0) >= 0) d.Tick();
+  d.Stop();
+  bus.CloseRecord();
+  ReplayRun r;
+  r.published = ReadPublished(record);
+  r.log_text = text.str();
+  r.counters = d.counters();
+  r.taker = d.taker().counters();
+  r.status = d.CurrentStatus();
+  r.stations = d.estimator().stations();
+  r.latest = d.estimator().latest();
+  return r;
+}
+
+TEST_CASE("a replayed synthetic log converges to the truth and is published on every channel",
+          "[daemon]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_replay");
+  const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("out.lcm"));
+  INFO(r.log_text);
+  REQUIRE(r.stations.size() >= 9);
+  REQUIRE(r.published.estimates.size() == r.stations.size());
+  REQUIRE(r.published.conditioning.size() == r.stations.size());
+  const io::EstimateMessage& last = r.published.estimates.back();
+  CHECK(last.status == io::EstimateStatus::kConverged);
+  CHECK(last.solver == io::EstimateSolver::kRefined);
+  CHECK(last.sequence == static_cast<int64_t>(r.stations.size()));
+  CHECK_THAT(last.X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+  // The estimate starts initialising and, once converged, stays so on clean data.
+  CHECK(r.published.estimates.front().status == io::EstimateStatus::kInitialising);
+  bool converged = false;
+  for (const io::EstimateMessage& e : r.published.estimates) {
+    if (converged) CHECK(e.status == io::EstimateStatus::kConverged);
+    converged = converged || e.status == io::EstimateStatus::kConverged;
+  }
+  const io::ConditioningMessage& c = r.published.conditioning.back();
+  CHECK(c.rotation_observability == io::ObservableCode::kFull);
+  CHECK(c.translation_observability == io::ObservableCode::kFull);
+  CHECK(c.translation_stddev_m.maxCoeff() < 1e-3);
+  // A heartbeat per second of log, and more on changes.
+  io::LogReader reader(synth.log);
+  const double seconds = 1e-6 * static_cast<double>(reader.Info(reader.size() - 1).utime - reader.Info(0).utime);
+  CHECK(static_cast<double>(r.published.statuses.size()) >= seconds);
+  CHECK(r.published.statuses.back().frames_received == r.counters.frames_received);
+  // calibration.json holds the published estimate.
+  const io::CalibrationReport report =
+      io::ParseCalibrationJson(Slurp(dir.Path("state/calibration.json")), "calibration.json");
+  CHECK(report.status == core::HandEyeSolution::Status::kFull);
+  CHECK_THAT(report.X, test::IsometryNear(last.X, 1e-9, 1e-9));
+  CHECK(report.stations_total == static_cast<int64_t>(r.stations.size()));
+}
+
+TEST_CASE("a replay is deterministic: the same log gives the same published bytes", "[daemon]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_determinism");
+  Replay(synth.scenario, synth.log, dir.Path("a"), dir.Path("a.lcm"));
+  Replay(synth.scenario, synth.log, dir.Path("b"), dir.Path("b.lcm"));
+  // The status carries latencies measured on the wall clock; estimates and conditioning must
+  // match to the byte.
+  const Published a = ReadPublished(dir.Path("a.lcm"));
+  const Published b = ReadPublished(dir.Path("b.lcm"));
+  REQUIRE(a.estimates.size() == b.estimates.size());
+  for (size_t i = 0; i < a.estimates.size(); ++i) {
+    CHECK(io::EncodeEstimate(a.estimates[i]) == io::EncodeEstimate(b.estimates[i]));
+    CHECK(io::EncodeConditioning(a.conditioning[i]) == io::EncodeConditioning(b.conditioning[i]));
+  }
+}
+
+TEST_CASE("stopped halfway and started again on its state, the daemon ends where one run ends",
+          "[daemon]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_restart");
+  const ReplayRun whole = Replay(synth.scenario, synth.log, dir.Path("whole"), dir.Path("whole.lcm"));
+  // Split in the middle of the log: the first half ends the first run (state saved as on
+  // SIGTERM), the second run starts from that state.
+  io::LogReader reader(synth.log);
+  const int64_t middle = (reader.Info(0).utime + reader.Info(reader.size() - 1).utime) / 2;
+  RewriteLog(synth.log, dir.Path("first.lcm"), [&](io::LogEvent* e, io::LogWriter*) { return e->utime < middle; });
+  RewriteLog(synth.log, dir.Path("second.lcm"), [&](io::LogEvent* e, io::LogWriter*) { return e->utime >= middle; });
+  const ReplayRun first = Replay(synth.scenario, dir.Path("first.lcm"), dir.Path("split"), dir.Path("1.lcm"));
+  REQUIRE(first.stations.size() >= 3);
+  REQUIRE(std::filesystem::exists(dir.Path("split/state.json")));
+  const ReplayRun second = Replay(synth.scenario, dir.Path("second.lcm"), dir.Path("split"), dir.Path("2.lcm"));
+  INFO(second.log_text);
+  CHECK(second.log_text.find("restored " + std::to_string(first.stations.size()) + " stations") !=
+        std::string::npos);
+  // The station at the split may be lost (its still period straddles it); none is doubled.
+  CHECK(second.stations.size() + 1 >= whole.stations.size());
+  CHECK(second.stations.size() <= whole.stations.size());
+  CHECK(second.published.estimates.back().sequence > first.published.estimates.back().sequence);
+  CHECK_THAT(second.published.estimates.back().X,
+             test::IsometryNear(whole.published.estimates.back().X, 0.02 * M_PI / 180.0, 2e-4));
+  CHECK_THAT(second.published.estimates.back().X,
+             test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+}
+
+TEST_CASE("a corrupted or foreign state file is moved aside and the daemon starts fresh",
+          "[daemon]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_corrupt");
+  const ReplayRun good = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("a.lcm"));
+  const std::string state = dir.Path("state/state.json");
+  const std::string text = Slurp(state);
+  const std::string damaged = GENERATE(as<std::string>{}, "garbage", "flip", "truncate", "foreign");
+  std::string bad = text;
+  if (damaged == "garbage") bad = "\x01\x02 not json";
+  if (damaged == "flip") bad[bad.size() / 2] = bad[bad.size() / 2] == '1' ? '2' : '1';
+  if (damaged == "truncate") bad = text.substr(0, text.size() / 3);
+  if (damaged == "foreign") bad = "{\"format\": \"something-else\", \"version\": 1}";
+  test::TempDir fresh("handeyed_corrupt_fresh");
+  std::filesystem::create_directories(fresh.Path("state"));
+  fresh.Write("state/state.json", bad);
+  // An empty log: only the start-up is exercised.
+  io::LogWriter(fresh.Path("empty.lcm")).Close();
+  const ReplayRun r = Replay(synth.scenario, fresh.Path("empty.lcm"), fresh.Path("state"), fresh.Path("out.lcm"));
+  INFO(damaged << ": " << r.log_text);
+  CHECK(r.stations.empty());
+  CHECK(std::filesystem::exists(fresh.Path("state/state.json.corrupt")));
+  CHECK(Slurp(fresh.Path("state/state.json.corrupt")) == bad);
+  CHECK(r.log_text.find("state file unusable") != std::string::npos);
+  CHECK(r.log_text.find("moved to") != std::string::npos);
+  // The good state of the first run parses back to its stations.
+  CHECK(io::ParseDaemonState(text, state).stations.size() == good.stations.size());
+}
+
+TEST_CASE("bad input on every channel is counted by kind and never enters the estimate",
+          "[daemon]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_faults");
+  int garbage = 0, truncated = 0, nan_states = 0, wrong_count = 0, dropped = 0, duplicated = 0,
+      swapped = 0;
+  std::vector<uint8_t> held_image;
+  int64_t held_utime = 0;
+  int image_index = 0, joint_index = 0;
+  RewriteLog(synth.log, dir.Path("faulty.lcm"), [&](io::LogEvent* e, io::LogWriter* w) {
+    if (e->channel == "CAMERA") {
+      ++image_index;
+      if (image_index % 5 == 0) {  // 20 % of the frames lost
+        ++dropped;
+        return false;
+      }
+      if (image_index % 7 == 0) {  // a truncated image beside the real one
+        w->Write(e->utime, e->channel, e->data.data(), e->data.size() / 2);
+        ++truncated;
+      }
+      if (image_index % 11 == 0 && held_image.empty()) {  // reordered: this one comes late
+        held_image = e->data;
+        held_utime = e->utime;
+        return false;
+      }
+      if (!held_image.empty()) {
+        w->Write(e->utime, e->channel, e->data.data(), e->data.size());
+        w->Write(e->utime, e->channel, held_image.data(), held_image.size());
+        held_image.clear();
+        ++swapped;
+        (void)held_utime;
+        return false;
+      }
+      return true;
+    }
+    if (e->channel == "JOINT_STATES") {
+      ++joint_index;
+      if (joint_index % 97 == 0) {  // garbage on the channel
+        const std::vector<uint8_t> junk(37, 0xA5);
+        w->Write(e->utime, e->channel, junk.data(), junk.size());
+        ++garbage;
+      }
+      if (joint_index % 89 == 0) {  // a NaN joint state and one with a joint missing
+        io::DecodeResult<robot::JointState> js = io::DecodeJointState(e->data.data(), e->data.size());
+        REQUIRE(js.ok());
+        robot::JointState nan_state = js.value;
+        nan_state.positions[2] = std::numeric_limits<double>::quiet_NaN();
+        nan_state.utime += 1;
+        const std::vector<uint8_t> a = io::EncodeJointState(nan_state);
+        w->Write(e->utime, e->channel, a.data(), a.size());
+        ++nan_states;
+        robot::JointState short_state = js.value;
+        short_state.names.pop_back();
+        short_state.positions.pop_back();
+        if (!short_state.velocities.empty()) short_state.velocities.pop_back();
+        if (!short_state.efforts.empty()) short_state.efforts.pop_back();
+        short_state.utime += 2;
+        const std::vector<uint8_t> b = io::EncodeJointState(short_state);
+        w->Write(e->utime, e->channel, b.data(), b.size());
+        ++wrong_count;
+      }
+      if (joint_index % 53 == 0) {  // duplicated message
+        w->Write(e->utime, e->channel, e->data.data(), e->data.size());
+        ++duplicated;
+      }
+    }
+    return true;
+  });
+  const ReplayRun r = Replay(synth.scenario, dir.Path("faulty.lcm"), dir.Path("state"), dir.Path("out.lcm"));
+  INFO(r.log_text);
+  REQUIRE(garbage > 0);
+  REQUIRE(nan_states > 0);
+  REQUIRE(swapped > 0);
+  CHECK(r.counters.rejected_decode >= garbage + truncated);
+  // NaN, missing joint, the duplicate (stamp not increasing), the late frame.
+  CHECK(r.counters.rejected_invalid >= nan_states + wrong_count + duplicated + swapped);
+  CHECK(r.status.rejected_decode == r.counters.rejected_decode);
+  CHECK(r.status.rejected_invalid == r.counters.rejected_invalid);
+  // Logged once per kind per interval, not once per message.
+  size_t warnings = 0;
+  for (size_t at = r.log_text.find("warning:"); at != std::string::npos;
+       at = r.log_text.find("warning:", at + 1)) {
+    ++warnings;
+  }
+  CHECK(warnings < static_cast<size_t>(garbage + nan_states + wrong_count + duplicated) / 2 + 5);
+  // Still converges.
+  REQUIRE(!r.published.estimates.empty());
+  CHECK(r.published.estimates.back().status == io::EstimateStatus::kConverged);
+  CHECK_THAT(r.published.estimates.back().X,
+             test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+}
+
+TEST_CASE("commands pause, resume, save and reset, and are acknowledged in status_t",
+          "[daemon]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_commands");
+  io::LogReader reader(synth.log);
+  const int64_t t0 = reader.Info(0).utime;
+  const int64_t t_end = reader.Info(reader.size() - 1).utime;
+  auto command = [](io::CommandMessage::Command c, int64_t id, int64_t utime) {
+    io::CommandMessage m;
+    m.command = c;
+    m.request_id = id;
+    m.utime = utime;
+    return io::EncodeCommand(m);
+  };
+  bool paused = false, resumed = false, reset = false;
+  RewriteLog(synth.log, dir.Path("commands.lcm"), [&](io::LogEvent* e, io::LogWriter* w) {
+    auto send = [&](io::CommandMessage::Command c, int64_t id) {
+      const std::vector<uint8_t> b = command(c, id, e->utime);
+      w->Write(e->utime, "HANDEYE_COMMAND", b.data(), b.size());
+    };
+    if (!paused && e->utime > t0 + 5'000'000) {
+      send(io::CommandMessage::Command::kPause, 41);
+      paused = true;
+    }
+    if (!resumed && e->utime > t0 + 9'000'000) {
+      send(io::CommandMessage::Command::kResume, 42);
+      resumed = true;
+    }
+    if (!reset && e->utime >= t_end) {
+      send(io::CommandMessage::Command::kReset, 43);
+      reset = true;
+    }
+    return true;
+  });
+  const ReplayRun r = Replay(synth.scenario, dir.Path("commands.lcm"), dir.Path("state"), dir.Path("out.lcm"));
+  INFO(r.log_text);
+  CHECK(r.counters.commands_received == 3);
+  CHECK(r.counters.stations_paused >= 1);
+  CHECK(r.status.last_request_id == 43);
+  CHECK(r.stations.empty());  // the reset came last
+  CHECK(io::ParseDaemonState(Slurp(dir.Path("state/state.json")), "state").stations.empty());
+  bool saw_paused = false;
+  for (const io::StatusMessage& s : r.published.statuses) saw_paused = saw_paused || s.paused;
+  CHECK(saw_paused);
+}
+
+TEST_CASE("handeyed refuses a bad configuration with every problem and exit status 2",
+          "[daemon]") {
+  TempDir dir("handeyed_badconfig");
+  const std::string config = dir.Write(
+      "bad.yaml",
+      "setup: eye-in-hand\nrobot: {dh: {convention: standard, joints: []}}\ncamera: {width: 0}\n"
+      "daemon: {save_every: 0, bogus: 1}\n");
+  const test::RunResult r = test::Run(HANDEYED_BINARY, "--config " + config + " --state-dir " + dir.Path("s"));
+  INFO(r.output);
+  CHECK(r.exit_code == 2);
+  CHECK(r.output.find("bad.yaml:1: missing key 'scene'") != std::string::npos);
+  CHECK(r.output.find("bad.yaml:3: 'camera.width' = 0 is outside") != std::string::npos);
+  CHECK(r.output.find("bad.yaml:4: unknown key 'daemon.bogus'") != std::string::npos);
+  CHECK(r.output.find("'daemon.save_every' = 0") != std::string::npos);
+  CHECK(test::Run(HANDEYED_BINARY, "--version").output == std::string("handeyed ") + HANDEYE_VERSION + "\n");
+  CHECK(test::Run(HANDEYED_BINARY, "").exit_code == 2);
+}
+
+TEST_CASE("the documented default configuration is valid", "[daemon]") {
+  const io::Scenario config = io::ReadScenarioFile(std::string(HANDEYE_SOURCE_DIR) + "/config/handeyed.yaml",
+                                                   io::ScenarioUse::kConfiguration);
+  CHECK(config.daemon.state_dir == "/var/lib/handeyed");
+  CHECK(!config.has_hand_eye);
+  CHECK(config.scene.chessboards.size() == 1);
+}
+
+// A datagram socket the test listens on as systemd would.
+class NotifySocket {
+ public:
+  explicit NotifySocket(const std::string& path) : path_(path) {
+    fd_ = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    REQUIRE(fd_ >= 0);
+    sockaddr_un addr{};
+    addr.sun_family = AF_UNIX;
+    REQUIRE(path.size() < sizeof(addr.sun_path));
+    std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
+    REQUIRE(::bind(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0);
+    timeval tv{0, 100'000};
+    ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  }
+  ~NotifySocket() { ::close(fd_); }
+  // Every datagram received within timeout_ms.
+  std::vector<std::string> Receive(int timeout_ms) {
+    std::vector<std::string> out;
+    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+    char buffer[4096];
+    while (std::chrono::steady_clock::now() < end) {
+      const ssize_t n = ::recv(fd_, buffer, sizeof(buffer), 0);
+      if (n > 0) out.emplace_back(buffer, static_cast<size_t>(n));
+    }
+    return out;
+  }
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+};
+
+bool AnyStartsWith(const std::vector<std::string>& messages, const std::string& prefix) {
+  for (const std::string& m : messages) {
+    if (m.rfind(prefix, 0) == 0) return true;
+  }
+  return false;
+}
+
+TEST_CASE("handeyed tells systemd READY and pings the watchdog from its loop and saves on SIGTERM",
+          "[daemon]") {
+  TempDir dir("handeyed_notify");
+  NotifySocket socket(dir.Path("notify"));
+  const std::string config = std::string(HANDEYE_SOURCE_DIR) + "/config/handeyed.yaml";
+  const pid_t pid = ::fork();
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    ::setenv("NOTIFY_SOCKET", dir.Path("notify").c_str(), 1);
+    ::setenv("WATCHDOG_USEC", "200000", 1);
+    ::unsetenv("WATCHDOG_PID");
+    const std::string state = dir.Path("state");
+    ::execl(HANDEYED_BINARY, HANDEYED_BINARY, "--config", config.c_str(), "--lcm-url", "memq://",
+            "--state-dir", state.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  const std::vector<std::string> first = socket.Receive(1500);
+  CHECK(AnyStartsWith(first, "READY=1"));
+  CHECK(AnyStartsWith(first, "WATCHDOG=1"));
+  // A loop that does not run (stopped here; hung in the field) sends no pings, which is what
+  // systemd's WatchdogSec= acts on.
+  ::kill(pid, SIGSTOP);
+  socket.Receive(150);  // what was in flight
+  CHECK_FALSE(AnyStartsWith(socket.Receive(600), "WATCHDOG=1"));
+  ::kill(pid, SIGCONT);
+  CHECK(AnyStartsWith(socket.Receive(600), "WATCHDOG=1"));
+  ::kill(pid, SIGTERM);
+  int status = 0;
+  REQUIRE(::waitpid(pid, &status, 0) == pid);
+  CHECK(WIFEXITED(status));
+  CHECK(WEXITSTATUS(status) == 0);
+  CHECK(std::filesystem::exists(dir.Path("state/state.json")));
+  CHECK(std::filesystem::exists(dir.Path("state/calibration.json")));
+}
+
+}  // namespace
+}  // namespace handeye::daemon
