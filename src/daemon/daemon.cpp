@@ -3,7 +3,6 @@
 #include <cerrno>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -56,14 +55,6 @@ std::unique_ptr<pipeline::FrontEnd> MakeFrontEnd(const io::Scenario& config) {
                                                         config.daemon.max_reprojection_px);
 }
 
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw io::IoError("open", path, errno);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
 }  // namespace
 
 Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, Log* log)
@@ -84,7 +75,7 @@ void Daemon::LoadState() {
     return;
   }
   try {
-    const io::DaemonState state = io::ParseDaemonState(ReadFile(path), path);
+    const io::DaemonState state = io::ParseDaemonState(io::ReadTextFile(path), path);
     if (state.setup != config_.setup) {
       throw std::invalid_argument(path + ": the state is for another setup than the configuration");
     }
@@ -220,13 +211,10 @@ void Daemon::PublishEstimate(std::chrono::steady_clock::time_point received) {
   const pipeline::EstimatorUpdate& u = estimator_.latest();
   const core::HandEyeSolution& sol = u.calibration.solution;
   const int64_t sequence = ++counters_.estimates_published;
-  io::EstimateMessage e = io::MakeEstimateMessage(
-      sol, config_.setup, known_scale_, u.status,
-      u.calibration.refined ? io::EstimateSolver::kRefined : io::EstimateSolver::kLinear,
-      u.calibration.pairs_used);
+  io::EstimateMessage e =
+      io::MakeEstimateMessage(u.calibration, config_.setup, known_scale_, u.status);
   e.utime = u.utime;
   e.sequence = sequence;
-  e.motions_rejected = 0;
   io::ConditioningMessage c = io::MakeConditioningMessage(sol, known_scale_);
   c.utime = u.utime;
   c.sequence = sequence;
@@ -253,7 +241,14 @@ io::StatusMessage Daemon::CurrentStatus() const {
   s.rejected_decode = counters_.rejected_decode;
   s.rejected_invalid = counters_.rejected_invalid;
   s.rejected_no_pose = t.frames_no_pose;
-  s.rejected_gate = static_cast<int64_t>(estimator_.latest().calibration.rejected.size());
+  s.target_not_found = t.target_not_found;
+  const pipeline::EstimatorUpdate& u = estimator_.latest();
+  s.stations = static_cast<int32_t>(estimator_.stations().size());
+  s.stations_rejected = static_cast<int32_t>(u.calibration.rejected.size());
+  s.estimate_status = u.status;
+  s.note = !u.note.empty() ? u.note
+           : u.status == io::EstimateStatus::kConverged ? std::string()
+                                                        : u.calibration.solution.message;
   const std::optional<bool> found = taker_.LastObservationFound();
   s.tracker_state = !found ? io::StatusMessage::Tracker::kIdle
                     : *found ? io::StatusMessage::Tracker::kTracking

@@ -22,8 +22,8 @@ std::vector<uint8_t> Encode(const Lcm& message) {
   return bytes;
 }
 
-// The handeye types hold no arrays of variable length, so a message of the type has exactly
-// the encoded size of a default one; anything else is malformed before the generated decoder
+// estimate_t, conditioning_t and command_t hold nothing of variable length, so a message of
+// the type has exactly the encoded size of a default one; anything else is malformed before the generated decoder
 // runs (which then checks the fingerprint).
 template <typename Lcm>
 std::string DecodeFixed(const uint8_t* data, size_t size, const char* type, Lcm* out) {
@@ -118,7 +118,8 @@ std::vector<uint8_t> EncodeEstimate(const EstimateMessage& m) {
     for (int c = 0; c < 6; ++c) e.covariance[6 * r + c] = m.covariance(r, c);
   }
   e.motions_used = m.motions_used;
-  e.motions_rejected = m.motions_rejected;
+  e.stations_used = m.stations_used;
+  e.stations_rejected = m.stations_rejected;
   e.residual_rotation_rms_rad = m.residual_rotation_rms_rad;
   e.residual_translation_rms_m = m.residual_translation_rms_m;
   return Encode(e);
@@ -153,7 +154,8 @@ DecodeResult<EstimateMessage> DecodeEstimate(const uint8_t* data, size_t size) {
     for (int c = 0; c < 6; ++c) m.covariance(r, c) = e.covariance[6 * r + c];
   }
   m.motions_used = e.motions_used;
-  m.motions_rejected = e.motions_rejected;
+  m.stations_used = e.stations_used;
+  m.stations_rejected = e.stations_rejected;
   m.residual_rotation_rms_rad = e.residual_rotation_rms_rad;
   m.residual_translation_rms_m = e.residual_translation_rms_m;
   return Ok(m);
@@ -171,6 +173,7 @@ std::vector<uint8_t> EncodeConditioning(const ConditioningMessage& m) {
     c.translation_stddev_m[k] = m.translation_stddev_m(k);
     c.next_rotation_axis_ee[k] = m.next_rotation_axis_ee(k);
   }
+  c.next_rotation_angle_rad = m.next_rotation_angle_rad;
   c.rotation_gap = m.rotation_gap;
   c.rotation_observability = static_cast<int8_t>(m.rotation_observability);
   c.translation_observability = static_cast<int8_t>(m.translation_observability);
@@ -198,6 +201,7 @@ DecodeResult<ConditioningMessage> DecodeConditioning(const uint8_t* data, size_t
     m.translation_stddev_m(k) = c.translation_stddev_m[k];
     m.next_rotation_axis_ee(k) = c.next_rotation_axis_ee[k];
   }
+  m.next_rotation_angle_rad = c.next_rotation_angle_rad;
   m.rotation_gap = c.rotation_gap;
   m.rotation_observability = static_cast<ObservableCode>(c.rotation_observability);
   m.translation_observability = static_cast<ObservableCode>(c.translation_observability);
@@ -215,7 +219,11 @@ std::vector<uint8_t> EncodeStatus(const StatusMessage& m) {
   s.rejected_decode = m.rejected_decode;
   s.rejected_invalid = m.rejected_invalid;
   s.rejected_no_pose = m.rejected_no_pose;
-  s.rejected_gate = m.rejected_gate;
+  s.target_not_found = m.target_not_found;
+  s.stations = m.stations;
+  s.stations_rejected = m.stations_rejected;
+  s.estimate_status = static_cast<int8_t>(m.estimate_status);
+  s.note = m.note.substr(0, kMaxStatusNote);
   s.tracker_state = static_cast<int8_t>(m.tracker_state);
   s.paused = m.paused;
   s.last_request_id = m.last_request_id;
@@ -228,11 +236,14 @@ std::vector<uint8_t> EncodeStatus(const StatusMessage& m) {
 
 DecodeResult<StatusMessage> DecodeStatus(const uint8_t* data, size_t size) {
   handeye::status_t s{};
-  if (std::string why = DecodeFixed(data, size, "status_t", &s); !why.empty()) {
-    return Malformed<StatusMessage>(why);
+  if (data == nullptr || size > static_cast<size_t>(std::numeric_limits<int>::max()) ||
+      s.decode(data, 0, static_cast<int>(size)) != static_cast<int>(size)) {
+    return Malformed<StatusMessage>("status_t: " + std::to_string(size) +
+                                    " bytes that are not one status_t (wrong fingerprint, "
+                                    "truncated or trailing bytes)");
   }
-  if (!ValidCode(s.tracker_state, 2)) {
-    return Invalid<StatusMessage>("status_t: tracker_state code out of range");
+  if (!ValidCode(s.tracker_state, 2) || !ValidCode(s.estimate_status, 3)) {
+    return Invalid<StatusMessage>("status_t: tracker_state or estimate_status code out of range");
   }
   StatusMessage m;
   m.utime = s.utime;
@@ -243,7 +254,11 @@ DecodeResult<StatusMessage> DecodeStatus(const uint8_t* data, size_t size) {
   m.rejected_decode = s.rejected_decode;
   m.rejected_invalid = s.rejected_invalid;
   m.rejected_no_pose = s.rejected_no_pose;
-  m.rejected_gate = s.rejected_gate;
+  m.target_not_found = s.target_not_found;
+  m.stations = s.stations;
+  m.stations_rejected = s.stations_rejected;
+  m.estimate_status = static_cast<EstimateStatus>(s.estimate_status);
+  m.note = s.note;
   m.tracker_state = static_cast<StatusMessage::Tracker>(s.tracker_state);
   m.paused = s.paused != 0;
   m.last_request_id = s.last_request_id;
@@ -277,13 +292,13 @@ DecodeResult<CommandMessage> DecodeCommand(const uint8_t* data, size_t size) {
   return Ok(m);
 }
 
-EstimateMessage MakeEstimateMessage(const core::HandEyeSolution& solution, core::Setup setup,
-                                    bool known_scale, EstimateStatus status,
-                                    EstimateSolver solver, int64_t motions_used) {
+EstimateMessage MakeEstimateMessage(const core::Calibration& calibration, core::Setup setup,
+                                    bool known_scale, EstimateStatus status) {
+  const core::HandEyeSolution& solution = calibration.solution;
   EstimateMessage m;
   m.status = status;
   m.setup = setup;
-  m.solver = solver;
+  m.solver = calibration.refined ? EstimateSolver::kRefined : EstimateSolver::kLinear;
   m.X = solution.X;
   m.scale_known = known_scale;
   if (!known_scale) {
@@ -293,8 +308,24 @@ EstimateMessage MakeEstimateMessage(const core::HandEyeSolution& solution, core:
     m.scale_stddev = std::numeric_limits<double>::quiet_NaN();
   }
   m.covariance = solution.covariance;
+  // A zero variance would read as "known exactly": what is not determined is NaN instead.
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const core::Observability& o = solution.observability;
+  if (status == EstimateStatus::kInitialising || !o.rotation) {
+    m.covariance.topRows<3>().setConstant(nan);
+    m.covariance.leftCols<3>().setConstant(nan);
+  }
+  if (status == EstimateStatus::kInitialising ||
+      o.translation == core::TranslationObservability::kNone) {
+    m.covariance.bottomRows<3>().setConstant(nan);
+    m.covariance.rightCols<3>().setConstant(nan);
+  }
   constexpr int64_t kMaxInt32 = std::numeric_limits<int32_t>::max();
-  m.motions_used = static_cast<int32_t>(std::min(motions_used, kMaxInt32));
+  m.motions_used = static_cast<int32_t>(std::min<int64_t>(calibration.pairs_used, kMaxInt32));
+  m.stations_used = static_cast<int32_t>(
+      std::min<int64_t>(static_cast<int64_t>(calibration.used.size()), kMaxInt32));
+  m.stations_rejected = static_cast<int32_t>(
+      std::min<int64_t>(static_cast<int64_t>(calibration.rejected.size()), kMaxInt32));
   m.residual_rotation_rms_rad = solution.residuals.rotation_deg_rms * M_PI / 180.0;
   m.residual_translation_rms_m = solution.residuals.translation_m_rms;
   return m;
@@ -317,6 +348,11 @@ ConditioningMessage MakeConditioningMessage(const core::HandEyeSolution& solutio
   for (int k = 0; k < 3; ++k) {
     m.rotation_stddev_rad(k) = std::sqrt(std::max(d(k), 0.0));
     m.translation_stddev_m(k) = std::sqrt(std::max(d(3 + k), 0.0));
+  }
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (!o.rotation) m.rotation_stddev_rad.setConstant(nan);
+  if (o.translation == core::TranslationObservability::kNone) {
+    m.translation_stddev_m.setConstant(nan);
   }
   return m;
 }

@@ -395,7 +395,8 @@ TEST_CASE("handeye output types round trip through the generated code", "[lcm]")
   estimate.scale_known = false;
   for (int i = 0; i < 36; ++i) estimate.covariance[i] = i * 1e-6;
   estimate.motions_used = 10;
-  estimate.motions_rejected = 2;
+  estimate.stations_used = 5;
+  estimate.stations_rejected = 2;
   estimate.residual_rotation_rms_rad = 1e-3;
   estimate.residual_translation_rms_m = 2e-3;
   const auto e = DecodeLcm<handeye::estimate_t>(EncodeLcm(estimate));
@@ -439,10 +440,13 @@ TEST_CASE("handeye output types round trip through the generated code", "[lcm]")
   status.last_request_id = 77;
   status.image_queue_depth = 2;
   status.latency_max_us = 12000;
+  status.estimate_status = handeye::estimate_t::STATUS_DEGRADED;
+  status.note = "stations 7, 8, 9 disagree with the estimate";
   const auto s = DecodeLcm<handeye::status_t>(EncodeLcm(status));
   CHECK(EncodeLcm(s) == EncodeLcm(status));
   CHECK(s.paused);
   CHECK(s.latency_max_us == 12000);
+  CHECK(s.note == status.note);
 }
 
 // Runs the script and returns its "type hex" lines.

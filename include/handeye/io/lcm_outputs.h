@@ -3,6 +3,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -45,7 +46,8 @@ struct EstimateMessage {
   bool scale_known = true;
   core::Matrix6d covariance = core::Matrix6d::Zero();
   int32_t motions_used = 0;
-  int32_t motions_rejected = 0;
+  int32_t stations_used = 0;
+  int32_t stations_rejected = 0;
   double residual_rotation_rms_rad = 0.0;
   double residual_translation_rms_m = 0.0;
 };
@@ -65,7 +67,11 @@ struct ConditioningMessage {
   Eigen::Vector3d translation_stddev_m = Eigen::Vector3d::Zero();
   /// Unit axis in the end-effector frame of the advised next rotation; zero for none.
   Eigen::Vector3d next_rotation_axis_ee = Eigen::Vector3d::Zero();
+  double next_rotation_angle_rad = 0.0;  ///< of the advised rotation; zero for none
 };
+
+/// The longest status_t.note EncodeStatus sends.
+constexpr size_t kMaxStatusNote = 512;
 
 /// handeye.status_t as a plain struct (see lcmtypes/handeye_status_t.lcm).
 struct StatusMessage {
@@ -78,7 +84,11 @@ struct StatusMessage {
   int64_t rejected_decode = 0;
   int64_t rejected_invalid = 0;
   int64_t rejected_no_pose = 0;
-  int64_t rejected_gate = 0;
+  int64_t target_not_found = 0;
+  int32_t stations = 0;
+  int32_t stations_rejected = 0;
+  EstimateStatus estimate_status = EstimateStatus::kInitialising;
+  std::string note;  ///< at most kMaxStatusNote bytes on the wire (longer is cut)
   Tracker tracker_state = Tracker::kIdle;
   bool paused = false;
   int64_t last_request_id = -1;
@@ -103,20 +113,22 @@ std::vector<uint8_t> EncodeConditioning(const ConditioningMessage& message);
 std::vector<uint8_t> EncodeStatus(const StatusMessage& message);
 std::vector<uint8_t> EncodeCommand(const CommandMessage& message);
 
-/// Decoders: kMalformed for a wrong fingerprint or size (these types have fixed sizes),
-/// kInvalid for an enum code outside its constants. Never throw.
+/// Decoders: kMalformed for a wrong fingerprint or size (estimate_t, conditioning_t and
+/// command_t have fixed sizes; status_t must be decoded to its last byte), kInvalid for an
+/// enum code outside its constants. Never throw.
 DecodeResult<EstimateMessage> DecodeEstimate(const uint8_t* data, size_t size);
 DecodeResult<ConditioningMessage> DecodeConditioning(const uint8_t* data, size_t size);
 DecodeResult<StatusMessage> DecodeStatus(const uint8_t* data, size_t size);
 DecodeResult<CommandMessage> DecodeCommand(const uint8_t* data, size_t size);
 
 /// The one place where a core result becomes what is published (these, and
-/// io::MakeCalibrationReport for calibration.json): X, covariance, residuals, pair counts and scale from the solution; the sigmas are the square roots of the
-/// covariance diagonal (NaN where the covariance is NaN). `status`, `solver`, stamps and
-/// sequence are the daemon's.
-EstimateMessage MakeEstimateMessage(const core::HandEyeSolution& solution, core::Setup setup,
-                                    bool known_scale, EstimateStatus status,
-                                    EstimateSolver solver, int64_t motions_used);
+/// io::MakeCalibrationReport for calibration.json): X, covariance, residuals and scale from
+/// the calibration's solution, the solver from whether it was refined, pair and station
+/// counts from its used and rejected stations; the sigmas are the square roots of the
+/// covariance diagonal (NaN where the covariance is NaN). `status`, stamps, sequence and the
+/// next-motion advice are the daemon's.
+EstimateMessage MakeEstimateMessage(const core::Calibration& calibration, core::Setup setup,
+                                    bool known_scale, EstimateStatus status);
 ConditioningMessage MakeConditioningMessage(const core::HandEyeSolution& solution,
                                             bool known_scale);
 
