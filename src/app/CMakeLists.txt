@@ -9,6 +9,7 @@ add_executable(handeye
   calibrate_command.cpp
   generate_command.cpp
   synth_command.cpp
+  monitor_command.cpp
   vision_module.cpp
 )
 target_compile_definitions(handeye PRIVATE

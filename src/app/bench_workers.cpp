@@ -8,7 +8,6 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <map>
 #include <sstream>
@@ -19,16 +18,6 @@
 extern char** environ;
 
 namespace handeye::app {
-namespace {
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
-}  // namespace
 
 VispWorkers::~VispWorkers() {
   for (Worker& w : workers_) {
@@ -103,7 +92,7 @@ bool VispWorkers::Finish(std::vector<vision::PeerResult>* results, std::string* 
       continue;
     }
     try {
-      for (vision::PeerTrialResult& r : vision::ParsePeerResults(ReadFile(w.output)).results) {
+      for (vision::PeerTrialResult& r : vision::ParsePeerResults(io::ReadTextFile(w.output)).results) {
         by_id[r.trial_id] = std::move(r.result);
       }
     } catch (const std::exception& e) {
@@ -134,7 +123,7 @@ int RunVispWorker(const std::string& input, const std::string& output) {
   try {
     vision::PeerHarnessOutput out;
     out.version = "visp";
-    for (const vision::PeerTrial& trial : vision::ParsePeerTrials(ReadFile(input))) {
+    for (const vision::PeerTrial& trial : vision::ParsePeerTrials(io::ReadTextFile(input))) {
       vision::PeerTrialResult r;
       r.trial_id = trial.id;
       r.method = vision::PeerMethod::kVisp;

@@ -5,7 +5,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
 #include <iostream>
 #include <memory>
 #include <optional>
@@ -119,14 +118,6 @@ void PrintSummary(const io::CalibrationReport& r, size_t stations, int64_t camer
   os << "  residuals:   rotation " << Fixed(r.residuals.rotation_deg_rms, 4)
      << " deg rms, translation " << Fixed(r.residuals.translation_m_rms * 1000.0, 3)
      << " mm rms (AX vs XB over pairs)\n";
-}
-
-std::string ReadTextFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw io::InputError({{path, 0, "cannot open for reading"}});
-  std::ostringstream content;
-  content << in.rdbuf();
-  return content.str();
 }
 
 // Stations from two pose files, associated by time.
@@ -360,7 +351,7 @@ CalibrationInputs ReadInputs(const CalibrateArgs& args, const CalibratePlan& pla
                                             inputs.offset ? &*inputs.offset : nullptr);
   if (!args.truth.empty()) {
     try {
-      inputs.truth = io::ParseCalibrationJson(ReadTextFile(args.truth), args.truth).X;
+      inputs.truth = io::ParseCalibrationJson(io::ReadTextFile(args.truth), args.truth).X;
     } catch (const io::InputError& e) {
       problems.insert(problems.end(), e.problems().begin(), e.problems().end());
     }

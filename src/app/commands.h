@@ -39,6 +39,10 @@ void AddGenerateCommand(CLI::App& app, int* exit_code);
 /// when it runs, *exit_code receives its status.
 void AddSynthCommand(CLI::App& app, int* exit_code);
 
+/// Registers `handeye monitor` (prints what handeyed publishes);
+/// when it runs, *exit_code receives its status.
+void AddMonitorCommand(CLI::App& app, int* exit_code);
+
 /// The whole `handeye` command line: parses, dispatches, maps exceptions to exit codes.
 int RunHandeye(int argc, char** argv);
 

@@ -55,6 +55,7 @@ int RunHandeye(int argc, char** argv) {
   AddCalibrateCommand(app, &exit_code);
   AddGenerateCommand(app, &exit_code);
   AddSynthCommand(app, &exit_code);
+  AddMonitorCommand(app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -8,6 +8,8 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
 #include <system_error>
 #include <utility>
@@ -104,6 +106,16 @@ void WriteFileAtomically(const std::string& path, const std::string& content) {
   if (::rename(temp.path().c_str(), path.c_str()) != 0) throw IoError("rename", path, errno);
   temp.Release();
   SyncDirectory(directory);
+}
+
+std::string ReadTextFile(const std::string& path) {
+  errno = 0;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw IoError("open", path, errno != 0 ? errno : ENOENT);
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw IoError("read", path, errno != 0 ? errno : EIO);
+  return text.str();
 }
 
 void CreateDirectories(const std::string& path) {

@@ -147,6 +147,56 @@ TEST_CASE("a replayed synthetic log converges to the truth and is published on e
   CHECK(report.status == core::HandEyeSolution::Status::kFull);
   CHECK_THAT(report.X, test::IsometryNear(last.X, 1e-9, 1e-9));
   CHECK(report.stations_total == static_cast<int64_t>(r.stations.size()));
+  // Station counts agree across the channels; nothing undetermined reads as known exactly.
+  CHECK(last.stations_used + last.stations_rejected == static_cast<int32_t>(r.stations.size()));
+  CHECK(r.published.statuses.back().stations == static_cast<int32_t>(r.stations.size()));
+  CHECK(r.published.statuses.back().estimate_status == io::EstimateStatus::kConverged);
+  CHECK(r.published.statuses.back().note.empty());
+  const io::EstimateMessage& first = r.published.estimates.front();
+  CHECK(std::isnan(first.covariance(0, 0)));
+  CHECK(std::isnan(first.covariance(5, 5)));
+  CHECK(std::isnan(r.published.conditioning.front().rotation_stddev_rad.x()));
+  CHECK(last.covariance.allFinite());
+}
+
+TEST_CASE("handeye monitor prints one line per published estimate, with the error to the truth",
+          "[daemon]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_monitor");
+  const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("out.lcm"));
+  io::CalibrationReport truth;
+  truth.X = synth.X;
+  const std::string truth_path = dir.Write("truth.json", io::ToJson(truth));
+  // A garbage message on the estimate channel is counted, not printed as an estimate.
+  const std::string recorded = dir.Path("with_garbage.lcm");
+  bool inserted = false;
+  RewriteLog(dir.Path("out.lcm"), recorded, [&inserted](io::LogEvent* event, io::LogWriter* out) {
+    if (event->channel == "HANDEYE_ESTIMATE" && !inserted) {
+      const uint8_t garbage[3] = {1, 2, 3};
+      out->Write(event->utime, event->channel, garbage, sizeof(garbage));
+      inserted = true;
+    }
+    return true;
+  });
+  const test::RunResult m =
+      test::Run(HANDEYE_BINARY, "monitor --log " + recorded + " --truth " + truth_path);
+  INFO(m.output);
+  CHECK(m.exit_code == 0);
+  size_t lines = 0;
+  size_t with_truth = 0;
+  std::istringstream in(m.output);
+  for (std::string line; std::getline(in, line);) {
+    if (line.find(" #") == std::string::npos) continue;
+    ++lines;
+    if (line.find("vs truth") != std::string::npos) ++with_truth;
+  }
+  CHECK(lines == r.published.estimates.size());
+  CHECK(with_truth >= 1);
+  CHECK(m.output.find("1 undecodable") != std::string::npos);
+  CHECK(m.output.find("last: converged") != std::string::npos);
+  CHECK(m.output.find("X not determined yet") != std::string::npos);
+  // Bad arguments are refused with exit status 2.
+  CHECK(test::Run(HANDEYE_BINARY, "monitor --log " + dir.Path("missing.lcm")).exit_code == 2);
 }
 
 TEST_CASE("a replay is deterministic: the same log gives the same published bytes", "[daemon]") {

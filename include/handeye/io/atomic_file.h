@@ -28,6 +28,10 @@ class IoError : public Error {
 /// its durability is not guaranteed).
 void WriteFileAtomically(const std::string& path, const std::string& content);
 
+/// The whole content of the file at `path`, bytes as they are. Throws IoError naming the path
+/// and the errno when it cannot be opened or read.
+std::string ReadTextFile(const std::string& path);
+
 /// Creates the directory `path` and its missing parents; an existing directory is fine.
 /// Throws IoError naming the path and the errno when it cannot be created (a file in the way,
 /// no permission).
