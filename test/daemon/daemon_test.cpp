@@ -27,6 +27,7 @@
 #include "handeye/io/lcm_outputs.h"
 #include "handeye/io/scenario_file.h"
 #include "support/matchers.h"
+#include "support/network.h"
 #include "support/run_handeye.h"
 #include "daemon/synth_fixture.h"
 #include "support/temp_dir.h"
@@ -508,6 +509,82 @@ TEST_CASE("handeyed tells systemd READY and pings the watchdog from its loop and
   CHECK(WEXITSTATUS(status) == 0);
   CHECK(std::filesystem::exists(dir.Path("state/state.json")));
   CHECK(std::filesystem::exists(dir.Path("state/calibration.json")));
+}
+
+// Starts `argv` as a child process; its pid.
+pid_t Spawn(const std::vector<std::string>& argv, const std::vector<std::string>& env = {}) {
+  const pid_t pid = ::fork();
+  REQUIRE(pid >= 0);
+  if (pid == 0) {
+    for (const std::string& e : env) ::putenv(const_cast<char*>(e.c_str()));
+    std::vector<char*> args;
+    for (const std::string& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    ::execvp(args[0], args.data());
+    ::_exit(127);
+  }
+  return pid;
+}
+
+int WaitExit(pid_t pid) {
+  int status = 0;
+  REQUIRE(::waitpid(pid, &status, 0) == pid);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// Hidden ([.]): multicast, so it runs only inside the private network namespace of the ctest
+// daemon/udpm_live_in_netns (test/io/lcm_udpm_netns.sh).
+TEST_CASE("live on udpm: handeyed converges on a log another process plays, a subscriber sees it",
+          "[.][udpm]") {
+  std::string others;
+  const bool only_loopback = test::OnlyLoopback(&others);
+  INFO("non-loopback interfaces: " << others);
+  REQUIRE(only_loopback);
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_live");
+  const std::string url = io::kDefaultLcmUrl;
+  // The subscriber first, so that it misses nothing the daemon publishes.
+  io::LcmBus bus(url);
+  std::vector<io::EstimateMessage> estimates;
+  std::vector<io::StatusMessage> statuses;
+  bus.Subscribe("HANDEYE_ESTIMATE", [&estimates](const io::BusMessage& m) {
+    const auto e = io::DecodeEstimate(m.data, m.size);
+    if (e.ok()) estimates.push_back(e.value);
+  });
+  bus.Subscribe("HANDEYE_STATUS", [&statuses](const io::BusMessage& m) {
+    const auto s = io::DecodeStatus(m.data, m.size);
+    if (s.ok()) statuses.push_back(s.value);
+  });
+  NotifySocket notify(dir.Path("notify"));
+  const pid_t daemon = Spawn({HANDEYED_BINARY, "--config", synth.scenario, "--lcm-url", url,
+                              "--state-dir", dir.Path("state")},
+                             {"NOTIFY_SOCKET=" + dir.Path("notify")});
+  REQUIRE(AnyStartsWith(notify.Receive(3000), "READY=1"));
+  // lcm-logplayer, the LCM tool, plays the log at 4x: stillness is judged on the messages'
+  // stamps, so the daemon must only keep up.
+  const pid_t player = Spawn({"lcm-logplayer", "--speed=4", "--lcm-url=" + url, synth.log});
+  int player_status = -2;
+  for (int i = 0; i < 1200 && player_status == -2; ++i) {  // at most 2 minutes
+    bus.HandleOne(100);
+    int status = 0;
+    if (::waitpid(player, &status, WNOHANG) == player) {
+      player_status = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    }
+  }
+  REQUIRE(player_status == 0);
+  for (int i = 0; i < 20; ++i) bus.HandleOne(100);  // what is still in flight
+  ::kill(daemon, SIGTERM);
+  CHECK(WaitExit(daemon) == 0);
+  REQUIRE(estimates.size() >= 5);
+  CHECK(estimates.back().status == io::EstimateStatus::kConverged);
+  CHECK_THAT(estimates.back().X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+  // The heartbeat on the wall clock, about once a second of the (4x faster) playback.
+  CHECK(statuses.size() >= 3);
+  CHECK(statuses.back().rejected_decode == 0);
+  // What it saved on SIGTERM is what it last published.
+  const io::CalibrationReport report =
+      io::ParseCalibrationJson(Slurp(dir.Path("state/calibration.json")), "calibration.json");
+  CHECK_THAT(report.X, test::IsometryNear(estimates.back().X, 1e-9, 1e-9));
 }
 
 }  // namespace

@@ -1,8 +1,5 @@
 #include "handeye/io/lcm_bus.h"
 
-#include <ifaddrs.h>
-#include <net/if.h>
-
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -13,6 +10,7 @@
 #include "handeye/io/atomic_file.h"
 #include "handeye/io/lcm_log.h"
 #include "support/matchers.h"
+#include "support/network.h"
 #include "support/temp_dir.h"
 
 namespace handeye::io {
@@ -195,23 +193,11 @@ TEST_CASE("log replay of a missing log or a bad regex is an error naming it", "[
   CHECK(LogReader(dir.Path("in.lcmlog")).size() == 4);  // untouched
 }
 
-// True when every network interface is a loopback one: the private namespace of the udpm
-// ctest (test/io/lcm_udpm_netns.sh). Anywhere else the udpm test refuses to send.
-bool OnlyLoopback(std::string* others) {
-  ifaddrs* list = nullptr;
-  if (::getifaddrs(&list) != 0) return false;
-  for (ifaddrs* a = list; a != nullptr; a = a->ifa_next) {
-    if ((a->ifa_flags & IFF_LOOPBACK) == 0) *others += std::string(a->ifa_name) + " ";
-  }
-  ::freeifaddrs(list);
-  return others->empty();
-}
-
 // Hidden ([.]): runs only when asked for by tag, from the network-namespace ctest.
 TEST_CASE("udpm bus on the production URL inside a private network namespace",
           "[.][udpm]") {
   std::string others;
-  const bool only_loopback = OnlyLoopback(&others);
+  const bool only_loopback = test::OnlyLoopback(&others);
   INFO("non-loopback interfaces: " << others);
   REQUIRE(only_loopback);
   LcmBus bus(kDefaultLcmUrl);
