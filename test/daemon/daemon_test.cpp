@@ -160,6 +160,57 @@ TEST_CASE("a replayed synthetic log converges to the truth and is published on e
   CHECK(last.covariance.allFinite());
 }
 
+TEST_CASE("eye-to-hand and planar and pure-translation logs give what Table 1 allows", "[daemon]") {
+  SECTION("eye-to-hand: a camera on a tripod, the board on the flange, converges") {
+    const test::SynthLog& synth = test::ScenarioLog("panda_eye_to_hand");
+    TempDir dir("handeyed_eth");
+    const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("o.lcm"));
+    INFO(r.log_text);
+    REQUIRE(!r.published.estimates.empty());
+    const io::EstimateMessage& last = r.published.estimates.back();
+    CHECK(last.setup == core::Setup::kEyeToHand);
+    CHECK(last.status == io::EstimateStatus::kConverged);
+    CHECK_THAT(last.X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+  }
+  SECTION("one rotation axis: partial, the translation free along that axis") {
+    const test::SynthLog& synth = test::ScenarioLog("ur5e_single_axis");
+    TempDir dir("handeyed_axis");
+    const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("o.lcm"));
+    INFO(r.log_text);
+    REQUIRE(!r.published.estimates.empty());
+    const io::EstimateMessage& last = r.published.estimates.back();
+    const io::ConditioningMessage& c = r.published.conditioning.back();
+    CHECK(last.status == io::EstimateStatus::kPartial);
+    CHECK(c.rotation_observability == io::ObservableCode::kFull);
+    CHECK(c.translation_observability == io::ObservableCode::kLine);
+    // The free axis is the common rotation axis of the stations, in the flange frame.
+    const Eigen::AngleAxisd first_motion(
+        r.stations.front().T_base_ee.linear().transpose() * r.stations.back().T_base_ee.linear());
+    CHECK(std::abs(c.free_axis.dot(first_motion.axis())) > std::cos(2.0 * M_PI / 180.0));
+    CHECK(core::RotationAngle(synth.X.linear().transpose() * last.X.linear()) < kRotationTolRad);
+    // What is determined, t_perp, is right; along the free axis nothing is claimed.
+    const Eigen::Vector3d d = synth.X.translation() - last.X.translation();
+    CHECK((d - c.free_axis.dot(d) * c.free_axis).norm() < kTranslationTolM);
+    CHECK(r.published.statuses.back().note.find("axis") != std::string::npos);
+  }
+  SECTION("pure translations: the rotation only") {
+    const test::SynthLog& synth = test::ScenarioLog("ur5e_pure_translation");
+    TempDir dir("handeyed_trans");
+    const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("o.lcm"));
+    INFO(r.log_text);
+    REQUIRE(!r.published.estimates.empty());
+    const io::EstimateMessage& last = r.published.estimates.back();
+    const io::ConditioningMessage& c = r.published.conditioning.back();
+    CHECK(last.status == io::EstimateStatus::kPartial);
+    CHECK(c.rotation_observability == io::ObservableCode::kFull);
+    CHECK(c.translation_observability == io::ObservableCode::kNone);
+    CHECK(std::isnan(last.covariance(3, 3)));
+    CHECK(std::isnan(c.translation_stddev_m.x()));
+    const double sigma = std::sqrt(last.covariance.topLeftCorner<3, 3>().trace());
+    CHECK(core::RotationAngle(synth.X.linear().transpose() * last.X.linear()) < 3.0 * sigma);
+  }
+}
+
 TEST_CASE("handeye monitor prints one line per published estimate, with the error to the truth",
           "[daemon]") {
   const test::SynthLog& synth = ShortChessboardLog();

@@ -2,7 +2,10 @@
 
 #include <filesystem>
 #include <functional>
+#include <map>
+#include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -38,19 +41,35 @@ struct SynthLog {
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();  ///< the true hand-eye transform
 };
 
+// Synthesises the scenario file `scenario` into `dir` (handeye synth) and reads the truth.
+inline SynthLog Synthesise(const TempDir& dir, const std::string& scenario) {
+  SynthLog s;
+  s.scenario = scenario;
+  const RunResult r = Run(HANDEYE_BINARY, "synth " + s.scenario + " --out " + dir.Path("out"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  s.log = dir.Path("out/synth.lcm");
+  s.X = io::ParseCalibrationJson(Slurp(dir.Path("out/truth.json")), "truth.json").X;
+  return s;
+}
+
 inline const SynthLog& ShortChessboardLog() {
   static const TempDir dir("handeyed_synth");  // removed when the test process ends
-  static const SynthLog log = [] {
-    SynthLog s;
-    s.scenario = dir.Write("scenario.yaml", ShortChessboardScenario());
-    const RunResult r = Run(HANDEYE_BINARY, "synth " + s.scenario + " --out " + dir.Path("out"));
-    INFO(r.output);
-    REQUIRE(r.exit_code == 0);
-    s.log = dir.Path("out/synth.lcm");
-    s.X = io::ParseCalibrationJson(Slurp(dir.Path("out/truth.json")), "truth.json").X;
-    return s;
-  }();
+  static const SynthLog log = Synthesise(dir, dir.Write("scenario.yaml", ShortChessboardScenario()));
   return log;
+}
+
+/// The log of config/scenarios/NAME.yaml as shipped, written once per test process and name.
+inline const SynthLog& ScenarioLog(const std::string& name) {
+  static std::map<std::string, std::pair<std::unique_ptr<TempDir>, SynthLog>> logs;
+  auto it = logs.find(name);
+  if (it == logs.end()) {
+    auto dir = std::make_unique<TempDir>("handeyed_" + name);
+    SynthLog log =
+        Synthesise(*dir, std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/" + name + ".yaml");
+    it = logs.emplace(name, std::make_pair(std::move(dir), std::move(log))).first;
+  }
+  return it->second.second;
 }
 
 /// Copies the events of `in` to `out` in replay order, passing each through `edit`, which may
