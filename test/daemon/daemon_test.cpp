@@ -1,5 +1,6 @@
 #include "daemon.h"
 
+#include <fcntl.h>
 #include <signal.h>
 #include <sys/socket.h>
 #include <sys/un.h>
@@ -293,6 +294,59 @@ TEST_CASE("stopped halfway and started again on its state, the daemon ends where
              test::IsometryNear(whole.published.estimates.back().X, 0.02 * M_PI / 180.0, 2e-4));
   CHECK_THAT(second.published.estimates.back().X,
              test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+}
+
+TEST_CASE("SIGKILL at any moment loses at most the stations since the last write and never the state file",
+          "[daemon]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_sigkill");
+  const ReplayRun whole = Replay(synth.scenario, synth.log, dir.Path("whole"), dir.Path("whole.lcm"));
+  int kills = 0;
+  for (const size_t kill_after : {size_t{2}, size_t{5}, size_t{7}}) {
+    const std::string state_dir = dir.Path("run" + std::to_string(kill_after));
+    const std::string state_file = state_dir + "/state.json";
+    const pid_t pid = ::fork();
+    REQUIRE(pid >= 0);
+    if (pid == 0) {
+      const int null = ::open("/dev/null", O_WRONLY);
+      if (null >= 0) ::dup2(null, 2);  // its log is not what this test reads
+      ::execl(HANDEYED_BINARY, HANDEYED_BINARY, "--config", synth.scenario.c_str(), "--replay",
+              synth.log.c_str(), "--state-dir", state_dir.c_str(), static_cast<char*>(nullptr));
+      ::_exit(127);
+    }
+    // Killed as soon as the state on disk holds kill_after stations: mid-calibration, often
+    // mid-write of the next state.
+    bool killed = false;
+    for (int i = 0; i < 200000 && !killed; ++i) {
+      std::error_code error;
+      if (std::filesystem::exists(state_file, error)) {
+        const io::DaemonState state = io::ParseDaemonState(Slurp(state_file), state_file);
+        if (state.stations.size() >= kill_after) killed = ::kill(pid, SIGKILL) == 0;
+      }
+      if (!killed) std::this_thread::sleep_for(std::chrono::microseconds(100));
+    }
+    int status = 0;
+    REQUIRE(::waitpid(pid, &status, 0) == pid);
+    if (!killed || !WIFSIGNALED(status)) continue;  // it finished first: nothing to test here
+    ++kills;
+    // The file on disk is a good state, whatever the moment of the kill.
+    const io::DaemonState saved = io::ParseDaemonState(Slurp(state_file), state_file);
+    INFO("killed after " << saved.stations.size() << " saved stations");
+    REQUIRE(saved.stations.size() >= kill_after);
+    // Started again on the rest of the log, it ends where one run ends.
+    const int64_t resume = saved.stations.back().utime;
+    RewriteLog(synth.log, state_dir + ".rest.lcm",
+               [resume](io::LogEvent* e, io::LogWriter*) { return e->utime > resume; });
+    const ReplayRun rest = Replay(synth.scenario, state_dir + ".rest.lcm", state_dir, state_dir + ".out.lcm");
+    INFO(rest.log_text);
+    CHECK(rest.log_text.find("restored " + std::to_string(saved.stations.size()) + " stations") !=
+          std::string::npos);
+    CHECK(rest.stations.size() <= whole.stations.size());
+    CHECK(rest.stations.size() + 1 >= whole.stations.size());
+    CHECK_THAT(rest.published.estimates.back().X,
+               test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+  }
+  CHECK(kills >= 2);  // the replay is slow enough to be caught mid-run
 }
 
 TEST_CASE("a corrupted or foreign state file is moved aside and the daemon starts fresh",
