@@ -11,5 +11,6 @@ handeye_module(core
     refinement.cpp
     station_screening.cpp
     calibration.cpp
+    next_motion.cpp
     synthetic.cpp
   PUBLIC_LIBS Eigen3::Eigen)

@@ -6,6 +6,7 @@ add_executable(handeye_core_tests
   refinement_test.cpp
   hand_eye_solver_test.cpp
   calibration_test.cpp
+  next_motion_test.cpp
 )
 target_link_libraries(handeye_core_tests PRIVATE handeye_test_support handeye::warnings)
 # Internal headers of core (src/core/table1.h), included as "core/<name>.h".
