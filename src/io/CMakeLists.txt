@@ -1,3 +1,4 @@
+find_package(Threads REQUIRED)  # QueuedLcmBus's receive thread
 handeye_module(io
   SOURCES
     atomic_file.cpp
@@ -10,4 +11,4 @@ handeye_module(io
     pose_file.cpp
     scenario_file.cpp
   PUBLIC_LIBS handeye::core handeye::robot handeye::vision_types
-  PRIVATE_LIBS nlohmann_json::nlohmann_json yaml-cpp handeye::lcmtypes)
+  PRIVATE_LIBS nlohmann_json::nlohmann_json yaml-cpp handeye::lcmtypes Threads::Threads)

@@ -2,6 +2,8 @@
 
 #include <sys/time.h>
 
+#include <algorithm>
+#include <chrono>
 #include <exception>
 #include <filesystem>
 #include <limits>
@@ -24,6 +26,22 @@ std::regex CompileChannelRegex(const std::string& pattern, const std::string& wh
     return std::regex(WholeChannel(pattern), std::regex::extended);
   } catch (const std::regex_error& e) {
     throw BusError(where + ": channel regex '" + pattern + "' is invalid: " + e.what());
+  }
+}
+
+// Microseconds since the epoch: the clock LCM stamps received messages with.
+int64_t WallClockUtime() {
+  timeval tv{};
+  ::gettimeofday(&tv, nullptr);
+  return int64_t{tv.tv_sec} * 1000000 + tv.tv_usec;
+}
+
+void PublishOn(lcm::LCM& lcm, const std::string& url, const std::string& channel,
+               const uint8_t* data, size_t size) {
+  if (size > std::numeric_limits<unsigned int>::max() ||
+      lcm.publish(channel, data, static_cast<unsigned int>(size)) != 0) {
+    throw BusError("LCM on '" + url + "' failed to publish " + std::to_string(size) +
+                   " bytes on '" + channel + "'");
   }
 }
 
@@ -62,11 +80,7 @@ LcmBus::~LcmBus() = default;
 
 void LcmBus::Publish(const std::string& channel, const uint8_t* data, size_t size,
                      int64_t /*utime: LCM stamps on receipt*/) {
-  if (size > std::numeric_limits<unsigned int>::max() ||
-      lcm_->publish(channel, data, static_cast<unsigned int>(size)) != 0) {
-    throw BusError("LCM on '" + url_ + "' failed to publish " + std::to_string(size) +
-                   " bytes on '" + channel + "'");
-  }
+  PublishOn(*lcm_, url_, channel, data, size);
 }
 
 void LcmBus::Subscribe(const std::string& channel_regex, Handler handler) {
@@ -87,10 +101,146 @@ int LcmBus::HandleOne(int timeout_ms) {
   return result > 0 ? 1 : 0;
 }
 
-int64_t LcmBus::NowUtime() const {
-  timeval tv{};
-  ::gettimeofday(&tv, nullptr);
-  return int64_t{tv.tv_sec} * 1000000 + tv.tv_usec;
+int64_t LcmBus::NowUtime() const { return WallClockUtime(); }
+
+// One subscription of QueuedLcmBus: its handler, its ring of slots and the buffer its
+// message is handled from (swapped with the ring's slot, so storage stays with the queue).
+struct QueuedLcmBus::Subscription {
+  QueuedLcmBus* bus;
+  std::string regex;
+  Handler handler;
+  std::vector<Slot> ring;
+  size_t head = 0;   // oldest
+  size_t count = 0;  // waiting
+  Slot dispatch;
+  QueueStats stats;
+
+  // On the receive thread, inside LCM's handle.
+  static void OnMessage(const lcm::ReceiveBuffer* buffer, const std::string& channel,
+                        Subscription* self) {
+    const auto* bytes = static_cast<const uint8_t*>(buffer->data);
+    std::lock_guard<std::mutex> lock(self->bus->mutex_);
+    if (self->count == self->ring.size()) {  // full: the oldest goes
+      self->head = (self->head + 1) % self->ring.size();
+      --self->count;
+      ++self->stats.dropped;
+    }
+    Slot& slot = self->ring[(self->head + self->count) % self->ring.size()];
+    slot.channel.assign(channel);
+    slot.data.assign(bytes, bytes + buffer->data_size);
+    slot.utime = buffer->recv_utime;
+    slot.order = self->bus->next_order_++;
+    ++self->count;
+    ++self->stats.received;
+    self->stats.depth = static_cast<int32_t>(self->count);
+    self->stats.max_depth = std::max(self->stats.max_depth, self->stats.depth);
+    self->bus->arrived_.notify_one();
+  }
+};
+
+QueuedLcmBus::QueuedLcmBus(const std::string& url, std::map<std::string, size_t> capacities,
+                           size_t default_capacity)
+    : url_(url),
+      lcm_(std::make_unique<lcm::LCM>(url)),
+      capacities_(std::move(capacities)),
+      default_capacity_(default_capacity) {
+  if (!lcm_->good()) throw BusError("LCM cannot be set up on URL '" + url + "'");
+  if (default_capacity_ == 0) {
+    throw std::invalid_argument("QueuedLcmBus: default_capacity must be at least 1");
+  }
+  for (const auto& [regex, capacity] : capacities_) {
+    if (capacity == 0) {
+      throw std::invalid_argument("QueuedLcmBus: the queue of '" + regex + "' needs a capacity >= 1");
+    }
+  }
+}
+
+QueuedLcmBus::~QueuedLcmBus() {
+  stop_ = true;
+  if (receiver_.joinable()) receiver_.join();
+}
+
+void QueuedLcmBus::ReceiveLoop() {
+  while (!stop_) {
+    if (lcm_->handleTimeout(50) < 0) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      receive_error_ = "LCM on '" + url_ + "' failed while receiving";
+      arrived_.notify_all();
+      return;
+    }
+  }
+}
+
+void QueuedLcmBus::Publish(const std::string& channel, const uint8_t* data, size_t size,
+                           int64_t /*utime: LCM stamps on receipt*/) {
+  PublishOn(*lcm_, url_, channel, data, size);
+}
+
+void QueuedLcmBus::Subscribe(const std::string& channel_regex, Handler handler) {
+  CompileChannelRegex(channel_regex, "LCM on '" + url_ + "'");
+  const auto capacity = capacities_.find(channel_regex);
+  auto sub = std::make_unique<Subscription>();
+  sub->bus = this;
+  sub->regex = channel_regex;
+  sub->handler = std::move(handler);
+  sub->ring.resize(capacity != capacities_.end() ? capacity->second : default_capacity_);
+  sub->stats.capacity = sub->ring.size();
+  Subscription* raw = sub.get();
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    subscriptions_.push_back(std::move(sub));
+  }
+  // Not under mutex_: the receive thread holds LCM's lock while it takes mutex_.
+  if (lcm_->subscribeFunction(WholeChannel(channel_regex), &Subscription::OnMessage, raw) ==
+      nullptr) {
+    throw BusError("LCM on '" + url_ + "' cannot subscribe to '" + channel_regex + "'");
+  }
+  if (!receiver_.joinable()) receiver_ = std::thread([this] { ReceiveLoop(); });
+}
+
+int QueuedLcmBus::HandleOne(int timeout_ms) {
+  if (timeout_ms < 0) {
+    throw std::invalid_argument("QueuedLcmBus::HandleOne: timeout_ms must be >= 0");
+  }
+  Subscription* next = nullptr;
+  {
+    std::unique_lock<std::mutex> lock(mutex_);
+    auto oldest = [this]() -> Subscription* {
+      Subscription* best = nullptr;
+      for (const auto& sub : subscriptions_) {
+        if (sub->count == 0) continue;
+        if (best == nullptr || sub->ring[sub->head].order < best->ring[best->head].order) {
+          best = sub.get();
+        }
+      }
+      return best;
+    };
+    arrived_.wait_for(lock, std::chrono::milliseconds(timeout_ms), [&] {
+      return oldest() != nullptr || !receive_error_.empty();
+    });
+    next = oldest();
+    if (next == nullptr) {
+      if (!receive_error_.empty()) throw BusError(receive_error_);
+      return 0;
+    }
+    std::swap(next->dispatch, next->ring[next->head]);
+    next->head = (next->head + 1) % next->ring.size();
+    --next->count;
+    next->stats.depth = static_cast<int32_t>(next->count);
+  }
+  const Slot& m = next->dispatch;
+  Dispatch(next->handler, BusMessage{m.channel, m.data.data(), m.data.size(), m.utime});
+  return 1;
+}
+
+int64_t QueuedLcmBus::NowUtime() const { return WallClockUtime(); }
+
+QueueStats QueuedLcmBus::Queue(const std::string& channel_regex) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& sub : subscriptions_) {
+    if (sub->regex == channel_regex) return sub->stats;
+  }
+  return {};
 }
 
 void LogReplayOptions::Validate() const {

@@ -1,8 +1,11 @@
 #include "handeye/io/lcm_bus.h"
 
+#include <chrono>
 #include <cstdint>
+#include <set>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -191,6 +194,100 @@ TEST_CASE("log replay of a missing log or a bad regex is an error naming it", "[
   CHECK_THROWS_WITH(LogReplayBus(dir.Path("in.lcmlog"), options),
                     Contains("is the replayed log"));
   CHECK(LogReader(dir.Path("in.lcmlog")).size() == 4);  // untouched
+}
+
+// Waits (at most 5 s) until the receive thread of `bus` has queued `n` messages on `regex`.
+void AwaitReceived(const QueuedLcmBus& bus, const std::string& regex, int64_t n) {
+  for (int i = 0; i < 5000 && bus.Queue(regex).received < n; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  REQUIRE(bus.Queue(regex).received == n);
+}
+
+TEST_CASE("queued bus: received on its own thread, handled on the caller's, in arrival order",
+          "[bus][queued]") {
+  QueuedLcmBus bus("memq://");
+  std::vector<Received> joints, images;
+  std::vector<std::thread::id> threads;
+  bus.Subscribe("JOINT_STATE", [&](const BusMessage& m) {
+    threads.push_back(std::this_thread::get_id());
+    joints.push_back({m.channel, std::vector<uint8_t>(m.data, m.data + m.size), m.utime});
+  });
+  bus.Subscribe("CAMERA", Collect(&images));
+  std::vector<std::string> order;
+  for (int i = 0; i < 6; ++i) {
+    const std::string channel = i % 3 == 2 ? "CAMERA" : "JOINT_STATE";
+    const std::vector<uint8_t> p = Payload(std::to_string(i));
+    bus.Publish(channel, p.data(), p.size(), 0);
+  }
+  AwaitReceived(bus, "JOINT_STATE", 4);
+  AwaitReceived(bus, "CAMERA", 2);
+  std::vector<std::string> handled;
+  bus.Subscribe(".*", [&handled](const BusMessage& m) {
+    handled.push_back(std::string(m.data, m.data + m.size));
+  });
+  CHECK(bus.Queue("JOINT_STATE").depth == 4);
+  while (bus.HandleOne(0) > 0) {
+  }
+  REQUIRE(joints.size() == 4);
+  REQUIRE(images.size() == 2);
+  for (const std::thread::id& id : threads) CHECK(id == std::this_thread::get_id());
+  // Across the queues, the oldest first: 0 1 (joints) 2 (image) 3 4 5.
+  std::vector<std::string> seen;
+  for (const Received& r : joints) seen.emplace_back(r.data.begin(), r.data.end());
+  CHECK(seen == std::vector<std::string>{"0", "1", "3", "4"});
+  CHECK(images[0].data == Payload("2"));
+  CHECK(joints[0].utime > 0);
+  CHECK(bus.Queue("JOINT_STATE").depth == 0);
+  CHECK(bus.Queue("JOINT_STATE").max_depth == 4);
+  CHECK(bus.Queue("NOT_SUBSCRIBED").capacity == 0);
+  CHECK(bus.HandleOne(10) == 0);  // a timeout, nothing queued
+  CHECK_THROWS_AS(bus.HandleOne(-1), std::invalid_argument);
+}
+
+TEST_CASE("queued bus: a full queue drops its oldest, counted, and reuses its storage",
+          "[bus][queued]") {
+  QueuedLcmBus bus("memq://", {{"CAMERA", 3}}, 64);
+  std::vector<std::string> got;
+  std::set<const uint8_t*> buffers;
+  bus.Subscribe("CAMERA", [&](const BusMessage& m) {
+    got.emplace_back(m.data, m.data + m.size);
+    buffers.insert(m.data);
+  });
+  CHECK(bus.Queue("CAMERA").capacity == 3);
+  // Ten frames while the handler thread is busy elsewhere: the newest three are kept.
+  for (int i = 0; i < 10; ++i) {
+    const std::vector<uint8_t> p = Payload("frame " + std::to_string(i) + std::string(1000, 'x'));
+    bus.Publish("CAMERA", p.data(), p.size(), 0);
+  }
+  AwaitReceived(bus, "CAMERA", 10);
+  const QueueStats full = bus.Queue("CAMERA");
+  CHECK(full.dropped == 7);
+  CHECK(full.depth == 3);
+  while (bus.HandleOne(0) > 0) {
+  }
+  REQUIRE(got.size() == 3);
+  CHECK(got[0].rfind("frame 7", 0) == 0);
+  CHECK(got[2].rfind("frame 9", 0) == 0);
+  // Hundreds more of the same size, handled as they come: the handler always sees one of the
+  // queue's own buffers (3 slots and the dispatch buffer), never a fresh allocation.
+  for (int i = 0; i < 300; ++i) {
+    const std::vector<uint8_t> p = Payload("frame " + std::to_string(i % 10) + std::string(1000, 'y'));
+    bus.Publish("CAMERA", p.data(), p.size(), 0);
+    while (bus.HandleOne(i % 7 == 0 ? 20 : 0) > 0) {
+    }
+  }
+  while (bus.HandleOne(50) > 0) {
+  }
+  CHECK(buffers.size() <= 4);
+  CHECK(bus.Queue("CAMERA").received == 310);
+  CHECK(static_cast<int64_t>(got.size()) + bus.Queue("CAMERA").dropped == 310);
+}
+
+TEST_CASE("queued bus: a zero capacity is refused naming the queue", "[bus][queued]") {
+  CHECK_THROWS_WITH(QueuedLcmBus("memq://", {{"CAMERA", 0}}), Contains("CAMERA"));
+  CHECK_THROWS_AS(QueuedLcmBus("memq://", {}, 0), std::invalid_argument);
+  CHECK_THROWS_AS(QueuedLcmBus("udpm://not-an-address:x"), BusError);
 }
 
 // Hidden ([.]): runs only when asked for by tag, from the network-namespace ctest.

@@ -3,11 +3,16 @@
 #include <cstddef>
 #include <cstdint>
 #include <deque>
+#include <atomic>
+#include <condition_variable>
 #include <functional>
+#include <map>
 #include <memory>
+#include <mutex>
 #include <regex>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "handeye/core/error.h"
@@ -36,6 +41,16 @@ struct BusMessage {
   int64_t utime;  ///< microseconds: receive time (LcmBus) or the log event's utime (replay)
 };
 
+/// What one subscription's receive queue did (QueuedLcmBus); all zero on the other buses,
+/// which queue nothing.
+struct QueueStats {
+  int64_t received = 0;   ///< messages put in the queue
+  int64_t dropped = 0;    ///< oldest messages overwritten because the queue was full
+  int32_t depth = 0;      ///< waiting now
+  int32_t max_depth = 0;  ///< most waiting at once
+  size_t capacity = 0;
+};
+
 /// Publish/subscribe of raw LCM payloads, behind which the daemon is tested without sockets
 /// (docs/architecture.md, "Planned modules"). Single-threaded: handlers run inside HandleOne()
 /// on the calling thread. A handler that throws is caught and counted (handler_failures()),
@@ -59,6 +74,9 @@ class Bus {
   virtual int HandleOne(int timeout_ms) = 0;
   /// The bus clock, microseconds: wall clock for LcmBus, the current event's utime in replay.
   virtual int64_t NowUtime() const = 0;
+  /// The receive queue of the subscription made with exactly `channel_regex`; zeros when the
+  /// bus has no such queue.
+  virtual QueueStats Queue(const std::string& /*channel_regex*/) const { return {}; }
 
   /// Handler calls that threw, and what the last one said.
   int64_t handler_failures() const { return handler_failures_; }
@@ -95,6 +113,59 @@ class LcmBus final : public Bus {
   std::string url_;
   std::unique_ptr<lcm::LCM> lcm_;
   std::vector<std::unique_ptr<Subscription>> subscriptions_;
+};
+
+/// LCM on a URL with a receive thread: it drains LCM as messages arrive and copies each into
+/// the bounded queue of its subscription (one per Subscribe call; capacity from `capacities`
+/// by the exact regex, else `default_capacity`), dropping the oldest when full and counting
+/// it (Queue()). HandleOne() dispatches the oldest queued message of all queues on the calling
+/// thread, so handlers need no locking and a slow handler (a calibration) never makes LCM
+/// drop messages unseen. After warm-up nothing is allocated per message: each queue slot, and
+/// each subscription's dispatch buffer, keeps the storage of the largest message it held
+/// (the queues hold `capacity` times the largest message). Publish() may be called from the
+/// handler thread. Subscribe may be called at any time (LCM's handler list is locked).
+class QueuedLcmBus final : public Bus {
+ public:
+  /// Throws BusError naming `url` when LCM cannot be set up on it, std::invalid_argument for
+  /// a zero capacity. The receive thread starts with the first subscription.
+  explicit QueuedLcmBus(const std::string& url = kDefaultLcmUrl,
+                        std::map<std::string, size_t> capacities = {},
+                        size_t default_capacity = 64);
+  /// Stops and joins the receive thread.
+  ~QueuedLcmBus() override;
+  QueuedLcmBus(const QueuedLcmBus&) = delete;
+  QueuedLcmBus& operator=(const QueuedLcmBus&) = delete;
+
+  void Publish(const std::string& channel, const uint8_t* data, size_t size,
+               int64_t utime) override;
+  void Subscribe(const std::string& channel_regex, Handler handler) override;
+  /// Never returns -1; throws BusError when the receive thread saw LCM fail.
+  int HandleOne(int timeout_ms) override;
+  int64_t NowUtime() const override;
+  QueueStats Queue(const std::string& channel_regex) const override;
+  const std::string& url() const { return url_; }
+
+ private:
+  struct Slot {
+    std::string channel;
+    std::vector<uint8_t> data;
+    int64_t utime = 0;
+    uint64_t order = 0;  // arrival number over all queues
+  };
+  struct Subscription;
+  void ReceiveLoop();
+
+  std::string url_;
+  std::unique_ptr<lcm::LCM> lcm_;
+  std::map<std::string, size_t> capacities_;
+  size_t default_capacity_;
+  std::vector<std::unique_ptr<Subscription>> subscriptions_;  // guarded by mutex_
+  mutable std::mutex mutex_;
+  std::condition_variable arrived_;
+  uint64_t next_order_ = 0;    // guarded by mutex_
+  std::string receive_error_;  // guarded by mutex_
+  std::atomic<bool> stop_{false};
+  std::thread receiver_;
 };
 
 /// Options of LogReplayBus; Validate() is called by its constructor.
