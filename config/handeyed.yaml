@@ -64,8 +64,12 @@ daemon:
   min_rotation_deg: 2.0
   min_translation_m: 0.01
   max_pending_frames: 64    # frames waiting for their joint states; the oldest is dropped
+  # Live bus: messages received (on the receive thread) and not yet handled; when a queue is
+  # full its oldest message is dropped and counted in status_t.
+  joint_state_queue: 500    # joint states: 2 s at 250 Hz
+  image_queue: 30           # images: 1 s at 30 fps
   max_reprojection_px: 2.0  # target observations with a larger RMS reprojection are not used
-  # Estimation: station screening (consensus and chi-square test), the noise estimated from the
+  # Estimation: station screening (consensus and the station test), the noise estimated from the
   # residuals, and the bounds on the predicted 1-sigma below which the status is converged
   # (rotation in degrees, translation as a fraction of the RMS camera-to-target distance).
   screening: true
@@ -78,3 +82,7 @@ daemon:
   degraded_after: 3
   auto_restart: false
   max_stations: 200         # beyond this the oldest station is forgotten
+  # Next-motion advice in conditioning_t: the rotation of the end effector about the target
+  # centre (axis in the end-effector frame, angle up to this) that would shrink the largest
+  # predicted sigma, relative to its bound, most. Robot reach and joint limits are not checked.
+  advice_max_angle_deg: 30.0

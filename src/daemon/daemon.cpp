@@ -40,6 +40,7 @@ pipeline::EstimatorPolicy MakeEstimatorPolicy(const io::DaemonSettings& d) {
   p.degraded_after = d.degraded_after;
   p.auto_restart = d.auto_restart;
   p.max_stations = d.max_stations;
+  p.advice.max_angle_rad = d.advice_max_angle_deg * M_PI / 180.0;
   p.Validate();
   return p;
 }
@@ -216,6 +217,10 @@ void Daemon::PublishEstimate(std::chrono::steady_clock::time_point received) {
   e.utime = u.utime;
   e.sequence = sequence;
   io::ConditioningMessage c = io::MakeConditioningMessage(sol, known_scale_);
+  if (u.advice.useful) {
+    c.next_rotation_axis_ee = u.advice.axis_ee;
+    c.next_rotation_angle_rad = u.advice.angle_rad;
+  }
   c.utime = u.utime;
   c.sequence = sequence;
   const std::vector<uint8_t> eb = io::EncodeEstimate(e);
@@ -236,8 +241,10 @@ io::StatusMessage Daemon::CurrentStatus() const {
   s.utime = bus_->NowUtime();
   s.frames_received = counters_.frames_received;
   s.joint_states_received = counters_.joint_states_received;
-  s.frames_dropped = t.frames_dropped;
-  s.joint_states_dropped = 0;  // joint states are handled as they arrive, never queued
+  const io::QueueStats images = bus_->Queue(config_.camera.channel);
+  const io::QueueStats joints = bus_->Queue(config_.joint_states.channel);
+  s.frames_dropped = t.frames_dropped + images.dropped;
+  s.joint_states_dropped = joints.dropped;
   s.rejected_decode = counters_.rejected_decode;
   s.rejected_invalid = counters_.rejected_invalid;
   s.rejected_no_pose = t.frames_no_pose;
@@ -255,7 +262,7 @@ io::StatusMessage Daemon::CurrentStatus() const {
                              : io::StatusMessage::Tracker::kLost;
   s.paused = paused_;
   s.last_request_id = last_request_id_;
-  s.image_queue_depth = taker_.PendingFrames();
+  s.image_queue_depth = images.depth + taker_.PendingFrames();
   s.station_queue_depth = 0;  // stations are estimated as they are taken
   s.latency_mean_us = latency_mean_reported_us_;
   s.latency_max_us = latency_max_reported_us_;

@@ -1,6 +1,7 @@
 #include "handeyed.h"
 
 #include <csignal>
+#include <map>
 #include <chrono>
 #include <exception>
 #include <iostream>
@@ -53,7 +54,11 @@ int Run(const Arguments& args) {
     if (!args.record.empty()) {
       throw Error(ErrorKind::kBadOption, "--record needs --replay (record a live run with lcm-logger)");
     }
-    bus = std::make_unique<io::LcmBus>(args.lcm_url);
+    bus = std::make_unique<io::QueuedLcmBus>(
+        args.lcm_url,
+        std::map<std::string, size_t>{
+            {config.joint_states.channel, static_cast<size_t>(config.daemon.joint_state_queue)},
+            {config.camera.channel, static_cast<size_t>(config.daemon.image_queue)}});
   }
 
   Daemon daemon(config, bus.get(), state_dir, &log);

@@ -485,9 +485,10 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
                         "command_channel", "state_dir", "status_rate_hz", "save_every",
                         "log_level", "time_offset_s", "still_window_s", "still_tolerance_rad",
                         "settle_s", "min_rotation_deg", "min_translation_m", "max_pending_frames",
+                        "joint_state_queue", "image_queue",
                         "max_reprojection_px", "screening", "estimate_noise",
                         "max_rotation_sigma_deg", "max_translation_sigma_rel", "degraded_after",
-                        "auto_restart", "max_stations"});
+                        "auto_restart", "max_stations", "advice_max_angle_deg"});
   for (const auto& [key, out] : {std::pair<const char*, std::string*>{"estimate_channel", &d->estimate_channel},
                                  {"conditioning_channel", &d->conditioning_channel},
                                  {"status_channel", &d->status_channel},
@@ -512,6 +513,8 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
   y.ReadNumber(node, "min_rotation_deg", w, &d->min_rotation_deg, 0.0, 180.0);
   y.ReadNumber(node, "min_translation_m", w, &d->min_translation_m, 0.0, 100.0);
   if (y.ReadInt(node, "max_pending_frames", w, &v, 1, 10000)) d->max_pending_frames = static_cast<int>(v);
+  if (y.ReadInt(node, "joint_state_queue", w, &v, 1, 1000000)) d->joint_state_queue = static_cast<int>(v);
+  if (y.ReadInt(node, "image_queue", w, &v, 1, 10000)) d->image_queue = static_cast<int>(v);
   y.ReadNumber(node, "max_reprojection_px", w, &d->max_reprojection_px, 1e-3, 100.0);
   y.Read(node, "screening", w, &d->screening);
   y.Read(node, "estimate_noise", w, &d->estimate_noise);
@@ -520,6 +523,7 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
   if (y.ReadInt(node, "degraded_after", w, &v, 1, 1000)) d->degraded_after = static_cast<int>(v);
   y.Read(node, "auto_restart", w, &d->auto_restart);
   if (y.ReadInt(node, "max_stations", w, &v, 3, 100000)) d->max_stations = static_cast<int>(v);
+  y.ReadNumber(node, "advice_max_angle_deg", w, &d->advice_max_angle_deg, 1.0, 90.0);
 }
 
 void ReadTrajectory(YamlReader& y, const YAML::Node& root, bool required, TrajectoryConfig* traj) {

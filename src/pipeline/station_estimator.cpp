@@ -10,6 +10,7 @@ namespace handeye::pipeline {
 
 void EstimatorPolicy::Validate() const {
   calibration.Validate();
+  advice.Validate();
   if (degraded_after < 1) throw std::invalid_argument("degraded_after must be >= 1");
   if (max_stations < 3) throw std::invalid_argument("max_stations must be >= 3");
 }
@@ -89,6 +90,17 @@ void StationEstimator::Recalibrate() {
     }
   }
   if (latest_.status == io::EstimateStatus::kConverged) ever_converged_ = true;
+  Advise();
+}
+
+// The advice needs a rotation to predict camera poses from; the noise is the estimated one
+// when the calibration was refined, the prior otherwise.
+void StationEstimator::Advise() {
+  const core::Calibration& cal = latest_.calibration;
+  if (!cal.solution.observability.rotation || cal.used.empty()) return;
+  const core::PoseNoise& noise = cal.refined ? cal.noise : policy_.calibration.refinement.noise;
+  latest_.advice = core::AdviseNextMotion(stations_, cal.used, setup_, cal.solution.X, noise,
+                                          policy_.calibration.bounds, policy_.advice);
 }
 
 }  // namespace handeye::pipeline

@@ -138,6 +138,12 @@ TEST_CASE("a replayed synthetic log converges to the truth and is published on e
   CHECK(c.rotation_observability == io::ObservableCode::kFull);
   CHECK(c.translation_observability == io::ObservableCode::kFull);
   CHECK(c.translation_stddev_m.maxCoeff() < 1e-3);
+  // Once the rotation is known, the advised next motion: a unit axis, an angle up to the
+  // configured 30 degrees.
+  CHECK(std::abs(c.next_rotation_axis_ee.norm() - 1.0) < 1e-9);
+  CHECK(c.next_rotation_angle_rad > 0.0);
+  CHECK(c.next_rotation_angle_rad <= 30.0 * M_PI / 180.0 + 1e-12);
+  CHECK(r.published.conditioning.front().next_rotation_angle_rad == 0.0);
   // A heartbeat per second of log, and more on changes.
   io::LogReader reader(synth.log);
   const double seconds = 1e-6 * static_cast<double>(reader.Info(reader.size() - 1).utime - reader.Info(0).utime);

@@ -145,7 +145,9 @@ struct DaemonSettings {
   double settle_s = 0.3;            ///< still this long before a station is taken
   double min_rotation_deg = 2.0;    ///< moved at least this much since the last station ...
   double min_translation_m = 0.01;  ///< ... or this much
-  int max_pending_frames = 64;
+  int max_pending_frames = 64;     ///< frames waiting for the joints after them
+  int joint_state_queue = 500;      ///< receive queue of joint states (live bus), messages
+  int image_queue = 30;             ///< receive queue of images (live bus), messages
   double max_reprojection_px = 2.0; ///< target observations above this RMS are not used
   // Estimation.
   bool screening = true;            ///< station screening (consensus and test)
@@ -155,6 +157,7 @@ struct DaemonSettings {
   int degraded_after = 3;           ///< newest stations disagreeing in a row: degraded
   bool auto_restart = false;        ///< on degraded, restart from the disagreeing stations
   int max_stations = 200;           ///< beyond this the oldest station is forgotten
+  double advice_max_angle_deg = 30.0;  ///< largest rotation the next-motion advice proposes
 };
 
 /// What a scenario file is read for: a synthetic world (`handeye synth`: `hand_eye` and

@@ -6,6 +6,7 @@
 
 #include "handeye/core/calibration.h"
 #include "handeye/core/motion.h"
+#include "handeye/core/next_motion.h"
 #include "handeye/io/lcm_outputs.h"
 
 namespace handeye::pipeline {
@@ -22,7 +23,10 @@ struct EstimatorPolicy {
   bool auto_restart = false;
   /// Stations kept; beyond this the oldest is forgotten (a daemon that runs for weeks).
   int max_stations = 200;
-  /// Throws std::invalid_argument naming the field (and CalibrationOptions::Validate()).
+  /// The candidate motions of the next-motion advice (core::AdviseNextMotion).
+  core::MotionAdviceOptions advice;
+  /// Throws std::invalid_argument naming the field (and CalibrationOptions::Validate(),
+  /// MotionAdviceOptions::Validate()).
   void Validate() const;
 };
 
@@ -34,6 +38,9 @@ struct EstimatorUpdate {
   std::string note;
   bool restarted = false;  ///< the stations before the disagreeing ones were forgotten
   int64_t utime = 0;       ///< stamp of the newest station
+  /// The motion from the newest used station that would shrink the worst predicted sigma
+  /// (relative to its bound) most; not useful while the rotation is not determined.
+  core::MotionAdvice advice;
 };
 
 /// Accumulates stations and recalibrates on each (core::CalibrateStations: screening, the
@@ -63,6 +70,7 @@ class StationEstimator {
  private:
   void Recalibrate();
   int NewestRejectedRun() const;
+  void Advise();
 
   core::Setup setup_;
   EstimatorPolicy policy_;
