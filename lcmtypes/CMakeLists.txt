@@ -66,3 +66,30 @@ foreach(package ${lcm_packages})
           FILES_MATCHING PATTERN "*.py")
 endforeach()
 install(FILES ${lcm_sources} DESTINATION ${CMAKE_INSTALL_DATADIR}/handeyed/lcmtypes)
+
+# The Java types as a jar, for lcm-spy (CLASSPATH=.../handeye_lcmtypes.jar lcm-spy), when a JDK
+# and LCM's own jar (Debian liblcm-java) are present; nothing is lost without them.
+find_package(Java 1.8 COMPONENTS Development QUIET)
+find_file(LCM_JAR lcm.jar PATHS /usr/share/java NO_DEFAULT_PATH)
+if(Java_JAVAC_EXECUTABLE AND Java_JAR_EXECUTABLE AND LCM_JAR)
+  set(java_dir ${CMAKE_CURRENT_BINARY_DIR}/java)
+  set(HANDEYE_LCMTYPES_JAR ${CMAKE_CURRENT_BINARY_DIR}/handeye_lcmtypes.jar
+      CACHE INTERNAL "generated LCM Java types")
+  add_custom_command(
+    OUTPUT ${HANDEYE_LCMTYPES_JAR}
+    COMMAND ${CMAKE_COMMAND} -E remove_directory ${java_dir}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${java_dir}/src ${java_dir}/classes
+    COMMAND ${LCM_GEN} --java --jpath ${java_dir}/src ${lcm_sources}
+    COMMAND ${CMAKE_COMMAND} -DJAVAC=${Java_JAVAC_EXECUTABLE} -DCLASSPATH=${LCM_JAR}
+            -DSOURCES=${java_dir}/src -DCLASSES=${java_dir}/classes
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/compile_java.cmake
+    COMMAND ${Java_JAR_EXECUTABLE} cf ${HANDEYE_LCMTYPES_JAR} -C ${java_dir}/classes .
+    DEPENDS ${lcm_sources} ${CMAKE_CURRENT_SOURCE_DIR}/compile_java.cmake
+    COMMENT "lcm-gen and javac: the Java types for lcm-spy"
+    VERBATIM)
+  add_custom_target(handeye_lcmtypes_jar ALL DEPENDS ${HANDEYE_LCMTYPES_JAR})
+  install(FILES ${HANDEYE_LCMTYPES_JAR} DESTINATION ${CMAKE_INSTALL_DATADIR}/java)
+else()
+  set(HANDEYE_LCMTYPES_JAR "" CACHE INTERNAL "generated LCM Java types")
+  message(STATUS "handeye: no JDK or no /usr/share/java/lcm.jar (liblcm-java): no jar for lcm-spy")
+endif()

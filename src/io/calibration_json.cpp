@@ -420,7 +420,10 @@ CalibrationReport MakeCalibrationReport(const core::Calibration& calibration,
   report.status = sol.status;
   report.message = sol.message;
   report.X = sol.X;
-  if (!known_scale && !sol.scales.empty()) report.scale = sol.scales.front();
+  if (!known_scale && !sol.scales.empty()) {
+    report.scale = sol.scales.front();
+    report.scales = sol.scales;
+  }
   report.observability = sol.observability;
   report.conditioning = sol.conditioning;
   report.residuals = sol.residuals;
@@ -445,6 +448,10 @@ std::string ToJson(const CalibrationReport& report) {
   doc["message"] = report.message;
   doc[XKey(report.setup)] = PoseJson(report.X);
   doc["scale"] = report.scale ? OrderedJson(*report.scale) : OrderedJson(nullptr);
+  doc["scales"] = OrderedJson::array();
+  for (double s : report.scales) {
+    doc["scales"].push_back(std::isfinite(s) ? OrderedJson(s) : OrderedJson(nullptr));
+  }
 
   const core::Observability& o = report.observability;
   OrderedJson observability;
@@ -538,6 +545,24 @@ CalibrationReport ParseCalibrationJson(const std::string& text, const std::strin
         report.scale = scale;
       } else {
         reader.Problem("scale", "expected a positive number or null, got " + v->dump());
+      }
+    }
+  }
+  if (doc.contains("scales")) {
+    const Json* v = &doc.at("scales");
+    if (!v->is_array()) {
+      reader.Problem("scales", "expected an array of positive numbers, got " + v->dump());
+    } else {
+      for (size_t i = 0; i < v->size(); ++i) {
+        const std::string key = "scales[" + std::to_string(i) + "]";
+        double scale = 0.0;
+        if (reader.Number((*v)[i], key, NullIs::kError, &scale)) {
+          if (std::isfinite(scale) && scale > 0.0) {
+            report.scales.push_back(scale);
+          } else {
+            reader.Problem(key, "expected a positive number, got " + (*v)[i].dump());
+          }
+        }
       }
     }
   }

@@ -73,6 +73,7 @@ CalibrationReport PartialReport() {
   r.observability.free_axis = Eigen::Vector3d(0.0, 0.6, 0.8);
   r.observability.scale = false;
   r.scale = 0.0254;
+  r.scales = {0.0254, 0.031};  // two tracking segments
   core::Vector6d direction;
   direction << 0, 0, 0, 0, 0.6, 0.8;
   r.conditioning.unobservable = {direction, core::Vector6d::Unit(2)};
@@ -93,6 +94,7 @@ void CheckSameReport(const CalibrationReport& actual, const CalibrationReport& e
   CHECK(actual.message == expected.message);
   CHECK_THAT(actual.X, IsometryNear(expected.X, kRoundTripRotTol, kRoundTripTransTol));
   CHECK(actual.scale == expected.scale);
+  CHECK(actual.scales == expected.scales);
   CHECK(actual.observability.motion_case == expected.observability.motion_case);
   CHECK(actual.observability.rotation == expected.observability.rotation);
   CHECK(actual.observability.translation == expected.observability.translation);
@@ -180,8 +182,8 @@ TEST_CASE("ToJson writes the calibration.json schema", "[calibration_json]") {
   std::sort(keys.begin(), keys.end());
   CHECK(keys == std::vector<std::string>{"T_ee_cam", "conditioning", "covariance", "message",
                                          "method", "motions", "noise", "observability",
-                                         "residuals", "scale", "setup", "stations", "status",
-                                         "time_offset"});
+                                         "residuals", "scale", "scales", "setup", "stations",
+                                         "status", "time_offset"});
   CHECK(doc["status"] == "full");
   CHECK(doc["message"] == r.message);
 

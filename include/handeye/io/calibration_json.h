@@ -28,7 +28,10 @@ struct CalibrationReport {
   /// T_ee_cam (eye-in-hand) or T_base_cam (eye-to-hand), metres.
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
   /// Metres per camera unit in unknown-scale (SfM) mode; nullopt when the scale is known.
+  /// With several segments (tracking restarted), the first segment's.
   std::optional<double> scale;
+  /// Every segment's scale in segment order (unknown-scale mode); empty when known.
+  std::vector<double> scales;
   core::Observability observability;
   core::Conditioning conditioning;
   core::Residuals residuals;
@@ -67,7 +70,8 @@ CalibrationReport MakeCalibrationReport(const core::Calibration& calibration,
 /// digits to read back exactly, trailing newline. Keys in order: "setup" ("eye-in-hand" |
 /// "eye-to-hand"), "status" ("full" | "partial" | "insufficient"), "message", then "T_ee_cam"
 /// (eye-in-hand) or "T_base_cam" (eye-to-hand) as {"translation": [x, y, z], "quaternion_xyzw":
-/// [x, y, z, w] with w >= 0, "matrix": 4 rows of 4}; "scale" (number or null);
+/// [x, y, z, w] with w >= 0, "matrix": 4 rows of 4}; "scale" (number or null: the first
+/// segment's); "scales" (one number per segment, [] when the scale is known);
 /// "observability": {"rotation": bool, "translation": "full" | "line" | "none", "free_axis":
 /// [x, y, z] or null (null unless translation is "line"), "scale": bool}; "conditioning":
 /// {"rotation_eigenvalues": [9], "translation_eigenvalues": [3], "rotation_gap",
@@ -83,8 +87,8 @@ CalibrationReport MakeCalibrationReport(const core::Calibration& calibration,
 std::string ToJson(const CalibrationReport& report);
 
 /// Parses the text ToJson writes. `origin` (usually the file path) prefixes every problem.
-/// Keys not listed above are ignored; "message", "stations", "noise" and "time_offset" may be
-/// absent (files written before they existed). Throws InputError listing every
+/// Keys not listed above are ignored; "message", "scales", "stations", "noise" and
+/// "time_offset" may be absent (files written before they existed). Throws InputError listing every
 /// problem at once: JSON syntax errors with their line, missing keys and values of the wrong
 /// type, size or name with the dotted key (e.g. "conditioning.rotation_eigenvalues"), a
 /// quaternion norm more than 1e-3 from 1 and a matrix that disagrees with translation and
