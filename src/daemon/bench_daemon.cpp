@@ -1,0 +1,222 @@
+// handeyed-bench: the daemon's per-message cost, replay speed and memory over a long run.
+//
+// The recorded log (a `handeye synth` log: joint states and images) is read into memory once
+// and played through daemon::Daemon lap after lap, every message's stamp shifted by the laps
+// before it, so that an hour of robot time needs only one recorded routine. Each message is
+// timed from its delivery to the return of the daemon's handler: for the image that closes a
+// station this is detection, calibration and publishing, the latency from receipt to the
+// estimate on the bus. Resident memory is sampled every simulated minute. Output: a table on
+// stdout. Not installed; built with -DHANDEYE_BUILD_BENCHMARKS=ON.
+
+#include <algorithm>
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+
+#include "daemon.h"
+#include "daemon_log.h"
+#include "handeye/io/atomic_file.h"
+#include "handeye/io/lcm_bus.h"
+#include "handeye/io/lcm_log.h"
+#include "handeye/io/scenario_file.h"
+
+namespace handeye::daemon {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct Event {
+  std::string channel;
+  std::vector<uint8_t> data;
+  int64_t utime = 0;
+};
+
+// The joint_state_t and image_t encodings start with the 8-byte fingerprint and then the
+// big-endian int64 utime: shifting a message in time rewrites those 8 bytes.
+void ShiftStamp(std::vector<uint8_t>* data, int64_t utime) {
+  if (data->size() < 16) return;  // not a message with a stamp: left as it is
+  for (int k = 0; k < 8; ++k) (*data)[8 + k] = static_cast<uint8_t>(uint64_t(utime) >> (56 - 8 * k));
+}
+
+int64_t ReadStamp(const std::vector<uint8_t>& data) {
+  uint64_t v = 0;
+  for (int k = 0; k < 8; ++k) v = (v << 8) | data[8 + k];
+  return static_cast<int64_t>(v);
+}
+
+// Plays `events` `laps` times, shifted by a lap length each time; times each delivery.
+class LoopBus final : public io::Bus {
+ public:
+  LoopBus(const std::vector<Event>& events, int laps, int64_t lap_us)
+      : events_(events), laps_(laps), lap_us_(lap_us) {}
+
+  void Publish(const std::string& channel, const uint8_t*, size_t size, int64_t) override {
+    ++published_;
+    published_bytes_ += static_cast<int64_t>(size);
+    if (channel.find("ESTIMATE") != std::string::npos) ++estimates_;
+  }
+  void Subscribe(const std::string& channel_regex, Handler handler) override {
+    subscriptions_.push_back({channel_regex, std::move(handler)});
+  }
+  int HandleOne(int) override {
+    if (lap_ >= laps_) return -1;
+    const Event& e = events_[next_];
+    const int64_t shift = static_cast<int64_t>(lap_) * lap_us_;
+    buffer_.assign(e.data.begin(), e.data.end());
+    if (lap_ > 0) ShiftStamp(&buffer_, ReadStamp(buffer_) + shift);
+    now_ = e.utime + shift;
+    const int64_t estimates_before = estimates_;
+    const Clock::time_point start = Clock::now();
+    for (const auto& [regex, handler] : subscriptions_) {
+      if (regex == e.channel) Dispatch(handler, io::BusMessage{e.channel, buffer_.data(), buffer_.size(), now_});
+    }
+    const double us = std::chrono::duration<double, std::micro>(Clock::now() - start).count();
+    if (estimates_ > estimates_before) {
+      station_us.push_back(us);
+    } else if (e.channel.find("JOINT") != std::string::npos) {
+      joint_us.push_back(us);
+    } else {
+      image_us.push_back(us);
+    }
+    if (++next_ == events_.size()) {
+      next_ = 0;
+      ++lap_;
+    }
+    return 1;
+  }
+  int64_t NowUtime() const override { return now_; }
+
+  std::vector<double> joint_us, image_us, station_us;
+  int64_t estimates() const { return estimates_; }
+
+ private:
+  const std::vector<Event>& events_;
+  int laps_;
+  int64_t lap_us_;
+  int lap_ = 0;
+  size_t next_ = 0;
+  int64_t now_ = 0;
+  int64_t published_ = 0, published_bytes_ = 0, estimates_ = 0;
+  std::vector<uint8_t> buffer_;
+  std::vector<std::pair<std::string, Handler>> subscriptions_;
+};
+
+double ResidentMb() {
+  std::ifstream statm("/proc/self/statm");
+  long pages_total = 0, pages_resident = 0;
+  statm >> pages_total >> pages_resident;
+  return static_cast<double>(pages_resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) / 1e6;
+}
+
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size() - 1) + 0.5));
+  return v[k];
+}
+
+void Row(const char* what, const std::vector<double>& us) {
+  std::printf("| %-40s | %8zu | %9.3f | %9.3f | %9.3f |\n", what, us.size(), Percentile(us, 0.5) / 1e3,
+              Percentile(us, 0.99) / 1e3, us.empty() ? 0.0 : *std::max_element(us.begin(), us.end()) / 1e3);
+}
+
+int Run(const std::string& config_path, const std::string& log_path, double hours,
+        const std::string& state_dir) {
+  const io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
+  std::vector<Event> events;
+  {
+    io::LogReader reader(log_path);
+    for (size_t i = 0; i < reader.size(); ++i) {
+      Event e;
+      e.channel = reader.Info(i).channel;
+      e.utime = reader.Info(i).utime;
+      reader.ReadData(i, &e.data);
+      events.push_back(std::move(e));
+    }
+  }
+  if (events.size() < 2) throw io::InputError({{log_path, 0, "needs at least two events"}});
+  // A lap is the log's length plus the mean event spacing, so that laps do not overlap.
+  const int64_t span = events.back().utime - events.front().utime;
+  const int64_t lap_us = span + span / static_cast<int64_t>(events.size() - 1);
+  const int laps = std::max(1, static_cast<int>(hours * 3600e6 / static_cast<double>(lap_us) + 0.5));
+
+  io::CreateDirectories(state_dir);
+  std::ostringstream log_text;
+  Log log(&log_text, Log::Level::kWarning);
+  LoopBus bus(events, laps, lap_us);
+  Daemon daemon(config, &bus, state_dir, &log);
+  const double rss_start = ResidentMb();
+  daemon.Start();
+  const Clock::time_point start = Clock::now();
+  std::vector<std::pair<double, double>> rss;  // (simulated minutes, MB)
+  int64_t next_sample_us = 60'000'000;
+  const int64_t t0 = events.front().utime;
+  while (bus.HandleOne(0) >= 0) {
+    daemon.Tick();
+    if (bus.NowUtime() - t0 >= next_sample_us) {
+      rss.emplace_back(static_cast<double>(next_sample_us) / 60e6, ResidentMb());
+      next_sample_us += 60'000'000;
+    }
+  }
+  daemon.Stop();
+  const double wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  const double simulated_s = static_cast<double>(laps) * static_cast<double>(lap_us) * 1e-6;
+
+  std::printf("handeyed-bench: %s, %d laps of %.1f s (%.2f h of robot time), %zu events per lap\n",
+              log_path.c_str(), laps, static_cast<double>(lap_us) * 1e-6, simulated_s / 3600.0,
+              events.size());
+  std::printf("replay: %.1f s wall for %.0f s of log: %.1fx real time; %lld estimates published\n",
+              wall_s, simulated_s, simulated_s / wall_s, static_cast<long long>(bus.estimates()));
+  std::printf("\n| message (delivery to handler return) | count | median ms | p99 ms | max ms |\n");
+  std::printf("|---|---|---|---|---|\n");
+  Row("joint state", bus.joint_us);
+  Row("image (no station)", bus.image_us);
+  Row("image that closes a station (to estimate published)", bus.station_us);
+  std::vector<double> all = bus.joint_us;
+  all.insert(all.end(), bus.image_us.begin(), bus.image_us.end());
+  std::vector<double> frames = bus.image_us;
+  frames.insert(frames.end(), bus.station_us.begin(), bus.station_us.end());
+  Row("every image", frames);
+  std::printf("\nresident memory: %.1f MB before start (the log in memory included)", rss_start);
+  if (!rss.empty()) {
+    std::printf(", %.1f MB after 1 min, %.1f MB at the end (%.0f min): growth %.2f MB after the first minute\n",
+                rss.front().second, rss.back().second, rss.back().first, rss.back().second - rss.front().second);
+    const size_t stride = std::max<size_t>(1, rss.size() / 6);
+    std::printf("  samples (min: MB):");
+    for (size_t i = 0; i < rss.size(); i += stride) std::printf(" %.0f: %.1f", rss[i].first, rss[i].second);
+    std::printf("\n");
+  } else {
+    std::printf("\n");
+  }
+  std::printf("final: %s\n", daemon.Summary().c_str());
+  return 0;
+}
+
+}  // namespace
+}  // namespace handeye::daemon
+
+int main(int argc, char** argv) {
+  CLI::App app{"handeyed-bench: the daemon's per-message cost, replay speed and memory"};
+  std::string config, log, state_dir = "/tmp/handeyed-bench-state";
+  double hours = 1.0;
+  app.add_option("--config", config, "daemon configuration (a scenario file)")->required()->check(CLI::ExistingFile);
+  app.add_option("--log", log, "recorded log to play lap after lap")->required()->check(CLI::ExistingFile);
+  app.add_option("--hours", hours, "robot time to simulate")->capture_default_str()->check(CLI::Range(1e-4, 100.0));
+  app.add_option("--state-dir", state_dir, "state directory")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  try {
+    return handeye::daemon::Run(config, log, hours, state_dir);
+  } catch (const std::exception& e) {
+    std::cerr << "handeyed-bench: " << e.what() << "\n";
+    return 2;
+  }
+}
