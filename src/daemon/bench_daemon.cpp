@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <fstream>
@@ -53,6 +54,46 @@ int64_t ReadStamp(const std::vector<uint8_t>& data) {
   return static_cast<int64_t>(v);
 }
 
+// Durations in fixed log-spaced bins (0.01 us to 100 s, 200 bins a decade: percentiles within
+// 1.2 %), so that the benchmark's own memory does not grow with the run.
+class Histogram {
+ public:
+  void Add(double us) {
+    ++count_;
+    max_ = std::max(max_, us);
+    const double decades = std::log10(std::max(us, kMinUs) / kMinUs);
+    const size_t bin = std::min(bins_.size() - 1, static_cast<size_t>(decades * kPerDecade));
+    ++bins_[bin];
+  }
+  // The upper edge of the bin holding the p-quantile, microseconds.
+  double Quantile(double p) const {
+    if (count_ == 0) return 0.0;
+    const int64_t rank = static_cast<int64_t>(p * static_cast<double>(count_ - 1));
+    int64_t seen = 0;
+    for (size_t b = 0; b < bins_.size(); ++b) {
+      seen += bins_[b];
+      if (seen > rank) {
+        return std::min(max_, kMinUs * std::pow(10.0, static_cast<double>(b + 1) / kPerDecade));
+      }
+    }
+    return max_;
+  }
+  void Merge(const Histogram& other) {
+    for (size_t b = 0; b < bins_.size(); ++b) bins_[b] += other.bins_[b];
+    count_ += other.count_;
+    max_ = std::max(max_, other.max_);
+  }
+  int64_t count() const { return count_; }
+  double max() const { return max_; }
+
+ private:
+  static constexpr double kMinUs = 0.01;
+  static constexpr double kPerDecade = 200.0;
+  std::vector<int64_t> bins_ = std::vector<int64_t>(2000, 0);
+  int64_t count_ = 0;
+  double max_ = 0.0;
+};
+
 // Plays `events` `laps` times, shifted by a lap length each time; times each delivery.
 class LoopBus final : public io::Bus {
  public:
@@ -81,11 +122,11 @@ class LoopBus final : public io::Bus {
     }
     const double us = std::chrono::duration<double, std::micro>(Clock::now() - start).count();
     if (estimates_ > estimates_before) {
-      station_us.push_back(us);
+      station_us.Add(us);
     } else if (e.channel.find("JOINT") != std::string::npos) {
-      joint_us.push_back(us);
+      joint_us.Add(us);
     } else {
-      image_us.push_back(us);
+      image_us.Add(us);
     }
     if (++next_ == events_.size()) {
       next_ = 0;
@@ -95,7 +136,7 @@ class LoopBus final : public io::Bus {
   }
   int64_t NowUtime() const override { return now_; }
 
-  std::vector<double> joint_us, image_us, station_us;
+  Histogram joint_us, image_us, station_us;
   int64_t estimates() const { return estimates_; }
 
  private:
@@ -117,16 +158,9 @@ double ResidentMb() {
   return static_cast<double>(pages_resident) * static_cast<double>(::sysconf(_SC_PAGESIZE)) / 1e6;
 }
 
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size() - 1) + 0.5));
-  return v[k];
-}
-
-void Row(const char* what, const std::vector<double>& us) {
-  std::printf("| %-40s | %8zu | %9.3f | %9.3f | %9.3f |\n", what, us.size(), Percentile(us, 0.5) / 1e3,
-              Percentile(us, 0.99) / 1e3, us.empty() ? 0.0 : *std::max_element(us.begin(), us.end()) / 1e3);
+void Row(const char* what, const Histogram& us) {
+  std::printf("| %s | %lld | %.3f | %.3f | %.3f |\n", what, static_cast<long long>(us.count()),
+              us.Quantile(0.5) / 1e3, us.Quantile(0.99) / 1e3, us.max() / 1e3);
 }
 
 int Run(const std::string& config_path, const std::string& log_path, double hours,
@@ -158,6 +192,7 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   daemon.Start();
   const Clock::time_point start = Clock::now();
   std::vector<std::pair<double, double>> rss;  // (simulated minutes, MB)
+  rss.reserve(static_cast<size_t>(hours * 60.0) + 2);
   int64_t next_sample_us = 60'000'000;
   const int64_t t0 = events.front().utime;
   while (bus.HandleOne(0) >= 0) {
@@ -181,10 +216,8 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   Row("joint state", bus.joint_us);
   Row("image (no station)", bus.image_us);
   Row("image that closes a station (to estimate published)", bus.station_us);
-  std::vector<double> all = bus.joint_us;
-  all.insert(all.end(), bus.image_us.begin(), bus.image_us.end());
-  std::vector<double> frames = bus.image_us;
-  frames.insert(frames.end(), bus.station_us.begin(), bus.station_us.end());
+  Histogram frames = bus.image_us;
+  frames.Merge(bus.station_us);
   Row("every image", frames);
   std::printf("\nresident memory: %.1f MB before start (the log in memory included)", rss_start);
   if (!rss.empty()) {
