@@ -107,7 +107,5 @@ string(REGEX REPLACE "/$" "" HANDEYE_PC_TO_PREFIX "${HANDEYE_PC_TO_PREFIX}")
 configure_file(cmake/handeye.pc.in ${CMAKE_CURRENT_BINARY_DIR}/handeye.pc @ONLY)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/handeye.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 
-set(CPACK_GENERATOR DEB)
-set(CPACK_PACKAGE_CONTACT "handeyed developers")
-set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
-include(CPack)
+# The .deb (cpack -G DEB): after every install rule.
+include(cmake/Packaging.cmake)

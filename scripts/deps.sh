@@ -9,6 +9,7 @@ packages=(
   libeigen3-dev libopencv-dev libvisp-dev liblcm-dev liblcm-bin
   catch2 libyaml-cpp-dev nlohmann-json3-dev libcli11-dev liburdfdom-dev
   python3 iproute2
+  systemd  # systemd-analyze, for the test daemon/systemd_unit
 )
 
 missing=()

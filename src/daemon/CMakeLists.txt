@@ -16,3 +16,25 @@ add_executable(handeyed handeyed_main.cpp)
 target_link_libraries(handeyed PRIVATE handeye_daemon handeye::warnings)
 set_target_properties(handeyed PROPERTIES INSTALL_RPATH "$ORIGIN/${HANDEYE_BIN_TO_LIB}")
 install(TARGETS handeyed RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+
+# The systemd unit and the configuration, where the system looks for them. The directories
+# are chosen when installing, from that install's prefix: under /usr (the .deb: CPack installs
+# with the prefix /usr) the configuration goes to /etc/handeyed (GNUInstallDirs' rule for
+# /usr) and the unit to /lib/systemd/system (Debian's place for packaged units); under any
+# other prefix (`cmake --install build --prefix /tmp/x`) both stay inside it, in
+# /tmp/x/etc/handeyed and /tmp/x/lib/systemd/system.
+set(HANDEYED_CONFIG_FILE ${PROJECT_SOURCE_DIR}/config/handeyed.yaml)
+set(HANDEYED_UNIT_FILE ${PROJECT_SOURCE_DIR}/config/handeyed.service)
+string(CONFIGURE [[
+  if(CMAKE_INSTALL_PREFIX STREQUAL "/usr")
+    set(handeyed_sysconfdir "/etc")
+    set(handeyed_unitdir "/lib/systemd/system")
+  else()
+    set(handeyed_sysconfdir "${CMAKE_INSTALL_PREFIX}/@CMAKE_INSTALL_SYSCONFDIR@")
+    set(handeyed_unitdir "${CMAKE_INSTALL_PREFIX}/lib/systemd/system")
+  endif()
+  file(INSTALL DESTINATION "${handeyed_sysconfdir}/handeyed" TYPE FILE
+       FILES "@HANDEYED_CONFIG_FILE@")
+  file(INSTALL DESTINATION "${handeyed_unitdir}" TYPE FILE FILES "@HANDEYED_UNIT_FILE@")
+]] handeyed_install_system_files @ONLY)
+install(CODE "${handeyed_install_system_files}")
