@@ -10,7 +10,16 @@ packages=(
   catch2 libyaml-cpp-dev nlohmann-json3-dev libcli11-dev liburdfdom-dev
   python3 iproute2
   systemd  # systemd-analyze, for the test daemon/systemd_unit
+  liblcm-java  # lcm.jar: with a JDK present, the build makes a jar of our types for lcm-spy
 )
+
+# The Python subscriber of examples/python needs LCM's Python module, which Debian does not
+# package: PyPI lcm, into the python3 on PATH. Without it that one test is skipped.
+if ! python3 -c "import lcm" 2>/dev/null; then
+  echo "deps: installing PyPI lcm for python3 ($(command -v python3))" >&2
+  python3 -m pip install --quiet --root-user-action=ignore "lcm==1.5.3" ||
+    echo "deps: PyPI lcm not installed; the test daemon/python_subscriber will be skipped" >&2
+fi
 
 missing=()
 for p in "${packages[@]}"; do

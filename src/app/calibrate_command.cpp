@@ -304,7 +304,10 @@ bool ParseTimeOffset(bool from_log, CalibrateArgs* args) {
 CalibratePlan PlanCalibration(CalibrateArgs* args) {
   CalibratePlan plan;
   plan.from_log = FromLog(*args);
-  if (!args->config.empty()) plan.config = io::ReadScenarioFile(args->config);
+  // A configuration: a scenario file or handeyed's, whose hand_eye and trajectory are optional.
+  if (!args->config.empty()) {
+    plan.config = io::ReadScenarioFile(args->config, io::ScenarioUse::kConfiguration);
+  }
   plan.setup = ResolveSetup(*args, plan.config);
   if (args->scale != "known" && args->scale != "unknown") {
     throw Error(ErrorKind::kBadOption,

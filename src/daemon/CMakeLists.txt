@@ -38,3 +38,10 @@ string(CONFIGURE [[
   file(INSTALL DESTINATION "${handeyed_unitdir}" TYPE FILE FILES "@HANDEYED_UNIT_FILE@")
 ]] handeyed_install_system_files @ONLY)
 install(CODE "${handeyed_install_system_files}")
+
+# The daemon's benchmark (per-message cost, replay speed, memory over a long run): not shipped.
+if(HANDEYE_BUILD_BENCHMARKS)
+  add_executable(handeyed_bench bench_daemon.cpp)
+  target_link_libraries(handeyed_bench PRIVATE handeye_daemon CLI11::CLI11 handeye::warnings)
+  set_target_properties(handeyed_bench PROPERTIES OUTPUT_NAME handeyed-bench)
+endif()

@@ -368,6 +368,27 @@ TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]
   CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI <
         kLogCalibRotTolDeg);
   CHECK((truth.X.translation() - cal.X.translation()).norm() < kLogCalibTransTolM);
+  // A configuration without the world's hand_eye and trajectory (handeyed's kind) does as well.
+  std::string config = test::Slurp(scenario);
+  for (const std::string key : {"hand_eye:", "trajectory:"}) {
+    const size_t at = config.find("\n" + key);
+    REQUIRE(at != std::string::npos);
+    size_t end = at + 1;
+    do {
+      end = config.find('\n', end + 1);
+    } while (end != std::string::npos && end + 1 < config.size() &&
+             (config[end + 1] == ' ' || config[end + 1] == '#'));
+    config.erase(at, end == std::string::npos ? std::string::npos : end - at);
+  }
+  REQUIRE(config.find("hand_eye:") == std::string::npos);
+  const test::RunResult c = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+                                    dir.Write("config.yaml", config) +
+                                    " --time-offset -0.003 --output " + dir.Path("cal2.json"));
+  INFO(c.output);
+  REQUIRE(c.exit_code == 0);
+  const io::CalibrationReport cal2 =
+      io::ParseCalibrationJson(test::Slurp(dir.Path("cal2.json")), "cal2");
+  CHECK(cal2.X.isApprox(cal.X, 1e-12));
 }
 
 TEST_CASE("calibrate --log applies the time offset with the right sign", "[synth][calibrate]") {

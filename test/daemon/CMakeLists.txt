@@ -9,3 +9,15 @@ catch_discover_tests(handeye_daemon_tests TEST_PREFIX "daemon/")
 add_test(NAME daemon/systemd_unit
          COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test.sh
                  ${PROJECT_SOURCE_DIR}/config/handeyed.service $<TARGET_FILE:handeyed>)
+# The live test sends multicast: hidden ([.]) from the discovered tests, run only inside a
+# private network namespace whose one interface is lo (skipped where none can be made).
+add_test(NAME daemon/udpm_live_in_netns
+         COMMAND sh ${PROJECT_SOURCE_DIR}/test/io/lcm_udpm_netns.sh
+                 $<TARGET_FILE:handeye_daemon_tests>)
+set_tests_properties(daemon/udpm_live_in_netns PROPERTIES SKIP_RETURN_CODE 77)
+# The Python subscriber of examples/python against handeye monitor on a recorded run (skipped
+# when python3 has no lcm module).
+add_test(NAME daemon/python_subscriber
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/python_subscriber_test.sh $<TARGET_FILE:handeye>
+                 $<TARGET_FILE:handeyed> ${HANDEYE_LCMTYPES_PYTHON_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(daemon/python_subscriber PROPERTIES SKIP_RETURN_CODE 77)
