@@ -11,6 +11,7 @@
 #include "handeye/core/station_screening.h"
 #include "handeye/core/synthetic.h"
 #include "support/matchers.h"
+#include "support/nees.h"
 
 namespace handeye::core {
 namespace {
@@ -51,13 +52,6 @@ double Median(std::vector<double> v) {
 
 // Normalised estimation error squared of X against the truth under the reported covariance:
 // X_true = X Exp(d) with the refinement's right perturbation (R Exp(w), t + R v).
-double Nees(const Eigen::Isometry3d& X, const Eigen::Isometry3d& truth, const Matrix6d& cov) {
-  Vector6d d;
-  d.head<3>() = LogSO3(X.linear().transpose() * truth.linear());
-  d.tail<3>() = X.linear().transpose() * (truth.translation() - X.translation());
-  return d.dot(cov.ldlt().solve(d));
-}
-
 TEST_CASE("chi-square quantiles match tabulated values", "[calibration]") {
   // Tabulated: chi2(6) 0.99 = 16.8119, 0.999 = 22.4577; chi2(2) 0.95 = 5.9915;
   // chi2(3) 0.99 = 11.3449 (Wilson-Hilferty within 1 %).
@@ -238,7 +232,7 @@ TEST_CASE("the published covariance is calibrated at any noise level and ratio",
     const SyntheticDataset data = MakeProtocolDataset(po, 1000 + static_cast<uint64_t>(trial));
     const Calibration c = CalibrateStations(data.stations, data.setup, CalibrationOptions{});
     REQUIRE(c.solution.status == HandEyeSolution::Status::kFull);
-    const double nees = Nees(c.solution.X, data.X, c.solution.covariance);
+    const double nees = test::Nees(c.solution.X, data.X, c.solution.covariance);
     nees_sum += nees;
     if (nees <= inside_bound) ++inside;
   }
