@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -194,6 +195,96 @@ Texture MakeAprilTagTexture(int tag_id, int pixels_per_bit) {
     const uint8_t* row = marker.ptr<uint8_t>(y);
     std::copy(row, row + marker.cols,
               image.pixels.begin() + static_cast<ptrdiff_t>(y + border) * side + border);
+  }
+  return MakeTexture(std::move(image));
+}
+
+std::array<double, 4> AprilTagBoard::Extent() const {
+  std::array<double, 4> e = {std::numeric_limits<double>::infinity(),
+                             std::numeric_limits<double>::infinity(),
+                             -std::numeric_limits<double>::infinity(),
+                             -std::numeric_limits<double>::infinity()};
+  for (const AprilTagBoardTag& tag : tags) {
+    const detail::BoardSquare s = detail::SquareOf(tag, kAprilTagWhiteBorderBits);
+    for (const double a : {-1.0, 1.0}) {
+      for (const double b : {-1.0, 1.0}) {
+        const Eigen::Vector2d p = s.centre + s.half * (a * s.ax + b * s.ay);
+        e[0] = std::min(e[0], p.x());
+        e[1] = std::min(e[1], p.y());
+        e[2] = std::max(e[2], p.x());
+        e[3] = std::max(e[3], p.y());
+      }
+    }
+  }
+  return {e[0] - margin_m, e[1] - margin_m, e[2] + margin_m, e[3] + margin_m};
+}
+
+TexturedQuad AprilTagBoard::Quad(std::shared_ptr<const Texture> texture) const {
+  const std::array<double, 4> e = Extent();
+  return TexturedQuad{Translation(e[0], e[1]), e[2] - e[0], e[3] - e[1], std::move(texture)};
+}
+
+Texture MakeAprilTagBoardTexture(const AprilTagBoard& board, int texels_per_bit) {
+  board.Validate();
+  if (texels_per_bit < 1) {
+    throw std::invalid_argument("MakeAprilTagBoardTexture: texels_per_bit " +
+                                std::to_string(texels_per_bit) + " < 1");
+  }
+  double min_size = board.tags.front().size_m;
+  for (const AprilTagBoardTag& tag : board.tags) min_size = std::min(min_size, tag.size_m);
+  const double nominal_m = min_size / kAprilTagBlackBits / texels_per_bit;
+  const std::array<double, 4> e = board.Extent();
+  const double wx = std::ceil((e[2] - e[0]) / nominal_m - 1e-9);
+  const double wy = std::ceil((e[3] - e[1]) / nominal_m - 1e-9);
+  constexpr int kMaxSide = 8192;
+  if (wx > kMaxSide || wy > kMaxSide) {
+    throw std::invalid_argument("MakeAprilTagBoardTexture: " + std::to_string(wx) + " x " +
+                                std::to_string(wy) + " texels, above " +
+                                std::to_string(kMaxSide) + " a side");
+  }
+  const int width = static_cast<int>(wx), height = static_cast<int>(wy);
+  // Texels span the extent exactly (a hair below the nominal size).
+  const double texel_x = (e[2] - e[0]) / width, texel_y = (e[3] - e[1]) / height;
+  GrayImage image = BlankImage(width, height, 255);
+  const cv::Ptr<cv::aruco::Dictionary> dictionary =
+      cv::aruco::getPredefinedDictionary(cv::aruco::DICT_APRILTAG_36h11);
+  constexpr int kSub = 4;  // samples per texel and axis
+  for (const AprilTagBoardTag& tag : board.tags) {
+    cv::Mat bits;  // one pixel per bit, 0 or 255
+    dictionary->drawMarker(tag.id, kAprilTagBlackBits, bits, 1);
+    const detail::BoardSquare s = detail::SquareOf(tag, 0);
+    const double reach = s.half * std::sqrt(2.0);
+    const int u0 = std::max(0, static_cast<int>(std::floor((s.centre.x() - reach - e[0]) / texel_x)));
+    const int u1 = std::min(width, static_cast<int>(std::ceil((s.centre.x() + reach - e[0]) / texel_x)));
+    const int v0 = std::max(0, static_cast<int>(std::floor((s.centre.y() - reach - e[1]) / texel_y)));
+    const int v1 = std::min(height, static_cast<int>(std::ceil((s.centre.y() + reach - e[1]) / texel_y)));
+    const double bit_m = tag.size_m / kAprilTagBlackBits;
+    for (int v = v0; v < v1; ++v) {
+      for (int u = u0; u < u1; ++u) {
+        double sum = 0.0;
+        bool touched = false;
+        for (int j = 0; j < kSub; ++j) {
+          for (int i = 0; i < kSub; ++i) {
+            const Eigen::Vector2d p(e[0] + (u + (i + 0.5) / kSub) * texel_x,
+                                    e[1] + (v + (j + 0.5) / kSub) * texel_y);
+            const Eigen::Vector2d d = p - s.centre;
+            // Bit coordinates: 0 .. 8 across the black square, from its top-left corner.
+            const double bx = (d.dot(s.ax) + s.half) / bit_m;
+            const double by = (d.dot(s.ay) + s.half) / bit_m;
+            if (bx >= 0.0 && by >= 0.0 && bx < kAprilTagBlackBits && by < kAprilTagBlackBits) {
+              sum += bits.at<uint8_t>(static_cast<int>(by), static_cast<int>(bx));
+              touched = true;
+            } else {
+              sum += 255.0;
+            }
+          }
+        }
+        if (touched) {
+          image.pixels[static_cast<size_t>(v) * width + u] =
+              static_cast<uint8_t>(std::lround(sum / (kSub * kSub)));
+        }
+      }
+    }
   }
   return MakeTexture(std::move(image));
 }

@@ -7,8 +7,9 @@
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
-#include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
+
+#include "pnp.h"
 
 namespace handeye::vision {
 namespace {
@@ -69,15 +70,7 @@ std::vector<cv::Point2f> Reordered(const std::vector<cv::Point2f>& corners, int 
 TargetObservation DetectChessboard(const GrayImage& image, const ChessboardTarget& target,
                                    const CameraModel& camera) {
   target.Validate();
-  camera.Validate();
-  if (image.width != camera.width || image.height != camera.height ||
-      image.pixels.size() != static_cast<size_t>(image.width) * image.height) {
-    throw std::invalid_argument("DetectChessboard: image " + std::to_string(image.width) + " x " +
-                                std::to_string(image.height) + " with " +
-                                std::to_string(image.pixels.size()) +
-                                " pixels, camera " + std::to_string(camera.width) + " x " +
-                                std::to_string(camera.height));
-  }
+  detail::CheckDetectorInput("DetectChessboard", image, camera);
   TargetObservation observation;
   const cv::Mat grey(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.pixels.data()));
   const int cols = target.inner_cols, rows = target.inner_rows;
@@ -136,35 +129,20 @@ TargetObservation DetectChessboard(const GrayImage& image, const ChessboardTarge
                         static_cast<float>(p.z()));
   }
   cv::Mat K, dist;
-  cv::eigen2cv(CameraMatrix(camera), K);
-  cv::eigen2cv(Eigen::Matrix<double, 5, 1>(camera.distortion), dist);
+  detail::CameraMats(camera, &K, &dist);
   cv::Mat rvec, tvec;
   if (!cv::solvePnP(object, corners, K, dist, rvec, tvec, false, cv::SOLVEPNP_ITERATIVE)) {
     observation.message = "solvePnP failed";
     return observation;
   }
-  cv::Mat R;
-  cv::Rodrigues(rvec, R);
-  Eigen::Matrix3d R_cam_target;
-  Eigen::Vector3d t_cam_target;
-  cv::cv2eigen(R, R_cam_target);
-  cv::cv2eigen(tvec, t_cam_target);
-  observation.T_cam_target.linear() = R_cam_target;
-  observation.T_cam_target.translation() = t_cam_target;
+  observation.T_cam_target = detail::ToIsometry(rvec, tvec);
 
-  const std::vector<Eigen::Vector3d> points = target.InnerCorners();
-  double sum2 = 0.0;
-  for (size_t k = 0; k < corners.size(); ++k) {
-    const Eigen::Vector2d pixel(corners[k].x, corners[k].y);
-    observation.corners.push_back(pixel);
-    const Eigen::Vector3d p_cam = observation.T_cam_target * points[k];
-    if (p_cam.z() <= 0.0) {
-      observation.message = "solvePnP put corner " + std::to_string(k) + " behind the camera";
-      return observation;
-    }
-    sum2 += (Project(camera, p_cam) - pixel).squaredNorm();
+  for (const cv::Point2f& c : corners) observation.corners.emplace_back(c.x, c.y);
+  if (!detail::ReprojectionRms(camera, observation.T_cam_target, target.InnerCorners(),
+                               observation.corners, &observation.reprojection_rms_px,
+                               &observation.message)) {
+    return observation;
   }
-  observation.reprojection_rms_px = std::sqrt(sum2 / static_cast<double>(corners.size()));
   observation.found = true;
   return observation;
 }

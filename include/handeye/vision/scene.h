@@ -133,6 +133,119 @@ struct AprilTagTarget {
 /// the dictionary or pixels_per_bit < 1.
 Texture MakeAprilTagTexture(int tag_id, int pixels_per_bit);
 
+/// Tags in tag36h11: ids 0 .. kAprilTag36h11Tags - 1.
+constexpr int kAprilTag36h11Tags = 587;
+
+/// AprilTag families an AprilTagBoard may use: tag36h11 only (the family cv::aruco draws and
+/// ViSP decodes alike, and the one AprilTag recommends).
+enum class AprilTagFamily { kTag36h11 };
+
+/// One tag of an AprilTagBoard: the pose of its centre (its AprilTagTarget frame) in the board.
+struct AprilTagBoardTag {
+  int id = 0;
+  double size_m = 0.05;  ///< side of the black square, metres
+  Eigen::Isometry3d T_board_tag = Eigen::Isometry3d::Identity();
+
+  /// Corners of the black square in the board frame, in AprilTagTarget::Corners() order.
+  std::array<Eigen::Vector3d, 4> BoardCorners() const {
+    const std::array<Eigen::Vector3d, 4> c = AprilTagTarget{id, size_m}.Corners();
+    return {T_board_tag * c[0], T_board_tag * c[1], T_board_tag * c[2], T_board_tag * c[3]};
+  }
+};
+
+/// A planar board of AprilTags on white. Frame `board` (the target frame ref): the tags' poses
+/// are given in it; the board is its z = 0 plane, seen from its -z side like every target
+/// (x right, y down as the camera sees its front). The white board covers the tags' white
+/// borders (kAprilTagWhiteBorderBits) plus margin_m on every side.
+struct AprilTagBoard {
+  AprilTagFamily family = AprilTagFamily::kTag36h11;
+  std::vector<AprilTagBoardTag> tags;
+  double margin_m = 0.01;  ///< white beyond the outermost tags' white borders, metres
+
+  /// Throws std::invalid_argument listing every problem: no tags, an id outside the family
+  /// or repeated, a non-positive size, a tag off the board plane (z != 0 or its z axis not the
+  /// board's), a tag's black square inside another tag's white border, a negative margin.
+  void Validate() const;
+  /// The board's rectangle in its frame: [min_x, min_y, max_x, max_y], metres.
+  std::array<double, 4> Extent() const;
+  /// The quad of a texture from MakeAprilTagBoardTexture(*this, ...); the texture's texels
+  /// span Extent() exactly.
+  TexturedQuad Quad(std::shared_ptr<const Texture> texture) const;
+};
+
+namespace detail {
+// The square of `tag` (its black square grown by border_bits on every side) as its centre,
+// two unit axes and half side, in the board plane.
+struct BoardSquare {
+  Eigen::Vector2d centre, ax, ay;
+  double half = 0.0;
+};
+inline BoardSquare SquareOf(const AprilTagBoardTag& tag, int border_bits) {
+  const double half = 0.5 * tag.size_m * (kAprilTagBlackBits + 2.0 * border_bits) /
+                      kAprilTagBlackBits;
+  return {tag.T_board_tag.translation().head<2>(), tag.T_board_tag.linear().col(0).head<2>(),
+          tag.T_board_tag.linear().col(1).head<2>(), half};
+}
+// Whether two squares overlap (separating axis test; touching is not overlapping).
+inline bool SquaresOverlap(const BoardSquare& a, const BoardSquare& b) {
+  const Eigen::Vector2d d = b.centre - a.centre;
+  for (const Eigen::Vector2d& axis : {a.ax, a.ay, b.ax, b.ay}) {
+    const double ra = a.half * (std::abs(a.ax.dot(axis)) + std::abs(a.ay.dot(axis)));
+    const double rb = b.half * (std::abs(b.ax.dot(axis)) + std::abs(b.ay.dot(axis)));
+    if (std::abs(d.dot(axis)) >= ra + rb - 1e-12) return false;
+  }
+  return true;
+}
+}  // namespace detail
+
+// Inline: io validates the boards of a scenario with the vision data types alone.
+inline void AprilTagBoard::Validate() const {
+  std::string problems;
+  if (tags.empty()) problems += " no tags;";
+  if (!(margin_m >= 0.0) || !std::isfinite(margin_m)) {
+    problems += " margin_m " + std::to_string(margin_m) + " must be >= 0;";
+  }
+  bool geometry_ok = true;
+  for (size_t i = 0; i < tags.size(); ++i) {
+    const AprilTagBoardTag& t = tags[i];
+    const std::string name = " tags[" + std::to_string(i) + "] (id " + std::to_string(t.id) + ")";
+    if (t.id < 0 || t.id >= kAprilTag36h11Tags) {
+      problems += name + ": id outside tag36h11 [0, " + std::to_string(kAprilTag36h11Tags) + ");";
+    }
+    for (size_t j = 0; j < i; ++j) {
+      if (tags[j].id == t.id) problems += name + ": id repeats tags[" + std::to_string(j) + "];";
+    }
+    if (!(t.size_m > 0.0) || !std::isfinite(t.size_m)) {
+      problems += name + ": size_m " + std::to_string(t.size_m) + " must be positive;";
+      geometry_ok = false;
+    }
+    if (!t.T_board_tag.matrix().allFinite() ||
+        std::abs(t.T_board_tag.translation().z()) > 1e-9 ||
+        (t.T_board_tag.linear().col(2) - Eigen::Vector3d::UnitZ()).norm() > 1e-9) {
+      problems += name + ": off the board plane (z must be 0 and the tag turned about z only);";
+      geometry_ok = false;
+    }
+  }
+  // A tag's black square must stay out of every other tag's white border (its quiet zone).
+  for (size_t i = 0; geometry_ok && i < tags.size(); ++i) {
+    for (size_t j = 0; j < tags.size(); ++j) {
+      if (i != j && detail::SquaresOverlap(detail::SquareOf(tags[i], 0),
+                                           detail::SquareOf(tags[j], kAprilTagWhiteBorderBits))) {
+        problems += " tags[" + std::to_string(i) + "]'s black square overlaps tags[" +
+                    std::to_string(j) + "] with its white border;";
+      }
+    }
+  }
+  if (!problems.empty()) throw std::invalid_argument("AprilTagBoard:" + problems);
+}
+
+/// The board's white rectangle with every tag drawn into it (tag36h11 bit patterns from
+/// cv::aruco), texels_per_bit texels across a bit of the smallest tag; each texel is the
+/// area average of 4 x 4 samples, so tags off the texel grid or turned keep their geometry.
+/// Throws std::invalid_argument for an invalid board, texels_per_bit < 1, or a texture above
+/// 8192 texels a side.
+Texture MakeAprilTagBoardTexture(const AprilTagBoard& board, int texels_per_bit);
+
 /// Multi-scale random texture for KLT: layers of rectangles and discs of random grey levels
 /// from large to small, so that it has strong corners at every scale. Deterministic in `seed`.
 /// Throws std::invalid_argument for a size below 8 x 8.
