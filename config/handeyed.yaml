@@ -58,6 +58,7 @@ daemon:
   # every joint within still_tolerance_rad, rad or m, of its value at t over t +- still_window_s)
   # and has moved at least min_rotation_deg or min_translation_m since the previous station.
   time_offset_s: 0.0        # camera clock minus robot clock is -this: added to image stamps
+  max_stamp_ahead_s: 5.0    # a message stamped further ahead of the bus clock is refused, counted
   still_window_s: 0.1
   still_tolerance_rad: 2.0e-4
   settle_s: 0.3

@@ -113,6 +113,7 @@ void Daemon::OnJointState(const io::BusMessage& m) {
     log_->Repeated("undecodable joint states", m.channel + ": " + js.message, m.utime);
     return;
   }
+  if (StampTooFarAhead(js.value.utime, m, "joint states")) return;
   if (taker_.AddJointState(js.value) != robot::JointRejection::kNone) {
     ++counters_.rejected_invalid;
     log_->Repeated("invalid joint states", m.channel + ": " + taker_.LastJointRejection(), m.utime);
@@ -132,6 +133,20 @@ void Daemon::OnImage(const io::BusMessage& m) {
                    m.utime);
     return;
   }
+  if (StampTooFarAhead(image.value.utime + Micros(config_.daemon.time_offset_s), m, "images")) {
+    return;
+  }
+  const vision::CameraModel& camera = config_.camera.model;
+  if (image.value.width != camera.width || image.value.height != camera.height) {
+    // The intrinsics are those of one image size; nothing else can be measured with them.
+    ++counters_.rejected_invalid;
+    log_->Repeated("images of another size",
+                   m.channel + ": " + std::to_string(image.value.width) + "x" +
+                       std::to_string(image.value.height) + " image, the camera's are " +
+                       std::to_string(camera.width) + "x" + std::to_string(camera.height),
+                   m.utime);
+    return;
+  }
   const int64_t out_of_order = taker_.counters().frames_out_of_order;
   taker_.AddImage(image.value);
   if (taker_.counters().frames_out_of_order != out_of_order) {
@@ -142,6 +157,19 @@ void Daemon::OnImage(const io::BusMessage& m) {
     return;
   }
   ProcessStations(received);
+}
+
+// A stamp far ahead of the bus clock (a corrupted or misconfigured clock) would pass every
+// check and then make every true message after it look like time going backwards: refused.
+bool Daemon::StampTooFarAhead(int64_t stamp, const io::BusMessage& m, const char* what) {
+  const int64_t ahead = stamp - m.utime;
+  if (ahead <= Micros(config_.daemon.max_stamp_ahead_s)) return false;
+  ++counters_.rejected_invalid;
+  log_->Repeated(std::string(what) + " stamped ahead", m.channel + ": stamp " +
+                     std::to_string(stamp) + " is " + std::to_string(ahead / 1000) +
+                     " ms ahead of the bus clock (at most daemon.max_stamp_ahead_s)",
+                 m.utime);
+  return true;
 }
 
 void Daemon::OnCommand(const io::BusMessage& m) {

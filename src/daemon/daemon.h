@@ -66,6 +66,7 @@ class Daemon {
   void OnJointState(const io::BusMessage& m);
   void OnImage(const io::BusMessage& m);
   void OnCommand(const io::BusMessage& m);
+  bool StampTooFarAhead(int64_t stamp, const io::BusMessage& m, const char* what);
   void ProcessStations(std::chrono::steady_clock::time_point received);
   void OnStation(const core::Station& station, std::chrono::steady_clock::time_point received);
   void PublishEstimate(std::chrono::steady_clock::time_point received);

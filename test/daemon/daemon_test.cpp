@@ -389,13 +389,33 @@ TEST_CASE("bad input on every channel is counted by kind and never enters the es
   const test::SynthLog& synth = ShortChessboardLog();
   TempDir dir("handeyed_faults");
   int garbage = 0, truncated = 0, nan_states = 0, wrong_count = 0, dropped = 0, duplicated = 0,
-      swapped = 0;
+      swapped = 0, future = 0, absurd = 0, gap = 0;
+  io::LogReader reader(synth.log);
+  const int64_t first = reader.Info(0).utime;
+  const int64_t last = reader.Info(reader.size() - 1).utime;
+  // The camera stops for 12 % of the log, in its second half.
+  const int64_t gap_begin = first + (last - first) * 55 / 100;
+  const int64_t gap_end = first + (last - first) * 67 / 100;
   std::vector<uint8_t> held_image;
   int64_t held_utime = 0;
   int image_index = 0, joint_index = 0;
   RewriteLog(synth.log, dir.Path("faulty.lcm"), [&](io::LogEvent* e, io::LogWriter* w) {
     if (e->channel == "CAMERA") {
+      if (e->utime >= gap_begin && e->utime < gap_end) {
+        ++gap;
+        return false;
+      }
       ++image_index;
+      if (image_index == 40) {  // an image claiming an absurd size
+        io::DecodeResult<vision::EncodedImage> image = io::DecodeImage(e->data.data(), e->data.size());
+        REQUIRE(image.ok());
+        image.value.width = 100000;
+        image.value.height = 100000;
+        const std::vector<uint8_t> a = io::EncodeImage(image.value);
+        w->Write(e->utime, e->channel, a.data(), a.size());
+        ++absurd;
+        return false;
+      }
       if (image_index % 5 == 0) {  // 20 % of the frames lost
         ++dropped;
         return false;
@@ -445,6 +465,14 @@ TEST_CASE("bad input on every channel is counted by kind and never enters the es
         w->Write(e->utime, e->channel, b.data(), b.size());
         ++wrong_count;
       }
+      if (joint_index == 300) {  // stamped an hour ahead: a corrupted clock
+        io::DecodeResult<robot::JointState> js = io::DecodeJointState(e->data.data(), e->data.size());
+        REQUIRE(js.ok());
+        js.value.utime += int64_t{3600} * 1000000;
+        const std::vector<uint8_t> a = io::EncodeJointState(js.value);
+        w->Write(e->utime, e->channel, a.data(), a.size());
+        ++future;
+      }
       if (joint_index % 53 == 0) {  // duplicated message
         w->Write(e->utime, e->channel, e->data.data(), e->data.size());
         ++duplicated;
@@ -457,9 +485,17 @@ TEST_CASE("bad input on every channel is counted by kind and never enters the es
   REQUIRE(garbage > 0);
   REQUIRE(nan_states > 0);
   REQUIRE(swapped > 0);
+  REQUIRE(future == 1);
+  REQUIRE(absurd == 1);
+  REQUIRE(gap > 0);
   CHECK(r.counters.rejected_decode >= garbage + truncated);
-  // NaN, missing joint, the duplicate (stamp not increasing), the late frame.
-  CHECK(r.counters.rejected_invalid >= nan_states + wrong_count + duplicated + swapped);
+  // NaN, missing joint, the duplicate (stamp not increasing), the late frame, the stamp from
+  // the future.
+  CHECK(r.counters.rejected_invalid >= nan_states + wrong_count + duplicated + swapped + future);
+  CHECK(r.log_text.find("ahead of the bus clock") != std::string::npos);
+  CHECK(r.log_text.find("100000x100000 image, the camera's are 640x480") != std::string::npos);
+  CHECK(r.counters.rejected_invalid >=
+        nan_states + wrong_count + duplicated + swapped + future + absurd);
   CHECK(r.status.rejected_decode == r.counters.rejected_decode);
   CHECK(r.status.rejected_invalid == r.counters.rejected_invalid);
   // Logged once per kind per interval, not once per message.

@@ -140,6 +140,7 @@ struct DaemonSettings {
   std::string log_level = "info";
   // Station policy (pipeline::StationPolicy).
   double time_offset_s = 0.0;       ///< added to image stamps to put them on the robot clock
+  double max_stamp_ahead_s = 5.0;  ///< messages stamped further ahead of the bus clock are refused
   double still_window_s = 0.1;      ///< stillness is judged over t +- this
   double still_tolerance_rad = 2e-4;
   double settle_s = 0.3;            ///< still this long before a station is taken
