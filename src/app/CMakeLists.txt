@@ -23,6 +23,7 @@ install(TARGETS handeye RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 add_library(handeye_vision_module MODULE
   vision_module_entry.cpp
+  image_stations.cpp
   log_stations.cpp
   synth_world.cpp
   synth_motion.cpp

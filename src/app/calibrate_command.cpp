@@ -1,7 +1,11 @@
 // `handeye calibrate`: the offline calibration from pose files, through the same estimator
 // the daemon runs (gate, Kronecker accumulator, Table 1 classification, refinement).
 
+#include <glob.h>
+
 #include <algorithm>
+#include <cctype>
+#include <filesystem>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -26,6 +30,7 @@
 #include "handeye/robot/pose_interpolation.h"
 #include "handeye/robot/time_offset.h"
 #include "handeye/vision/peer_solvers.h"
+#include "image_stations.h"
 #include "log_stations.h"
 #include "vision_module.h"
 
@@ -42,6 +47,10 @@ struct CalibrateArgs {
   std::string camera_format = "auto";
   std::string log;
   std::string config;
+  std::string images;      // --images: a glob pattern or a directory
+  std::string intrinsics;  // with --images
+  std::string target;      // with --images
+  std::string match = "index";  // with --images: index or stamp
   std::string setup;  // empty: from --config with --log, else eye-in-hand
   std::string scale = "known";
   std::string pairs = "all";
@@ -205,9 +214,110 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
   return found.stations;
 }
 
+// The image files of --images: a directory (every file in it) or a glob pattern, sorted by
+// name.
+std::vector<std::string> ImageFiles(const std::string& pattern) {
+  std::vector<std::string> files;
+  std::error_code error;
+  if (std::filesystem::is_directory(pattern, error)) {
+    for (const auto& entry : std::filesystem::directory_iterator(pattern, error)) {
+      if (entry.is_regular_file()) files.push_back(entry.path().string());
+    }
+  } else {
+    glob_t found{};
+    if (::glob(pattern.c_str(), 0, nullptr, &found) == 0) {
+      for (size_t i = 0; i < found.gl_pathc; ++i) files.emplace_back(found.gl_pathv[i]);
+    }
+    ::globfree(&found);
+  }
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+// The stamp in an image's file name: its first number, seconds (1700000000.123456.png).
+std::optional<int64_t> StampOfFileName(const std::string& path) {
+  const std::string name = std::filesystem::path(path).filename().string();
+  const size_t begin = name.find_first_of("0123456789");
+  if (begin == std::string::npos) return std::nullopt;
+  size_t end = begin;
+  while (end < name.size() && (std::isdigit(static_cast<unsigned char>(name[end])) ||
+                               (name[end] == '.' && end + 1 < name.size() &&
+                                std::isdigit(static_cast<unsigned char>(name[end + 1]))))) {
+    ++end;
+  }
+  return std::llround(std::stod(name.substr(begin, end - begin)) * 1e6);
+}
+
+// Stations from a folder of images and robot poses: the target detected in each image with
+// the intrinsics, matched to the robot poses by index (the k-th image with the k-th pose) or
+// by the stamp in the file name (interpolated as pose files are).
+std::vector<core::Station> StationsFromImages(const CalibrateArgs& args,
+                                              std::vector<io::InputProblem>* problems,
+                                              int64_t* dropped) {
+  const bool robot_inverse = args.base_T_ee.empty();
+  const std::string& robot_path = robot_inverse ? args.ee_T_base : args.base_T_ee;
+  const std::vector<io::StampedPose> robot_poses =
+      ReadPoses(robot_path, args.robot_format, robot_inverse, problems);
+  const std::vector<std::string> files = ImageFiles(args.images);
+  if (files.empty()) problems->push_back({args.images, 0, "no image file matches"});
+  std::vector<int64_t> stamps;
+  if (args.match == "stamp") {
+    for (const std::string& f : files) {
+      const std::optional<int64_t> stamp = StampOfFileName(f);
+      if (!stamp) problems->push_back({f, 0, "--match stamp: no number (seconds) in the file name"});
+      stamps.push_back(stamp.value_or(0));
+    }
+  } else if (problems->empty() && files.size() != robot_poses.size()) {
+    problems->push_back({args.images, 0, std::to_string(files.size()) + " images, but " +
+                                             robot_path + " holds " +
+                                             std::to_string(robot_poses.size()) +
+                                             " robot poses: --match index pairs them one to one"});
+  }
+  if (!problems->empty()) return {};
+  const std::vector<ImageDetection> detections =
+      LoadVisionModule("calibrate --images").detect_in_images(files, args.intrinsics, args.target);
+  std::vector<robot::CameraSample> camera_samples;
+  std::vector<core::Station> stations;
+  int64_t without_target = 0;
+  for (size_t i = 0; i < detections.size(); ++i) {
+    const ImageDetection& d = detections[i];
+    if (!d.found) {
+      std::cerr << "handeye calibrate: " << d.path << ": no usable target: " << d.reason << "\n";
+      ++without_target;
+      continue;
+    }
+    if (args.match == "stamp") {
+      camera_samples.push_back({stamps[i], d.T_cam_target});
+    } else {
+      stations.push_back({robot_poses[i].utime, robot_poses[i].T, d.T_cam_target, 0});
+    }
+  }
+  if (args.match == "stamp") {
+    std::vector<robot::RobotSample> robot_samples;
+    for (const io::StampedPose& p : robot_poses) robot_samples.push_back({p.utime, p.T});
+    robot::AssociationOptions assoc;
+    assoc.max_dt_us = std::llround(args.max_dt_s * 1e6);
+    assoc.time_offset_us = std::llround(args.time_offset_s * 1e6);
+    robot::AssociationResult matched = robot::AssociateByTime(robot_samples, camera_samples, assoc);
+    *dropped += matched.dropped();
+    stations = std::move(matched.stations);
+  }
+  std::cerr << "handeye calibrate: " << args.images << ": " << detections.size() << " images, "
+            << without_target << " without a usable target, " << stations.size()
+            << " stations\n";
+  if (stations.size() < 3) {
+    throw Error(ErrorKind::kBadOption, "too few stations from " + args.images + " and " +
+                                           robot_path + ": " + std::to_string(stations.size()) +
+                                           " (need at least 3)");
+  }
+  *dropped += without_target;
+  return stations;
+}
+
 // What the options ask for, once checked, and the configuration they name.
 struct CalibratePlan {
-  bool from_log = false;  // --log, else pose files
+  bool from_log = false;     // --log
+  bool from_images = false;  // --images (with robot poses); else pose files
   std::optional<io::Scenario> config;
   core::Setup setup = core::Setup::kEyeInHand;
   bool known_scale = true;
@@ -216,26 +326,48 @@ struct CalibratePlan {
   bool auto_offset = false;                // --time-offset auto
 };
 
-// Whether the stations come from a log (else from pose files); refuses any other combination.
-bool FromLog(const CalibrateArgs& args) {
+// Where the stations come from: a log, a folder of images with robot poses, or robot and
+// camera pose files; refuses any other combination. Sets the plan's from_log / from_images.
+void PlanSource(const CalibrateArgs& args, CalibratePlan* plan) {
   const bool from_log = !args.log.empty();
-  const bool from_files = !args.base_T_ee.empty() || !args.ee_T_base.empty() ||
-                          !args.cam_T_target.empty() || !args.target_T_cam.empty();
-  if (from_log == from_files) {
+  const bool from_images = !args.images.empty();
+  const bool robot_files = !args.base_T_ee.empty() || !args.ee_T_base.empty();
+  const bool camera_files = !args.cam_T_target.empty() || !args.target_T_cam.empty();
+  if (int{from_log} + int{from_images} + int{camera_files} != 1 || (from_log && robot_files)) {
     throw Error(ErrorKind::kBadOption,
-                "give either --log with --config, or robot and camera pose files");
+                "give either --log with --config, or --images with robot poses, or robot and "
+                "camera pose files");
   }
   if (from_log && args.config.empty()) {
     throw Error(ErrorKind::kBadOption,
                 "--log needs --config (robot, camera and target, e.g. the scenario file)");
   }
-  if (from_files && (args.base_T_ee.empty() == args.ee_T_base.empty() ||
-                     args.cam_T_target.empty() == args.target_T_cam.empty())) {
-    throw Error(ErrorKind::kBadOption,
-                "give exactly one of --base-T-ee and --ee-T-base, and exactly one of "
-                "--cam-T-target and --target-T-cam");
+  if (!from_images && (!args.intrinsics.empty() || !args.target.empty())) {
+    throw Error(ErrorKind::kBadOption, "--intrinsics and --target go with --images");
   }
-  return from_log;
+  if (from_images) {
+    if (args.intrinsics.empty() || args.target.empty()) {
+      throw Error(ErrorKind::kBadOption,
+                  "--images needs --intrinsics (ViSP camera XML or OpenCV YAML) and --target "
+                  "(e.g. chessboard:9x6:0.03)");
+    }
+    if (args.match != "index" && args.match != "stamp") {
+      throw Error(ErrorKind::kBadOption, "--match must be index or stamp, got '" + args.match + "'");
+    }
+    try {
+      ParseTargetSpec(args.target);
+    } catch (const std::invalid_argument& e) {
+      throw Error(ErrorKind::kBadOption, e.what());
+    }
+  }
+  if ((from_images || camera_files) && args.base_T_ee.empty() == args.ee_T_base.empty()) {
+    throw Error(ErrorKind::kBadOption, "give exactly one of --base-T-ee and --ee-T-base");
+  }
+  if (camera_files && args.cam_T_target.empty() == args.target_T_cam.empty()) {
+    throw Error(ErrorKind::kBadOption, "give exactly one of --cam-T-target and --target-T-cam");
+  }
+  plan->from_log = from_log;
+  plan->from_images = from_images;
 }
 
 // --setup, else the configuration's, else eye-in-hand; a --setup the configuration
@@ -281,12 +413,12 @@ std::optional<vision::PeerMethod> ReferenceMethod(const CalibrateArgs& args, boo
 }
 
 // Whether --time-offset is auto; otherwise sets args->time_offset_s to its seconds.
-bool ParseTimeOffset(bool from_log, CalibrateArgs* args) {
+bool ParseTimeOffset(bool from_stills, CalibrateArgs* args) {
   const bool auto_offset = args->time_offset == "auto";
-  if (auto_offset && from_log) {
+  if (auto_offset && from_stills) {
     throw Error(ErrorKind::kBadOption,
-                "--time-offset auto needs continuous pose streams (pose files); with --log "
-                "give the offset in seconds");
+                "--time-offset auto needs continuous pose streams (pose files); with --log or "
+                "--images give the offset in seconds");
   }
   if (!auto_offset) {
     char* end = nullptr;
@@ -303,7 +435,7 @@ bool ParseTimeOffset(bool from_log, CalibrateArgs* args) {
 // Checks every option, in the order of the command line's help, and reads --config.
 CalibratePlan PlanCalibration(CalibrateArgs* args) {
   CalibratePlan plan;
-  plan.from_log = FromLog(*args);
+  PlanSource(*args, &plan);
   // A configuration: a scenario file or handeyed's, whose hand_eye and trajectory are optional.
   if (!args->config.empty()) {
     plan.config = io::ReadScenarioFile(args->config, io::ScenarioUse::kConfiguration);
@@ -331,7 +463,7 @@ CalibratePlan PlanCalibration(CalibrateArgs* args) {
     throw Error(ErrorKind::kBadOption,
                 "--screening must be on or off, got '" + args->screening + "'");
   }
-  plan.auto_offset = ParseTimeOffset(plan.from_log, args);
+  plan.auto_offset = ParseTimeOffset(plan.from_log || plan.from_images, args);
   return plan;
 }
 
@@ -348,10 +480,14 @@ CalibrationInputs ReadInputs(const CalibrateArgs& args, const CalibratePlan& pla
   std::vector<io::InputProblem> problems;
   CalibrationInputs inputs;
   if (plan.auto_offset) inputs.offset.emplace();
-  inputs.stations =
-      plan.from_log ? StationsFromLogFile(args, *plan.config, &inputs.dropped)
-                    : StationsFromPoseFiles(args, plan.setup, &problems, &inputs.dropped,
+  if (plan.from_log) {
+    inputs.stations = StationsFromLogFile(args, *plan.config, &inputs.dropped);
+  } else if (plan.from_images) {
+    inputs.stations = StationsFromImages(args, &problems, &inputs.dropped);
+  } else {
+    inputs.stations = StationsFromPoseFiles(args, plan.setup, &problems, &inputs.dropped,
                                             inputs.offset ? &*inputs.offset : nullptr);
+  }
   if (!args.truth.empty()) {
     try {
       inputs.truth = io::ParseCalibrationJson(io::ReadTextFile(args.truth), args.truth).X;
@@ -489,6 +625,18 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--log", args->log,
                   "instead of pose files: an LCM log of joint_state_t and image_t (e.g. from "
                   "`handeye synth`); stations are the still periods with the chessboard found");
+  cmd->add_option("--images", args->images,
+                  "instead of camera pose files: a folder or a glob pattern of images (sorted by "
+                  "name), with robot poses from --base-T-ee or --ee-T-base; the target found in "
+                  "each gives the camera pose");
+  cmd->add_option("--intrinsics", args->intrinsics,
+                  "with --images: the camera, a ViSP camera XML or an OpenCV calibration YAML");
+  cmd->add_option("--target", args->target,
+                  "with --images: chessboard:COLSxROWS:SQUARE_M (inner corners, metres)");
+  cmd->add_option("--match", args->match,
+                  "with --images: index (the k-th image with the k-th robot pose) or stamp (the "
+                  "first number in the file name, seconds, on the robot clock plus --time-offset)")
+      ->capture_default_str();
   cmd->add_option("--still-window", args->still_window_s,
                   "with --log: seconds before and after an image over which the joints must not "
                   "move for the arm to count as still")

@@ -18,6 +18,7 @@
 #include "handeye/core/motion.h"
 #include "handeye/io/scenario_file.h"
 #include "handeye/vision/peer_solvers.h"
+#include "image_stations.h"
 #include "log_stations.h"
 #include "synth_world.h"
 
@@ -28,7 +29,7 @@ inline constexpr const char* kVisionModuleFile = "handeye-vision.so";
 inline constexpr const char* kVisionModuleEntry = "handeye_vision_module";
 
 /// Bumped whenever VisionModuleApi changes.
-inline constexpr uint32_t kVisionModuleAbi = 1;
+inline constexpr uint32_t kVisionModuleAbi = 2;
 
 /// What the module provides: plain C++ functions over the project's structs. The module and the
 /// executable are built together (the version string must match), so C++ types cross safely;
@@ -47,6 +48,10 @@ struct VisionModuleApi {
   /// SynthesizeWorld (synth_world.h).
   SynthSummary (*synthesize_world)(const io::Scenario& scenario,
                                    const std::string& out_dir) = nullptr;
+  /// DetectInImages (image_stations.h).
+  std::vector<ImageDetection> (*detect_in_images)(const std::vector<std::string>& paths,
+                                                  const std::string& intrinsics_path,
+                                                  const std::string& target_spec) = nullptr;
 };
 
 /// The module cannot be found, opened or does not match this executable; kind() is

@@ -2,6 +2,7 @@
 // need OpenCV and ViSP, for `handeye` to call through dlopen.
 
 #include "handeye/vision/peer_solvers.h"
+#include "image_stations.h"
 #include "log_stations.h"
 #include "synth_world.h"
 #include "vision_module.h"
@@ -20,6 +21,7 @@ handeye::app::VisionModuleApi MakeApi() {
   api.stations_from_log = &handeye::app::StationsFromLog;
   api.solve_with_peer = &handeye::vision::SolveWithPeer;
   api.synthesize_world = &handeye::app::SynthesizeWorld;
+  api.detect_in_images = &handeye::app::DetectInImages;
   return api;
 }
 

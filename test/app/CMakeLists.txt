@@ -1,6 +1,7 @@
-add_executable(handeye_app_tests calibrate_command_test.cpp synth_test.cpp vision_module_test.cpp)
+add_executable(handeye_app_tests calibrate_command_test.cpp calibrate_images_test.cpp synth_test.cpp
+                                 vision_module_test.cpp)
 target_link_libraries(handeye_app_tests PRIVATE handeye_test_support handeye::io handeye::vision
-                                                opencv_core opencv_imgproc opencv_calib3d
+                                                opencv_core opencv_imgproc opencv_calib3d opencv_imgcodecs
                                                 nlohmann_json::nlohmann_json handeye::warnings)
 target_compile_definitions(handeye_app_tests PRIVATE HANDEYE_BINARY="$<TARGET_FILE:handeye>"
                                                    HANDEYE_VERSION="${PROJECT_VERSION}"
