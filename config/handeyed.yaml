@@ -59,6 +59,7 @@ daemon:
   # and has moved at least min_rotation_deg or min_translation_m since the previous station.
   time_offset_s: 0.0        # camera clock minus robot clock is -this: added to image stamps
   max_stamp_ahead_s: 5.0    # a message stamped further ahead of the bus clock is refused, counted
+  input_timeout_s: 2.0      # images or joint states silent this long while the other flows: said in status_t.note
   still_window_s: 0.1
   still_tolerance_rad: 2.0e-4
   settle_s: 0.3

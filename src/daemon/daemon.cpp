@@ -2,6 +2,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <sstream>
 #include <stdexcept>
@@ -107,6 +108,7 @@ void Daemon::Start() {
 
 void Daemon::OnJointState(const io::BusMessage& m) {
   ++counters_.joint_states_received;
+  last_joint_state_utime_ = m.utime;
   const io::DecodeResult<robot::JointState> js = io::DecodeJointState(m.data, m.size);
   if (!js.ok()) {
     ++counters_.rejected_decode;
@@ -125,6 +127,7 @@ void Daemon::OnJointState(const io::BusMessage& m) {
 void Daemon::OnImage(const io::BusMessage& m) {
   const auto received = std::chrono::steady_clock::now();
   ++counters_.frames_received;
+  last_image_utime_ = m.utime;
   const io::DecodeResult<vision::EncodedImage> image = io::DecodeImage(m.data, m.size);
   if (!image.ok()) {
     const bool malformed = image.status == io::DecodeStatus::kMalformed;
@@ -284,6 +287,18 @@ io::StatusMessage Daemon::CurrentStatus() const {
   s.note = !u.note.empty() ? u.note
            : u.status == io::EstimateStatus::kConverged ? std::string()
                                                         : u.calibration.solution.message;
+  // An input that has gone quiet while the other still flows (a camera that stopped, a robot
+  // driver that died) comes first: nothing new can be measured until it is back.
+  const int64_t quiet_us = Micros(config_.daemon.input_timeout_s);
+  auto silent = [&](int64_t last, int64_t other, const char* what) {
+    if (last < 0 || other < 0 || s.utime - last <= quiet_us || s.utime - other > quiet_us) return;
+    char text[96];
+    std::snprintf(text, sizeof(text), "no %s for %.1f s", what,
+                  static_cast<double>(s.utime - last) * 1e-6);
+    s.note = s.note.empty() ? std::string(text) : std::string(text) + "; " + s.note;
+  };
+  silent(last_image_utime_, last_joint_state_utime_, "image");
+  silent(last_joint_state_utime_, last_image_utime_, "joint state");
   const std::optional<bool> found = taker_.LastObservationFound();
   s.tracker_state = !found ? io::StatusMessage::Tracker::kIdle
                     : *found ? io::StatusMessage::Tracker::kTracking

@@ -84,6 +84,8 @@ class Daemon {
   bool paused_ = false;
   int64_t last_request_id_ = -1;
   int64_t last_status_utime_ = 0;
+  int64_t last_image_utime_ = -1;        // bus clock at the last image received; -1: none yet
+  int64_t last_joint_state_utime_ = -1;  // the same for joint states
   bool status_sent_ = false;
   io::StatusMessage last_status_;
   int stations_since_save_ = 0;

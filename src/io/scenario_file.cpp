@@ -483,7 +483,8 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
   const std::string w = "daemon";
   y.CheckKeys(node, w, {"estimate_channel", "conditioning_channel", "status_channel",
                         "command_channel", "state_dir", "status_rate_hz", "save_every",
-                        "log_level", "time_offset_s", "max_stamp_ahead_s", "still_window_s", "still_tolerance_rad",
+                        "log_level", "time_offset_s", "max_stamp_ahead_s", "input_timeout_s",
+                        "still_window_s", "still_tolerance_rad",
                         "settle_s", "min_rotation_deg", "min_translation_m", "max_pending_frames",
                         "joint_state_queue", "image_queue",
                         "max_reprojection_px", "screening", "estimate_noise",
@@ -508,6 +509,7 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
   if (y.ReadChoice(node, "log_level", w, levels, &level)) d->log_level = levels[static_cast<size_t>(level)];
   y.ReadNumber(node, "time_offset_s", w, &d->time_offset_s, -3600.0, 3600.0);
   y.ReadNumber(node, "max_stamp_ahead_s", w, &d->max_stamp_ahead_s, 1e-3, 3600.0);
+  y.ReadNumber(node, "input_timeout_s", w, &d->input_timeout_s, 0.01, 3600.0);
   y.ReadNumber(node, "still_window_s", w, &d->still_window_s, 1e-3, 10.0);
   y.ReadNumber(node, "still_tolerance_rad", w, &d->still_tolerance_rad, 1e-9, 1.0);
   y.ReadNumber(node, "settle_s", w, &d->settle_s, 0.0, 60.0);

@@ -393,7 +393,7 @@ TEST_CASE("bad input on every channel is counted by kind and never enters the es
   io::LogReader reader(synth.log);
   const int64_t first = reader.Info(0).utime;
   const int64_t last = reader.Info(reader.size() - 1).utime;
-  // The camera stops for 12 % of the log, in its second half.
+  // The camera stops for 12 % of the log (about 2 s), in its second half.
   const int64_t gap_begin = first + (last - first) * 55 / 100;
   const int64_t gap_end = first + (last - first) * 67 / 100;
   std::vector<uint8_t> held_image;
@@ -480,7 +480,10 @@ TEST_CASE("bad input on every channel is counted by kind and never enters the es
     }
     return true;
   });
-  const ReplayRun r = Replay(synth.scenario, dir.Path("faulty.lcm"), dir.Path("state"), dir.Path("out.lcm"));
+  // Inputs silent for a second are said in the heartbeat.
+  const std::string config =
+      dir.Write("config.yaml", Slurp(synth.scenario) + "\ndaemon:\n  input_timeout_s: 1.0\n");
+  const ReplayRun r = Replay(config, dir.Path("faulty.lcm"), dir.Path("state"), dir.Path("out.lcm"));
   INFO(r.log_text);
   REQUIRE(garbage > 0);
   REQUIRE(nan_states > 0);
@@ -494,6 +497,13 @@ TEST_CASE("bad input on every channel is counted by kind and never enters the es
   CHECK(r.counters.rejected_invalid >= nan_states + wrong_count + duplicated + swapped + future);
   CHECK(r.log_text.find("ahead of the bus clock") != std::string::npos);
   CHECK(r.log_text.find("100000x100000 image, the camera's are 640x480") != std::string::npos);
+  // The camera that stopped was said in the heartbeat while it was quiet, and no longer after.
+  bool said = false;
+  for (const io::StatusMessage& s : r.published.statuses) {
+    said = said || s.note.rfind("no image for ", 0) == 0;
+  }
+  CHECK(said);
+  CHECK(r.published.statuses.back().note.find("no image") == std::string::npos);
   CHECK(r.counters.rejected_invalid >=
         nan_states + wrong_count + duplicated + swapped + future + absurd);
   CHECK(r.status.rejected_decode == r.counters.rejected_decode);

@@ -141,6 +141,7 @@ struct DaemonSettings {
   // Station policy (pipeline::StationPolicy).
   double time_offset_s = 0.0;       ///< added to image stamps to put them on the robot clock
   double max_stamp_ahead_s = 5.0;  ///< messages stamped further ahead of the bus clock are refused
+  double input_timeout_s = 2.0;    ///< an input this long silent while the other flows is said in status_t
   double still_window_s = 0.1;      ///< stillness is judged over t +- this
   double still_tolerance_rad = 2e-4;
   double settle_s = 0.3;            ///< still this long before a station is taken
