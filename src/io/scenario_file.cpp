@@ -401,7 +401,7 @@ void ReadScene(YamlReader& y, const YAML::Node& root, SceneConfig* scene) {
   if (!node.IsDefined()) return;
   const std::string w = "scene";
   y.CheckKeys(node, w, {"pose", "view_distance_m", "background", "chessboards", "apriltags",
-                        "boxes", "planes"});
+                        "apriltag_boards", "boxes", "planes"});
   scene->has_pose = y.ReadPose(node, "pose", w, &scene->T_hand_ref);
   y.ReadNumber(node, "view_distance_m", w, &scene->view_distance_m, 0.05, 20.0);
   int64_t background = scene->background;
@@ -450,6 +450,54 @@ void ReadScene(YamlReader& y, const YAML::Node& root, SceneConfig* scene) {
     y.ReadPose(e, "pose", where, &a.T_ref_target);
     scene->apriltags.push_back(a);
   });
+  each("apriltag_boards", [&](const YAML::Node& e, const std::string& where) {
+    y.CheckKeys(e, where, {"family", "margin_m", "tags", "pose"});
+    AprilTagBoardPlacement b;
+    int family = 0;
+    if (y.ReadChoice(e, "family", where, {"tag36h11"}, &family)) {
+      b.board.family = vision::AprilTagFamily::kTag36h11;
+    }
+    y.ReadNumber(e, "margin_m", where, &b.board.margin_m, 0.0, 10.0);
+    y.ReadPose(e, "pose", where, &b.T_ref_board);
+    const YAML::Node tags = e["tags"];
+    if (!tags.IsDefined() || !tags.IsSequence() || tags.size() == 0) {
+      y.Problem(tags.IsDefined() ? tags : e, "'" + where + ".tags' must be a non-empty list");
+      return;
+    }
+    bool tags_ok = true;
+    for (size_t i = 0; i < tags.size(); ++i) {
+      const YAML::Node t = tags[i];
+      const std::string tw = where + ".tags[" + std::to_string(i) + "]";
+      if (!t.IsMap()) {
+        y.Problem(t, "'" + tw + "' must be a map");
+        tags_ok = false;
+        continue;
+      }
+      const size_t before = y.problems().size();
+      y.CheckKeys(t, tw, {"id", "size_m", "position_m", "rpy_deg"});
+      vision::AprilTagBoardTag tag;
+      int64_t id = 0;
+      if (y.ReadInt(t, "id", tw, &id, 0, vision::kAprilTag36h11Tags - 1, true)) {
+        tag.id = static_cast<int>(id);
+      }
+      y.ReadNumber(t, "size_m", tw, &tag.size_m, 1e-3, 2.0, true);
+      Eigen::VectorXd v;
+      if (y.ReadVector(t, "position_m", tw, 3, &v)) tag.T_board_tag.translation() = v;
+      if (y.ReadVector(t, "rpy_deg", tw, 3, &v)) {
+        tag.T_board_tag.linear() = YamlReader::RpyToRotation(v * kDegToRad);
+      }
+      tags_ok = tags_ok && y.problems().size() == before;
+      b.board.tags.push_back(tag);
+    }
+    if (tags_ok) {
+      try {
+        b.board.Validate();
+      } catch (const std::invalid_argument& error) {
+        y.Problem(e, "'" + where + "': " + error.what());
+      }
+    }
+    scene->apriltag_boards.push_back(b);
+  });
   auto object = [&](bool is_box) {
     return [&, is_box](const YAML::Node& e, const std::string& where) {
       y.CheckKeys(e, where, {"size_m", "pose", "texture_seed"});
@@ -472,8 +520,10 @@ void ReadScene(YamlReader& y, const YAML::Node& root, SceneConfig* scene) {
   };
   each("boxes", object(true));
   each("planes", object(false));
-  if (scene->chessboards.empty() && scene->apriltags.empty() && scene->objects.empty()) {
-    y.Problem(node, "'scene' has nothing to see: give chessboards, apriltags, boxes or planes");
+  if (scene->chessboards.empty() && scene->apriltags.empty() && scene->apriltag_boards.empty() &&
+      scene->objects.empty()) {
+    y.Problem(node, "'scene' has nothing to see: give chessboards, apriltags, apriltag_boards, "
+                    "boxes or planes");
   }
 }
 

@@ -217,6 +217,60 @@ TEST_CASE("scenario problems name the key and its line", "[scenario]") {
   }
 }
 
+TEST_CASE("an AprilTag board is read with its tags' poses, and its problems are named",
+          "[scenario]") {
+  const std::string board = R"(scene:
+  apriltag_boards:
+    - family: tag36h11
+      margin_m: 0.02
+      pose: {translation_m: [0, 0, 0.5]}
+      tags:
+        - {id: 7, size_m: 0.05, position_m: [-0.07, 0, 0], rpy_deg: [0, 0, 90]}
+        - {id: 9, size_m: 0.04}
+)";
+  SECTION("the keys and the units") {
+    const Scenario s = ParseScenario(WithBlock("scene:", "trajectory:", board), "/cfg/s.yaml");
+    REQUIRE(s.scene.apriltag_boards.size() == 1);
+    REQUIRE(s.scene.chessboards.empty());
+    const AprilTagBoardPlacement& b = s.scene.apriltag_boards[0];
+    CHECK(b.board.family == vision::AprilTagFamily::kTag36h11);
+    CHECK(b.board.margin_m == 0.02);
+    CHECK(b.T_ref_board.translation().isApprox(Eigen::Vector3d(0, 0, 0.5)));
+    REQUIRE(b.board.tags.size() == 2);
+    CHECK(b.board.tags[0].id == 7);
+    CHECK(b.board.tags[0].size_m == 0.05);
+    CHECK(b.board.tags[0].T_board_tag.translation().isApprox(Eigen::Vector3d(-0.07, 0, 0)));
+    CHECK((b.board.tags[0].T_board_tag.linear() * Eigen::Vector3d::UnitX())
+              .isApprox(Eigen::Vector3d::UnitY(), kParseTol));
+    CHECK(b.board.tags[1].T_board_tag.isApprox(Eigen::Isometry3d::Identity()));
+  }
+  SECTION("every problem with its line and key") {
+    std::string bad = board;
+    bad.replace(bad.find("family: tag36h11"), 16, "family: tag25h9");
+    bad.replace(bad.find("{id: 9, size_m: 0.04}"), 21, "{id: 600, size_m: 0.04, colour: red}");
+    const std::string p = Problems(WithBlock("scene:", "trajectory:", bad));
+    CHECK_THAT(p, Contains(":15: 'scene.apriltag_boards[0].family' = 'tag25h9' is not one of: tag36h11"));
+    CHECK_THAT(p, Contains(":20: 'scene.apriltag_boards[0].tags[1].id' = 600 is outside [0, 586]"));
+    CHECK_THAT(p, Contains(":20: unknown key 'scene.apriltag_boards[0].tags[1].colour'"));
+  }
+  SECTION("a board the vision types refuse: tags off the plane or crowded") {
+    std::string bad = board;
+    bad.replace(bad.find("{id: 9, size_m: 0.04}"), 21,
+                "{id: 9, size_m: 0.04, position_m: [-0.04, 0, 0.01]}");
+    const std::string p = Problems(WithBlock("scene:", "trajectory:", bad));
+    CHECK_THAT(p, Contains(":15: 'scene.apriltag_boards[0]': AprilTagBoard: tags[1] (id 9): off the board plane"));
+    std::string crowded = board;
+    crowded.replace(crowded.find("{id: 9, size_m: 0.04}"), 21,
+                    "{id: 9, size_m: 0.04, position_m: [-0.02, 0, 0]}");
+    CHECK_THAT(Problems(WithBlock("scene:", "trajectory:", crowded)), Contains("overlaps"));
+  }
+  SECTION("no tags") {
+    const std::string p = Problems(WithBlock("scene:", "trajectory:",
+                                             "scene:\n  apriltag_boards: [{family: tag36h11, tags: []}]\n"));
+    CHECK_THAT(p, Contains(":14: 'scene.apriltag_boards[0].tags' must be a non-empty list"));
+  }
+}
+
 TEST_CASE("an unreadable scenario file is named", "[scenario]") {
   test::TempDir dir("scenario");
   try {
@@ -230,7 +284,8 @@ TEST_CASE("an unreadable scenario file is named", "[scenario]") {
 TEST_CASE("the example scenarios parse and their robots build", "[scenario]") {
   for (const char* name : {"ur5e_chessboard.yaml", "ur5e_general.yaml", "ur5e_pure_rotation.yaml",
                            "ur5e_pure_translation.yaml", "ur5e_single_axis.yaml",
-                           "panda_eye_to_hand.yaml", "ur5e_targetless.yaml"}) {
+                           "panda_eye_to_hand.yaml", "ur5e_targetless.yaml",
+                           "ur5e_apriltag.yaml"}) {
     INFO(name);
     const Scenario s = ReadScenarioFile(std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/" + name);
     const robot::SerialChain chain = BuildChain(s.robot);

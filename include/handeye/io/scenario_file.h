@@ -55,7 +55,7 @@ struct CameraStreamConfig {
   double drop_probability = 0.0;
 };
 
-/// A chessboard, AprilTag or textured object placed in the scene frame `ref`.
+/// A chessboard, AprilTag, AprilTag board or textured object placed in the scene frame `ref`.
 struct ChessboardPlacement {
   vision::ChessboardTarget target;
   Eigen::Isometry3d T_ref_target = Eigen::Isometry3d::Identity();
@@ -63,6 +63,11 @@ struct ChessboardPlacement {
 struct AprilTagPlacement {
   vision::AprilTagTarget target;
   Eigen::Isometry3d T_ref_target = Eigen::Isometry3d::Identity();
+};
+/// An AprilTag board (vision::AprilTagBoard) placed in ref: T_ref_board is its frame's pose.
+struct AprilTagBoardPlacement {
+  vision::AprilTagBoard board;
+  Eigen::Isometry3d T_ref_board = Eigen::Isometry3d::Identity();
 };
 struct TexturedObject {
   bool is_box = true;              ///< a box (size_m = x, y, z) or a plane (size_m = x, y)
@@ -82,6 +87,7 @@ struct SceneConfig {
   double view_distance_m = 0.5;
   std::vector<ChessboardPlacement> chessboards;
   std::vector<AprilTagPlacement> apriltags;
+  std::vector<AprilTagBoardPlacement> apriltag_boards;
   std::vector<TexturedObject> objects;
   int background = 128;  ///< grey level where nothing is hit
 };
