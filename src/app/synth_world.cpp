@@ -35,6 +35,8 @@ using Json = nlohmann::ordered_json;
 // 0.3 m still has more texels than pixels, so the mip-mapping, not the texture, limits detail.
 constexpr int kChessboardTexelsPerSquare = 64;
 constexpr int kAprilTagTexelsPerBit = 16;
+// Per bit of a board's smallest tag: 0.3 mm for the 1 cm bits of 8 cm tags.
+constexpr int kAprilTagBoardTexelsPerBit = 32;
 constexpr int kRandomTextureTexels = 1024;
 // A synthetic log is for tests and demos: an hour at 30 fps is far beyond any of them, and
 // what a scenario typo (minutes for seconds) would otherwise fill the disk with.
@@ -49,19 +51,24 @@ uint64_t StreamSeed(uint64_t seed, uint64_t stream) {
 vision::Scene BuildScene(const io::SceneConfig& config) {
   vision::Scene scene;
   scene.background = static_cast<uint8_t>(config.background);
-  for (const io::ChessboardPlacement& c : config.chessboards) {
-    auto texture = std::make_shared<const vision::Texture>(
-        vision::MakeChessboardTexture(c.target, kChessboardTexelsPerSquare));
-    vision::TexturedQuad quad = c.target.Quad(texture);
-    quad.T_ref_quad = c.T_ref_target * quad.T_ref_quad;
+  // A target's quad (in the target's frame) with its texture, placed at T_ref_target.
+  auto add = [&scene](const auto& target, vision::Texture texture,
+                      const Eigen::Isometry3d& T_ref_target) {
+    vision::TexturedQuad quad =
+        target.Quad(std::make_shared<const vision::Texture>(std::move(texture)));
+    quad.T_ref_quad = T_ref_target * quad.T_ref_quad;
     scene.quads.push_back(quad);
+  };
+  for (const io::ChessboardPlacement& c : config.chessboards) {
+    add(c.target, vision::MakeChessboardTexture(c.target, kChessboardTexelsPerSquare),
+        c.T_ref_target);
   }
   for (const io::AprilTagPlacement& a : config.apriltags) {
-    auto texture = std::make_shared<const vision::Texture>(
-        vision::MakeAprilTagTexture(a.target.id, kAprilTagTexelsPerBit));
-    vision::TexturedQuad quad = a.target.Quad(texture);
-    quad.T_ref_quad = a.T_ref_target * quad.T_ref_quad;
-    scene.quads.push_back(quad);
+    add(a.target, vision::MakeAprilTagTexture(a.target.id, kAprilTagTexelsPerBit), a.T_ref_target);
+  }
+  for (const io::AprilTagBoardPlacement& b : config.apriltag_boards) {
+    add(b.board, vision::MakeAprilTagBoardTexture(b.board, kAprilTagBoardTexelsPerBit),
+        b.T_ref_board);
   }
   for (const io::TexturedObject& o : config.objects) {
     auto texture = std::make_shared<const vision::Texture>(
@@ -76,6 +83,17 @@ vision::Scene BuildScene(const io::SceneConfig& config) {
     }
   }
   return scene;
+}
+
+// The scene for placing and planning: every tag of a board also as a single AprilTag, so that
+// its corners are anchors (must stay in view) like those of the single tags.
+io::SceneConfig WithBoardTagsAsTags(io::SceneConfig config) {
+  for (const io::AprilTagBoardPlacement& b : config.apriltag_boards) {
+    for (const vision::AprilTagBoardTag& tag : b.board.tags) {
+      config.apriltags.push_back({vision::AprilTagTarget{tag.id, tag.size_m}, b.T_ref_board * tag.T_board_tag});
+    }
+  }
+  return config;
 }
 
 Json PoseJson(const Eigen::Isometry3d& T) {
@@ -108,7 +126,7 @@ SynthSummary SynthesizeWorld(const io::Scenario& input, const std::string& out_d
   }
   const Eigen::Index n = chain.JointCount();
 
-  const SceneAnchors anchors = AnchorsOf(scenario.scene);
+  const SceneAnchors anchors = AnchorsOf(WithBoardTagsAsTags(scenario.scene));
   const WorldFrames frames = PlaceScene(scenario, chain, anchors);
   const PlannedMotion plan = PlanMotion(scenario, chain, frames, anchors);
   const robot::JointTrajectory trajectory(plan.waypoints, scenario.trajectory.profile);

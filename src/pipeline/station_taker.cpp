@@ -8,10 +8,49 @@
 
 #include "handeye/core/error.h"
 #include "handeye/core/lie.h"
+#include "handeye/vision/apriltag_detector.h"
 #include "handeye/vision/image_codec.h"
 #include "handeye/vision/target_detector.h"
 
 namespace handeye::pipeline {
+
+namespace {
+
+void CheckGate(double max_reprojection_rms_px) {
+  if (!(max_reprojection_rms_px > 0.0) || !std::isfinite(max_reprojection_rms_px)) {
+    throw std::invalid_argument("max_reprojection_rms_px must be a positive number");
+  }
+}
+
+// Empty when the image fits the camera, else why not.
+std::string SizeMismatch(const vision::GrayImage& image, const vision::CameraModel& camera) {
+  if (image.width == camera.width && image.height == camera.height) return {};
+  return "image " + std::to_string(image.width) + "x" + std::to_string(image.height) +
+         " but the camera is " + std::to_string(camera.width) + "x" +
+         std::to_string(camera.height);
+}
+
+// A found pose through the reprojection gate.
+FrontEndObservation Gated(const Eigen::Isometry3d& T_cam_ref, double rms_px, double gate_px) {
+  FrontEndObservation out;
+  if (!(rms_px <= gate_px)) {
+    out.message = "reprojection error " + std::to_string(rms_px) + " px above the gate of " +
+                  std::to_string(gate_px) + " px";
+    return out;
+  }
+  out.found = true;
+  out.T_cam_ref = T_cam_ref;
+  out.reprojection_rms_px = rms_px;
+  return out;
+}
+
+FrontEndObservation NotFound(std::string message) {
+  FrontEndObservation out;
+  out.message = std::move(message);
+  return out;
+}
+
+}  // namespace
 
 ChessboardFrontEnd::ChessboardFrontEnd(const vision::ChessboardTarget& target,
                                        const vision::CameraModel& camera,
@@ -19,33 +58,38 @@ ChessboardFrontEnd::ChessboardFrontEnd(const vision::ChessboardTarget& target,
     : target_(target), camera_(camera), max_reprojection_rms_px_(max_reprojection_rms_px) {
   target_.Validate();
   camera_.Validate();
-  if (!(max_reprojection_rms_px_ > 0.0) || !std::isfinite(max_reprojection_rms_px_)) {
-    throw std::invalid_argument("max_reprojection_rms_px must be a positive number");
-  }
+  CheckGate(max_reprojection_rms_px_);
 }
 
 FrontEndObservation ChessboardFrontEnd::Observe(const vision::GrayImage& image) {
-  FrontEndObservation out;
-  if (image.width != camera_.width || image.height != camera_.height) {
-    out.message = "image " + std::to_string(image.width) + "x" + std::to_string(image.height) +
-                  " but the camera is " + std::to_string(camera_.width) + "x" +
-                  std::to_string(camera_.height);
-    return out;
-  }
+  std::string mismatch = SizeMismatch(image, camera_);
+  if (!mismatch.empty()) return NotFound(std::move(mismatch));
   const vision::TargetObservation obs = vision::DetectChessboard(image, target_, camera_);
-  if (!obs.found) {
-    out.message = obs.message;
-    return out;
+  if (!obs.found) return NotFound(obs.message);
+  return Gated(obs.T_cam_target, obs.reprojection_rms_px, max_reprojection_rms_px_);
+}
+
+AprilTagFrontEnd::AprilTagFrontEnd(const vision::AprilTagBoard& board,
+                                   const vision::CameraModel& camera,
+                                   double max_reprojection_rms_px)
+    : board_(board), camera_(camera), max_reprojection_rms_px_(max_reprojection_rms_px) {
+  board_.Validate();
+  camera_.Validate();
+  CheckGate(max_reprojection_rms_px_);
+}
+
+FrontEndObservation AprilTagFrontEnd::Observe(const vision::GrayImage& image) {
+  std::string mismatch = SizeMismatch(image, camera_);
+  if (!mismatch.empty()) return NotFound(std::move(mismatch));
+  const vision::AprilTagBoardObservation obs = vision::DetectAprilTagBoard(image, board_, camera_);
+  if (!obs.found) return NotFound(obs.message);
+  if (obs.ambiguous) {
+    return NotFound("ambiguous pose of the one tag seen (id " + std::to_string(obs.tag_ids.front()) +
+                    "): the two planar solutions' errors differ by a factor " +
+                    std::to_string(obs.ambiguity_ratio) + " < " +
+                    std::to_string(vision::kAprilTagAmbiguityRatio));
   }
-  if (!(obs.reprojection_rms_px <= max_reprojection_rms_px_)) {
-    out.message = "reprojection error " + std::to_string(obs.reprojection_rms_px) +
-                  " px above the gate of " + std::to_string(max_reprojection_rms_px_) + " px";
-    return out;
-  }
-  out.found = true;
-  out.T_cam_ref = obs.T_cam_target;
-  out.reprojection_rms_px = obs.reprojection_rms_px;
-  return out;
+  return Gated(obs.T_cam_board, obs.reprojection_rms_px, max_reprojection_rms_px_);
 }
 
 void StationPolicy::Validate() const {

@@ -744,5 +744,18 @@ TEST_CASE("live on udpm: handeyed converges on a log another process plays, a su
   CHECK_THAT(report.X, test::IsometryNear(estimates.back().X, 1e-9, 1e-9));
 }
 
+TEST_CASE("an AprilTag board scenario converges to the truth", "[daemon]") {
+  const test::SynthLog& synth = test::ScenarioLog("ur5e_apriltag");
+  TempDir dir("handeyed_apriltag");
+  const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("o.lcm"));
+  INFO(r.log_text);
+  REQUIRE(r.stations.size() >= 8);
+  REQUIRE(!r.published.estimates.empty());
+  const io::EstimateMessage& last = r.published.estimates.back();
+  CHECK(last.status == io::EstimateStatus::kConverged);
+  CHECK_THAT(last.X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+  CHECK(r.taker.target_not_found == 0);
+}
+
 }  // namespace
 }  // namespace handeye::daemon

@@ -56,6 +56,24 @@ class ChessboardFrontEnd final : public FrontEnd {
   double max_reprojection_rms_px_;
 };
 
+/// An AprilTag board seen through the camera model (vision::DetectAprilTagBoard), with the
+/// same gate on the reprojection error; a pose the detector flags as ambiguous (one tag seen,
+/// IPPE's two solutions within a factor 1.5 of each other) is not used.
+class AprilTagFrontEnd final : public FrontEnd {
+ public:
+  /// Throws std::invalid_argument when the board or camera is invalid or the gate is not
+  /// positive.
+  AprilTagFrontEnd(const vision::AprilTagBoard& board, const vision::CameraModel& camera,
+                   double max_reprojection_rms_px);
+  FrontEndObservation Observe(const vision::GrayImage& image) override;
+  const char* Name() const override { return "apriltag_board"; }
+
+ private:
+  vision::AprilTagBoard board_;
+  vision::CameraModel camera_;
+  double max_reprojection_rms_px_;
+};
+
 /// When a station is taken from the streams. Times in microseconds on the robot clock.
 struct StationPolicy {
   /// Added to every image stamp to express it on the robot clock.
