@@ -35,7 +35,8 @@ constexpr double kAprilTagAmbiguityRatio = 1.5;
 
 /// AprilTag board front end: ViSP's vpDetectorAprilTag (tag36h11, no decimation, edges
 /// refined) finds the tags; those of the board (by id; an id seen twice is dropped) give
-/// their corners, and one PnP over all of them with the camera's distortion gives
+/// their corners (moved to OpenCV's pixel-centre convention, then cv::cornerSubPix within 0.6
+/// of a bit), and one PnP over all of them with the camera's distortion gives
 /// T_cam_board: with one tag SOLVEPNP_IPPE (both solutions compared for the ambiguity), with
 /// more SOLVEPNP_ITERATIVE; then cv::solvePnPRefineLM. Throws std::invalid_argument for an
 /// invalid board or camera, or an image whose size differs from the camera's.
