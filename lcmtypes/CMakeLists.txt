@@ -4,7 +4,17 @@
 # LCM 1.3.1 ships no CMake helpers, hence pkg-config and find_program.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LCM REQUIRED lcm)
+# The lcm-gen of the LCM we link, not the first on PATH: PyPI's lcm package puts its own
+# (another version, whose C++ does not compile against these headers) in front of it.
+pkg_get_variable(LCM_PREFIX lcm prefix)
+find_program(LCM_GEN lcm-gen HINTS "${LCM_PREFIX}/bin" NO_DEFAULT_PATH)
 find_program(LCM_GEN lcm-gen REQUIRED)
+execute_process(COMMAND ${LCM_GEN} --version OUTPUT_VARIABLE lcm_gen_version
+                OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT lcm_gen_version MATCHES " ${LCM_VERSION}$")
+  message(FATAL_ERROR "${LCM_GEN} is '${lcm_gen_version}', but the LCM library is "
+                      "${LCM_VERSION}: set -DLCM_GEN=<the lcm-gen of that LCM>")
+endif()
 
 # One struct per file: <package>_<name>.lcm generates <package>/<name>.hpp and .py.
 set(lcm_types
