@@ -12,6 +12,7 @@
 
 #include "handeye/io/atomic_file.h"
 #include "handeye/io/pose_file.h"
+#include "handeye/vision/apriltag_detector.h"
 #include "handeye/vision/target_detector.h"
 
 namespace handeye::app {
@@ -150,11 +151,24 @@ std::vector<ImageDetection> DetectInImages(const std::vector<std::string>& paths
         const uint8_t* row = image.ptr<uint8_t>(y);
         std::copy(row, row + image.cols, gray.pixels.begin() + static_cast<long>(y) * image.cols);
       }
-      const vision::TargetObservation o = vision::DetectChessboard(gray, target.chessboard, camera);
-      d.found = o.found;
-      d.reason = o.message;
-      d.T_cam_target = o.T_cam_target;
-      d.reprojection_rms_px = o.reprojection_rms_px;
+      if (target.chessboard) {
+        const vision::TargetObservation o = vision::DetectChessboard(gray, *target.chessboard, camera);
+        d.found = o.found;
+        d.reason = o.message;
+        d.T_cam_target = o.T_cam_target;
+        d.reprojection_rms_px = o.reprojection_rms_px;
+      } else {
+        const vision::AprilTagBoardObservation o =
+            vision::DetectAprilTagBoard(gray, *target.apriltag, camera);
+        // A single tag can show two planar poses that fit alike: such a pose is not used.
+        d.found = o.found && !o.ambiguous;
+        d.reason = !o.found ? o.message
+                   : o.ambiguous ? "the tag's pose is ambiguous (its two planar solutions fit "
+                                   "alike: view it more obliquely or closer)"
+                                 : std::string();
+        d.T_cam_target = o.T_cam_board;
+        d.reprojection_rms_px = o.reprojection_rms_px;
+      }
     }
     out.push_back(std::move(d));
   }

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <exception>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -18,18 +19,58 @@
 namespace handeye::app {
 
 /// The calibration target of --target: "chessboard:COLSxROWS:SQUARE_M" (inner corners, square
-/// side in metres, e.g. chessboard:9x6:0.03).
+/// side in metres, e.g. chessboard:9x6:0.03) or "apriltag:36h11:SIZE_M[:ID]" (one tag, the
+/// side of its black square in metres, id 0 unless given; the target frame is the tag's).
 struct TargetSpec {
-  vision::ChessboardTarget chessboard;
+  std::optional<vision::ChessboardTarget> chessboard;
+  std::optional<vision::AprilTagBoard> apriltag;
 };
+
+// "apriltag:36h11:SIZE_M[:ID]" after its kind.
+inline TargetSpec ParseAprilTagSpec(const std::string& spec, const std::string& bad) {
+  std::vector<std::string> parts;
+  for (size_t begin = 0;;) {
+    const size_t end = spec.find(':', begin);
+    parts.push_back(spec.substr(begin, end == std::string::npos ? std::string::npos : end - begin));
+    if (end == std::string::npos) break;
+    begin = end + 1;
+  }
+  if (parts.size() < 3 || parts.size() > 4 || parts[1] != "36h11") {
+    throw std::invalid_argument(bad + "expected apriltag:36h11:SIZE_M[:ID] (family 36h11 only)");
+  }
+  vision::AprilTagBoardTag tag;
+  try {
+    size_t used = 0;
+    tag.size_m = std::stod(parts[2], &used);
+    if (used != parts[2].size()) throw std::invalid_argument(parts[2]);
+    if (parts.size() == 4) {
+      tag.id = std::stoi(parts[3], &used);
+      if (used != parts[3].size()) throw std::invalid_argument(parts[3]);
+    }
+  } catch (const std::exception&) {
+    throw std::invalid_argument(bad + "SIZE_M must be a number of metres and ID an integer");
+  }
+  vision::AprilTagBoard board;
+  board.tags.push_back(tag);
+  try {
+    board.Validate();
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(bad + e.what());
+  }
+  TargetSpec t;
+  t.apriltag = board;
+  return t;
+}
 
 /// Parses --target; throws std::invalid_argument naming the spec and what is wrong.
 inline TargetSpec ParseTargetSpec(const std::string& spec) {
   const std::string bad = "--target '" + spec + "': ";
   const std::string kind = spec.substr(0, spec.find(':'));
+  if (kind == "apriltag") return ParseAprilTagSpec(spec, bad);
   if (kind != "chessboard") {
     throw std::invalid_argument(bad + "unknown target '" + kind +
-                                "' (chessboard:COLSxROWS:SQUARE_M, e.g. chessboard:9x6:0.03)");
+                                "' (chessboard:COLSxROWS:SQUARE_M, e.g. chessboard:9x6:0.03, or "
+                                "apriltag:36h11:SIZE_M[:ID])");
   }
   const size_t a = spec.find(':');
   const size_t b = spec.find(':', a + 1);
@@ -37,27 +78,29 @@ inline TargetSpec ParseTargetSpec(const std::string& spec) {
   if (a == std::string::npos || b == std::string::npos || x == std::string::npos || x > b) {
     throw std::invalid_argument(bad + "expected chessboard:COLSxROWS:SQUARE_M");
   }
-  TargetSpec t;
+  vision::ChessboardTarget board;
   try {
     size_t used = 0;
     const std::string cols = spec.substr(a + 1, x - a - 1);
     const std::string rows = spec.substr(x + 1, b - x - 1);
     const std::string side = spec.substr(b + 1);
-    t.chessboard.inner_cols = std::stoi(cols, &used);
+    board.inner_cols = std::stoi(cols, &used);
     if (used != cols.size()) throw std::invalid_argument(cols);
-    t.chessboard.inner_rows = std::stoi(rows, &used);
+    board.inner_rows = std::stoi(rows, &used);
     if (used != rows.size()) throw std::invalid_argument(rows);
-    t.chessboard.square_m = std::stod(side, &used);
+    board.square_m = std::stod(side, &used);
     if (used != side.size()) throw std::invalid_argument(side);
   } catch (const std::exception&) {
     throw std::invalid_argument(bad + "COLS and ROWS (inner corners) must be integers and "
                                       "SQUARE_M a number of metres");
   }
   try {
-    t.chessboard.Validate();
+    board.Validate();
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(bad + e.what());
   }
+  TargetSpec t;
+  t.chessboard = board;
   return t;
 }
 

@@ -51,9 +51,27 @@ struct ImageSet {
   std::string robot;
 };
 
-ImageSet WriteImageSet(const TempDir& dir, int n, bool stamped_names) {
+// The target of the images: the default chessboard, or one 10 cm AprilTag (id 3) whose frame,
+// at its centre, is the target frame.
+vision::AprilTagBoard OneTag() {
+  vision::AprilTagBoard board;
+  vision::AprilTagBoardTag tag;
+  tag.id = 3;
+  tag.size_m = 0.1;
+  board.tags.push_back(tag);
+  return board;
+}
+
+ImageSet WriteImageSet(const TempDir& dir, int n, bool stamped_names, bool apriltag = false) {
   const vision::ChessboardTarget target;
-  const vision::Scene scene = vision::test::ChessboardScene(target);
+  vision::Scene scene = vision::test::ChessboardScene(target);
+  Eigen::Vector3d centre = vision::test::BoardCentre(target);
+  if (apriltag) {
+    const vision::AprilTagBoard board = OneTag();
+    scene.quads = {board.Quad(
+        std::make_shared<vision::Texture>(vision::MakeAprilTagBoardTexture(board, 32)))};
+    centre.setZero();
+  }
   const vision::Renderer renderer(Camera(), vision::RenderOptions());
   const Eigen::Isometry3d T_base_ref =
       core::MakeIsometry(Eigen::Vector3d(0.2, 0.1, -0.3), Eigen::Vector3d(0.6, 0.0, 0.0));
@@ -63,8 +81,7 @@ ImageSet WriteImageSet(const TempDir& dir, int n, bool stamped_names) {
     const double a = 2.0 * M_PI * i / n;
     const Eigen::Matrix3d R = vision::test::Tilt(Deg(25) * std::cos(a), Deg(25) * std::sin(a),
                                                  Deg(40) * std::sin(2 * a));
-    const Eigen::Isometry3d T_cam_ref =
-        vision::test::LookAt(vision::test::BoardCentre(target), R, 0.45 + 0.05 * std::sin(a));
+    const Eigen::Isometry3d T_cam_ref = vision::test::LookAt(centre, R, 0.45 + 0.05 * std::sin(a));
     const int64_t utime = 1'700'000'000'000'000 + int64_t{i} * 2'000'000;
     robot.push_back({utime, T_base_ref * T_cam_ref.inverse() * TrueX().inverse()});
     const vision::GrayImage image = renderer.Render(scene, T_cam_ref, 100 + i);
@@ -183,6 +200,28 @@ TEST_CASE("calibrate --images --match stamp pairs images with robot poses by the
   INFO(r.output);
   REQUIRE(r.exit_code == 0);
   CheckNearTruth(dir.Path("cal.json"));
+}
+
+TEST_CASE("calibrate --images with one AprilTag as the target", "[images][calibrate]") {
+  TempDir dir("calibrate_images_tag");
+  const ImageSet set = WriteImageSet(dir, 10, false, true);
+  const std::string yaml = dir.Write("camera.yaml", OpenCvYaml(Camera()));
+  const test::RunResult r =
+      Handeye("calibrate --images " + dir.Path("images") + " --intrinsics " + yaml +
+              " --target apriltag:36h11:0.1:3 --base-T-ee " + set.robot + " --output " +
+              dir.Path("cal.json"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  CheckNearTruth(dir.Path("cal.json"));
+  // Another id is not the target: no image has it.
+  const test::RunResult other =
+      Handeye("calibrate --images " + dir.Path("images") + " --intrinsics " + yaml +
+              " --target apriltag:36h11:0.1:4 --base-T-ee " + set.robot);
+  CHECK(other.exit_code == 2);
+  CHECK_THAT(other.output, Contains("10 images, 10 without a usable target, 0 stations"));
+  CHECK(Handeye("calibrate --images " + dir.Path("images") + " --intrinsics " + yaml +
+                " --target apriltag:25h9:0.1 --base-T-ee " + set.robot)
+            .exit_code == 2);
 }
 
 }  // namespace
