@@ -113,6 +113,16 @@ ReplayRun Replay(const std::string& config_path, const std::string& log, const s
   return r;
 }
 
+// Replays the shipped scenario `name` (synthesised once per process); *synth is its log.
+ReplayRun ReplayScenario(const std::string& name, const test::SynthLog** synth) {
+  *synth = &test::ScenarioLog(name);
+  TempDir dir("handeyed_" + name);
+  ReplayRun r = Replay((*synth)->scenario, (*synth)->log, dir.Path("state"), dir.Path("o.lcm"));
+  INFO(r.log_text);
+  REQUIRE(!r.published.estimates.empty());
+  return r;
+}
+
 TEST_CASE("a replayed synthetic log converges to the truth and is published on every channel",
           "[daemon]") {
   const test::SynthLog& synth = ShortChessboardLog();
@@ -169,22 +179,20 @@ TEST_CASE("a replayed synthetic log converges to the truth and is published on e
 
 TEST_CASE("eye-to-hand and planar and pure-translation logs give what Table 1 allows", "[daemon]") {
   SECTION("eye-to-hand: a camera on a tripod, the board on the flange, converges") {
-    const test::SynthLog& synth = test::ScenarioLog("panda_eye_to_hand");
-    TempDir dir("handeyed_eth");
-    const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("o.lcm"));
+    const test::SynthLog* log = nullptr;
+    const ReplayRun r = ReplayScenario("panda_eye_to_hand", &log);
+    const test::SynthLog& synth = *log;
     INFO(r.log_text);
-    REQUIRE(!r.published.estimates.empty());
     const io::EstimateMessage& last = r.published.estimates.back();
     CHECK(last.setup == core::Setup::kEyeToHand);
     CHECK(last.status == io::EstimateStatus::kConverged);
     CHECK_THAT(last.X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
   }
   SECTION("one rotation axis: partial, the translation free along that axis") {
-    const test::SynthLog& synth = test::ScenarioLog("ur5e_single_axis");
-    TempDir dir("handeyed_axis");
-    const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("o.lcm"));
+    const test::SynthLog* log = nullptr;
+    const ReplayRun r = ReplayScenario("ur5e_single_axis", &log);
+    const test::SynthLog& synth = *log;
     INFO(r.log_text);
-    REQUIRE(!r.published.estimates.empty());
     const io::EstimateMessage& last = r.published.estimates.back();
     const io::ConditioningMessage& c = r.published.conditioning.back();
     CHECK(last.status == io::EstimateStatus::kPartial);
@@ -201,11 +209,10 @@ TEST_CASE("eye-to-hand and planar and pure-translation logs give what Table 1 al
     CHECK(r.published.statuses.back().note.find("axis") != std::string::npos);
   }
   SECTION("pure translations: the rotation only") {
-    const test::SynthLog& synth = test::ScenarioLog("ur5e_pure_translation");
-    TempDir dir("handeyed_trans");
-    const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("o.lcm"));
+    const test::SynthLog* log = nullptr;
+    const ReplayRun r = ReplayScenario("ur5e_pure_translation", &log);
+    const test::SynthLog& synth = *log;
     INFO(r.log_text);
-    REQUIRE(!r.published.estimates.empty());
     const io::EstimateMessage& last = r.published.estimates.back();
     const io::ConditioningMessage& c = r.published.conditioning.back();
     CHECK(last.status == io::EstimateStatus::kPartial);
@@ -745,12 +752,11 @@ TEST_CASE("live on udpm: handeyed converges on a log another process plays, a su
 }
 
 TEST_CASE("an AprilTag board scenario converges to the truth", "[daemon]") {
-  const test::SynthLog& synth = test::ScenarioLog("ur5e_apriltag");
-  TempDir dir("handeyed_apriltag");
-  const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("o.lcm"));
+  const test::SynthLog* log = nullptr;
+  const ReplayRun r = ReplayScenario("ur5e_apriltag", &log);
+  const test::SynthLog& synth = *log;
   INFO(r.log_text);
   REQUIRE(r.stations.size() >= 8);
-  REQUIRE(!r.published.estimates.empty());
   const io::EstimateMessage& last = r.published.estimates.back();
   CHECK(last.status == io::EstimateStatus::kConverged);
   CHECK_THAT(last.X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
