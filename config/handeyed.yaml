@@ -54,12 +54,15 @@ daemon:
   status_rate_hz: 1.0       # status_t heartbeat (bus clock), also sent on every change
   save_every: 1             # stations between state writes (also on save, SIGTERM, SIGINT)
   log_level: info           # error, warning, info or debug; plain lines on stderr
+  # Inputs: the clock offset of the camera, stamps too far ahead of the bus clock (refused and
+  # counted), and how long an input may be silent while the other flows before status_t's
+  # note says so (a camera that stopped, a robot driver that died).
+  time_offset_s: 0.0        # camera clock minus robot clock is -this: added to image stamps
+  max_stamp_ahead_s: 5.0
+  input_timeout_s: 2.0
   # Station policy: a station is taken when the arm has been still for settle_s (stillness:
   # every joint within still_tolerance_rad, rad or m, of its value at t over t +- still_window_s)
   # and has moved at least min_rotation_deg or min_translation_m since the previous station.
-  time_offset_s: 0.0        # camera clock minus robot clock is -this: added to image stamps
-  max_stamp_ahead_s: 5.0    # a message stamped further ahead of the bus clock is refused, counted
-  input_timeout_s: 2.0      # images or joint states silent this long while the other flows: said in status_t.note
   still_window_s: 0.1
   still_tolerance_rad: 2.0e-4
   settle_s: 0.3
