@@ -50,6 +50,14 @@ int Run(const Arguments& args) {
     auto r = std::make_unique<io::LogReplayBus>(args.replay, ro);
     replay = r.get();
     bus = std::move(r);
+    // A file that is not a log replays as nothing; say so rather than end "initialising".
+    const io::LogReader& reader = replay->reader();
+    if (reader.size() == 0) log.Warning(args.replay + ": no LCM events in the file");
+    if (!reader.defects().empty()) {
+      log.Warning(args.replay + ": " + std::to_string(reader.defects().size()) +
+                  " stretch(es) of garbage or truncated data skipped (" +
+                  std::to_string(reader.size()) + " events read)");
+    }
   } else {
     if (!args.record.empty()) {
       throw Error(ErrorKind::kBadOption, "--record needs --replay (record a live run with lcm-logger)");
@@ -120,8 +128,10 @@ int RunHandeyed(int argc, char** argv) {
     return Run(args);
   } catch (const Error& e) {
     std::cerr << "handeyed: " << e.what() << "\n";
+    // What the command line or the files it names can fix: exit 2, as handeye's (an I/O error
+    // here is a log to replay or a state directory that cannot be opened at start).
     const bool bad_input = e.kind() == ErrorKind::kBadInput || e.kind() == ErrorKind::kBadOption ||
-                           e.kind() == ErrorKind::kKinematics;
+                           e.kind() == ErrorKind::kKinematics || e.kind() == ErrorKind::kIo;
     return bad_input ? kExitBadInput : kExitInternal;
   } catch (const std::invalid_argument& e) {
     std::cerr << "handeyed: " << e.what() << "\n";

@@ -5,7 +5,7 @@ namespace handeye::daemon {
 /// Exit statuses of handeyed.
 constexpr int kExitOk = 0;
 constexpr int kExitInternal = 1;  ///< an unexpected failure (a bug, the bus failing mid-run)
-constexpr int kExitBadInput = 2;  ///< the command line or the configuration is unusable
+constexpr int kExitBadInput = 2;  ///< the command line, the configuration or a file they name is unusable
 
 /// `handeyed --config FILE [--lcm-url URL] [--state-dir DIR] [--replay LOG] [--record OUT]`
 /// and `handeyed --version`: parses the arguments, loads the configuration (every problem at

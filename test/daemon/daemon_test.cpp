@@ -593,6 +593,23 @@ TEST_CASE("handeyed refuses a bad configuration with every problem and exit stat
   CHECK(test::Run(HANDEYED_BINARY, "").exit_code == 2);
 }
 
+TEST_CASE("a replayed file that is not an LCM log is said to be one, not replayed silently",
+          "[daemon]") {
+  TempDir dir("handeyed_notalog");
+  const std::string junk = dir.Write("junk.lcm", std::string(20000, 'x'));
+  const std::string config = std::string(HANDEYE_SOURCE_DIR) + "/config/handeyed.yaml";
+  const test::RunResult r = test::Run(HANDEYED_BINARY, "--config " + config + " --replay " + junk +
+                                                           " --state-dir " + dir.Path("s"));
+  INFO(r.output);
+  CHECK(r.exit_code == 0);
+  CHECK(r.output.find("junk.lcm: no LCM events in the file") != std::string::npos);
+  CHECK(r.output.find("junk.lcm: 1 stretch(es) of garbage or truncated data skipped") !=
+        std::string::npos);
+  CHECK(test::Run(HANDEYED_BINARY, "--config " + config + " --replay " + dir.Path("none.lcm") +
+                                       " --state-dir " + dir.Path("s"))
+            .exit_code == 2);
+}
+
 TEST_CASE("the documented default configuration is valid", "[daemon]") {
   const io::Scenario config = io::ReadScenarioFile(std::string(HANDEYE_SOURCE_DIR) + "/config/handeyed.yaml",
                                                    io::ScenarioUse::kConfiguration);
