@@ -214,14 +214,28 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
   return found.stations;
 }
 
-// The image files of --images: a directory (every file in it) or a glob pattern, sorted by
-// name.
+// Whether the file name ends in an image extension OpenCV reads (any case).
+bool IsImageFileName(const std::filesystem::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  for (const char* known : {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm"}) {
+    if (ext == known) return true;
+  }
+  return false;
+}
+
+// The image files of --images: a directory (its files with an image extension, so that a
+// README or the intrinsics beside them do not count) or a glob pattern (every match), sorted
+// by name.
 std::vector<std::string> ImageFiles(const std::string& pattern) {
   std::vector<std::string> files;
   std::error_code error;
   if (std::filesystem::is_directory(pattern, error)) {
     for (const auto& entry : std::filesystem::directory_iterator(pattern, error)) {
-      if (entry.is_regular_file()) files.push_back(entry.path().string());
+      if (entry.is_regular_file() && IsImageFileName(entry.path())) {
+        files.push_back(entry.path().string());
+      }
     }
   } else {
     glob_t found{};

@@ -135,6 +135,9 @@ TEST_CASE("calibrate --images: rendered views and robot poses, matched by index"
   const ImageSet set = WriteImageSet(dir, 10, false);
   // An image that cannot be read and one without the board: named, counted, left out.
   std::ofstream(dir.Path("images/view_200_broken.png")) << "not a png";
+  // Files beside the images that are not images are not counted.
+  std::ofstream(dir.Path("images/README.txt")) << "calibration run of 2026-12-17";
+  std::ofstream(dir.Path("images/camera.yaml")) << OpenCvYaml(Camera());
   const std::string yaml = dir.Write("camera.yaml", OpenCvYaml(Camera()));
   std::vector<io::StampedPose> robot = io::ReadPoseFile(set.robot, io::PoseFormat::kTum);
   robot.push_back(robot.back());
