@@ -10,6 +10,7 @@
 #include "handeye/io/pose_file.h"
 #include "handeye/robot/joint_pose_buffer.h"
 #include "handeye/vision/image_codec.h"
+#include "handeye/vision/apriltag_detector.h"
 #include "handeye/vision/target_detector.h"
 
 namespace handeye::app {
@@ -33,12 +34,32 @@ struct StampedImageEvent {
 LogStations StationsFromLog(const std::string& log_path, const io::Scenario& config,
                             const LogStationOptions& options) {
   options.Validate();
-  if (config.scene.chessboards.empty()) {
+  const bool chessboard = !config.scene.chessboards.empty();
+  const bool tag_board = !config.scene.apriltag_boards.empty();
+  if (chessboard == tag_board) {
     throw io::InputError({{config.path, 0,
-                           "scene.chessboards is empty: calibrating from a log needs the "
-                           "chessboard's geometry"}});
+                           chessboard ? "the scene has both chessboards and apriltag_boards: "
+                                        "calibrating from a log needs one target; remove one"
+                                      : "scene.chessboards and scene.apriltag_boards are empty: "
+                                        "calibrating from a log needs the target's geometry"}});
   }
-  const vision::ChessboardTarget& board = config.scene.chessboards.front().target;
+  // The target's pose in one image, or why there is none (an ambiguous single-tag pose is
+  // not used).
+  auto detect = [&config, chessboard](const vision::GrayImage& gray, Eigen::Isometry3d* T_cam_ref,
+                                      std::string* why) {
+    if (chessboard) {
+      const vision::TargetObservation o =
+          vision::DetectChessboard(gray, config.scene.chessboards.front().target, config.camera.model);
+      *T_cam_ref = o.T_cam_target;
+      *why = o.message;
+      return o.found;
+    }
+    const vision::AprilTagBoardObservation o = vision::DetectAprilTagBoard(
+        gray, config.scene.apriltag_boards.front().board, config.camera.model);
+    *T_cam_ref = o.T_cam_board;
+    *why = !o.found ? o.message : o.ambiguous ? "ambiguous single-tag pose" : std::string();
+    return o.found && !o.ambiguous;
+  };
   const robot::SerialChain chain = io::BuildChain(config.robot);
   io::LogReader reader(log_path);
   LogStations out;
@@ -152,11 +173,8 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
         why = error.what();
         continue;
       }
-      const vision::TargetObservation obs = vision::DetectChessboard(gray, board, config.camera.model);
-      if (!obs.found) {
-        why = obs.message;
-        continue;
-      }
+      Eigen::Isometry3d T_cam_ref;
+      if (!detect(gray, &T_cam_ref, &why)) continue;
       const robot::PoseAtResult pose = buffer.PoseAt(e.robot_utime);
       if (pose.status != robot::PoseStatus::kOk) {  // judged still, so joints are around it
         why = robot::ToString(pose.status);
@@ -165,14 +183,14 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
       core::Station station;
       station.utime = e.robot_utime;
       station.T_base_ee = pose.T_base_ee;
-      station.T_cam_ref = obs.T_cam_target;
+      station.T_cam_ref = T_cam_ref;
       out.stations.push_back(station);
       found = true;
     }
     if (!found) {
       ++out.target_not_found;
       warn(log_path + ": still period at utime " + std::to_string(images[middle].robot_utime) +
-           ": chessboard not found (" + why + ")");
+           ": target not found (" + why + ")");
     }
     begin = end;
   }

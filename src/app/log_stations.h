@@ -49,14 +49,14 @@ struct LogStations {
 };
 
 /// Replays the log, turns joint states into flange poses with the configured robot, finds
-/// the periods in which the arm is still, and in the middle image of each detects the first
-/// chessboard of config.scene to get T_cam_target (a warning when there are several: only the
-/// first defines the target frame). An image whose stillness cannot be judged (joint states
-/// missing around it) neither extends nor ends a still period. Channels, intrinsics and robot are taken
-/// from config (a scenario file or a daemon configuration with the same sections). Throws
-/// io::IoError when the log cannot be read, io::InputError naming config.path when it has no
-/// chessboard, std::invalid_argument when options.Validate() does; everything else is
-/// counted.
+/// the periods in which the arm is still, and in the middle image of each detects the target
+/// of config.scene (its first chessboard, a warning when there are several, or its first
+/// AprilTag board; a scene with both is refused) to get T_cam_target. An image whose
+/// stillness cannot be judged (joint states missing around it) neither extends nor ends a
+/// still period. Channels, intrinsics and robot are taken from config (a scenario file or a
+/// daemon configuration with the same sections). Throws io::IoError when the log cannot be
+/// read, io::InputError naming config.path when it has no target or targets of both kinds,
+/// std::invalid_argument when options.Validate() does; everything else is counted.
 LogStations StationsFromLog(const std::string& log_path, const io::Scenario& config,
                             const LogStationOptions& options);
 

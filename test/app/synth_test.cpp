@@ -391,6 +391,23 @@ TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]
   CHECK(cal2.X.isApprox(cal.X, 1e-12));
 }
 
+TEST_CASE("calibrate --log recovers X with an AprilTag board as the target", "[synth][calibrate]") {
+  TempDir dir("synth_calibrate_apriltag");
+  const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_apriltag.yaml";
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r =
+      Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+              " --output " + dir.Path("cal.json"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  const io::CalibrationReport truth =
+      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
+  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI <
+        kLogCalibRotTolDeg);
+  CHECK((truth.X.translation() - cal.X.translation()).norm() < kLogCalibTransTolM);
+}
+
 TEST_CASE("calibrate --log applies the time offset with the right sign", "[synth][calibrate]") {
   // The camera clock runs 0.3 s ahead of the robot's, close to the 0.4 s dwell: with the right
   // offset every image stamp lands in its rest; with the opposite sign most land in the moves,
