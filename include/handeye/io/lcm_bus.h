@@ -120,7 +120,7 @@ class LcmBus final : public Bus {
 /// by the exact regex, else `default_capacity`), dropping the oldest when full and counting
 /// it (Queue()). HandleOne() dispatches the oldest queued message of all queues on the calling
 /// thread, so handlers need no locking and a slow handler (a calibration) never makes LCM
-/// drop messages unseen. After warm-up nothing is allocated per message: each queue slot, and
+/// drop messages unseen. After warm-up the bus allocates nothing per message: each queue slot, and
 /// each subscription's dispatch buffer, keeps the storage of the largest message it held
 /// (the queues hold `capacity` times the largest message). Publish() may be called from the
 /// handler thread. Subscribe may be called at any time (LCM's handler list is locked).
