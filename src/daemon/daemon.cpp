@@ -124,14 +124,15 @@ void Daemon::Start() {
 void Daemon::OnJointState(const io::BusMessage& m) {
   ++counters_.joint_states_received;
   last_joint_state_utime_ = m.utime;
-  const io::DecodeResult<robot::JointState> js = io::DecodeJointState(m.data, m.size);
-  if (!js.ok()) {
+  if (joint_decoder_.Decode(m.data, m.size) != io::DecodeStatus::kOk) {
     ++counters_.rejected_decode;
-    log_->Repeated("undecodable joint states", m.channel + ": " + js.message, m.utime);
+    log_->Repeated("undecodable joint states", m.channel + ": " + joint_decoder_.message(),
+                   m.utime);
     return;
   }
-  if (StampTooFarAhead(js.value.utime, m, "joint states")) return;
-  if (taker_.AddJointState(js.value) != robot::JointRejection::kNone) {
+  const robot::JointState& js = joint_decoder_.value();
+  if (StampTooFarAhead(js.utime, m, "joint states")) return;
+  if (taker_.AddJointState(js) != robot::JointRejection::kNone) {
     ++counters_.rejected_invalid;
     log_->Repeated("invalid joint states", m.channel + ": " + taker_.LastJointRejection(), m.utime);
     return;

@@ -8,6 +8,7 @@
 
 #include "daemon_log.h"
 #include "handeye/io/lcm_bus.h"
+#include "handeye/io/lcm_messages.h"
 #include "handeye/io/lcm_outputs.h"
 #include "handeye/io/scenario_file.h"
 #include "handeye/pipeline/station_estimator.h"
@@ -84,6 +85,7 @@ class Daemon {
   bool paused_ = false;
   int64_t last_request_id_ = -1;
   int64_t last_status_utime_ = 0;
+  io::JointStateDecoder joint_decoder_;  // reused: joint states decode without allocating
   int64_t last_image_utime_ = -1;        // bus clock at the last image received; -1: none yet
   int64_t last_joint_state_utime_ = -1;  // the same for joint states
   bool status_sent_ = false;

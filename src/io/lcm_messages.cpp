@@ -265,20 +265,38 @@ std::vector<uint8_t> EncodeJointState(const robot::JointState& state) {
   return EncodeLcm(msg);
 }
 
-DecodeResult<robot::JointState> DecodeJointState(const uint8_t* data, size_t size) {
-  using Result = DecodeResult<robot::JointState>;
+struct JointStateDecoder::Wire {
   bot_core::joint_state_t msg;
+};
+
+JointStateDecoder::JointStateDecoder() : wire_(std::make_unique<Wire>()) {}
+JointStateDecoder::~JointStateDecoder() = default;
+
+DecodeStatus JointStateDecoder::Decode(const uint8_t* data, size_t size) {
+  message_.clear();
   std::string error;
-  if (!DecodeWire(data, size, ScanJointState, &msg, &error)) {
-    return Failure<robot::JointState>(DecodeStatus::kMalformed, "joint_state_t: " + error);
+  if (!DecodeWire(data, size, ScanJointState, &wire_->msg, &error)) {
+    message_ = "joint_state_t: " + error;
+    return DecodeStatus::kMalformed;
   }
-  Result result;
+  const bot_core::joint_state_t& msg = wire_->msg;
+  value_.utime = msg.utime;
+  value_.names.resize(msg.joint_name.size());
+  for (size_t i = 0; i < msg.joint_name.size(); ++i) value_.names[i].assign(msg.joint_name[i]);
+  value_.positions.assign(msg.joint_position.begin(), msg.joint_position.end());
+  value_.velocities.assign(msg.joint_velocity.begin(), msg.joint_velocity.end());
+  value_.efforts.assign(msg.joint_effort.begin(), msg.joint_effort.end());
+  return DecodeStatus::kOk;
+}
+
+DecodeResult<robot::JointState> DecodeJointState(const uint8_t* data, size_t size) {
+  JointStateDecoder decoder;
+  if (decoder.Decode(data, size) != DecodeStatus::kOk) {
+    return Failure<robot::JointState>(DecodeStatus::kMalformed, decoder.message());
+  }
+  DecodeResult<robot::JointState> result;
   result.status = DecodeStatus::kOk;
-  result.value.utime = msg.utime;
-  result.value.names = std::move(msg.joint_name);
-  result.value.positions.assign(msg.joint_position.begin(), msg.joint_position.end());
-  result.value.velocities.assign(msg.joint_velocity.begin(), msg.joint_velocity.end());
-  result.value.efforts.assign(msg.joint_effort.begin(), msg.joint_effort.end());
+  result.value = decoder.value();
   return result;
 }
 

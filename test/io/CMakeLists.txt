@@ -21,3 +21,9 @@ catch_discover_tests(handeye_io_tests TEST_PREFIX "io/" TEST_SPEC "~[udpm]")
 add_test(NAME io/udpm_in_netns
          COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/lcm_udpm_netns.sh $<TARGET_FILE:handeye_io_tests>)
 set_tests_properties(io/udpm_in_netns PROPERTIES SKIP_RETURN_CODE 77)
+
+# Allocation counts: a binary of its own, since it replaces the global operator new.
+add_executable(handeye_io_allocation_tests allocation_test.cpp)
+target_link_libraries(handeye_io_allocation_tests PRIVATE handeye_test_support handeye::io
+                                                          handeye::warnings)
+catch_discover_tests(handeye_io_allocation_tests TEST_PREFIX "io/")

@@ -2,6 +2,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,29 @@ std::vector<uint8_t> EncodeJointState(const robot::JointState& state);
 /// decoded (NaN positions, duplicate names are for the kinematics to reject); velocities and
 /// efforts always have one entry per joint.
 DecodeResult<robot::JointState> DecodeJointState(const uint8_t* data, size_t size);
+
+/// DecodeJointState with storage kept from one message to the next, for a stream of joint
+/// states: LCM's decoder resizes its vectors and assigns its strings in place, and the result
+/// is copied into vectors that keep their capacity, so once a message of the stream's size has
+/// been decoded nothing more is allocated (a failure's message is a new string). Same checks.
+class JointStateDecoder {
+ public:
+  JointStateDecoder();
+  ~JointStateDecoder();
+  JointStateDecoder(const JointStateDecoder&) = delete;
+  JointStateDecoder& operator=(const JointStateDecoder&) = delete;
+  /// kOk, or kMalformed with message() saying why; value() is valid after kOk until the next
+  /// call.
+  DecodeStatus Decode(const uint8_t* data, size_t size);
+  const robot::JointState& value() const { return value_; }
+  const std::string& message() const { return message_; }
+
+ private:
+  struct Wire;  // the generated bot_core type, kept inside io
+  std::unique_ptr<Wire> wire_;
+  robot::JointState value_;
+  std::string message_;
+};
 
 /// Why `image` cannot travel as an image_t, or "" when it can: width and height > 0, data
 /// non-empty, raw formats with row_stride >= width * channels and row_stride * height == size.
