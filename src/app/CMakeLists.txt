@@ -31,7 +31,7 @@ add_library(handeye_vision_module MODULE
 target_compile_definitions(handeye_vision_module PRIVATE HANDEYE_VERSION="${PROJECT_VERSION}")
 target_compile_features(handeye_vision_module PRIVATE cxx_std_17)
 target_link_libraries(handeye_vision_module PRIVATE handeye::core handeye::robot handeye::io
-                                                    handeye::vision opencv_core opencv_imgproc
+                                                    handeye::pipeline handeye::vision opencv_core opencv_imgproc
                                                     opencv_imgcodecs nlohmann_json::nlohmann_json
                                                     handeye::warnings)
 # The module exports its entry point; its own code is hidden.

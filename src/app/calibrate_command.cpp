@@ -638,15 +638,16 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
                   "the inverse: camera poses in the target or SfM world (T_target_cam)");
   cmd->add_option("--log", args->log,
                   "instead of pose files: an LCM log of joint_state_t and image_t (e.g. from "
-                  "`handeye synth`); stations are the still periods with the chessboard found");
+                  "`handeye synth`); stations are the still periods with the target found");
   cmd->add_option("--images", args->images,
-                  "instead of camera pose files: a folder or a glob pattern of images (sorted by "
-                  "name), with robot poses from --base-T-ee or --ee-T-base; the target found in "
-                  "each gives the camera pose");
+                  "instead of camera pose files: a folder (its image files) or a glob pattern of "
+                  "images, sorted by name, with robot poses from --base-T-ee or --ee-T-base; the "
+                  "target found in each gives the camera pose");
   cmd->add_option("--intrinsics", args->intrinsics,
                   "with --images: the camera, a ViSP camera XML or an OpenCV calibration YAML");
   cmd->add_option("--target", args->target,
-                  "with --images: chessboard:COLSxROWS:SQUARE_M (inner corners, metres)");
+                  "with --images: chessboard:COLSxROWS:SQUARE_M (inner corners, metres) or "
+                  "apriltag:36h11:SIZE_M[:ID] (one tag)");
   cmd->add_option("--match", args->match,
                   "with --images: index (the k-th image with the k-th robot pose) or stamp (the "
                   "first number in the file name, seconds, on the robot clock plus --time-offset)")

@@ -3,6 +3,7 @@
 #include "image_stations.h"
 
 #include <cmath>
+#include <memory>
 #include <regex>
 #include <string>
 #include <vector>
@@ -12,8 +13,8 @@
 
 #include "handeye/io/atomic_file.h"
 #include "handeye/io/pose_file.h"
-#include "handeye/vision/apriltag_detector.h"
-#include "handeye/vision/target_detector.h"
+#include "handeye/io/scenario_file.h"
+#include "handeye/pipeline/station_taker.h"
 
 namespace handeye::app {
 namespace {
@@ -131,6 +132,14 @@ std::vector<ImageDetection> DetectInImages(const std::vector<std::string>& paths
                                            const std::string& target_spec) {
   const TargetSpec target = ParseTargetSpec(target_spec);
   const vision::CameraModel camera = ReadIntrinsics(intrinsics_path);
+  // The daemon's front ends, with its default reprojection gate.
+  const double gate_px = io::DaemonSettings().max_reprojection_px;
+  std::unique_ptr<pipeline::FrontEnd> front_end;
+  if (target.chessboard) {
+    front_end = std::make_unique<pipeline::ChessboardFrontEnd>(*target.chessboard, camera, gate_px);
+  } else {
+    front_end = std::make_unique<pipeline::AprilTagFrontEnd>(*target.apriltag, camera, gate_px);
+  }
   std::vector<ImageDetection> out;
   for (const std::string& path : paths) {
     ImageDetection d;
@@ -138,11 +147,7 @@ std::vector<ImageDetection> DetectInImages(const std::vector<std::string>& paths
     const cv::Mat image = cv::imread(path, cv::IMREAD_GRAYSCALE);
     if (image.empty()) {
       d.reason = "cannot be read as an image";
-    } else if (image.cols != camera.width || image.rows != camera.height) {
-      d.reason = std::to_string(image.cols) + "x" + std::to_string(image.rows) +
-                 ", the intrinsics are for " + std::to_string(camera.width) + "x" +
-                 std::to_string(camera.height);
-    } else {
+    } else {  // the front end refuses an image of another size than the camera's
       vision::GrayImage gray;
       gray.width = image.cols;
       gray.height = image.rows;
@@ -151,24 +156,11 @@ std::vector<ImageDetection> DetectInImages(const std::vector<std::string>& paths
         const uint8_t* row = image.ptr<uint8_t>(y);
         std::copy(row, row + image.cols, gray.pixels.begin() + static_cast<long>(y) * image.cols);
       }
-      if (target.chessboard) {
-        const vision::TargetObservation o = vision::DetectChessboard(gray, *target.chessboard, camera);
-        d.found = o.found;
-        d.reason = o.message;
-        d.T_cam_target = o.T_cam_target;
-        d.reprojection_rms_px = o.reprojection_rms_px;
-      } else {
-        const vision::AprilTagBoardObservation o =
-            vision::DetectAprilTagBoard(gray, *target.apriltag, camera);
-        // A single tag can show two planar poses that fit alike: such a pose is not used.
-        d.found = o.found && !o.ambiguous;
-        d.reason = !o.found ? o.message
-                   : o.ambiguous ? "the tag's pose is ambiguous (its two planar solutions fit "
-                                   "alike: view it more obliquely or closer)"
-                                 : std::string();
-        d.T_cam_target = o.T_cam_board;
-        d.reprojection_rms_px = o.reprojection_rms_px;
-      }
+      const pipeline::FrontEndObservation o = front_end->Observe(gray);
+      d.found = o.found;
+      d.reason = o.message;
+      d.T_cam_target = o.T_cam_ref;
+      d.reprojection_rms_px = o.reprojection_rms_px;
     }
     out.push_back(std::move(d));
   }

@@ -122,10 +122,11 @@ struct ImageDetection {
   double reprojection_rms_px = 0.0;
 };
 
-/// Reads every image (any format OpenCV reads, converted to grey) and detects the target with
-/// the camera of `intrinsics_path`, in the order given. An image that cannot be read, has
-/// another size than the camera's or shows no usable target is reported with the reason, not
-/// thrown. Throws io::InputError for the intrinsics, std::invalid_argument for the spec.
+/// Reads every image (any format OpenCV reads, converted to grey) and observes the target with
+/// the daemon's front end for it (pipeline::ChessboardFrontEnd or AprilTagFrontEnd, the
+/// default reprojection gate) and the camera of `intrinsics_path`, in the order given. An
+/// image that cannot be read, has another size than the camera's or shows no usable target is
+/// reported with the reason, not thrown. Throws io::InputError for the intrinsics, std::invalid_argument for the spec.
 std::vector<ImageDetection> DetectInImages(const std::vector<std::string>& paths,
                                            const std::string& intrinsics_path,
                                            const std::string& target_spec);

@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -10,8 +12,7 @@
 #include "handeye/io/pose_file.h"
 #include "handeye/robot/joint_pose_buffer.h"
 #include "handeye/vision/image_codec.h"
-#include "handeye/vision/apriltag_detector.h"
-#include "handeye/vision/target_detector.h"
+#include "handeye/pipeline/station_taker.h"
 
 namespace handeye::app {
 namespace {
@@ -34,32 +35,16 @@ struct StampedImageEvent {
 LogStations StationsFromLog(const std::string& log_path, const io::Scenario& config,
                             const LogStationOptions& options) {
   options.Validate();
-  const bool chessboard = !config.scene.chessboards.empty();
-  const bool tag_board = !config.scene.apriltag_boards.empty();
-  if (chessboard == tag_board) {
-    throw io::InputError({{config.path, 0,
-                           chessboard ? "the scene has both chessboards and apriltag_boards: "
-                                        "calibrating from a log needs one target; remove one"
-                                      : "scene.chessboards and scene.apriltag_boards are empty: "
-                                        "calibrating from a log needs the target's geometry"}});
+  // The daemon's front end for the configuration's target (gate included).
+  std::unique_ptr<pipeline::FrontEnd> front_end;
+  try {
+    front_end = pipeline::MakeTargetFrontEnd(config);
+  } catch (const std::invalid_argument& e) {
+    std::string why = e.what();
+    const std::string prefix = config.path + ": ";
+    if (why.rfind(prefix, 0) == 0) why.erase(0, prefix.size());
+    throw io::InputError({{config.path, 0, why}});
   }
-  // The target's pose in one image, or why there is none (an ambiguous single-tag pose is
-  // not used).
-  auto detect = [&config, chessboard](const vision::GrayImage& gray, Eigen::Isometry3d* T_cam_ref,
-                                      std::string* why) {
-    if (chessboard) {
-      const vision::TargetObservation o =
-          vision::DetectChessboard(gray, config.scene.chessboards.front().target, config.camera.model);
-      *T_cam_ref = o.T_cam_target;
-      *why = o.message;
-      return o.found;
-    }
-    const vision::AprilTagBoardObservation o = vision::DetectAprilTagBoard(
-        gray, config.scene.apriltag_boards.front().board, config.camera.model);
-    *T_cam_ref = o.T_cam_board;
-    *why = !o.found ? o.message : o.ambiguous ? "ambiguous single-tag pose" : std::string();
-    return o.found && !o.ambiguous;
-  };
   const robot::SerialChain chain = io::BuildChain(config.robot);
   io::LogReader reader(log_path);
   LogStations out;
@@ -173,8 +158,11 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
         why = error.what();
         continue;
       }
-      Eigen::Isometry3d T_cam_ref;
-      if (!detect(gray, &T_cam_ref, &why)) continue;
+      const pipeline::FrontEndObservation obs = front_end->Observe(gray);
+      if (!obs.found) {
+        why = obs.message;
+        continue;
+      }
       const robot::PoseAtResult pose = buffer.PoseAt(e.robot_utime);
       if (pose.status != robot::PoseStatus::kOk) {  // judged still, so joints are around it
         why = robot::ToString(pose.status);
@@ -183,7 +171,7 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
       core::Station station;
       station.utime = e.robot_utime;
       station.T_base_ee = pose.T_base_ee;
-      station.T_cam_ref = T_cam_ref;
+      station.T_cam_ref = obs.T_cam_ref;
       out.stations.push_back(station);
       found = true;
     }

@@ -46,32 +46,6 @@ pipeline::EstimatorPolicy MakeEstimatorPolicy(const io::DaemonSettings& d) {
   return p;
 }
 
-// The target of the configuration's scene: its first chessboard or its first AprilTag board.
-// A scene with both is refused rather than guessed: the target frame ref would silently
-// depend on a rule the user may not know.
-std::unique_ptr<pipeline::FrontEnd> MakeFrontEnd(const io::Scenario& config) {
-  const bool chessboard = !config.scene.chessboards.empty();
-  const bool board = !config.scene.apriltag_boards.empty();
-  if (chessboard && board) {
-    throw std::invalid_argument(config.path +
-                                ": the scene has both chessboards and apriltag_boards: target "
-                                "mode needs one target; remove one of them");
-  }
-  if (board) {
-    return std::make_unique<pipeline::AprilTagFrontEnd>(
-        config.scene.apriltag_boards.front().board, config.camera.model,
-        config.daemon.max_reprojection_px);
-  }
-  if (!chessboard) {
-    throw std::invalid_argument(config.path +
-                                ": scene.chessboards and scene.apriltag_boards are empty: target "
-                                "mode needs the geometry of a chessboard or an AprilTag board");
-  }
-  return std::make_unique<pipeline::ChessboardFrontEnd>(config.scene.chessboards.front().target,
-                                                        config.camera.model,
-                                                        config.daemon.max_reprojection_px);
-}
-
 }  // namespace
 
 Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, Log* log)
@@ -79,7 +53,8 @@ Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, 
       bus_(bus),
       state_dir_(std::move(state_dir)),
       log_(log),
-      taker_(io::BuildChain(config.robot), MakeFrontEnd(config), MakeStationPolicy(config.daemon)),
+      taker_(io::BuildChain(config.robot), pipeline::MakeTargetFrontEnd(config),
+             MakeStationPolicy(config.daemon)),
       estimator_(config.setup, MakeEstimatorPolicy(config.daemon)) {}
 
 void Daemon::LoadState() {

@@ -92,6 +92,29 @@ FrontEndObservation AprilTagFrontEnd::Observe(const vision::GrayImage& image) {
   return Gated(obs.T_cam_board, obs.reprojection_rms_px, max_reprojection_rms_px_);
 }
 
+std::unique_ptr<FrontEnd> MakeTargetFrontEnd(const io::Scenario& config) {
+  const bool chessboard = !config.scene.chessboards.empty();
+  const bool board = !config.scene.apriltag_boards.empty();
+  if (chessboard && board) {
+    throw std::invalid_argument(config.path +
+                                ": the scene has both chessboards and apriltag_boards: target "
+                                "mode needs one target; remove one of them");
+  }
+  if (board) {
+    return std::make_unique<AprilTagFrontEnd>(config.scene.apriltag_boards.front().board,
+                                              config.camera.model,
+                                              config.daemon.max_reprojection_px);
+  }
+  if (!chessboard) {
+    throw std::invalid_argument(config.path +
+                                ": scene.chessboards and scene.apriltag_boards are empty: target "
+                                "mode needs the geometry of a chessboard or an AprilTag board");
+  }
+  return std::make_unique<ChessboardFrontEnd>(config.scene.chessboards.front().target,
+                                              config.camera.model,
+                                              config.daemon.max_reprojection_px);
+}
+
 void StationPolicy::Validate() const {
   auto fail = [](const std::string& what) { throw std::invalid_argument(what); };
   if (still_window_us <= 0) fail("still_window_us must be positive");

@@ -11,6 +11,7 @@
 #include <Eigen/Geometry>
 
 #include "handeye/core/motion.h"
+#include "handeye/io/scenario_file.h"
 #include "handeye/robot/joint_pose_buffer.h"
 #include "handeye/robot/joint_state.h"
 #include "handeye/robot/kinematics.h"
@@ -73,6 +74,13 @@ class AprilTagFrontEnd final : public FrontEnd {
   vision::CameraModel camera_;
   double max_reprojection_rms_px_;
 };
+
+/// The front end of a configuration's target: its first chessboard, or its first AprilTag board
+/// when it has no chessboard, with the camera and the daemon section's max_reprojection_px.
+/// The one place that choice is made (handeyed, calibrate --log). Throws std::invalid_argument
+/// naming config.path when the scene has neither target, or both (the target frame would
+/// depend on a rule the user may not know).
+std::unique_ptr<FrontEnd> MakeTargetFrontEnd(const io::Scenario& config);
 
 /// When a station is taken from the streams. Times in microseconds on the robot clock.
 struct StationPolicy {
