@@ -163,8 +163,11 @@ bool InvertSpd(const Matrix6d& S, Matrix6d* inverse) {
 //   H -> (R_H Exp(h), t_H + h_t):   E -> E Exp(R_m^T R_X^T h),
 //                                   t_C -> t_C + R_X^T [u]x h - R_X^T R_H^T h_t
 //   C_meas -> (R_m Exp(n), t_m + n_t): E -> E Exp(n),      r_t -> r_t + scale n_t
+//
+// With var null only the residual and its Jacobians in X, Z and the scale are formed (the
+// covariance and the Jacobians in the measurements are left as they were).
 void LinearizeStation(const StationData& d, const Eigen::Isometry3d& X,
-                      const Eigen::Isometry3d& Z, double scale, const NoiseVariances& var,
+                      const Eigen::Isometry3d& Z, double scale, const NoiseVariances* var,
                       StationResidual* out) {
   Prediction p;
   Predict(d, X, Z, scale, &p);
@@ -186,6 +189,7 @@ void LinearizeStation(const StationData& d, const Eigen::Isometry3d& X,
 
   out->J_scale.head<3>().setZero();
   out->J_scale.tail<3>() = d.t_m;
+  if (var == nullptr) return;
 
   Matrix6d J_H;
   J_H.block<3, 3>(0, 0) = Jri * d.R_m.transpose() * R_Xt;
@@ -200,7 +204,7 @@ void LinearizeStation(const StationData& d, const Eigen::Isometry3d& X,
 
   CovarianceParts parts;
   StationCovarianceParts(*out, &parts);
-  out->covariance = Combine(parts, var);
+  out->covariance = Combine(parts, *var);
 }
 
 // Robust loss rho(s) on the squared whitened norm s and its derivative (the IRLS weight).
@@ -252,16 +256,29 @@ class Problem {
     return d.scale_index < 0 ? 1.0 : scales[static_cast<size_t>(d.scale_index)];
   }
 
-  // Linearises at (X, Z, scales): per-station information matrices W_i and robust weights,
-  // the normal matrix and the gradient. Returns the cost, or NaN when a station covariance
-  // is not positive definite.
+  // How Linearize treats the per-station information matrices W_i.
+  enum class Weights {
+    kRefresh,  // evaluate the station covariances at the new point and invert them
+    kKeep,     // keep those of the last refresh: one fixed cost function while LM iterates
+  };
+
+  // Linearises at (X, Z, scales): the information matrices (per `weights`), the robust
+  // weights, the normal matrix and the gradient. Returns the cost, or NaN when a station
+  // covariance is not positive definite.
+  //
+  // The covariances depend on the point only through the lever arms of the noise (the
+  // Jacobians in the measurements), which a step of the refinement hardly moves; holding them
+  // within a round of minimisation keeps the cost that Levenberg-Marquardt compares steps on
+  // the same function, and saves their inversion at every step. Each round starts with a
+  // refresh, and the final linearisation is one, so the fixed point is that of covariances
+  // evaluated at the solution.
   //
   // With s_i = r_i^T W_i r_i the cost sum rho(s_i) has gradient 2 sum rho' J^T W r; the
   // normal matrix keeps only the IRLS part sum rho' J^T W J. The rank-one rho'' terms of the
   // exact Hessian would speed up convergence near the optimum but make the first steps from
   // a far seed overshoot (rho'' < 0 in the tails), as Ceres also avoids.
   double Linearize(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
-                   const std::vector<double>& scales) {
+                   const std::vector<double>& scales, Weights weights) {
     normal_.setZero();
     gradient_.setZero();
     normal_pose_.setZero();
@@ -269,8 +286,12 @@ class Problem {
     StationResidual sr;
     for (size_t i = 0; i < data_.size(); ++i) {
       const StationData& d = data_[i];
-      LinearizeStation(d, X, Z, Scale(scales, d), var_, &sr);
-      if (!InvertSpd(sr.covariance, &information_[i])) return std::nan("");
+      if (weights == Weights::kRefresh) {
+        LinearizeStation(d, X, Z, Scale(scales, d), &var_, &sr);
+        if (!InvertSpd(sr.covariance, &information_[i])) return std::nan("");
+      } else {
+        LinearizeStation(d, X, Z, Scale(scales, d), nullptr, &sr);
+      }
       const double s = sr.residual.dot(information_[i] * sr.residual);
       const double w = loss_.Weight(s);
       squared_norms_[i] = s;
@@ -440,7 +461,7 @@ std::vector<ResidualSample> SampleResiduals(const Problem& problem, const Eigen:
   StationResidual sr;
   for (size_t i = 0; i < samples.size(); ++i) {
     const StationData& d = problem.data()[i];
-    LinearizeStation(d, X, Z, problem.Scale(scales, d), problem.noise(), &sr);
+    LinearizeStation(d, X, Z, problem.Scale(scales, d), &problem.noise(), &sr);
     ResidualSample& s = samples[i];
     s.r = sr.residual;
     StationCovarianceParts(sr, &s.parts);
@@ -489,7 +510,7 @@ NoiseVariances InitialNoise(const std::vector<ResidualSample>& samples, const No
 // The levels of rotation and translation noise carry no prior. Unit-free throughout.
 constexpr double kRatioPriorInformation = 1.0;
 constexpr int kMaxNoiseScoringIterations = 50;
-constexpr double kNoiseTolerance = 1e-5;
+constexpr double kNoiseTolerance = 1e-3;
 
 // Variance components of S_i = sum_k var_k P_ik by restricted maximum likelihood (REML),
 // Fisher scoring in eta = log(var) with the residuals held fixed. The score is
@@ -637,6 +658,7 @@ void RefinementOptions::Validate() const {
   auto finite = [](double v) { return std::isfinite(v); };
   require(finite(loss_scale) && loss_scale > 0.0, "loss_scale", loss_scale, "must be > 0");
   require(max_iterations >= 1, "max_iterations", max_iterations, "must be >= 1");
+  require(max_noise_rounds >= 1, "max_noise_rounds", max_noise_rounds, "must be >= 1");
   require(finite(tolerance) && tolerance > 0.0, "tolerance", tolerance, "must be > 0");
   auto require_noise = [&](const PoseNoise& n, const std::string& name) {
     const auto field = [&name](const char* f) { return name + "." + f; };
@@ -666,7 +688,8 @@ StationResidual EvaluateStationResidual(const Station& station, Setup setup,
                                         const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
                                         double scale, const PoseNoise& noise) {
   StationResidual out;
-  LinearizeStation(MakeStationData(station, setup), X, Z, scale, Variances(noise), &out);
+  const NoiseVariances var = Variances(noise);
+  LinearizeStation(MakeStationData(station, setup), X, Z, scale, &var, &out);
   return out;
 }
 
@@ -749,7 +772,7 @@ struct MinimizeOutcome {
 // length unit.
 MinimizeOutcome Minimize(Problem* problem, const RefinementOptions& options, Estimate* estimate) {
   MinimizeOutcome out;
-  double cost = problem->Linearize(estimate->X, estimate->Z, estimate->scales);
+  double cost = problem->Linearize(estimate->X, estimate->Z, estimate->scales, Problem::Weights::kRefresh);
   if (!std::isfinite(cost)) {
     out.message = "the station covariance is not positive definite";
     return out;
@@ -785,11 +808,7 @@ MinimizeOutcome Minimize(Problem* problem, const RefinementOptions& options, Est
       nu = 2.0;
       *estimate = trial;
       const bool small = decrease <= options.tolerance * cost && step_norm <= options.tolerance;
-      cost = problem->Linearize(estimate->X, estimate->Z, estimate->scales);
-      if (!std::isfinite(cost)) {
-        out.message = "a station covariance became not positive definite";
-        return out;
-      }
+      cost = problem->Linearize(estimate->X, estimate->Z, estimate->scales, Problem::Weights::kKeep);
       out.converged = small;
     } else {
       // No decrease: either the step is already below the tolerance or no step decreases
@@ -804,10 +823,11 @@ MinimizeOutcome Minimize(Problem* problem, const RefinementOptions& options, Est
   return out;
 }
 
-// Rounds of minimisation and noise estimation: each round re-weights the stations by the
-// noise the previous round's residuals imply, until the variances settle.
-constexpr int kMaxNoiseRounds = 8;
-constexpr double kNoiseRoundTolerance = 1e-4;  // largest relative change of a variance
+// Rounds of minimisation and noise estimation (RefinementOptions::max_noise_rounds): each
+// round re-weights the stations by the noise the previous round's residuals imply, until the
+// variances settle to this largest relative change, a small fraction of their own
+// uncertainty (sqrt(2 / dof), 8 % at 300 stations).
+constexpr double kNoiseRoundTolerance = 1e-2;
 
 double LargestRelativeChange(const NoiseVariances& a, const NoiseVariances& b) {
   double largest = 0.0;
@@ -858,7 +878,7 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
                          : InitialNoise(SampleResiduals(problem, estimate.X, estimate.Z, estimate.scales),
                                         prior));
   }
-  result.initial_cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales);
+  result.initial_cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
   if (!std::isfinite(result.initial_cost)) {
     return Fail(result, "the station covariance is not positive definite at the seed");
   }
@@ -870,7 +890,7 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
 
   MinimizeOutcome outcome;
   NoiseVariances noise_uncertainty{};  // variance of each estimated log-variance
-  for (int round = 0; round < kMaxNoiseRounds; ++round) {
+  for (int round = 0; round < options.max_noise_rounds; ++round) {
     RefinementOptions budget = options;  // max_iterations counts over all rounds
     budget.max_iterations = options.max_iterations - outcome.iterations;
     if (budget.max_iterations <= 0) break;
@@ -890,7 +910,7 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
     if (settled) break;
   }
   // Linearised at the final noise, for the covariance and the statistics.
-  outcome.cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales);
+  outcome.cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
 
   result.X = estimate.X;
   result.Z = estimate.Z;
@@ -916,7 +936,7 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
     NoiseVariances inflated = problem.noise();
     for (size_t k = 0; k < inflated.size(); ++k) inflated[k] *= 1.0 + noise_uncertainty[k];
     problem.SetNoise(inflated);
-    problem.Linearize(estimate.X, estimate.Z, estimate.scales);
+    problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
     covariance_dof = 0;
   }
   if (!XCovariance(problem, covariance_dof, &result.covariance)) {

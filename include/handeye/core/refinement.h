@@ -42,9 +42,12 @@ struct RefinementOptions {
   bool estimate_noise = true;
   /// Levenberg-Marquardt iterations in all, over the rounds of noise estimation.
   int max_iterations = 100;
+  /// With estimate_noise: rounds of minimisation, each followed by a noise estimate from its
+  /// residuals, until the variances settle (1 % relative change) or this many rounds ran.
+  int max_noise_rounds = 8;
   /// Stops when the relative cost decrease and the step, each parameter measured in the
   /// square root of its normal-matrix diagonal (so free of units), fall below this.
-  double tolerance = 1e-7;
+  double tolerance = 1e-4;
   PoseNoise noise;
   /// With estimate_noise: where the estimation starts, instead of `noise` rescaled to the
   /// residuals at the seed; a previous fit's estimate on nearly the same stations saves
