@@ -185,7 +185,15 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
       X0 = seed.X;
       scales0 = seed.scales;
     }
-    if (screen) ro.loss = round == 0 ? RefinementOptions::Loss::kCauchy : RefinementOptions::Loss::kNone;
+    if (screen && round == 0) {
+      // The robust fit only decides which stations the test keeps, and its noise estimate
+      // only scales that test; the plain refit that follows settles both, and re-admits a
+      // station rejected on a rough scale. One round of noise estimation suffices here.
+      ro.loss = RefinementOptions::Loss::kCauchy;
+      ro.max_noise_rounds = 1;
+    } else if (screen) {
+      ro.loss = RefinementOptions::Loss::kNone;
+    }
     const RefinementResult fit = RefineHandEye(Subset(stations, out.used), setup, X0, scales0, ro);
     if (!fit.usable()) {
       notes->push_back("refinement failed: " + fit.message);
