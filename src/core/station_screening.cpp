@@ -21,6 +21,12 @@ constexpr double kChi3Median = 1.5382;
 // Relative level below which residuals are rounding, not noise.
 constexpr double kRoundingFloor = 1e-9;
 
+// Hypotheses are scored by the medians of their residuals over at most this many stations,
+// spread evenly over the set: a median of 64 locates the bulk as well as one of thousands
+// (a breakdown point of one half either way), and scoring stays independent of N. The chosen
+// hypothesis is then evaluated on every station.
+constexpr size_t kScoringStations = 64;
+
 double Median(std::vector<double> values) {
   values.erase(std::remove_if(values.begin(), values.end(), [](double v) { return !std::isfinite(v); }),
                values.end());
@@ -51,7 +57,12 @@ bool SolveTriplet(const std::vector<Station>& stations, Setup setup, const Solve
       }
     }
   }
-  const HandEyeSolution sol = SolveHandEye(acc, solver);
+  // A hypothesis only has to tell the bulk from the outliers, and the refinement that follows
+  // starts from the full linear solution: the two-step solution of the triplet suffices,
+  // without the joint solution's iterations on SO(3).
+  SolverOptions two_step = solver;
+  two_step.method = LinearMethod::kTwoStep;
+  const HandEyeSolution sol = SolveHandEye(acc, two_step);
   if (!sol.usable() || !sol.observability.rotation) return false;
   h->X = sol.X;
   h->segment = stations[static_cast<size_t>(idx[0])].segment;
@@ -195,11 +206,14 @@ ConsensusResult FindConsensus(const std::vector<Station>& stations, Setup setup,
   std::vector<double> median_trans;
   std::vector<double> rot;
   std::vector<double> trans;
+  std::vector<Station> scoring;
+  const size_t step = (n + kScoringStations - 1) / kScoringStations;
+  for (size_t i = 0; i < n; i += step) scoring.push_back(stations[i]);
   for (const std::array<int, 3>& t : Triplets(stations, options.max_hypotheses, options.seed)) {
     Hypothesis h;
     const int idx[3] = {t[0], t[1], t[2]};
     if (!SolveTriplet(stations, setup, solver, idx, &h)) continue;
-    StationResiduals(stations, setup, solver.known_scale, h, &rot, &trans);
+    StationResiduals(scoring, setup, solver.known_scale, h, &rot, &trans);
     const double mr = Median(rot);
     const double mt = Median(trans);
     if (!std::isfinite(mr)) continue;

@@ -62,10 +62,11 @@ struct ConsensusResult {
 };
 
 /// Consensus over stations by least median of squares on minimal samples: hypotheses X from
-/// station triplets (the linear solver on their three pairs; partial solutions of Table 1
-/// are usable, since what they leave free is absorbed by Z), each scored on every station by
-/// the medians of its rotation and translation residuals, each median divided by the
-/// smallest over the hypotheses so that the score has no unit. Deterministic in
+/// station triplets (the two-step linear solution of their three pairs; partial solutions
+/// of Table 1 are usable, since what they leave free is absorbed by Z), each scored by the
+/// medians of its rotation and translation residuals over at most 64 stations spread evenly
+/// over the set, each median divided by the smallest over the hypotheses so that the score
+/// has no unit; the best is evaluated on every station. Deterministic in
 /// options.seed. Needs at least three stations; fails (ok false) when no triplet gives a
 /// usable hypothesis.
 ConsensusResult FindConsensus(const std::vector<Station>& stations, Setup setup,
