@@ -130,6 +130,7 @@ bool IsSkipped(std::string_view trimmed) { return trimmed.empty() || trimmed.fro
 
 std::vector<std::string_view> SplitFields(std::string_view line, PoseFormat format) {
   std::vector<std::string_view> fields;
+  fields.reserve(kTextFields);
   if (format == PoseFormat::kCsv) {
     size_t start = 0;
     while (true) {
@@ -140,13 +141,15 @@ std::vector<std::string_view> SplitFields(std::string_view line, PoseFormat form
     }
     return fields;
   }
-  size_t start = line.find_first_not_of(" \t");
-  while (start != std::string_view::npos) {
-    const size_t end = line.find_first_of(" \t", start);
-    fields.push_back(line.substr(start, end - start));
-    start = end == std::string_view::npos ? end : line.find_first_not_of(" \t", end);
+  const auto blank = [](char c) { return c == ' ' || c == '\t'; };
+  size_t i = 0;
+  while (true) {
+    while (i < line.size() && blank(line[i])) ++i;
+    if (i == line.size()) return fields;
+    const size_t start = i;
+    while (i < line.size() && !blank(line[i])) ++i;
+    fields.push_back(line.substr(start, i - start));
   }
-  return fields;
 }
 
 std::string FormatNumber(double value) {
@@ -159,12 +162,12 @@ std::string FormatNumber(double value) {
 // Why a finite value is refused as absurd, or nullopt when it is not. `text` is the value as
 // written. Translations have the documented bound; any other value only has to keep its
 // square finite, since the solvers sum squares of everything.
-std::optional<std::string> AbsurdValue(double value, bool translation, const std::string& text) {
+std::optional<std::string> AbsurdValue(double value, bool translation, std::string_view text) {
   if (translation && std::abs(value) > kMaxAbsTranslation) {
-    return "'" + text + "' is beyond the bound of 1e10 on a translation component";
+    return "'" + std::string(text) + "' is beyond the bound of 1e10 on a translation component";
   }
   if (!std::isfinite(value * value)) {
-    return "'" + text + "' is too large (its square overflows a double)";
+    return "'" + std::string(text) + "' is too large (its square overflows a double)";
   }
   return std::nullopt;
 }
@@ -244,16 +247,16 @@ struct TextPose {
 // refused, or nullopt.
 std::optional<std::string> FieldProblem(int k, std::string_view text, double* value,
                                         int64_t* utime) {
-  const std::string field(text);
-  if (!ParseDouble(text, value)) return "cannot parse '" + field + "' as a number";
-  if (!std::isfinite(*value)) return "'" + field + "' is not a finite number";
-  if (k != kStampField) return AbsurdValue(*value, k < kFirstQuaternionField, field);
+  const auto quoted = [text] { return "'" + std::string(text) + "'"; };
+  if (!ParseDouble(text, value)) return "cannot parse " + quoted() + " as a number";
+  if (!std::isfinite(*value)) return quoted() + " is not a finite number";
+  if (k != kStampField) return AbsurdValue(*value, k < kFirstQuaternionField, text);
   switch (ParseStampUtime(text, utime)) {
     case StampParse::kOk: return std::nullopt;
-    case StampParse::kSyntax: return "cannot parse '" + field + "' as a number";
+    case StampParse::kSyntax: return "cannot parse " + quoted() + " as a number";
     case StampParse::kOutOfRange: break;
   }
-  return "'" + field + "' s is out of range (beyond 2^62 us, about 146,000 years, from 0)";
+  return quoted() + " s is out of range (beyond 2^62 us, about 146,000 years, from 0)";
 }
 
 // Parses one data line; adds its problems and returns nullopt when it has any.
