@@ -510,7 +510,7 @@ NoiseVariances InitialNoise(const std::vector<ResidualSample>& samples, const No
 // The levels of rotation and translation noise carry no prior. Unit-free throughout.
 constexpr double kRatioPriorInformation = 1.0;
 constexpr int kMaxNoiseScoringIterations = 50;
-constexpr double kNoiseTolerance = 1e-3;
+constexpr double kNoiseTolerance = 1e-2;  // a step of 1 % in a variance; the next would be ~20x smaller
 
 // Variance components of S_i = sum_k var_k P_ik by restricted maximum likelihood (REML),
 // Fisher scoring in eta = log(var) with the residuals held fixed. The score is
@@ -767,16 +767,12 @@ struct MinimizeOutcome {
 };
 
 // Levenberg-Marquardt with Nielsen's damping update from *estimate, under the problem's
-// current noise. The step is measured in units of each parameter's own scale (the square
-// root of its normal-matrix diagonal), so that the stopping rule does not depend on the
-// length unit.
-MinimizeOutcome Minimize(Problem* problem, const RefinementOptions& options, Estimate* estimate) {
+// current noise; the problem is linearised there (weights refreshed), with cost `cost`. The
+// step is measured in units of each parameter's own scale (the square root of its
+// normal-matrix diagonal), so that the stopping rule does not depend on the length unit.
+MinimizeOutcome Minimize(Problem* problem, const RefinementOptions& options, double cost,
+                         Estimate* estimate) {
   MinimizeOutcome out;
-  double cost = problem->Linearize(estimate->X, estimate->Z, estimate->scales, Problem::Weights::kRefresh);
-  if (!std::isfinite(cost)) {
-    out.message = "the station covariance is not positive definite";
-    return out;
-  }
   Estimate trial = *estimate;
   double lambda = kInitialDamping;
   double nu = 2.0;
@@ -890,11 +886,12 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
 
   MinimizeOutcome outcome;
   NoiseVariances noise_uncertainty{};  // variance of each estimated log-variance
+  double round_cost = result.initial_cost;
   for (int round = 0; round < options.max_noise_rounds; ++round) {
     RefinementOptions budget = options;  // max_iterations counts over all rounds
     budget.max_iterations = options.max_iterations - outcome.iterations;
     if (budget.max_iterations <= 0) break;
-    const MinimizeOutcome step = Minimize(&problem, budget, &estimate);
+    const MinimizeOutcome step = Minimize(&problem, budget, round_cost, &estimate);
     if (!step.ok) return Fail(result, step.message);
     outcome.iterations += step.iterations;
     outcome.converged = step.converged;
@@ -907,7 +904,11 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
                       &noise_uncertainty);
     const bool settled = LargestRelativeChange(problem.noise(), next) < kNoiseRoundTolerance;
     problem.SetNoise(next);
-    if (settled) break;
+    if (settled || round + 1 == options.max_noise_rounds) break;
+    round_cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
+    if (!std::isfinite(round_cost)) {
+      return Fail(result, "a station covariance is not positive definite at the new noise");
+    }
   }
   // Linearised at the final noise, for the covariance and the statistics.
   outcome.cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
