@@ -46,9 +46,12 @@ function(handeye_module name)
     add_library(handeye_${name} STATIC ${ARG_SOURCES})
   else()
     add_library(handeye_${name} SHARED ${ARG_SOURCES})
+    # One directory for the SDK's libraries in the build tree, so that the executables there
+    # have one run path to search (each entry costs the loader a probe per library).
     set_target_properties(handeye_${name} PROPERTIES
       VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}
-      DEFINE_SYMBOL "" INSTALL_RPATH "$ORIGIN")
+      DEFINE_SYMBOL "" INSTALL_RPATH "$ORIGIN"
+      LIBRARY_OUTPUT_DIRECTORY "${PROJECT_BINARY_DIR}/lib")
   endif()
   add_library(handeye::${name} ALIAS handeye_${name})
   target_include_directories(handeye_${name} PUBLIC
