@@ -462,6 +462,46 @@ Calibration CalibrateStations(const std::vector<Station>& stations, Setup setup,
   return cal;
 }
 
+Calibration CalibrateLinear(const std::vector<Station>& stations, Setup setup,
+                            const CalibrationOptions& options) {
+  options.Validate();
+  Calibration cal;
+  const LinearMethod method = LinearMethodOf(options.method);
+  cal.method = ToString(method);
+  if (stations.size() < 3) {
+    cal.solution.message = "too few stations: " + std::to_string(stations.size()) + " (need at least 3)";
+    return cal;
+  }
+  std::vector<int> all(stations.size());
+  for (size_t i = 0; i < stations.size(); ++i) all[i] = static_cast<int>(i);
+  // Verified as far as this function goes: the caller tested the stations.
+  const FitOutcome fit{all, SolveLinear(stations, all, setup, options, method), {}, false, {}, 0.0, {}};
+  cal.used = fit.used;
+  cal.pairs_used = fit.linear.estimator.counters().accepted;
+  cal.noise = options.refinement.noise;
+  cal.solution = fit.linear.solution;
+  CalibrationOptions linear = options;
+  linear.method = method == LinearMethod::kTwoStep ? CalibrationMethod::kTwoStep
+                                                   : CalibrationMethod::kJoint;
+  JudgeStatus(stations, cal, fit, linear, &cal.solution, &cal.notes);
+  for (const std::string& note : cal.notes) cal.solution.message += "; " + note;
+  return cal;
+}
+
+bool AgreesWithCalibration(const Station& station, Setup setup, const Calibration& cal,
+                           const CalibrationOptions& options) {
+  if (!cal.refined || !options.solver.known_scale) return false;
+  const RefinementResult& fit = cal.refinement;
+  const StationTest test = TestStations({station}, {}, setup, true, fit);
+  const double n = static_cast<double>(cal.used.size() + 1);
+  const double p = 1.0 - options.screening.outlier_probability / n;
+  const double dof = 6.0 * n - 12.0;
+  const double threshold = options.refinement.estimate_noise && dof > 0.0
+                               ? StudentizedStationQuantile(p, dof)
+                               : ChiSquareQuantile(p, 6);
+  return test.squared.front() <= threshold;
+}
+
 const char* ToString(CalibrationMethod m) {
   switch (m) {
     case CalibrationMethod::kRefined: return "refined";

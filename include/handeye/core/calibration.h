@@ -88,6 +88,21 @@ struct Calibration {
 Calibration CalibrateStations(const std::vector<Station>& stations, Setup setup,
                               const CalibrationOptions& options);
 
+/// The linear (joint) solution on all the given stations, without screening or refinement:
+/// the estimate of the moment while a full CalibrateStations runs elsewhere. Its status is
+/// Table 1's, downgraded by the bounds on the linear solution's predicted standard deviations
+/// (StatusBounds) like step 4; whether the stations fit one X is not tested here (the caller
+/// gives stations it has tested, see AgreesWithCalibration). method is the linear method's.
+Calibration CalibrateLinear(const std::vector<Station>& stations, Setup setup,
+                            const CalibrationOptions& options);
+
+/// Whether a station taken after `cal` agrees with it: its whitened residual against cal's
+/// refinement (X, Z and the estimated noise) within the threshold the station test of step 3
+/// would apply with the station added. False when cal was not refined or the camera
+/// translations are known only up to scale (the new station's scale is not fitted).
+bool AgreesWithCalibration(const Station& station, Setup setup, const Calibration& cal,
+                           const CalibrationOptions& options);
+
 const char* ToString(CalibrationMethod m);
 
 }  // namespace handeye::core
