@@ -1,4 +1,5 @@
-add_executable(handeye_daemon_tests daemon_test.cpp station_taker_test.cpp covariance_test.cpp)
+add_executable(handeye_daemon_tests daemon_test.cpp station_taker_test.cpp station_estimator_test.cpp
+                                    covariance_test.cpp)
 target_link_libraries(handeye_daemon_tests PRIVATE handeye_test_support handeye_daemon handeye::io
                                                    handeye::warnings)
 target_compile_definitions(handeye_daemon_tests PRIVATE

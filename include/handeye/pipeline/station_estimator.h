@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -32,50 +33,107 @@ struct EstimatorPolicy {
 
 /// The estimate after the latest station.
 struct EstimatorUpdate {
+  /// The refinement's calibration, or between refinements the linear one (calibration.refined
+  /// false) of the stations the last refinement used plus the newer ones that agree with it.
   core::Calibration calibration;
   io::EstimateStatus status = io::EstimateStatus::kInitialising;
   /// Why the status is degraded, or why the stations were restarted; empty otherwise.
   std::string note;
   bool restarted = false;  ///< the stations before the disagreeing ones were forgotten
-  int64_t utime = 0;       ///< stamp of the newest station
+  int64_t utime = 0;       ///< stamp of the newest station in the estimate
+  int stations = 0;        ///< stations the calibration was made over (its indices refer to them)
   /// The motion from the newest used station that would shrink the worst predicted sigma
-  /// (relative to its bound) most; not useful while the rotation is not determined.
+  /// (relative to its bound) most; not useful while the rotation is not determined. Kept from
+  /// the last refinement between refinements.
   core::MotionAdvice advice;
 };
 
-/// Accumulates stations and recalibrates on each (core::CalibrateStations: screening, the
-/// linear solution, maximum likelihood with estimated noise, the status test) and judges the
-/// daemon's status: initialising (nothing determined), partial (what Table 1 allows from the
-/// motions so far), converged (core says full), degraded (it had converged, and either the
-/// newest degraded_after stations are all rejected, the world having changed, or the stations
-/// no longer support a full result). Deterministic: the same
-/// stations give the same updates. No threads, no clocks.
+/// What a refinement needs, copied so that it can run on another thread while stations keep
+/// arriving. Stations are numbered in the order they were added (serials).
+struct RefinementJob {
+  std::vector<core::Station> stations;
+  int64_t first_serial = 0;  ///< serial of stations.front()
+  uint64_t generation = 0;   ///< Reset, Restore and restarts start a new one
+};
+
+/// What a refinement produced (StationEstimator::Refine).
+struct RefinementOutcome {
+  core::Calibration calibration;
+  core::MotionAdvice advice;
+};
+
+/// Accumulates stations and judges the daemon's status from core::CalibrateStations
+/// (screening, the linear solution, maximum likelihood with estimated noise, the status
+/// test): initialising (nothing determined), partial (what Table 1 allows from the motions so
+/// far), converged (core says full), degraded (it had converged, and either the newest
+/// degraded_after stations are all rejected, the world having changed, or the stations no
+/// longer support a full result).
+///
+/// Two speeds. AddQuick gives at once the linear solution (core::CalibrateLinear) over the
+/// stations the last refinement used plus the newer ones that agree with it
+/// (core::AgreesWithCalibration); its status never exceeds the last refinement's (partial
+/// before the first). The refinement runs on a copy (Job, then the pure Refine, on any
+/// thread) and its outcome is taken in with Accept, which judges the status. Add does both
+/// in turn. Deterministic: the same stations and the same Accept calls give the same
+/// updates. No threads, no clocks.
 class StationEstimator {
  public:
   /// Precondition (aborts): policy valid.
   StationEstimator(core::Setup setup, const EstimatorPolicy& policy);
 
-  /// Adds a station and recalibrates. Returns the new update (also latest()).
+  /// Adds a station and refines at once (AddQuick, then Job, Refine and Accept until nothing
+  /// is pending). Returns the refined update (also latest()).
   const EstimatorUpdate& Add(const core::Station& station);
-  /// Replaces the stations (a reloaded state) and recalibrates.
+  /// Adds a station; the update is the linear one (see the class comment).
+  const EstimatorUpdate& AddQuick(const core::Station& station);
+  /// Whether stations arrived (or were restarted) since the last accepted refinement.
+  bool RefinementPending() const;
+  /// A copy of the stations for the refinement.
+  RefinementJob Job() const;
+  /// The refinement and the next-motion advice of a job. Pure: safe on any thread.
+  static RefinementOutcome Refine(const RefinementJob& job, core::Setup setup,
+                                  const EstimatorPolicy& policy);
+  /// Takes in a refinement of Job(); one of an older generation (after Reset, Restore or a
+  /// restart) is ignored. Returns the update (also latest()).
+  const EstimatorUpdate& Accept(const RefinementJob& job, RefinementOutcome outcome);
+  /// Replaces the stations (a reloaded state) and refines at once.
   const EstimatorUpdate& Restore(std::vector<core::Station> stations);
   /// Forgets every station.
   void Reset();
 
   const std::vector<core::Station>& stations() const { return stations_; }
+  /// The newest update, linear or refined.
   const EstimatorUpdate& latest() const { return latest_; }
+  /// The newest update Accept made: what the status, the state and calibration.json report.
+  const EstimatorUpdate& refined() const { return refined_; }
   core::Setup setup() const { return setup_; }
+  const EstimatorPolicy& policy() const { return policy_; }
+  /// Of the stations now held (RefinementJob::generation).
+  uint64_t generation() const { return generation_; }
   bool ever_converged() const { return ever_converged_; }
 
  private:
-  void Recalibrate();
-  int NewestRejectedRun() const;
-  void Advise();
+  // The last refinement taken in, in the serials of the stations it was made over.
+  struct Accepted {
+    uint64_t generation = 0;
+    int64_t first_serial = 0;
+    int64_t count = 0;
+    core::Calibration calibration;
+    io::EstimateStatus status = io::EstimateStatus::kInitialising;
+    std::string note;
+    core::MotionAdvice advice;
+  };
+  void RefineNow();
+  void DropBefore(int64_t serial);
 
   core::Setup setup_;
   EstimatorPolicy policy_;
   std::vector<core::Station> stations_;
+  int64_t first_serial_ = 0;  // serial of stations_.front()
+  uint64_t generation_ = 1;
+  std::optional<Accepted> accepted_;
   EstimatorUpdate latest_;
+  EstimatorUpdate refined_;
   bool ever_converged_ = false;
 };
 
