@@ -4,9 +4,11 @@
 // and played through daemon::Daemon lap after lap, every message's stamp shifted by the laps
 // before it, so that an hour of robot time needs only one recorded routine. Each message is
 // timed from its delivery to the return of the daemon's handler: for the image that closes a
-// station this is detection, calibration and publishing, the latency from receipt to the
-// estimate on the bus. Resident memory is sampled every simulated minute. Output: a table on
-// stdout. Not installed; built with -DHANDEYE_BUILD_BENCHMARKS=ON.
+// station this is detection, the estimate and publishing, the latency from receipt to the
+// estimate on the bus. With --refinement worker (the live daemon's way) that estimate is the
+// linear one and the refinement runs on the worker thread; with inline it is the refined one,
+// and the figure is the refinement's own cost. Resident memory is sampled every simulated
+// minute. Output: a table on stdout. Not installed; built with -DHANDEYE_BUILD_BENCHMARKS=ON.
 
 #include <algorithm>
 #include <chrono>
@@ -164,7 +166,7 @@ void Row(const char* what, const Histogram& us) {
 }
 
 int Run(const std::string& config_path, const std::string& log_path, double hours,
-        const std::string& state_dir) {
+        const std::string& state_dir, RefinementMode mode) {
   const io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
   std::vector<Event> events;
   {
@@ -187,7 +189,7 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   std::ostringstream log_text;
   Log log(&log_text, Log::Level::kWarning);
   LoopBus bus(events, laps, lap_us);
-  Daemon daemon(config, &bus, state_dir, &log);
+  Daemon daemon(config, &bus, state_dir, &log, mode);
   const double rss_start = ResidentMb();
   daemon.Start();
   const Clock::time_point start = Clock::now();
@@ -206,9 +208,10 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   const double wall_s = std::chrono::duration<double>(Clock::now() - start).count();
   const double simulated_s = static_cast<double>(laps) * static_cast<double>(lap_us) * 1e-6;
 
-  std::printf("handeyed-bench: %s, %d laps of %.1f s (%.2f h of robot time), %zu events per lap\n",
+  std::printf("handeyed-bench: %s, %d laps of %.1f s (%.2f h of robot time), %zu events per lap, "
+              "refinement %s\n",
               log_path.c_str(), laps, static_cast<double>(lap_us) * 1e-6, simulated_s / 3600.0,
-              events.size());
+              events.size(), mode == RefinementMode::kWorker ? "on the worker thread" : "inline");
   std::printf("replay: %.1f s wall for %.0f s of log: %.1fx real time; %lld estimates published\n",
               wall_s, simulated_s, simulated_s / wall_s, static_cast<long long>(bus.estimates()));
   std::printf("\n| message (delivery to handler return) | count | median ms | p99 ms | max ms |\n");
@@ -245,9 +248,17 @@ int main(int argc, char** argv) {
   app.add_option("--log", log, "recorded log to play lap after lap")->required()->check(CLI::ExistingFile);
   app.add_option("--hours", hours, "robot time to simulate")->capture_default_str()->check(CLI::Range(1e-4, 100.0));
   app.add_option("--state-dir", state_dir, "state directory")->capture_default_str();
+  std::string refinement = "worker";
+  app.add_option("--refinement", refinement,
+                 "worker: the linear estimate at once, the refined one from the worker thread "
+                 "(as handeyed runs live); inline: the refined estimate in the handler (as a replay)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"worker", "inline"}));
   CLI11_PARSE(app, argc, argv);
   try {
-    return handeye::daemon::Run(config, log, hours, state_dir);
+    return handeye::daemon::Run(config, log, hours, state_dir,
+                                refinement == "worker" ? handeye::daemon::RefinementMode::kWorker
+                                                       : handeye::daemon::RefinementMode::kInline);
   } catch (const std::exception& e) {
     std::cerr << "handeyed-bench: " << e.what() << "\n";
     return 2;

@@ -48,14 +48,19 @@ pipeline::EstimatorPolicy MakeEstimatorPolicy(const io::DaemonSettings& d) {
 
 }  // namespace
 
-Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, Log* log)
+Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, Log* log,
+               RefinementMode mode)
     : config_(config),
       bus_(bus),
       state_dir_(std::move(state_dir)),
       log_(log),
       taker_(io::BuildChain(config.robot), pipeline::MakeTargetFrontEnd(config),
              MakeStationPolicy(config.daemon)),
-      estimator_(config.setup, MakeEstimatorPolicy(config.daemon)) {}
+      estimator_(config.setup, MakeEstimatorPolicy(config.daemon)) {
+  if (mode == RefinementMode::kWorker) {
+    worker_ = std::make_unique<RefinementWorker>(config.setup, estimator_.policy());
+  }
+}
 
 void Daemon::LoadState() {
   std::error_code ec;
@@ -92,7 +97,7 @@ void Daemon::Start() {
                   [this](const io::BusMessage& m) { OnJointState(m); });
   bus_->Subscribe(config_.camera.channel, [this](const io::BusMessage& m) { OnImage(m); });
   bus_->Subscribe(config_.daemon.command_channel, [this](const io::BusMessage& m) { OnCommand(m); });
-  if (!estimator_.stations().empty()) PublishEstimate(std::chrono::steady_clock::now());
+  if (!estimator_.stations().empty()) PublishEstimate(estimator_.refined(), std::nullopt);
   PublishStatus();
 }
 
@@ -210,28 +215,51 @@ void Daemon::OnStation(const core::Station& station,
     ++counters_.stations_paused;
     return;
   }
-  const pipeline::EstimatorUpdate& u = estimator_.Add(station);
+  ++stations_since_save_;
+  if (!worker_) {
+    const pipeline::EstimatorUpdate& u = estimator_.Add(station);
+    PublishEstimate(u, received);
+    OnRefined(u);
+    return;
+  }
+  PublishEstimate(estimator_.AddQuick(station), received);
+  StartRefinement();
+}
+
+void Daemon::StartRefinement() {
+  if (worker_ && !worker_->Busy() && estimator_.RefinementPending()) worker_->Submit(estimator_.Job());
+}
+
+bool Daemon::RefinementPending() const {
+  return worker_ && (worker_->Busy() || estimator_.RefinementPending());
+}
+
+// A refined update: logged, published (the worker's; the inline one was published with its
+// station), the status on a change, the state every save_every stations.
+void Daemon::OnRefined(const pipeline::EstimatorUpdate& u) {
   const core::HandEyeSolution& sol = u.calibration.solution;
   std::ostringstream line;
-  line << "station " << estimator_.stations().size() << " at utime " << station.utime << ": "
-       << io::ToString(u.status) << " (" << u.calibration.method << ", "
-       << u.calibration.used.size() << " used, " << u.calibration.rejected.size() << " rejected)";
+  line << "station " << u.stations << " at utime " << u.utime << ": " << io::ToString(u.status)
+       << " (" << u.calibration.method << ", " << u.calibration.used.size() << " used, "
+       << u.calibration.rejected.size() << " rejected)";
   if (!u.note.empty()) line << "; " << u.note;
   log_->Info(line.str());
   if (u.status != last_estimate_status_) {
     log_->Info(std::string("status ") + io::ToString(last_estimate_status_) + " -> " +
                io::ToString(u.status) + ": " + sol.message);
   }
-  PublishEstimate(received);
-  if (++stations_since_save_ >= config_.daemon.save_every) Save();
+  if (worker_) PublishEstimate(u, std::nullopt);
+  if (stations_since_save_ >= config_.daemon.save_every) Save();
   if (u.status != last_estimate_status_) {
     last_estimate_status_ = u.status;
     PublishStatus();
   }
 }
 
-void Daemon::PublishEstimate(std::chrono::steady_clock::time_point received) {
-  const pipeline::EstimatorUpdate& u = estimator_.latest();
+// `received`: the receipt of the frame that closed the station, for the latency figures of
+// status_t (none for a refinement that follows).
+void Daemon::PublishEstimate(const pipeline::EstimatorUpdate& u,
+                             std::optional<std::chrono::steady_clock::time_point> received) {
   const core::HandEyeSolution& sol = u.calibration.solution;
   const int64_t sequence = ++counters_.estimates_published;
   io::EstimateMessage e =
@@ -249,8 +277,9 @@ void Daemon::PublishEstimate(std::chrono::steady_clock::time_point received) {
   const std::vector<uint8_t> cb = io::EncodeConditioning(c);
   bus_->Publish(config_.daemon.estimate_channel, eb.data(), eb.size(), bus_->NowUtime());
   bus_->Publish(config_.daemon.conditioning_channel, cb.data(), cb.size(), bus_->NowUtime());
+  if (!received) return;
   const int64_t latency_us = std::chrono::duration_cast<std::chrono::microseconds>(
-                                 std::chrono::steady_clock::now() - received)
+                                 std::chrono::steady_clock::now() - *received)
                                  .count();
   latency_sum_us_ += latency_us;
   ++latency_count_;
@@ -271,7 +300,7 @@ io::StatusMessage Daemon::CurrentStatus() const {
   s.rejected_invalid = counters_.rejected_invalid;
   s.rejected_no_pose = t.frames_no_pose;
   s.target_not_found = t.target_not_found;
-  const pipeline::EstimatorUpdate& u = estimator_.latest();
+  const pipeline::EstimatorUpdate& u = estimator_.refined();
   s.stations = static_cast<int32_t>(estimator_.stations().size());
   s.stations_rejected = static_cast<int32_t>(u.calibration.rejected.size());
   s.estimate_status = u.status;
@@ -297,7 +326,7 @@ io::StatusMessage Daemon::CurrentStatus() const {
   s.paused = paused_;
   s.last_request_id = last_request_id_;
   s.image_queue_depth = images.depth + taker_.PendingFrames();
-  s.station_queue_depth = 0;  // stations are estimated as they are taken
+  s.station_queue_depth = RefinementPending() ? 1 : 0;  // stations waiting for their refinement
   s.latency_mean_us = latency_mean_reported_us_;
   s.latency_max_us = latency_max_reported_us_;
   return s;
@@ -318,6 +347,15 @@ void Daemon::PublishStatus() {
 }
 
 void Daemon::Tick() {
+  if (worker_) {
+    if (std::optional<RefinementWorker::Result> r = worker_->TakeResult()) {
+      // A refinement begun before a reset or restart is of no use any more.
+      const bool current = r->job.generation == estimator_.generation();
+      const pipeline::EstimatorUpdate& u = estimator_.Accept(r->job, std::move(r->outcome));
+      if (current) OnRefined(u);
+    }
+    StartRefinement();
+  }
   const int64_t period_us = Micros(1.0 / config_.daemon.status_rate_hz);
   if (!status_sent_ || bus_->NowUtime() - last_status_utime_ >= period_us ||
       bus_->NowUtime() < last_status_utime_) {
@@ -330,7 +368,7 @@ void Daemon::Save() {
   state.setup = config_.setup;
   state.stations = estimator_.stations();
   state.estimates_published = counters_.estimates_published;
-  const pipeline::EstimatorUpdate& u = estimator_.latest();
+  const pipeline::EstimatorUpdate& u = estimator_.refined();
   try {
     io::WriteFileAtomically(state_path(), io::DaemonStateToJson(state));
     io::WriteFileAtomically(
@@ -347,12 +385,16 @@ void Daemon::Save() {
 }
 
 void Daemon::Stop() {
+  while (RefinementPending()) {
+    worker_->Wait();
+    Tick();
+  }
   PublishStatus();
   Save();
 }
 
 std::string Daemon::Summary() const {
-  const pipeline::EstimatorUpdate& u = estimator_.latest();
+  const pipeline::EstimatorUpdate& u = estimator_.refined();
   std::ostringstream os;
   os << io::ToString(u.status) << ", " << estimator_.stations().size() << " stations, "
      << counters_.frames_received << " frames";

@@ -3,10 +3,12 @@
 #include <chrono>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "daemon_log.h"
+#include "refinement_worker.h"
 #include "handeye/io/lcm_bus.h"
 #include "handeye/io/lcm_messages.h"
 #include "handeye/io/lcm_outputs.h"
@@ -28,29 +30,45 @@ struct DaemonCounters {
   int64_t state_writes = 0;
 };
 
+/// Where the refinement of each station runs.
+enum class RefinementMode {
+  /// In the handler of the frame that closed the station, before its estimate is published:
+  /// one refined estimate per station, deterministic (replays).
+  kInline,
+  /// On a RefinementWorker thread: the frame's handler publishes the linear estimate at once,
+  /// the refined one follows from Tick() when the worker is done (live).
+  kWorker,
+};
+
 /// handeyed's logic on an io::Bus (LCM on UDP, or a replayed log): joint states and images in,
 /// stations out of pipeline::StationTaker, estimates out of pipeline::StationEstimator, and on
-/// the bus estimate_t and conditioning_t after every station, status_t at status_rate_hz (bus
-/// clock) and on every change, command_t obeyed. The state (stations) and calibration.json are
-/// written atomically to the state directory every save_every stations, on save and on Stop().
-/// Handlers never throw: bad messages are counted by kind and logged at a limited rate.
-/// Single-threaded: everything runs in the bus's HandleOne().
+/// the bus estimate_t and conditioning_t after every station (and, with the worker, after
+/// every refinement), status_t at status_rate_hz (bus clock) and on every change, command_t
+/// obeyed. status_t, the state (stations) and calibration.json report the refined estimate;
+/// the state is written atomically every save_every stations once refined, on save and on
+/// Stop(). Handlers never throw: bad messages are counted by kind and logged at a limited rate.
+/// Everything but the worker's refinement runs in the bus's HandleOne() and Tick().
 class Daemon {
  public:
   /// Builds the chain and the front end from `config` (robot, camera, scene.chessboards[0],
   /// joint_states.channel, camera.channel, daemon). Throws handeye errors or
   /// std::invalid_argument naming what in the configuration cannot be used.
-  Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, Log* log);
+  Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, Log* log,
+         RefinementMode mode = RefinementMode::kInline);
 
   /// Loads the state directory (a damaged or foreign state file is moved aside with one log
   /// line and the daemon starts fresh), subscribes and publishes the first status.
   void Start();
-  /// Periodic work on the bus clock: the heartbeat. Call after every HandleOne.
+  /// Periodic work: a finished refinement taken in and published, the next one started, the
+  /// heartbeat on the bus clock. Call after every HandleOne.
   void Tick();
+  /// A refinement is running or waiting to run (the main loop may then wait less for input).
+  bool RefinementPending() const;
   /// Writes the state and calibration.json (the last state write's errors are logged, not
   /// thrown: the daemon keeps running on a full disk).
   void Save();
-  /// The last status, then Save(): what SIGTERM, SIGINT and the end of a replay do.
+  /// Finishes the refinements in hand, publishes their estimate and the last status, then
+  /// Save(): what SIGTERM, SIGINT and the end of a replay do.
   void Stop();
 
   const DaemonCounters& counters() const { return counters_; }
@@ -70,7 +88,10 @@ class Daemon {
   bool StampTooFarAhead(int64_t stamp, const io::BusMessage& m, const char* what);
   void ProcessStations(std::chrono::steady_clock::time_point received);
   void OnStation(const core::Station& station, std::chrono::steady_clock::time_point received);
-  void PublishEstimate(std::chrono::steady_clock::time_point received);
+  void OnRefined(const pipeline::EstimatorUpdate& u);
+  void StartRefinement();
+  void PublishEstimate(const pipeline::EstimatorUpdate& u,
+                       std::optional<std::chrono::steady_clock::time_point> received);
   void PublishStatus();
   void LoadState();
 
@@ -81,6 +102,7 @@ class Daemon {
   bool known_scale_ = true;
   pipeline::StationTaker taker_;
   pipeline::StationEstimator estimator_;
+  std::unique_ptr<RefinementWorker> worker_;  // null: RefinementMode::kInline
   DaemonCounters counters_;
   bool paused_ = false;
   int64_t last_request_id_ = -1;

@@ -69,7 +69,10 @@ int Run(const Arguments& args) {
             {config.camera.channel, static_cast<size_t>(config.daemon.image_queue)}});
   }
 
-  Daemon daemon(config, bus.get(), state_dir, &log);
+  // A replay refines each station before it goes on (deterministic, one estimate per
+  // station); live, the refinement runs beside the main loop.
+  Daemon daemon(config, bus.get(), state_dir, &log,
+                replay ? RefinementMode::kInline : RefinementMode::kWorker);
   std::signal(SIGTERM, OnStopSignal);
   std::signal(SIGINT, OnStopSignal);
   daemon.Start();
@@ -84,7 +87,8 @@ int Run(const Arguments& args) {
   while (g_stop_signal == 0) {
     int handled = 0;
     try {
-      handled = bus->HandleOne(replay ? 0 : 100);
+      // While a refinement runs, the loop comes back soon to publish it.
+      handled = bus->HandleOne(replay ? 0 : daemon.RefinementPending() ? 2 : 100);
     } catch (const io::BusError&) {
       if (g_stop_signal != 0) break;  // the signal interrupted the wait
       throw;

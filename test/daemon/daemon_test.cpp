@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <limits>
 #include <sstream>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
@@ -90,14 +91,14 @@ struct ReplayRun {
 };
 
 ReplayRun Replay(const std::string& config_path, const std::string& log, const std::string& state_dir,
-                 const std::string& record) {
+                 const std::string& record, RefinementMode mode = RefinementMode::kInline) {
   const io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
   io::LogReplayOptions ro;
   ro.record_path = record;
   io::LogReplayBus bus(log, ro);
   std::ostringstream text;
   Log daemon_log(&text, Log::Level::kInfo);
-  Daemon d(config, &bus, state_dir, &daemon_log);
+  Daemon d(config, &bus, state_dir, &daemon_log, mode);
   d.Start();
   while (bus.HandleOne(0) >= 0) d.Tick();
   d.Stop();
@@ -175,6 +176,52 @@ TEST_CASE("a replayed synthetic log converges to the truth and is published on e
   CHECK(std::isnan(first.covariance(5, 5)));
   CHECK(std::isnan(r.published.conditioning.front().rotation_stddev_rad.x()));
   CHECK(last.covariance.allFinite());
+}
+
+TEST_CASE("with the refinement on the worker, each station's linear estimate is published at "
+          "once and refined ones follow, ending where the inline replay ends",
+          "[daemon]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_worker");
+  const ReplayRun r = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("out.lcm"),
+                             RefinementMode::kWorker);
+  const ReplayRun inline_run =
+      Replay(synth.scenario, synth.log, dir.Path("state-inline"), dir.Path("inline.lcm"));
+  INFO(r.log_text);
+  REQUIRE(r.stations.size() == inline_run.stations.size());
+  // The first estimate of each station is its quick one, published with it: linear, and
+  // claiming no more than the refinement before it said (nor converged before any).
+  std::set<int64_t> seen;
+  int quick = 0;
+  int refined = 0;
+  io::EstimateStatus ceiling = io::EstimateStatus::kPartial;
+  auto rank = [](io::EstimateStatus s) {
+    return s == io::EstimateStatus::kConverged ? 2 : s == io::EstimateStatus::kPartial ? 1 : 0;
+  };
+  for (const io::EstimateMessage& e : r.published.estimates) {
+    if (seen.insert(e.utime).second) {
+      ++quick;
+      CHECK(e.solver == io::EstimateSolver::kLinear);
+      CHECK(rank(e.status) <= rank(ceiling));
+    } else {
+      ++refined;
+      ceiling = e.status;
+    }
+  }
+  CHECK(quick == static_cast<int>(r.stations.size()));
+  CHECK(refined >= 1);
+  CHECK(refined <= quick);
+  // The last estimate is the refinement over every station: that of the inline replay.
+  const io::EstimateMessage& last = r.published.estimates.back();
+  const io::EstimateMessage& last_inline = inline_run.published.estimates.back();
+  CHECK(last.solver == io::EstimateSolver::kRefined);
+  CHECK(last.status == io::EstimateStatus::kConverged);
+  CHECK(last.stations_used == last_inline.stations_used);
+  CHECK_THAT(last.X, test::IsometryNear(last_inline.X, 1e-9, 1e-9));
+  CHECK_THAT(last.X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+  // The status reports the refined estimate.
+  CHECK(r.status.estimate_status == io::EstimateStatus::kConverged);
+  CHECK(r.status.station_queue_depth == 0);
 }
 
 TEST_CASE("eye-to-hand and planar and pure-translation logs give what Table 1 allows", "[daemon]") {
