@@ -1,6 +1,6 @@
 # ViSP's package file appends to CMAKE_CXX_FLAGS (-fopenmp, -fPIC): found here, in this
 # directory's scope, it cannot leak into the other modules.
-find_package(VISP 3.5 REQUIRED COMPONENTS visp_core visp_vision visp_detection)
+find_package(VISP 3.5 REQUIRED COMPONENTS visp_core visp_vision visp_detection visp_klt)
 
 # The data types other modules carry across their APIs (images, camera model, scene and render
 # options), header-only: io links these without pulling OpenCV or ViSP.
@@ -21,7 +21,7 @@ set_target_properties(handeye_vision_types PROPERTIES EXPORT_NAME vision_types)
 # Static: linked into the vision module of `handeye`, handeye-bench and the tests only.
 handeye_module(vision STATIC
   SOURCES peer_solvers.cpp camera_model.cpp scene.cpp renderer.cpp image_codec.cpp
-          target_detector.cpp apriltag_detector.cpp pnp.cpp
+          target_detector.cpp apriltag_detector.cpp pnp.cpp corner_tracker.cpp
   PUBLIC_LIBS handeye::vision_types handeye::core
   PRIVATE_LIBS opencv_core opencv_calib3d opencv_imgproc opencv_imgcodecs opencv_aruco
-               visp_core visp_vision visp_detection)
+               visp_core visp_vision visp_detection visp_klt)

@@ -82,8 +82,8 @@ AprilTagBoardObservation DetectAprilTagBoard(const GrayImage& image, const April
                      cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
     for (int k = 0; k < 4; ++k) corners[k] = Eigen::Vector2d(points[k].x, points[k].y);
   }
-  std::vector<Eigen::Vector3d> object;
-  std::vector<Eigen::Vector2d> pixels;
+  std::vector<Eigen::Vector3d>& object = observation.object_points;
+  std::vector<Eigen::Vector2d>& pixels = observation.image_points;
   for (const AprilTagBoardTag& tag : board.tags) {
     const auto it = seen.find(tag.id);
     if (it == seen.end() || count[tag.id] != 1) continue;

@@ -6,6 +6,7 @@ add_executable(handeye_vision_tests
   image_codec_test.cpp
   target_detector_test.cpp
   apriltag_test.cpp
+  corner_tracker_test.cpp
 )
 target_link_libraries(handeye_vision_tests PRIVATE handeye::vision handeye_test_support
                                                    handeye::warnings opencv_core opencv_calib3d

@@ -28,6 +28,10 @@ struct AprilTagBoardObservation {
   std::vector<int> tag_ids;  ///< the tags used, in board order
   /// Per used tag, its four corners in pixels, in AprilTagTarget::Corners() order.
   std::vector<std::array<Eigen::Vector2d, 4>> corners;
+  /// The PnP's correspondences: every corner of every used tag (the tags of `corners`, in
+  /// their order) in the board frame, and its pixel.
+  std::vector<Eigen::Vector3d> object_points;
+  std::vector<Eigen::Vector2d> image_points;
 };
 
 /// Below this ratio of the two IPPE solutions' errors a single-tag pose is ambiguous.
