@@ -2,9 +2,12 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <exception>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "handeye/core/error.h"
 #include "handeye/core/lie.h"
@@ -30,8 +33,10 @@ std::string SizeMismatch(const vision::GrayImage& image, const vision::CameraMod
          std::to_string(camera.height);
 }
 
-// A found pose through the reprojection gate.
-FrontEndObservation Gated(const Eigen::Isometry3d& T_cam_ref, double rms_px, double gate_px) {
+// A found pose, and the correspondences it came from, through the reprojection gate.
+FrontEndObservation Gated(const Eigen::Isometry3d& T_cam_ref, double rms_px, double gate_px,
+                          std::vector<Eigen::Vector3d> object_points,
+                          std::vector<Eigen::Vector2d> image_points) {
   FrontEndObservation out;
   if (!(rms_px <= gate_px)) {
     out.message = "reprojection error " + std::to_string(rms_px) + " px above the gate of " +
@@ -41,6 +46,8 @@ FrontEndObservation Gated(const Eigen::Isometry3d& T_cam_ref, double rms_px, dou
   out.found = true;
   out.T_cam_ref = T_cam_ref;
   out.reprojection_rms_px = rms_px;
+  out.object_points = std::move(object_points);
+  out.image_points = std::move(image_points);
   return out;
 }
 
@@ -66,7 +73,13 @@ FrontEndObservation ChessboardFrontEnd::Observe(const vision::GrayImage& image) 
   if (!mismatch.empty()) return NotFound(std::move(mismatch));
   const vision::TargetObservation obs = vision::DetectChessboard(image, target_, camera_);
   if (!obs.found) return NotFound(obs.message);
-  return Gated(obs.T_cam_target, obs.reprojection_rms_px, max_reprojection_rms_px_);
+  return Gated(obs.T_cam_target, obs.reprojection_rms_px, max_reprojection_rms_px_,
+               target_.InnerCorners(), obs.corners);
+}
+
+std::unique_ptr<vision::CornerTracker> ChessboardFrontEnd::MakeTracker(
+    const vision::CornerTrackerOptions& options) const {
+  return std::make_unique<vision::CornerTracker>(camera_, max_reprojection_rms_px_, options);
 }
 
 AprilTagFrontEnd::AprilTagFrontEnd(const vision::AprilTagBoard& board,
@@ -89,7 +102,13 @@ FrontEndObservation AprilTagFrontEnd::Observe(const vision::GrayImage& image) {
                     std::to_string(obs.ambiguity_ratio) + " < " +
                     std::to_string(vision::kAprilTagAmbiguityRatio));
   }
-  return Gated(obs.T_cam_board, obs.reprojection_rms_px, max_reprojection_rms_px_);
+  return Gated(obs.T_cam_board, obs.reprojection_rms_px, max_reprojection_rms_px_,
+               obs.object_points, obs.image_points);
+}
+
+std::unique_ptr<vision::CornerTracker> AprilTagFrontEnd::MakeTracker(
+    const vision::CornerTrackerOptions& options) const {
+  return std::make_unique<vision::CornerTracker>(camera_, max_reprojection_rms_px_, options);
 }
 
 std::unique_ptr<FrontEnd> MakeTargetFrontEnd(const io::Scenario& config) {
@@ -133,6 +152,15 @@ void StationPolicy::Validate() const {
   if (joint_capacity < 2) fail("joint_capacity must be >= 2");
   if (max_gap_us <= 0) fail("max_gap_us must be positive");
   if (std::llabs(time_offset_us) > 3'600'000'000LL) fail("time_offset_us must be within an hour");
+  if (!(target_still_px > 0.0) || !std::isfinite(target_still_px)) {
+    fail("target_still_px must be a positive number");
+  }
+  if (redetect_every_frames < 1) fail("redetect_every_frames must be >= 1");
+  try {
+    tracker.Validate();
+  } catch (const std::invalid_argument& e) {
+    fail(std::string("tracker.") + e.what());
+  }
 }
 
 namespace {
@@ -151,6 +179,15 @@ StationTaker::StationTaker(const robot::SerialChain& chain, std::unique_ptr<Fron
     : buffer_(chain, BufferOptions(policy)), front_end_(std::move(front_end)), policy_(policy) {
   HANDEYE_CHECK(front_end_ != nullptr, "StationTaker needs a front end");
   policy_.Validate();
+  if (policy_.track_target) {
+    tracker_ = front_end_->MakeTracker(policy_.tracker);
+    if (!tracker_) {
+      throw std::invalid_argument(std::string("track_target: the ") + front_end_->Name() +
+                                  " front end has no points to track");
+    }
+    // The first judged frame tries a full detection.
+    frames_since_detection_ = policy_.redetect_every_frames;
+  }
 }
 
 robot::JointRejection StationTaker::AddJointState(const robot::JointState& state) {
@@ -198,12 +235,61 @@ bool StationTaker::MovedEnough(const Eigen::Isometry3d& T_base_ee) const {
          d.translation().norm() >= policy_.min_translation_m;
 }
 
+bool StationTaker::DecodeFrame(const PendingFrame& frame, vision::GrayImage* gray) {
+  try {
+    *gray = vision::Decode(frame.image);
+  } catch (const std::exception& e) {
+    ++counters_.frames_undecodable;
+    last_not_found_ = e.what();
+    return false;
+  }
+  return true;
+}
+
+FrontEndObservation StationTaker::Detect(const vision::GrayImage& gray) {
+  ++counters_.detections;
+  frames_since_detection_ = 0;
+  FrontEndObservation obs = front_end_->Observe(gray);
+  last_found_ = obs.found;
+  if (!obs.found) last_not_found_ = obs.message;
+  return obs;
+}
+
+bool StationTaker::TargetStill(const vision::GrayImage& gray, bool arm_still) {
+  ++frames_since_detection_;
+  if (tracker_->tracking()) {
+    const vision::TrackedPose track = tracker_->Track(gray);
+    last_found_ = track.tracking;
+    if (track.tracking) {
+      ++counters_.frames_tracked;
+      if (track.motion_rms_px <= policy_.target_still_px) return true;
+      if (arm_still) ++counters_.target_moving;
+      return false;
+    }
+    ++counters_.tracking_lost;
+    last_not_found_ = track.message;
+  }
+  // Lost: a full detection at most every redetect_every_frames frames keeps the frame cost
+  // bounded. A frame that restarts the tracker may begin a still period.
+  if (frames_since_detection_ < policy_.redetect_every_frames) return false;
+  const FrontEndObservation obs = Detect(gray);
+  if (!obs.found) return false;
+  tracker_->Start(gray, obs.object_points, obs.image_points);
+  return true;
+}
+
 void StationTaker::HandleFrame(PendingFrame* frame, std::vector<core::Station>* stations) {
-  const Stillness stillness = Judge(frame->robot_utime);
+  Stillness stillness = Judge(frame->robot_utime);
   if (stillness == Stillness::kUnknown) {
     // Neither extends nor ends a still period.
     ++counters_.frames_no_pose;
     return;
+  }
+  // Decoded once: here for every judged frame when tracking, else below for a station frame.
+  vision::GrayImage gray;
+  if (tracker_) {
+    if (!DecodeFrame(*frame, &gray)) return;
+    if (!TargetStill(gray, stillness == Stillness::kStill)) stillness = Stillness::kMoving;
   }
   if (stillness == Stillness::kMoving) {
     if (still_since_ && !period_done_ && period_tries_ > 0) ++counters_.target_not_found;
@@ -225,26 +311,17 @@ void StationTaker::HandleFrame(PendingFrame* frame, std::vector<core::Station>* 
     period_done_ = true;
     return;
   }
-  vision::GrayImage gray;
-  try {
-    gray = vision::Decode(frame->image);
-  } catch (const std::exception& e) {
-    ++counters_.frames_undecodable;
-    last_not_found_ = e.what();
-    return;
-  }
-  ++counters_.detections;
+  if (!tracker_ && !DecodeFrame(*frame, &gray)) return;
   ++period_tries_;
-  const FrontEndObservation obs = front_end_->Observe(gray);
-  last_found_ = obs.found;
+  const FrontEndObservation obs = Detect(gray);
   if (!obs.found) {
-    last_not_found_ = obs.message;
     if (period_tries_ >= policy_.detection_tries) {
       ++counters_.target_not_found;
       period_done_ = true;
     }
     return;
   }
+  if (tracker_) tracker_->Start(gray, obs.object_points, obs.image_points);
   core::Station station;
   station.utime = frame->robot_utime;
   station.T_base_ee = pose.T_base_ee;

@@ -16,6 +16,7 @@
 #include "handeye/robot/joint_state.h"
 #include "handeye/robot/kinematics.h"
 #include "handeye/vision/camera_model.h"
+#include "handeye/vision/corner_tracker.h"
 #include "handeye/vision/image.h"
 #include "handeye/vision/scene.h"
 
@@ -27,6 +28,10 @@ struct FrontEndObservation {
   std::string message;  ///< why not found
   Eigen::Isometry3d T_cam_ref = Eigen::Isometry3d::Identity();
   double reprojection_rms_px = 0.0;
+  /// The correspondences behind T_cam_ref, for a tracker to start from: target points in the
+  /// ref frame (coplanar, z = 0) and their pixels, in the same order. Empty when not found.
+  std::vector<Eigen::Vector3d> object_points;
+  std::vector<Eigen::Vector2d> image_points;
 };
 
 /// The replaceable stage that turns an image into a camera pose: a calibration target today,
@@ -38,6 +43,11 @@ class FrontEnd {
   virtual FrontEndObservation Observe(const vision::GrayImage& image) = 0;
   /// "chessboard", ... for logs and status.
   virtual const char* Name() const = 0;
+  /// A tracker of this front end's observations (started from their object_points and
+  /// image_points) with its camera and reprojection gate; nullptr when its observations carry
+  /// no points to track. Throws std::invalid_argument for invalid options.
+  virtual std::unique_ptr<vision::CornerTracker> MakeTracker(
+      const vision::CornerTrackerOptions& options) const = 0;
 };
 
 /// A chessboard seen through the camera model (vision::DetectChessboard), with a gate on the
@@ -50,6 +60,8 @@ class ChessboardFrontEnd final : public FrontEnd {
                      double max_reprojection_rms_px);
   FrontEndObservation Observe(const vision::GrayImage& image) override;
   const char* Name() const override { return "chessboard"; }
+  std::unique_ptr<vision::CornerTracker> MakeTracker(
+      const vision::CornerTrackerOptions& options) const override;
 
  private:
   vision::ChessboardTarget target_;
@@ -68,6 +80,8 @@ class AprilTagFrontEnd final : public FrontEnd {
                    double max_reprojection_rms_px);
   FrontEndObservation Observe(const vision::GrayImage& image) override;
   const char* Name() const override { return "apriltag_board"; }
+  std::unique_ptr<vision::CornerTracker> MakeTracker(
+      const vision::CornerTrackerOptions& options) const override;
 
  private:
   vision::AprilTagBoard board_;
@@ -104,6 +118,17 @@ struct StationPolicy {
   /// Joint states held, and the largest interval interpolated across.
   int joint_capacity = 2048;
   int64_t max_gap_us = 20'000;
+  /// Tracking the target between full detections. Off: the arm alone judges stillness and
+  /// the front end runs only on frames that can become stations. On: every frame whose
+  /// stillness is judged is decoded and its target tracked (vision::CornerTracker, started
+  /// from the last full detection); the target counts as still in a frame when its tracked
+  /// points moved at most target_still_px (RMS) since the previous frame, and a station
+  /// needs the arm and the target still for settle_us. While tracking is lost, a full
+  /// detection is tried at most every redetect_every_frames judged frames.
+  bool track_target = false;
+  double target_still_px = 0.3;
+  int redetect_every_frames = 10;
+  vision::CornerTrackerOptions tracker;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
 };
@@ -121,18 +146,26 @@ struct StationTakerCounters {
   int64_t target_not_found = 0;        ///< still periods without a usable observation
   int64_t too_close = 0;               ///< still periods too near the previous station
   int64_t stations = 0;
+  // With track_target:
+  int64_t frames_tracked = 0;   ///< frames in which the target was tracked
+  int64_t tracking_lost = 0;    ///< frames in which tracking was lost
+  int64_t target_moving = 0;    ///< frames with the arm still and the tracked target moving
 };
 
 /// Turns joint states and images into stations, on line: robot poses from the joints
 /// (JointPoseBuffer: joints interpolated at the image stamp, then forward kinematics), the
 /// stillness of each frame judged once the joints around it have arrived, and one station
 /// per still period: the first frame after the arm has been still for settle_us with a
-/// usable observation, provided the arm moved enough since the previous station. The front
-/// end runs only on frames that can become stations. No threads, no clocks: the caller feeds
-/// it. Allocates only when a frame is queued (its bytes) and when the front end runs.
+/// usable observation, provided the arm moved enough since the previous station. Without
+/// tracking the front end runs only on frames that can become stations; with
+/// StationPolicy::track_target every judged frame is tracked, the target too must be still,
+/// and the full detection on the station frame restarts the tracker. No threads, no clocks:
+/// the caller feeds it. Allocates only when a frame is queued (its bytes), when a frame is
+/// decoded and tracked, and when the front end runs.
 class StationTaker {
  public:
-  /// Precondition (aborts): policy valid, front_end not null.
+  /// Precondition (aborts): front_end not null. Throws std::invalid_argument for an invalid
+  /// policy, or for track_target with a front end that has no tracker.
   StationTaker(const robot::SerialChain& chain, std::unique_ptr<FrontEnd> front_end,
                const StationPolicy& policy);
 
@@ -151,7 +184,8 @@ class StationTaker {
 
   const StationTakerCounters& counters() const { return counters_; }
   int PendingFrames() const { return static_cast<int>(pending_.size()); }
-  /// Whether the last front-end run found its target (nullopt before the first run).
+  /// Whether the last front-end run found its target or, with track_target, whether the
+  /// last tracked frame kept it, whichever came last (nullopt before either).
   std::optional<bool> LastObservationFound() const { return last_found_; }
   const std::string& LastNotFoundMessage() const { return last_not_found_; }
   const FrontEnd& front_end() const { return *front_end_; }
@@ -165,10 +199,18 @@ class StationTaker {
   Stillness Judge(int64_t robot_utime);
   void HandleFrame(PendingFrame* frame, std::vector<core::Station>* stations);
   bool MovedEnough(const Eigen::Isometry3d& T_base_ee) const;
+  // Decodes the frame's pixels; false (counted) when they cannot be decoded.
+  bool DecodeFrame(const PendingFrame& frame, vision::GrayImage* gray);
+  // Runs the front end, counted and remembered for LastObservationFound.
+  FrontEndObservation Detect(const vision::GrayImage& gray);
+  // Tracks the target into the frame, or restarts a lost track; whether it counts as still.
+  bool TargetStill(const vision::GrayImage& gray, bool arm_still);
 
   robot::JointPoseBuffer buffer_;
   std::unique_ptr<FrontEnd> front_end_;
   StationPolicy policy_;
+  std::unique_ptr<vision::CornerTracker> tracker_;  // with track_target only
+  int frames_since_detection_ = 0;
   std::deque<PendingFrame> pending_;
   int64_t last_frame_utime_ = std::numeric_limits<int64_t>::min();
   // The current still period.
