@@ -69,6 +69,16 @@ daemon:
   min_rotation_deg: 2.0
   min_translation_m: 0.01
   max_pending_frames: 64    # frames waiting for their joint states; the oldest is dropped
+  # Target tracking: with track_target every frame is decoded and the target's corners are
+  # followed from the last full detection (ViSP's KLT tracker, then PnP), and a station also
+  # needs the target still over settle_s. Tracking is lost when too few corners survive or
+  # their reprojection exceeds max_reprojection_px; the detector then runs on a later frame.
+  track_target: false       # off: the arm alone judges stillness, frames are decoded only for stations
+  target_still_px: 0.3      # the target is still while its corners move at most this (RMS) per frame
+  redetect_every_frames: 10 # tracking lost: a full detection on at most one frame in this many
+  track_window_px: 21       # side of the tracker's search window, pixels
+  track_pyramid_levels: 3   # image pyramid levels above the full image; each doubles the reach
+  track_min_points_fraction: 0.5  # lost when fewer than this fraction of the corners survive
   # Live bus: messages received (on the receive thread) and not yet handled; when a queue is
   # full its oldest message is dropped and counted in status_t.
   joint_state_queue: 500    # joint states: 2 s at 250 Hz

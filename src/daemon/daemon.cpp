@@ -28,6 +28,12 @@ pipeline::StationPolicy MakeStationPolicy(const io::DaemonSettings& d) {
   p.min_rotation_deg = d.min_rotation_deg;
   p.min_translation_m = d.min_translation_m;
   p.max_pending_frames = d.max_pending_frames;
+  p.track_target = d.track_target;
+  p.target_still_px = d.target_still_px;
+  p.redetect_every_frames = d.redetect_every_frames;
+  p.tracker.window_px = d.track_window_px;
+  p.tracker.pyramid_levels = d.track_pyramid_levels;
+  p.tracker.min_points_fraction = d.track_min_points_fraction;
   p.Validate();
   return p;
 }
@@ -329,6 +335,9 @@ io::StatusMessage Daemon::CurrentStatus() const {
   s.station_queue_depth = RefinementPending() ? 1 : 0;  // stations waiting for their refinement
   s.latency_mean_us = latency_mean_reported_us_;
   s.latency_max_us = latency_max_reported_us_;
+  s.frames_tracked = t.frames_tracked;
+  s.tracking_lost = t.tracking_lost;
+  s.target_moving = t.target_moving;
   return s;
 }
 

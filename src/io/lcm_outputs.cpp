@@ -231,6 +231,9 @@ std::vector<uint8_t> EncodeStatus(const StatusMessage& m) {
   s.station_queue_depth = m.station_queue_depth;
   s.latency_mean_us = m.latency_mean_us;
   s.latency_max_us = m.latency_max_us;
+  s.frames_tracked = m.frames_tracked;
+  s.tracking_lost = m.tracking_lost;
+  s.target_moving = m.target_moving;
   return Encode(s);
 }
 
@@ -266,6 +269,9 @@ DecodeResult<StatusMessage> DecodeStatus(const uint8_t* data, size_t size) {
   m.station_queue_depth = s.station_queue_depth;
   m.latency_mean_us = s.latency_mean_us;
   m.latency_max_us = s.latency_max_us;
+  m.frames_tracked = s.frames_tracked;
+  m.tracking_lost = s.tracking_lost;
+  m.target_moving = s.target_moving;
   return Ok(m);
 }
 

@@ -536,6 +536,8 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
                         "log_level", "time_offset_s", "max_stamp_ahead_s", "input_timeout_s",
                         "still_window_s", "still_tolerance_rad",
                         "settle_s", "min_rotation_deg", "min_translation_m", "max_pending_frames",
+                        "track_target", "target_still_px", "redetect_every_frames",
+                        "track_window_px", "track_pyramid_levels", "track_min_points_fraction",
                         "joint_state_queue", "image_queue",
                         "max_reprojection_px", "screening", "estimate_noise",
                         "max_rotation_sigma_deg", "max_translation_sigma_rel", "degraded_after",
@@ -566,6 +568,12 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
   y.ReadNumber(node, "min_rotation_deg", w, &d->min_rotation_deg, 0.0, 180.0);
   y.ReadNumber(node, "min_translation_m", w, &d->min_translation_m, 0.0, 100.0);
   if (y.ReadInt(node, "max_pending_frames", w, &v, 1, 10000)) d->max_pending_frames = static_cast<int>(v);
+  y.Read(node, "track_target", w, &d->track_target);
+  y.ReadNumber(node, "target_still_px", w, &d->target_still_px, 1e-3, 100.0);
+  if (y.ReadInt(node, "redetect_every_frames", w, &v, 1, 10000)) d->redetect_every_frames = static_cast<int>(v);
+  if (y.ReadInt(node, "track_window_px", w, &v, 3, 101)) d->track_window_px = static_cast<int>(v);
+  if (y.ReadInt(node, "track_pyramid_levels", w, &v, 0, 8)) d->track_pyramid_levels = static_cast<int>(v);
+  y.ReadNumber(node, "track_min_points_fraction", w, &d->track_min_points_fraction, 0.01, 1.0);
   if (y.ReadInt(node, "joint_state_queue", w, &v, 1, 1000000)) d->joint_state_queue = static_cast<int>(v);
   if (y.ReadInt(node, "image_queue", w, &v, 1, 10000)) d->image_queue = static_cast<int>(v);
   y.ReadNumber(node, "max_reprojection_px", w, &d->max_reprojection_px, 1e-3, 100.0);

@@ -815,6 +815,28 @@ TEST_CASE("live on udpm: handeyed converges on a log another process plays, a su
   CHECK_THAT(report.X, test::IsometryNear(estimates.back().X, 1e-9, 1e-9));
 }
 
+TEST_CASE("with track_target a replayed log converges to the truth as without, counted in status_t",
+          "[daemon][tracking]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_tracking");
+  const std::string config =
+      dir.Write("tracking.yaml", Slurp(synth.scenario) + "daemon:\n  track_target: true\n");
+  const ReplayRun plain = Replay(synth.scenario, synth.log, dir.Path("plain"), dir.Path("plain.lcm"));
+  const ReplayRun r = Replay(config, synth.log, dir.Path("state"), dir.Path("out.lcm"));
+  INFO(r.log_text);
+  CHECK(r.stations.size() == plain.stations.size());
+  REQUIRE(!r.published.estimates.empty());
+  const io::EstimateMessage& last = r.published.estimates.back();
+  CHECK(last.status == io::EstimateStatus::kConverged);
+  CHECK_THAT(last.X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+  CHECK(plain.taker.frames_tracked == 0);
+  CHECK(r.taker.frames_tracked > r.taker.frames / 2);
+  CHECK(r.status.frames_tracked == r.taker.frames_tracked);
+  CHECK(r.status.tracking_lost == r.taker.tracking_lost);
+  CHECK(r.status.target_moving == r.taker.target_moving);
+  CHECK(r.published.statuses.back().frames_tracked > 0);
+}
+
 TEST_CASE("an AprilTag board scenario converges to the truth", "[daemon]") {
   const test::SynthLog* log = nullptr;
   const ReplayRun r = ReplayScenario("ur5e_apriltag", &log);

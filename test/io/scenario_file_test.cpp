@@ -271,6 +271,32 @@ TEST_CASE("an AprilTag board is read with its tags' poses, and its problems are 
   }
 }
 
+TEST_CASE("the daemon's tracking keys are read, and their problems named", "[scenario]") {
+  const Scenario s = ParseScenario(std::string(kMinimal) +
+                                       "daemon:\n  track_target: true\n  target_still_px: 0.5\n"
+                                       "  redetect_every_frames: 5\n  track_window_px: 15\n"
+                                       "  track_pyramid_levels: 2\n  track_min_points_fraction: 0.8\n",
+                                   "/cfg/s.yaml");
+  CHECK(s.daemon.track_target);
+  CHECK(s.daemon.target_still_px == 0.5);
+  CHECK(s.daemon.redetect_every_frames == 5);
+  CHECK(s.daemon.track_window_px == 15);
+  CHECK(s.daemon.track_pyramid_levels == 2);
+  CHECK(s.daemon.track_min_points_fraction == 0.8);
+  CHECK_FALSE(ParseScenario(kMinimal, "/cfg/s.yaml").daemon.track_target);
+
+  const std::string p = Problems(std::string(kMinimal) +
+                                 "daemon:\n  track_target: maybe\n  target_still_px: 0\n"
+                                 "  redetect_every_frames: 0\n  track_window_px: 2\n"
+                                 "  track_pyramid_levels: 9\n  track_min_points_fraction: 1.5\n");
+  CHECK_THAT(p, Contains("/cfg/s.yaml:20: 'daemon.track_target' = 'maybe'"));
+  CHECK_THAT(p, Contains("/cfg/s.yaml:21: 'daemon.target_still_px' = 0 is outside"));
+  CHECK_THAT(p, Contains("/cfg/s.yaml:22: 'daemon.redetect_every_frames' = 0 is outside"));
+  CHECK_THAT(p, Contains("/cfg/s.yaml:23: 'daemon.track_window_px' = 2 is outside"));
+  CHECK_THAT(p, Contains("/cfg/s.yaml:24: 'daemon.track_pyramid_levels' = 9 is outside"));
+  CHECK_THAT(p, Contains("/cfg/s.yaml:25: 'daemon.track_min_points_fraction' = 1.5 is outside"));
+}
+
 TEST_CASE("an unreadable scenario file is named", "[scenario]") {
   test::TempDir dir("scenario");
   try {

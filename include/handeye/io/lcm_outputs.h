@@ -96,6 +96,9 @@ struct StatusMessage {
   int32_t station_queue_depth = 0;
   int64_t latency_mean_us = 0;
   int64_t latency_max_us = 0;
+  int64_t frames_tracked = 0;
+  int64_t tracking_lost = 0;
+  int64_t target_moving = 0;
 };
 
 /// handeye.command_t as a plain struct.

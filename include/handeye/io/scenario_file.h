@@ -154,6 +154,12 @@ struct DaemonSettings {
   double min_rotation_deg = 2.0;    ///< moved at least this much since the last station ...
   double min_translation_m = 0.01;  ///< ... or this much
   int max_pending_frames = 64;     ///< frames waiting for the joints after them
+  bool track_target = false;        ///< track the target's corners between full detections
+  double target_still_px = 0.3;     ///< tracked target still below this RMS motion per frame
+  int redetect_every_frames = 10;   ///< tracking lost: a full detection at most this often
+  int track_window_px = 21;         ///< side of the tracker's Lucas-Kanade window
+  int track_pyramid_levels = 3;     ///< the tracker's pyramid levels above the full image
+  double track_min_points_fraction = 0.5;  ///< lost when fewer of the detected points survive
   int joint_state_queue = 500;      ///< receive queue of joint states (live bus), messages
   int image_queue = 30;             ///< receive queue of images (live bus), messages
   double max_reprojection_px = 2.0; ///< target observations above this RMS are not used
