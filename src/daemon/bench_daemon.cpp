@@ -7,7 +7,9 @@
 // station this is detection, the estimate and publishing, the latency from receipt to the
 // estimate on the bus. With --refinement worker (the live daemon's way) that estimate is the
 // linear one and the refinement runs on the worker thread; with inline it is the refined one,
-// and the figure is the refinement's own cost. Resident memory is sampled every simulated
+// and the figure is the refinement's own cost. With --track-target every image is decoded and
+// its target tracked (pipeline::StationPolicy::track_target), so the image rows are the
+// per-frame cost of tracking, decoding included. Resident memory is sampled every simulated
 // minute. Output: a table on stdout. Not installed; built with -DHANDEYE_BUILD_BENCHMARKS=ON.
 
 #include <algorithm>
@@ -17,6 +19,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -30,7 +33,10 @@
 #include "handeye/io/atomic_file.h"
 #include "handeye/io/lcm_bus.h"
 #include "handeye/io/lcm_log.h"
+#include "handeye/io/lcm_messages.h"
 #include "handeye/io/scenario_file.h"
+#include "handeye/vision/corner_tracker.h"
+#include "handeye/vision/image_codec.h"
 
 namespace handeye::daemon {
 namespace {
@@ -165,9 +171,63 @@ void Row(const char* what, const Histogram& us) {
               us.Quantile(0.5) / 1e3, us.Quantile(0.99) / 1e3, us.max() / 1e3);
 }
 
+// The per-frame cost of tracking on the log's images, `passes` times over, outside the
+// daemon: the decode, then vision::CornerTracker::Track, or while not tracking the front
+// end's full detection (and Start when it finds the target). Every image is tracked, moving
+// or still, as the daemon does with track_target.
+void BenchTracking(const io::Scenario& config, const std::vector<Event>& events, int passes) {
+  const std::unique_ptr<pipeline::FrontEnd> front_end = pipeline::MakeTargetFrontEnd(config);
+  vision::CornerTrackerOptions options;
+  options.window_px = config.daemon.track_window_px;
+  options.pyramid_levels = config.daemon.track_pyramid_levels;
+  options.min_points_fraction = config.daemon.track_min_points_fraction;
+  const std::unique_ptr<vision::CornerTracker> tracker = front_end->MakeTracker(options);
+  Histogram decode_us, track_us, detect_us;
+  int64_t lost = 0, undecodable = 0;
+  auto us_since = [](Clock::time_point t) {
+    return std::chrono::duration<double, std::micro>(Clock::now() - t).count();
+  };
+  for (int pass = 0; pass < passes; ++pass) {
+    for (const Event& e : events) {
+      if (e.channel != config.camera.channel) continue;
+      const io::DecodeResult<vision::EncodedImage> image = io::DecodeImage(e.data.data(), e.data.size());
+      if (!image.ok()) {
+        ++undecodable;
+        continue;
+      }
+      Clock::time_point start = Clock::now();
+      vision::GrayImage gray;
+      try {
+        gray = vision::Decode(image.value);
+      } catch (const std::exception&) {
+        ++undecodable;
+        continue;
+      }
+      decode_us.Add(us_since(start));
+      start = Clock::now();
+      if (tracker->tracking()) {
+        if (!tracker->Track(gray).tracking) ++lost;
+        track_us.Add(us_since(start));
+      } else {
+        const pipeline::FrontEndObservation obs = front_end->Observe(gray);
+        if (obs.found) tracker->Start(gray, obs.object_points, obs.image_points);
+        detect_us.Add(us_since(start));
+      }
+    }
+  }
+  std::printf("\ntracking alone, %d passes over the log's %dx%d images (%lld lost, %lld undecodable):\n",
+              passes, config.camera.model.width, config.camera.model.height,
+              static_cast<long long>(lost), static_cast<long long>(undecodable));
+  std::printf("\n| step | count | median ms | p99 ms | max ms |\n|---|---|---|---|---|\n");
+  Row("decode (the image's pixels to grey)", decode_us);
+  Row("track (KLT, PnP)", track_us);
+  Row("full detection while not tracking", detect_us);
+}
+
 int Run(const std::string& config_path, const std::string& log_path, double hours,
-        const std::string& state_dir, RefinementMode mode) {
-  const io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
+        const std::string& state_dir, bool track_target, RefinementMode mode) {
+  io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
+  if (track_target) config.daemon.track_target = true;
   std::vector<Event> events;
   {
     io::LogReader reader(log_path);
@@ -212,6 +272,14 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
               "refinement %s\n",
               log_path.c_str(), laps, static_cast<double>(lap_us) * 1e-6, simulated_s / 3600.0,
               events.size(), mode == RefinementMode::kWorker ? "on the worker thread" : "inline");
+  if (config.daemon.track_target) {
+    const pipeline::StationTakerCounters& t = daemon.taker().counters();
+    std::printf("tracking on: %lld of %lld images tracked, %lld lost, %lld with the target moving, "
+                "%lld full detections\n",
+                static_cast<long long>(t.frames_tracked), static_cast<long long>(t.frames),
+                static_cast<long long>(t.tracking_lost), static_cast<long long>(t.target_moving),
+                static_cast<long long>(t.detections));
+  }
   std::printf("replay: %.1f s wall for %.0f s of log: %.1fx real time; %lld estimates published\n",
               wall_s, simulated_s, simulated_s / wall_s, static_cast<long long>(bus.estimates()));
   std::printf("\n| message (delivery to handler return) | count | median ms | p99 ms | max ms |\n");
@@ -234,6 +302,7 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
     std::printf("\n");
   }
   std::printf("final: %s\n", daemon.Summary().c_str());
+  if (config.daemon.track_target) BenchTracking(config, events, 3);
   return 0;
 }
 
@@ -244,10 +313,13 @@ int main(int argc, char** argv) {
   CLI::App app{"handeyed-bench: the daemon's per-message cost, replay speed and memory"};
   std::string config, log, state_dir = "/tmp/handeyed-bench-state";
   double hours = 1.0;
+  bool track_target = false;
   app.add_option("--config", config, "daemon configuration (a scenario file)")->required()->check(CLI::ExistingFile);
   app.add_option("--log", log, "recorded log to play lap after lap")->required()->check(CLI::ExistingFile);
   app.add_option("--hours", hours, "robot time to simulate")->capture_default_str()->check(CLI::Range(1e-4, 100.0));
   app.add_option("--state-dir", state_dir, "state directory")->capture_default_str();
+  app.add_flag("--track-target", track_target,
+               "track the target in every image (daemon.track_target), whatever the configuration says");
   std::string refinement = "worker";
   app.add_option("--refinement", refinement,
                  "worker: the linear estimate at once, the refined one from the worker thread "
@@ -256,7 +328,7 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"worker", "inline"}));
   CLI11_PARSE(app, argc, argv);
   try {
-    return handeye::daemon::Run(config, log, hours, state_dir,
+    return handeye::daemon::Run(config, log, hours, state_dir, track_target,
                                 refinement == "worker" ? handeye::daemon::RefinementMode::kWorker
                                                        : handeye::daemon::RefinementMode::kInline);
   } catch (const std::exception& e) {
