@@ -3,8 +3,11 @@
 # 30 fps, joint states at 250 Hz, a chessboard) lap after lap for HOURS of robot time through
 # daemon::Daemon and prints the per-message cost (delivery to handler return; for the image
 # that closes a station, to the estimate published), the replay speed and resident memory
-# every simulated minute, then again with --track-target for TRACK_HOURS (every image decoded
-# and its target tracked: the per-frame cost of tracking); (2) `handeyed --replay` on the log,
+# every simulated minute, with the refinement on the worker thread as handeyed runs live (the
+# station frame's figure is then the linear estimate's); then with --refinement inline for
+# INLINE_HOURS (the station frame's figure is the refinement itself, as a replay runs it); then
+# with --track-target for TRACK_HOURS (every image decoded and its target tracked: the
+# per-frame cost of tracking); (2) `handeyed --replay` on the log,
 # whole process (GNU time);
 # (3) live at real time: inside a private network namespace (only lo, so nothing leaves the
 # host) handeyed listens on udpm while lcm-logplayer plays the log at 1x, and its CPU time over
@@ -12,6 +15,8 @@
 # Builds first (scripts/build.sh with the benchmarks).
 #
 #   HOURS               robot time for (1) (default 1)
+#   INLINE_HOURS        robot time for (1) with the refinement inline (default 0.3: the
+#                       200-station cap is reached)
 #   TRACK_HOURS         robot time for (1) with tracking (default 0.05)
 #   HANDEYE_BUILD_DIR   build directory (default: <repo>/build)
 set -euo pipefail
@@ -28,6 +33,11 @@ echo "log: $duration s of robot time ($(echo "$synth" | sed -n 's/.*waypoints[^,
 echo "## (1) handeyed-bench, ${HOURS:-1} h of robot time"
 "$build/src/daemon/handeyed-bench" --config "$scenario" --log "$work/synth.lcm" \
   --hours "${HOURS:-1}" --state-dir "$work/bench-state"
+
+echo
+echo "## (1) handeyed-bench --refinement inline, ${INLINE_HOURS:-0.3} h of robot time"
+"$build/src/daemon/handeyed-bench" --config "$scenario" --log "$work/synth.lcm" \
+  --hours "${INLINE_HOURS:-0.3}" --state-dir "$work/bench-inline-state" --refinement inline
 
 echo
 echo "## (1) handeyed-bench --track-target, ${TRACK_HOURS:-0.05} h of robot time"
