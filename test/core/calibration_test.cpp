@@ -285,5 +285,55 @@ TEST_CASE("eye-to-hand and unknown scale are screened alike", "[calibration]") {
   CHECK_THAT(c.solution.X, IsometryNear(data.X, 0.5 * kDeg, 0.01));
 }
 
+TEST_CASE("CalibrateLinear is the joint linear solution, judged by Table 1 and the bounds only",
+          "[calibration]") {
+  const SyntheticDataset exact = [] {
+    ProtocolOptions po;
+    po.stations = 8;
+    po.noise_scale = 0.0;
+    return MakeProtocolDataset(po, 4);
+  }();
+  const Calibration linear = CalibrateLinear(exact.stations, exact.setup, CalibrationOptions{});
+  CHECK(linear.method == "joint");
+  CHECK_FALSE(linear.refined);
+  CHECK(linear.used.size() == 8);
+  CHECK(linear.solution.status == HandEyeSolution::Status::kFull);
+  CHECK_THAT(linear.solution.X, IsometryNear(exact.X, kExactTol, kExactTol));
+
+  // A gross station is not screened here: the linear solution follows it, which is why the
+  // caller tests new stations first (AgreesWithCalibration).
+  const SyntheticDataset noisy = Protocol(4);
+  std::vector<Station> corrupted = noisy.stations;
+  corrupted[3].T_base_ee.translation().x() += 2.0;
+  const Calibration screened = CalibrateStations(corrupted, noisy.setup, CalibrationOptions{});
+  const Calibration unscreened = CalibrateLinear(corrupted, noisy.setup, CalibrationOptions{});
+  CHECK(TranslationError(unscreened.solution.X, noisy.X) > 5.0 * TranslationError(screened.solution.X, noisy.X));
+
+  CHECK(CalibrateLinear({noisy.stations[0], noisy.stations[1]}, noisy.setup, CalibrationOptions{})
+            .solution.status == HandEyeSolution::Status::kInsufficient);
+}
+
+TEST_CASE("AgreesWithCalibration passes a station of the same world and fails a wrong one",
+          "[calibration]") {
+  const SyntheticDataset d = Protocol(9, 16);
+  const std::vector<Station> first(d.stations.begin(), d.stations.begin() + 15);
+  const Calibration cal = CalibrateStations(first, d.setup, CalibrationOptions{});
+  REQUIRE(cal.refined);
+  CHECK(AgreesWithCalibration(d.stations[15], d.setup, cal, CalibrationOptions{}));
+  Station shifted = d.stations[15];
+  shifted.T_base_ee.translation().y() += 0.3;
+  CHECK_FALSE(AgreesWithCalibration(shifted, d.setup, cal, CalibrationOptions{}));
+  Station turned = d.stations[15];
+  turned.T_cam_ref.linear() = turned.T_cam_ref.linear() * ExpSO3(Eigen::Vector3d(0.0, 0.0, 30.0 * kDeg));
+  CHECK_FALSE(AgreesWithCalibration(turned, d.setup, cal, CalibrationOptions{}));
+  // Nothing to test against: not refined, or the scale unknown.
+  Calibration unrefined = cal;
+  unrefined.refined = false;
+  CHECK_FALSE(AgreesWithCalibration(d.stations[15], d.setup, unrefined, CalibrationOptions{}));
+  CalibrationOptions unknown_scale;
+  unknown_scale.solver.known_scale = false;
+  CHECK_FALSE(AgreesWithCalibration(d.stations[15], d.setup, cal, unknown_scale));
+}
+
 }  // namespace
 }  // namespace handeye::core
