@@ -396,6 +396,55 @@ void ReadCamera(YamlReader& y, const YAML::Node& root, CameraStreamConfig* cam) 
   y.ReadNumber(node, "drop_probability", w, &cam->drop_probability, 0.0, 0.99);
 }
 
+// The board of an apriltag_boards entry or of a board file: family, margin_m and tags (the
+// caller checks which keys the map may have).
+void ReadAprilTagBoard(YamlReader& y, const YAML::Node& e, const std::string& where,
+                       vision::AprilTagBoard* board) {
+  int family = 0;
+  if (y.ReadChoice(e, "family", where, {"tag36h11"}, &family)) {
+    board->family = vision::AprilTagFamily::kTag36h11;
+  }
+  y.ReadNumber(e, "margin_m", where, &board->margin_m, 0.0, 10.0);
+  const YAML::Node tags = e["tags"];
+  if (!tags.IsDefined() || !tags.IsSequence() || tags.size() == 0) {
+    y.Problem(tags.IsDefined() ? tags : e,
+              "'" + YamlReader::Join(where, "tags") + "' must be a non-empty list");
+    return;
+  }
+  bool tags_ok = true;
+  for (size_t i = 0; i < tags.size(); ++i) {
+    const YAML::Node t = tags[i];
+    const std::string tw = YamlReader::Join(where, "tags") + "[" + std::to_string(i) + "]";
+    if (!t.IsMap()) {
+      y.Problem(t, "'" + tw + "' must be a map");
+      tags_ok = false;
+      continue;
+    }
+    const size_t before = y.problems().size();
+    y.CheckKeys(t, tw, {"id", "size_m", "position_m", "rpy_deg"});
+    vision::AprilTagBoardTag tag;
+    int64_t id = 0;
+    if (y.ReadInt(t, "id", tw, &id, 0, vision::kAprilTag36h11Tags - 1, true)) {
+      tag.id = static_cast<int>(id);
+    }
+    y.ReadNumber(t, "size_m", tw, &tag.size_m, 1e-3, 2.0, true);
+    Eigen::VectorXd v;
+    if (y.ReadVector(t, "position_m", tw, 3, &v)) tag.T_board_tag.translation() = v;
+    if (y.ReadVector(t, "rpy_deg", tw, 3, &v)) {
+      tag.T_board_tag.linear() = YamlReader::RpyToRotation(v * kDegToRad);
+    }
+    tags_ok = tags_ok && y.problems().size() == before;
+    board->tags.push_back(tag);
+  }
+  if (tags_ok) {
+    try {
+      board->Validate();
+    } catch (const std::invalid_argument& error) {
+      y.Problem(e, "'" + (where.empty() ? std::string("board") : where) + "': " + error.what());
+    }
+  }
+}
+
 void ReadScene(YamlReader& y, const YAML::Node& root, SceneConfig* scene) {
   const YAML::Node node = y.Section(root, "scene", "", true);
   if (!node.IsDefined()) return;
@@ -453,49 +502,8 @@ void ReadScene(YamlReader& y, const YAML::Node& root, SceneConfig* scene) {
   each("apriltag_boards", [&](const YAML::Node& e, const std::string& where) {
     y.CheckKeys(e, where, {"family", "margin_m", "tags", "pose"});
     AprilTagBoardPlacement b;
-    int family = 0;
-    if (y.ReadChoice(e, "family", where, {"tag36h11"}, &family)) {
-      b.board.family = vision::AprilTagFamily::kTag36h11;
-    }
-    y.ReadNumber(e, "margin_m", where, &b.board.margin_m, 0.0, 10.0);
+    ReadAprilTagBoard(y, e, where, &b.board);
     y.ReadPose(e, "pose", where, &b.T_ref_board);
-    const YAML::Node tags = e["tags"];
-    if (!tags.IsDefined() || !tags.IsSequence() || tags.size() == 0) {
-      y.Problem(tags.IsDefined() ? tags : e, "'" + where + ".tags' must be a non-empty list");
-      return;
-    }
-    bool tags_ok = true;
-    for (size_t i = 0; i < tags.size(); ++i) {
-      const YAML::Node t = tags[i];
-      const std::string tw = where + ".tags[" + std::to_string(i) + "]";
-      if (!t.IsMap()) {
-        y.Problem(t, "'" + tw + "' must be a map");
-        tags_ok = false;
-        continue;
-      }
-      const size_t before = y.problems().size();
-      y.CheckKeys(t, tw, {"id", "size_m", "position_m", "rpy_deg"});
-      vision::AprilTagBoardTag tag;
-      int64_t id = 0;
-      if (y.ReadInt(t, "id", tw, &id, 0, vision::kAprilTag36h11Tags - 1, true)) {
-        tag.id = static_cast<int>(id);
-      }
-      y.ReadNumber(t, "size_m", tw, &tag.size_m, 1e-3, 2.0, true);
-      Eigen::VectorXd v;
-      if (y.ReadVector(t, "position_m", tw, 3, &v)) tag.T_board_tag.translation() = v;
-      if (y.ReadVector(t, "rpy_deg", tw, 3, &v)) {
-        tag.T_board_tag.linear() = YamlReader::RpyToRotation(v * kDegToRad);
-      }
-      tags_ok = tags_ok && y.problems().size() == before;
-      b.board.tags.push_back(tag);
-    }
-    if (tags_ok) {
-      try {
-        b.board.Validate();
-      } catch (const std::invalid_argument& error) {
-        y.Problem(e, "'" + where + "': " + error.what());
-      }
-    }
     scene->apriltag_boards.push_back(b);
   });
   auto object = [&](bool is_box) {
@@ -778,6 +786,30 @@ Scenario ReadScenarioFile(const std::string& path, ScenarioUse use) {
   text << in.rdbuf();
   if (in.bad()) throw InputError({{path, 0, "read error"}});
   return ParseScenario(text.str(), path, use);
+}
+
+vision::AprilTagBoard ReadAprilTagBoardFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError({{path, 0, "cannot open AprilTag board file"}});
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw InputError({{path, 0, "read error"}});
+  YamlReader y(path);
+  YAML::Node root;
+  try {
+    root = YAML::Load(text.str());
+  } catch (const YAML::Exception& e) {
+    throw InputError({{path, e.mark.line >= 0 ? e.mark.line + 1 : 0, "malformed YAML: " + e.msg}});
+  }
+  if (!root.IsMap()) {
+    throw InputError({{path, 0, "an AprilTag board file must be a YAML map with family, margin_m "
+                                "and tags (as a scenario's scene.apriltag_boards entry)"}});
+  }
+  y.CheckKeys(root, "", {"family", "margin_m", "tags"});
+  vision::AprilTagBoard board;
+  ReadAprilTagBoard(y, root, "", &board);
+  if (!y.problems().empty()) throw InputError(std::move(y.problems()));
+  return board;
 }
 
 }  // namespace handeye::io

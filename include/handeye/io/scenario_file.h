@@ -214,4 +214,10 @@ Scenario ParseScenario(const std::string& text, const std::string& path,
 /// Reads and parses the file at path; an unreadable file is an InputError naming it.
 Scenario ReadScenarioFile(const std::string& path, ScenarioUse use = ScenarioUse::kSynthesis);
 
+/// Reads an AprilTag board file: a YAML map with family (tag36h11), margin_m and tags (each
+/// id, size_m, position_m, rpy_deg in the board frame), as an entry of a scenario's
+/// scene.apriltag_boards without its pose. Throws InputError listing every problem with its
+/// line.
+vision::AprilTagBoard ReadAprilTagBoardFile(const std::string& path);
+
 }  // namespace handeye::io
