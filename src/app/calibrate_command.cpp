@@ -646,8 +646,9 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--intrinsics", args->intrinsics,
                   "with --images: the camera, a ViSP camera XML or an OpenCV calibration YAML");
   cmd->add_option("--target", args->target,
-                  "with --images: chessboard:COLSxROWS:SQUARE_M (inner corners, metres) or "
-                  "apriltag:36h11:SIZE_M[:ID] (one tag)");
+                  "with --images: chessboard:COLSxROWS:SQUARE_M (inner corners, metres), "
+                  "apriltag:36h11:SIZE_M[:ID] (one tag) or apriltag-board:FILE (a YAML board: "
+                  "family, margin_m, tags with id, size_m, position_m, rpy_deg)");
   cmd->add_option("--match", args->match,
                   "with --images: index (the k-th image with the k-th robot pose) or stamp (the "
                   "first number in the file name, seconds, on the robot clock plus --time-offset)")

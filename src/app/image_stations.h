@@ -13,14 +13,17 @@
 
 #include <Eigen/Geometry>
 
+#include "handeye/io/scenario_file.h"
 #include "handeye/vision/camera_model.h"
 #include "handeye/vision/scene.h"
 
 namespace handeye::app {
 
 /// The calibration target of --target: "chessboard:COLSxROWS:SQUARE_M" (inner corners, square
-/// side in metres, e.g. chessboard:9x6:0.03) or "apriltag:36h11:SIZE_M[:ID]" (one tag, the
-/// side of its black square in metres, id 0 unless given; the target frame is the tag's).
+/// side in metres, e.g. chessboard:9x6:0.03), "apriltag:36h11:SIZE_M[:ID]" (one tag, the
+/// side of its black square in metres, id 0 unless given; the target frame is the tag's) or
+/// "apriltag-board:FILE" (a board of several tags, io::ReadAprilTagBoardFile; the target
+/// frame is the board's).
 struct TargetSpec {
   std::optional<vision::ChessboardTarget> chessboard;
   std::optional<vision::AprilTagBoard> apriltag;
@@ -62,15 +65,25 @@ inline TargetSpec ParseAprilTagSpec(const std::string& spec, const std::string& 
   return t;
 }
 
-/// Parses --target; throws std::invalid_argument naming the spec and what is wrong.
+/// Parses --target; throws std::invalid_argument naming the spec and what is wrong, or
+/// io::InputError for a board file.
 inline TargetSpec ParseTargetSpec(const std::string& spec) {
   const std::string bad = "--target '" + spec + "': ";
   const std::string kind = spec.substr(0, spec.find(':'));
   if (kind == "apriltag") return ParseAprilTagSpec(spec, bad);
+  if (kind == "apriltag-board") {
+    const size_t colon = spec.find(':');
+    if (colon == std::string::npos || colon + 1 == spec.size()) {
+      throw std::invalid_argument(bad + "expected apriltag-board:FILE");
+    }
+    TargetSpec t;
+    t.apriltag = io::ReadAprilTagBoardFile(spec.substr(colon + 1));
+    return t;
+  }
   if (kind != "chessboard") {
     throw std::invalid_argument(bad + "unknown target '" + kind +
-                                "' (chessboard:COLSxROWS:SQUARE_M, e.g. chessboard:9x6:0.03, or "
-                                "apriltag:36h11:SIZE_M[:ID])");
+                                "' (chessboard:COLSxROWS:SQUARE_M, e.g. chessboard:9x6:0.03, "
+                                "apriltag:36h11:SIZE_M[:ID] or apriltag-board:FILE)");
   }
   const size_t a = spec.find(':');
   const size_t b = spec.find(':', a + 1);

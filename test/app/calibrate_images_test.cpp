@@ -62,12 +62,28 @@ vision::AprilTagBoard OneTag() {
   return board;
 }
 
-ImageSet WriteImageSet(const TempDir& dir, int n, bool stamped_names, bool apriltag = false) {
+// Four 6 cm tags (ids 10 to 13) in a square, 8 cm apart, the board frame at its centre: what
+// the board file of the test below describes.
+vision::AprilTagBoard FourTags() {
+  vision::AprilTagBoard board;
+  board.margin_m = 0.01;
+  for (int k = 0; k < 4; ++k) {
+    vision::AprilTagBoardTag tag;
+    tag.id = 10 + k;
+    tag.size_m = 0.06;
+    tag.T_board_tag.translation() = Eigen::Vector3d(k % 2 == 0 ? -0.04 : 0.04, k < 2 ? -0.04 : 0.04, 0.0);
+    board.tags.push_back(tag);
+  }
+  return board;
+}
+
+ImageSet WriteImageSet(const TempDir& dir, int n, bool stamped_names, bool apriltag = false,
+                       const vision::AprilTagBoard& tags = OneTag()) {
   const vision::ChessboardTarget target;
   vision::Scene scene = vision::test::ChessboardScene(target);
   Eigen::Vector3d centre = vision::test::BoardCentre(target);
   if (apriltag) {
-    const vision::AprilTagBoard board = OneTag();
+    const vision::AprilTagBoard& board = tags;
     scene.quads = {board.Quad(
         std::make_shared<vision::Texture>(vision::MakeAprilTagBoardTexture(board, 32)))};
     centre.setZero();
@@ -225,6 +241,47 @@ TEST_CASE("calibrate --images with one AprilTag as the target", "[images][calibr
   CHECK(Handeye("calibrate --images " + dir.Path("images") + " --intrinsics " + yaml +
                 " --target apriltag:25h9:0.1 --base-T-ee " + set.robot)
             .exit_code == 2);
+}
+
+TEST_CASE("calibrate --images with an AprilTag board file as the target", "[images][calibrate]") {
+  TempDir dir("calibrate_images_board");
+  const ImageSet set = WriteImageSet(dir, 10, false, true, FourTags());
+  const std::string yaml = dir.Write("camera.yaml", OpenCvYaml(Camera()));
+  const std::string board = dir.Write("board.yaml",
+                                      "family: tag36h11\n"
+                                      "margin_m: 0.01\n"
+                                      "tags:\n"
+                                      "  - {id: 10, size_m: 0.06, position_m: [-0.04, -0.04, 0], rpy_deg: [0, 0, 0]}\n"
+                                      "  - {id: 11, size_m: 0.06, position_m: [0.04, -0.04, 0], rpy_deg: [0, 0, 0]}\n"
+                                      "  - {id: 12, size_m: 0.06, position_m: [-0.04, 0.04, 0], rpy_deg: [0, 0, 0]}\n"
+                                      "  - {id: 13, size_m: 0.06, position_m: [0.04, 0.04, 0], rpy_deg: [0, 0, 0]}\n");
+  const std::string common = "calibrate --images " + dir.Path("images") + " --intrinsics " + yaml +
+                             " --base-T-ee " + set.robot;
+  const test::RunResult r =
+      Handeye(common + " --target apriltag-board:" + board + " --output " + dir.Path("cal.json"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  CheckNearTruth(dir.Path("cal.json"));
+
+  // A bad board file is refused with its file, line and key.
+  const std::string bad = dir.Write("bad.yaml",
+                                    "family: tag36h11\n"
+                                    "tags:\n"
+                                    "  - {id: 10, size_m: 0.06, position_m: [0, 0], rpy_deg: [0, 0, 0]}\n"
+                                    "  - {id: 999, size_m: 0.06, position_m: [0, 0, 0], rpy_deg: [0, 0, 0]}\n"
+                                    "colour: red\n");
+  const test::RunResult refused = Handeye(common + " --target apriltag-board:" + bad);
+  INFO(refused.output);
+  CHECK(refused.exit_code == 2);
+  CHECK_THAT(refused.output, Contains(bad + ":3"));
+  CHECK_THAT(refused.output, Contains("tags[0].position_m"));
+  CHECK_THAT(refused.output, Contains(bad + ":4"));
+  CHECK_THAT(refused.output, Contains("tags[1].id"));
+  CHECK_THAT(refused.output, Contains("unknown key 'colour'"));
+  const test::RunResult missing = Handeye(common + " --target apriltag-board:" + dir.Path("none.yaml"));
+  CHECK(missing.exit_code == 2);
+  CHECK_THAT(missing.output, Contains("cannot open AprilTag board file"));
+  CHECK(Handeye(common + " --target apriltag-board:").exit_code == 2);
 }
 
 }  // namespace
