@@ -45,10 +45,15 @@ struct StationData {
   // Perturbation of H, (R_H Exp(h), t_H + h_t), per perturbation of the measured T_base_ee.
   Matrix6d J_H_robot;
   int scale_index = -1;  // -1 in metric mode
+  // Station::camera_covariance, when the camera term follows it (see CovarianceParts).
+  bool shaped = false;
+  Matrix6d camera_shape = Matrix6d::Zero();
 };
 
-StationData MakeStationData(const Station& station, Setup setup) {
+StationData MakeStationData(const Station& station, Setup setup, bool shaped) {
   StationData d;
+  d.shaped = shaped;
+  if (shaped) d.camera_shape = station.camera_covariance;
   const Eigen::Isometry3d H = HandPose(setup, station.T_base_ee);
   d.R_H = H.linear();
   d.t_H = H.translation();
@@ -85,39 +90,84 @@ void Predict(const StationData& d, const Eigen::Isometry3d& X, const Eigen::Isom
 }
 
 // Noise variances: rotation in rad^2, translation in squared length units. The order is that
-// of the covariance parts (CovarianceParts).
+// of the covariance parts (CovarianceParts). With the stations' camera shapes the camera term
+// is one component, the image-noise variance in px^2, and the fourth is held at zero.
 constexpr int kNoiseComponents = 4;
 using NoiseVariances = std::array<double, kNoiseComponents>;  // robot rot, robot trans, camera rot, camera trans
 
-NoiseVariances Variances(const PoseNoise& n) {
+NoiseVariances Variances(const PoseNoise& n, bool shaped) {
+  if (shaped) {
+    return {n.robot_rot_rad * n.robot_rot_rad, n.robot_trans_m * n.robot_trans_m,
+            n.camera_pixel_sigma * n.camera_pixel_sigma, 0.0};
+  }
   return {n.robot_rot_rad * n.robot_rot_rad, n.robot_trans_m * n.robot_trans_m,
           n.camera_rot_rad * n.camera_rot_rad, n.camera_trans_m * n.camera_trans_m};
 }
 
-PoseNoise Sigmas(const NoiseVariances& v) {
+// The camera rotation (rad^2) and translation (squared length, each station's through its
+// scale) variance per axis per unit image-noise variance, averaged over the stations' shapes.
+struct ShapeMeans {
+  double rotation = 0.0;
+  double translation = 0.0;
+};
+
+ShapeMeans MeanCameraShape(const std::vector<StationData>& data, const std::vector<double>& scales) {
+  ShapeMeans m;
+  for (const StationData& d : data) {
+    const double scale = d.scale_index < 0 ? 1.0 : scales[static_cast<size_t>(d.scale_index)];
+    m.rotation += d.camera_shape.topLeftCorner<3, 3>().trace() / 3.0;
+    m.translation += scale * scale * d.camera_shape.bottomRightCorner<3, 3>().trace() / 3.0;
+  }
+  const double count = static_cast<double>(std::max<size_t>(data.size(), 1));
+  m.rotation /= count;
+  m.translation /= count;
+  return m;
+}
+
+// The sigmas of the variances. With shapes, the camera's rotation and translation sigmas are
+// the RMS per axis over the stations (MeanCameraShape).
+PoseNoise Sigmas(const NoiseVariances& v, const std::vector<StationData>& data,
+                 const std::vector<double>& scales) {
   PoseNoise n;
   n.robot_rot_rad = std::sqrt(v[0]);
   n.robot_trans_m = std::sqrt(v[1]);
-  n.camera_rot_rad = std::sqrt(v[2]);
-  n.camera_trans_m = std::sqrt(v[3]);
+  if (data.empty() || !data.front().shaped) {
+    n.camera_rot_rad = std::sqrt(v[2]);
+    n.camera_trans_m = std::sqrt(v[3]);
+    n.camera_pixel_sigma = 0.0;
+    return n;
+  }
+  const ShapeMeans m = MeanCameraShape(data, scales);
+  n.camera_pixel_sigma = std::sqrt(v[2]);
+  n.camera_rot_rad = std::sqrt(v[2] * m.rotation);
+  n.camera_trans_m = std::sqrt(v[2] * m.translation);
   return n;
 }
 
 // The residual covariance is linear in the four noise variances: S = sum_k var_k P_k, with
 // P_k the contribution of unit noise in component k. Isotropic noise per block makes each
 // P_k a Gram product; the camera translation sigma in camera units is camera_trans_m / scale,
-// which the residual's factor scale turns back into plain camera_trans.
+// which the residual's factor scale turns back into plain camera_trans. With the station's
+// camera shape (camera_shape, per px^2) the camera part is J_camera shape J_camera^T, whose
+// rotation and translation blocks and their correlation come from the detector, and the
+// fourth part is zero.
 using CovarianceParts = std::array<Matrix6d, kNoiseComponents>;
 
-void StationCovarianceParts(const StationResidual& sr, CovarianceParts* parts) {
+void StationCovarianceParts(const StationResidual& sr, const Matrix6d* camera_shape,
+                            CovarianceParts* parts) {
   const Eigen::Matrix<double, 6, 3> J_rob_rot = sr.J_robot.leftCols<3>();
   const Eigen::Matrix<double, 6, 3> J_rob_trans = sr.J_robot.rightCols<3>();
-  const Eigen::Matrix3d Jri = sr.J_camera.topLeftCorner<3, 3>();
   (*parts)[0].noalias() = J_rob_rot * J_rob_rot.transpose();
   (*parts)[1].noalias() = J_rob_trans * J_rob_trans.transpose();
+  (*parts)[3].setZero();
+  if (camera_shape != nullptr) {
+    const Matrix6d JS = sr.J_camera.lazyProduct(*camera_shape);
+    (*parts)[2].noalias() = JS.lazyProduct(sr.J_camera.transpose());
+    return;
+  }
+  const Eigen::Matrix3d Jri = sr.J_camera.topLeftCorner<3, 3>();
   (*parts)[2].setZero();
   (*parts)[2].topLeftCorner<3, 3>().noalias() = Jri * Jri.transpose();
-  (*parts)[3].setZero();
   (*parts)[3].bottomRightCorner<3, 3>().setIdentity();
 }
 
@@ -203,7 +253,7 @@ void LinearizeStation(const StationData& d, const Eigen::Isometry3d& X,
   out->J_camera.block<3, 3>(3, 3) = scale * Eigen::Matrix3d::Identity();
 
   CovarianceParts parts;
-  StationCovarianceParts(*out, &parts);
+  StationCovarianceParts(*out, d.shaped ? &d.camera_shape : nullptr, &parts);
   out->covariance = Combine(parts, *var);
 }
 
@@ -238,7 +288,7 @@ class Problem {
   Problem(std::vector<StationData> data, int num_scales, const RefinementOptions& options)
       : data_(std::move(data)),
         dim_(kPoseParams + num_scales),
-        var_(Variances(options.noise)),
+        var_(Variances(options.noise, Shaped())),
         loss_{options.loss, 6.0 * options.loss_scale * options.loss_scale},
         information_(data_.size()),
         weights_(data_.size()),
@@ -251,6 +301,8 @@ class Problem {
         llt_(dim_) {}
 
   int Dim() const { return dim_; }
+  // Whether the camera term follows the stations' shapes (all of them have one).
+  bool Shaped() const { return !data_.empty() && data_.front().shaped; }
 
   double Scale(const std::vector<double>& scales, const StationData& d) const {
     return d.scale_index < 0 ? 1.0 : scales[static_cast<size_t>(d.scale_index)];
@@ -464,7 +516,7 @@ std::vector<ResidualSample> SampleResiduals(const Problem& problem, const Eigen:
     LinearizeStation(d, X, Z, problem.Scale(scales, d), &problem.noise(), &sr);
     ResidualSample& s = samples[i];
     s.r = sr.residual;
-    StationCovarianceParts(sr, &s.parts);
+    StationCovarianceParts(sr, d.shaped ? &d.camera_shape : nullptr, &s.parts);
     s.weight = problem.weights()[i];
     s.J_pose.leftCols<6>() = sr.J_X;
     s.J_pose.rightCols<6>() = sr.J_Z;
@@ -489,7 +541,8 @@ NoiseVariances InitialNoise(const std::vector<ResidualSample>& samples, const No
     trans_sum += s.r.tail<3>().squaredNorm();
     rot_pred += prior[0] * s.parts[0].topLeftCorner<3, 3>().trace() +
                 prior[2] * s.parts[2].topLeftCorner<3, 3>().trace();
-    trans_from_rot += prior[0] * s.parts[0].bottomRightCorner<3, 3>().trace();
+    trans_from_rot += prior[0] * s.parts[0].bottomRightCorner<3, 3>().trace() +
+                      prior[2] * s.parts[2].bottomRightCorner<3, 3>().trace();
     trans_pred += prior[1] * s.parts[1].bottomRightCorner<3, 3>().trace() +
                   prior[3] * s.parts[3].bottomRightCorner<3, 3>().trace();
   }
@@ -507,8 +560,32 @@ NoiseVariances InitialNoise(const std::vector<ResidualSample>& samples, const No
 // camera noise (robot rotation noise reaches the translation residual through the lever arm
 // of the target) their information is far larger and the prior hardly matters; where they
 // cannot (robot and camera translation noise enter every residual alike) it fixes the ratio.
-// The levels of rotation and translation noise carry no prior. Unit-free throughout.
+// The levels of rotation and translation noise carry no prior. Unit-free throughout. With the
+// stations' camera shapes the one camera component (image noise) takes both places: robot
+// rotation and robot translation are each held against the camera rotation and translation
+// variance it implies (MeanCameraShape), so that neither collapses to zero where the shapes
+// alone could explain the residuals, and the prior stays free of the length unit.
 constexpr double kRatioPriorInformation = 1.0;
+
+// One ratio prior: log(var[robot] / (camera_factor var[camera])) held near log_ratio.
+struct RatioPrior {
+  int robot;
+  int camera;
+  double camera_factor;
+  double log_ratio;
+};
+using RatioPriors = std::array<RatioPrior, 2>;
+
+// Robot against camera, in rotation and in translation, at the ratios of `prior`'s sigmas
+// (RefinementOptions::noise).
+RatioPriors MakeRatioPriors(const PoseNoise& prior, const std::vector<StationData>& data,
+                            const std::vector<double>& scales) {
+  const double rot = 2.0 * std::log(prior.robot_rot_rad / prior.camera_rot_rad);
+  const double trans = 2.0 * std::log(prior.robot_trans_m / prior.camera_trans_m);
+  if (data.empty() || !data.front().shaped) return {{{0, 2, 1.0, rot}, {1, 3, 1.0, trans}}};
+  const ShapeMeans m = MeanCameraShape(data, scales);
+  return {{{0, 2, m.rotation, rot}, {1, 2, m.translation, trans}}};
+}
 constexpr int kMaxNoiseScoringIterations = 50;
 constexpr double kNoiseTolerance = 1e-2;  // a step of 1 % in a variance; the next would be ~20x smaller
 
@@ -523,12 +600,10 @@ constexpr double kNoiseTolerance = 1e-2;  // a step of 1 % in a variance; the ne
 // c = dof / (6 n), which sets the speed of the iteration, not its fixed point. The ratio
 // prior (kRatioPriorInformation) is added to both; components with zero variance stay zero.
 NoiseVariances EstimateNoise(const std::vector<ResidualSample>& samples, const NoiseVariances& start,
-                             const NoiseVariances& anchor, double c,
+                             const RatioPriors& ratios, double c,
                              NoiseVariances* log_variance_var) {
   using Vector4 = Eigen::Matrix<double, kNoiseComponents, 1>;
   using Matrix4 = Eigen::Matrix<double, kNoiseComponents, kNoiseComponents>;
-  // Robot against camera, in rotation (0 vs 2) and in translation (1 vs 3).
-  const std::array<std::pair<int, int>, 2> ratios = {{{0, 2}, {1, 3}}};
   int num_scales = 0;
   for (const ResidualSample& s : samples) num_scales = std::max(num_scales, s.scale_index + 1);
   const int dim = kPoseParams + num_scales;
@@ -594,13 +669,14 @@ NoiseVariances EstimateNoise(const std::vector<ResidualSample>& samples, const N
         }
       }
     }
-    for (const auto& [k, l] : ratios) {
-      if (!(var[static_cast<size_t>(k)] > 0.0 && var[static_cast<size_t>(l)] > 0.0)) continue;
+    for (const RatioPrior& r : ratios) {
+      const double robot = var[static_cast<size_t>(r.robot)];
+      const double camera = var[static_cast<size_t>(r.camera)] * r.camera_factor;
+      if (!(robot > 0.0 && camera > 0.0 && std::isfinite(r.log_ratio))) continue;
       Vector4 e = Vector4::Zero();
-      e(k) = 1.0;
-      e(l) = -1.0;
-      const double drift = std::log(var[static_cast<size_t>(k)] / var[static_cast<size_t>(l)]) -
-                           std::log(anchor[static_cast<size_t>(k)] / anchor[static_cast<size_t>(l)]);
+      e(r.robot) = 1.0;
+      e(r.camera) = -1.0;
+      const double drift = std::log(robot / camera) - r.log_ratio;
       F += kRatioPriorInformation * e * e.transpose();
       g -= kRatioPriorInformation * drift * e;
     }
@@ -676,6 +752,8 @@ void RefinementOptions::Validate() const {
     require(n.camera_trans_m > 0.0 || n.robot_trans_m > 0.0, field("camera_trans_m").c_str(),
             n.camera_trans_m, "must be > 0 when robot_trans_m is 0");
   };
+  require(finite(noise.camera_pixel_sigma) && noise.camera_pixel_sigma >= 0.0,
+          "noise.camera_pixel_sigma", noise.camera_pixel_sigma, "must be >= 0");
   require_noise(noise, "noise");
   if (initial_noise) require_noise(*initial_noise, "initial_noise");
   if (problems.empty()) return;
@@ -688,8 +766,9 @@ StationResidual EvaluateStationResidual(const Station& station, Setup setup,
                                         const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
                                         double scale, const PoseNoise& noise) {
   StationResidual out;
-  const NoiseVariances var = Variances(noise);
-  LinearizeStation(MakeStationData(station, setup), X, Z, scale, &var, &out);
+  const bool shaped = !station.camera_covariance.isZero(0.0) && noise.camera_pixel_sigma > 0.0;
+  const NoiseVariances var = Variances(noise, shaped);
+  LinearizeStation(MakeStationData(station, setup, shaped), X, Z, scale, &var, &out);
   return out;
 }
 
@@ -739,9 +818,14 @@ bool PrepareStations(const std::vector<Station>& stations, Setup setup,
       }
     }
   }
+  // The camera shapes are used when every station has one (a mixed set would weigh the two
+  // kinds of station by two incomparable noise levels).
+  const bool shaped = std::all_of(stations.begin(), stations.end(), [](const Station& s) {
+    return !s.camera_covariance.isZero(0.0);
+  });
   data->reserve(n);
   for (const Station& s : stations) {
-    data->push_back(MakeStationData(s, setup));
+    data->push_back(MakeStationData(s, setup, shaped));
     if (unknown_scale) {
       data->back().scale_index = static_cast<int>(
           std::lower_bound(segment_ids.begin(), segment_ids.end(), s.segment) -
@@ -823,7 +907,7 @@ MinimizeOutcome Minimize(Problem* problem, const RefinementOptions& options, dou
 // round re-weights the stations by the noise the previous round's residuals imply, until the
 // variances settle to this largest relative change, a small fraction of their own
 // uncertainty (sqrt(2 / dof), 8 % at 300 stations).
-constexpr double kNoiseRoundTolerance = 1e-2;
+constexpr double kNoiseRoundTolerance = 1e-3;
 
 double LargestRelativeChange(const NoiseVariances& a, const NoiseVariances& b) {
   double largest = 0.0;
@@ -867,10 +951,13 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   Estimate estimate{X0, InitialZ(problem.data(), X0, scales0), scales0};
   result.Z = estimate.Z;
 
-  const NoiseVariances prior = problem.noise();  // its ratios anchor the estimation
+  const NoiseVariances prior = problem.noise();  // scaled to the residuals for the start
   if (options.estimate_noise) {
-    problem.SetNoise(options.initial_noise
-                         ? Variances(*options.initial_noise)
+    // A start from a fit without shapes has no image-noise level: the prior's is taken.
+    const bool usable_start = options.initial_noise &&
+                              (!problem.Shaped() || options.initial_noise->camera_pixel_sigma > 0.0);
+    problem.SetNoise(usable_start
+                         ? Variances(*options.initial_noise, problem.Shaped())
                          : InitialNoise(SampleResiduals(problem, estimate.X, estimate.Z, estimate.scales),
                                         prior));
   }
@@ -900,8 +987,8 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
     if (!options.estimate_noise) break;
     const NoiseVariances next =
         EstimateNoise(SampleResiduals(problem, estimate.X, estimate.Z, estimate.scales),
-                      problem.noise(), prior, static_cast<double>(dof) / (6.0 * n),
-                      &noise_uncertainty);
+                      problem.noise(), MakeRatioPriors(options.noise, problem.data(), estimate.scales),
+                      static_cast<double>(dof) / (6.0 * n), &noise_uncertainty);
     const bool settled = LargestRelativeChange(problem.noise(), next) < kNoiseRoundTolerance;
     problem.SetNoise(next);
     if (settled || round + 1 == options.max_noise_rounds) break;
@@ -916,7 +1003,7 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   result.X = estimate.X;
   result.Z = estimate.Z;
   result.scales = estimate.scales;
-  result.noise = Sigmas(problem.noise());
+  result.noise = Sigmas(problem.noise(), problem.data(), estimate.scales);
   result.iterations = outcome.iterations;
   result.final_cost = outcome.cost;
   result.outliers = problem.Outliers();

@@ -335,5 +335,95 @@ TEST_CASE("AgreesWithCalibration passes a station of the same world and fails a 
   CHECK_FALSE(AgreesWithCalibration(d.stations[15], d.setup, cal, unknown_scale));
 }
 
+// Protocol stations whose camera poses carry anisotropic, rotation-translation-correlated
+// noise, each station its own: T_cam_ref perturbed by n = pixel_sigma L z (z standard normal)
+// and Station::camera_covariance = L L^T, as a detector's pose fit would report it. The
+// shapes are random but realistic in kind: per-axis sigmas spread over a factor 10 (depth
+// worst), rotation about the optical axis correlated with the translation across it.
+SyntheticDataset ShapedProtocol(uint64_t seed, double pixel_sigma) {
+  ProtocolOptions po;
+  po.stations = 15;
+  po.camera_rot_noise_rad = 0.0;
+  po.camera_trans_noise_m = 0.0;
+  SyntheticDataset data = MakeProtocolDataset(po, seed);
+  uint64_t state = seed * 7919 + 17;
+  for (Station& s : data.stations) {
+    Eigen::Matrix<double, 6, 6> L = Eigen::Matrix<double, 6, 6>::Zero();
+    for (int k = 0; k < 6; ++k) {
+      const double spread = std::pow(10.0, Uniform01(&state));  // 1 .. 10
+      L(k, k) = (k < 3 ? 0.0008 : 0.0015) * spread * (k == 5 ? 3.0 : 1.0);
+      for (int j = 0; j < k; ++j) L(k, j) = 0.6 * L(k, k) * (2.0 * Uniform01(&state) - 1.0);
+    }
+    Eigen::Matrix<double, 6, 1> z;
+    for (int k = 0; k < 6; ++k) z(k) = StandardNormal(&state);
+    const Eigen::Matrix<double, 6, 1> n = pixel_sigma * L * z;
+    s.T_cam_ref.linear() = s.T_cam_ref.linear() * ExpSO3(n.head<3>());
+    s.T_cam_ref.translation() += n.tail<3>();
+    s.camera_covariance = L * L.transpose();
+  }
+  return data;
+}
+
+TEST_CASE("with the detector's camera covariance per station the published covariance is "
+          "calibrated",
+          "[calibration][covariance]") {
+  constexpr int kTrials = 120;
+  const double inside_bound = ChiSquareQuantile(0.99, 6);
+  double shaped_sum = 0.0;
+  double isotropic_sum = 0.0;
+  int shaped_inside = 0;
+  int isotropic_inside = 0;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    const SyntheticDataset data = ShapedProtocol(2000 + static_cast<uint64_t>(trial), 0.7);
+    const Calibration shaped = CalibrateStations(data.stations, data.setup, CalibrationOptions{});
+    INFO(shaped.solution.message);
+    REQUIRE(shaped.solution.status == HandEyeSolution::Status::kFull);
+    REQUIRE(shaped.noise.camera_pixel_sigma > 0.0);
+    std::vector<Station> plain = data.stations;
+    for (Station& s : plain) s.camera_covariance.setZero();
+    const Calibration isotropic = CalibrateStations(plain, data.setup, CalibrationOptions{});
+    REQUIRE(isotropic.noise.camera_pixel_sigma == 0.0);
+    const double a = test::Nees(shaped.solution.X, data.X, shaped.solution.covariance);
+    shaped_sum += a;
+    if (a <= inside_bound) ++shaped_inside;
+    if (isotropic.solution.status == HandEyeSolution::Status::kFull) {
+      const double b = test::Nees(isotropic.solution.X, data.X, isotropic.solution.covariance);
+      isotropic_sum += b;
+      if (b <= inside_bound) ++isotropic_inside;
+    }
+  }
+  const double shaped_mean = shaped_sum / kTrials;
+  const double isotropic_mean = isotropic_sum / kTrials;
+  INFO("shaped: mean NEES " << shaped_mean << ", inside " << shaped_inside << " / " << kTrials
+                            << "; isotropic: mean NEES " << isotropic_mean << ", inside "
+                            << isotropic_inside);
+  CHECK(shaped_mean >= 4.5);
+  CHECK(shaped_mean <= 8.0);
+  CHECK(shaped_inside >= 0.95 * kTrials);
+}
+
+TEST_CASE("with camera covariances the same data in millimetres give the same rotation and "
+          "1000x the translation",
+          "[calibration][units]") {
+  const SyntheticDataset m = ShapedProtocol(31, 0.7);
+  std::vector<Station> mm = m.stations;
+  Eigen::Matrix<double, 6, 6> D = Eigen::Matrix<double, 6, 6>::Identity();
+  D.bottomRightCorner<3, 3>() *= 1000.0;
+  for (Station& s : mm) {
+    s.T_base_ee.translation() *= 1000.0;
+    s.T_cam_ref.translation() *= 1000.0;
+    s.camera_covariance = D * s.camera_covariance * D;
+  }
+  const Calibration a = CalibrateStations(m.stations, m.setup, CalibrationOptions{});
+  const Calibration b = CalibrateStations(mm, m.setup, CalibrationOptions{});
+  REQUIRE(a.solution.status == HandEyeSolution::Status::kFull);
+  REQUIRE(b.solution.status == HandEyeSolution::Status::kFull);
+  CHECK(RotationError(a.solution.X, b.solution.X) < 1e-3 * kDeg);
+  CHECK((b.solution.X.translation() / 1000.0 - a.solution.X.translation()).norm() <
+        1e-4 * a.solution.X.translation().norm());
+  CHECK(std::abs(a.noise.camera_pixel_sigma - b.noise.camera_pixel_sigma) <
+        1e-4 * a.noise.camera_pixel_sigma);
+}
+
 }  // namespace
 }  // namespace handeye::core

@@ -19,6 +19,12 @@ struct Station {
   Eigen::Isometry3d T_base_ee = Eigen::Isometry3d::Identity();  ///< flange in robot base
   Eigen::Isometry3d T_cam_ref = Eigen::Isometry3d::Identity();  ///< target (or SfM world) in camera
   int segment = 0;  ///< scale segment: stations of one SfM track share one unknown scale
+  /// The shape of the covariance of T_cam_ref's error per unit image-noise variance (px^2):
+  /// rows and columns [rotation (rad), translation (camera units)] of the perturbation
+  /// (R Exp(n), t + n_t), as the detector's pose fit gives it ((J^T J)^-1 of its reprojection
+  /// Jacobian). Zero when not known; the refinement then models the camera noise as isotropic
+  /// (RefinementOptions::noise).
+  Eigen::Matrix<double, 6, 6> camera_covariance = Eigen::Matrix<double, 6, 6>::Zero();
 };
 
 /// A pair of motions for A X = X B.

@@ -25,6 +25,12 @@ struct PoseNoise {
   double robot_trans_m = 0.001;
   double camera_rot_rad = 0.002;
   double camera_trans_m = 0.005;
+  /// Image noise (px) of detections whose stations carry Station::camera_covariance: their
+  /// camera term is camera_pixel_sigma^2 times that shape instead of the isotropic
+  /// camera_rot_rad and camera_trans_m. In a result: 0 when the stations had no shapes;
+  /// otherwise the estimate, with camera_rot_rad and camera_trans_m the RMS per-axis camera
+  /// rotation and translation sigma it implies over the stations.
+  double camera_pixel_sigma = 0.3;
 };
 
 struct RefinementOptions {
@@ -43,7 +49,7 @@ struct RefinementOptions {
   /// Levenberg-Marquardt iterations in all, over the rounds of noise estimation.
   int max_iterations = 100;
   /// With estimate_noise: rounds of minimisation, each followed by a noise estimate from its
-  /// residuals, until the variances settle (1 % relative change) or this many rounds ran.
+  /// residuals, until the variances settle (0.1 % relative change) or this many rounds ran.
   int max_noise_rounds = 8;
   /// Stops when the relative cost decrease and the step, each parameter measured in the
   /// square root of its normal-matrix diagonal (so free of units), fall below this.
