@@ -172,6 +172,7 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
       station.utime = e.robot_utime;
       station.T_base_ee = pose.T_base_ee;
       station.T_cam_ref = obs.T_cam_ref;
+      station.camera_covariance = obs.camera_covariance;
       out.stations.push_back(station);
       found = true;
     }

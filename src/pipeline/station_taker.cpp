@@ -33,9 +33,10 @@ std::string SizeMismatch(const vision::GrayImage& image, const vision::CameraMod
          std::to_string(camera.height);
 }
 
-// A found pose, and the correspondences it came from, through the reprojection gate.
-FrontEndObservation Gated(const Eigen::Isometry3d& T_cam_ref, double rms_px, double gate_px,
-                          std::vector<Eigen::Vector3d> object_points,
+// A found pose, and the correspondences it came from, through the reprojection gate, with the
+// shape of its covariance.
+FrontEndObservation Gated(const vision::CameraModel& camera, const Eigen::Isometry3d& T_cam_ref,
+                          double rms_px, double gate_px, std::vector<Eigen::Vector3d> object_points,
                           std::vector<Eigen::Vector2d> image_points) {
   FrontEndObservation out;
   if (!(rms_px <= gate_px)) {
@@ -46,6 +47,7 @@ FrontEndObservation Gated(const Eigen::Isometry3d& T_cam_ref, double rms_px, dou
   out.found = true;
   out.T_cam_ref = T_cam_ref;
   out.reprojection_rms_px = rms_px;
+  out.camera_covariance = vision::PoseCovarianceShape(camera, T_cam_ref, object_points);
   out.object_points = std::move(object_points);
   out.image_points = std::move(image_points);
   return out;
@@ -73,7 +75,7 @@ FrontEndObservation ChessboardFrontEnd::Observe(const vision::GrayImage& image) 
   if (!mismatch.empty()) return NotFound(std::move(mismatch));
   const vision::TargetObservation obs = vision::DetectChessboard(image, target_, camera_);
   if (!obs.found) return NotFound(obs.message);
-  return Gated(obs.T_cam_target, obs.reprojection_rms_px, max_reprojection_rms_px_,
+  return Gated(camera_, obs.T_cam_target, obs.reprojection_rms_px, max_reprojection_rms_px_,
                target_.InnerCorners(), obs.corners);
 }
 
@@ -102,7 +104,7 @@ FrontEndObservation AprilTagFrontEnd::Observe(const vision::GrayImage& image) {
                     std::to_string(obs.ambiguity_ratio) + " < " +
                     std::to_string(vision::kAprilTagAmbiguityRatio));
   }
-  return Gated(obs.T_cam_board, obs.reprojection_rms_px, max_reprojection_rms_px_,
+  return Gated(camera_, obs.T_cam_board, obs.reprojection_rms_px, max_reprojection_rms_px_,
                obs.object_points, obs.image_points);
 }
 
@@ -326,6 +328,7 @@ void StationTaker::HandleFrame(PendingFrame* frame, std::vector<core::Station>* 
   station.utime = frame->robot_utime;
   station.T_base_ee = pose.T_base_ee;
   station.T_cam_ref = obs.T_cam_ref;
+  station.camera_covariance = obs.camera_covariance;
   stations->push_back(station);
   ++counters_.stations;
   last_station_pose_ = pose.T_base_ee;

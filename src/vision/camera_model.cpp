@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <Eigen/LU>
 
 #include "handeye/core/error.h"
@@ -102,6 +103,42 @@ Eigen::Vector2d Project(const CameraModel& camera, const Eigen::Vector3d& p_cam)
   HANDEYE_CHECK(p_cam.z() > 0.0, "Project: point not in front of the camera");
   const Eigen::Vector2d d = Distort(camera, p_cam.head<2>() / p_cam.z());
   return Eigen::Vector2d(camera.fx * d.x() + camera.cx, camera.fy * d.y() + camera.cy);
+}
+
+Eigen::Matrix<double, 6, 6> PoseCovarianceShape(const CameraModel& camera,
+                                                const Eigen::Isometry3d& T_cam_ref,
+                                                const std::vector<Eigen::Vector3d>& object_points) {
+  using Matrix6d = Eigen::Matrix<double, 6, 6>;
+  if (object_points.size() < 3) return Matrix6d::Zero();
+  const Eigen::Matrix3d R = T_cam_ref.linear();
+  Matrix6d information = Matrix6d::Zero();
+  for (const Eigen::Vector3d& p : object_points) {
+    const Eigen::Vector3d p_cam = T_cam_ref * p;
+    if (!(p_cam.z() > 0.0)) return Matrix6d::Zero();
+    // d pixel / d p_cam by central differences (the distortion's closed-form Jacobian is
+    // not worth its length here), then the chain through the pose perturbation:
+    // d p_cam / d n = -R [p]x, d p_cam / d n_t = I.
+    Eigen::Matrix<double, 2, 3> d_pixel;
+    const double h = 1e-6 * p_cam.z();
+    for (int k = 0; k < 3; ++k) {
+      Eigen::Vector3d step = Eigen::Vector3d::Zero();
+      step(k) = h;
+      d_pixel.col(k) = (Project(camera, p_cam + step) - Project(camera, p_cam - step)) / (2.0 * h);
+    }
+    Eigen::Matrix3d p_hat;
+    p_hat << 0.0, -p.z(), p.y(), p.z(), 0.0, -p.x(), -p.y(), p.x(), 0.0;
+    Eigen::Matrix<double, 2, 6> J;
+    J.leftCols<3>() = -d_pixel * R * p_hat;
+    J.rightCols<3>() = d_pixel;
+    information.noalias() += J.transpose() * J;
+  }
+  const Eigen::LDLT<Matrix6d> ldlt(information);
+  if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 1e-12 * ldlt.vectorD().maxCoeff())) {
+    return Matrix6d::Zero();
+  }
+  Matrix6d shape = ldlt.solve(Matrix6d::Identity());
+  shape = 0.5 * (shape + shape.transpose()).eval();
+  return shape.allFinite() ? shape : Matrix6d::Zero();
 }
 
 Eigen::Vector3d Unproject(const CameraModel& camera, const Eigen::Vector2d& pixel) {

@@ -32,6 +32,9 @@ struct FrontEndObservation {
   /// ref frame (coplanar, z = 0) and their pixels, in the same order. Empty when not found.
   std::vector<Eigen::Vector3d> object_points;
   std::vector<Eigen::Vector2d> image_points;
+  /// The shape of T_cam_ref's covariance per unit pixel variance (vision::PoseCovarianceShape
+  /// of the correspondences), for core::Station::camera_covariance; zero when not found.
+  Eigen::Matrix<double, 6, 6> camera_covariance = Eigen::Matrix<double, 6, 6>::Zero();
 };
 
 /// The replaceable stage that turns an image into a camera pose: a calibration target today,

@@ -1,6 +1,9 @@
 #pragma once
 
+#include <vector>
+
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 namespace handeye::vision {
 
@@ -35,6 +38,16 @@ Eigen::Vector2d Distort(const CameraModel& camera, const Eigen::Vector2d& xy);
 
 /// Pixel of a point in the camera frame (metres). Precondition: p_cam.z() > 0 (aborts).
 Eigen::Vector2d Project(const CameraModel& camera, const Eigen::Vector3d& p_cam);
+
+/// How well the pixels of `object_points` (target frame) determine the pose T_cam_ref fitted
+/// to them: (J^T J)^-1 with J the Jacobian of their projections (distortion included) in the
+/// perturbation (R Exp(n), t + n_t), rows and columns [n (rad), n_t (the points' unit)]. Times
+/// the pixel noise variance it is the pose's covariance to first order (core::Station's
+/// camera_covariance). Zero when the points do not determine the pose (fewer than 3, or J^T J
+/// not positive definite) or one lies behind the camera.
+Eigen::Matrix<double, 6, 6> PoseCovarianceShape(const CameraModel& camera,
+                                                const Eigen::Isometry3d& T_cam_ref,
+                                                const std::vector<Eigen::Vector3d>& object_points);
 
 /// The ray (x, y, 1) in the camera frame, on the unit-z plane, that projects to `pixel`:
 /// Newton iteration on the distortion (to 1e-12 in normalised coordinates), seeded with the
