@@ -386,6 +386,12 @@ void ReadOptionalSections(Reader* reader, const Json& doc, CalibrationReport* re
           reader->Number(*x, std::string("noise.") + name, NullIs::kError, out);
         }
       }
+      // The image noise of stations with camera shapes; absent in files of results without.
+      n.camera_pixel_sigma = 0.0;
+      if (v->is_object() && v->contains("camera_pixel_sigma")) {
+        reader->Number(v->at("camera_pixel_sigma"), "noise.camera_pixel_sigma", NullIs::kError,
+                       &n.camera_pixel_sigma);
+      }
       if (const Json* x = reader->Member(*v, "noise", "estimated")) {
         reader->Bool(*x, "noise.estimated", &report->noise_estimated);
       }
@@ -496,6 +502,9 @@ std::string ToJson(const CalibrationReport& report) {
                     {"camera_rot_rad", report.noise->camera_rot_rad},
                     {"camera_trans", report.noise->camera_trans_m},
                     {"estimated", report.noise_estimated}};
+    if (report.noise->camera_pixel_sigma > 0.0) {
+      doc["noise"]["camera_pixel_sigma"] = report.noise->camera_pixel_sigma;
+    }
   } else {
     doc["noise"] = nullptr;
   }

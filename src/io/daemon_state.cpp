@@ -68,6 +68,13 @@ Json Body(const DaemonState& state) {
     j["segment"] = s.segment;
     j["T_base_ee"] = PoseToJson(s.T_base_ee);
     j["T_cam_ref"] = PoseToJson(s.T_cam_ref);
+    if (!s.camera_covariance.isZero(0.0)) {
+      Json c = Json::array();
+      for (int r = 0; r < 6; ++r) {
+        for (int k = 0; k < 6; ++k) c.push_back(s.camera_covariance(r, k));
+      }
+      j["camera_covariance"] = std::move(c);
+    }
     stations.push_back(std::move(j));
   }
   body["stations"] = std::move(stations);
@@ -134,6 +141,17 @@ DaemonState ParseDaemonState(const std::string& text, const std::string& origin)
     st.segment = s["segment"].get<int>();
     if (!PoseFromJson(s["T_base_ee"], &st.T_base_ee) || !PoseFromJson(s["T_cam_ref"], &st.T_cam_ref)) {
       Refuse(origin, where + ": a pose is not 16 numbers of a finite rigid transform");
+    }
+    if (s.contains("camera_covariance")) {
+      const Json& c = s["camera_covariance"];
+      bool ok = c.is_array() && c.size() == 36;
+      for (size_t k = 0; ok && k < 36; ++k) {
+        ok = c[k].is_number() && std::isfinite(c[k].get<double>());
+        if (ok) st.camera_covariance(static_cast<int>(k / 6), static_cast<int>(k % 6)) = c[k].get<double>();
+      }
+      if (!ok || !st.camera_covariance.isApprox(st.camera_covariance.transpose())) {
+        Refuse(origin, where + ": camera_covariance is not 36 finite numbers of a symmetric matrix");
+      }
     }
     state.stations.push_back(st);
   }

@@ -1,6 +1,7 @@
 add_executable(handeye_io_tests
   atomic_file_test.cpp
   calibration_json_test.cpp
+  daemon_state_test.cpp
   lcm_bus_test.cpp
   lcm_log_test.cpp
   lcm_messages_test.cpp

@@ -17,13 +17,15 @@ struct DaemonState {
 };
 
 /// The state file's text: a JSON object {"format": "handeyed-state", "version": 1, "setup",
-/// "estimates_published", "stations": [{"utime", "segment", "T_base_ee", "T_cam_ref"}, ...],
-/// "checksum"}, poses as 16 numbers row-major, the checksum the FNV-1a 64 hash (16 hex digits)
-/// of the text of the other members; doubles with enough digits to read back exactly.
+/// "estimates_published", "stations": [{"utime", "segment", "T_base_ee", "T_cam_ref" and,
+/// when known, "camera_covariance"}, ...], "checksum"}, poses as 16 numbers row-major, the
+/// camera covariance shape as 36, the checksum the FNV-1a 64 hash (16 hex digits) of the text
+/// of the other members; doubles with enough digits to read back exactly.
 std::string DaemonStateToJson(const DaemonState& state);
 
-/// Parses the text DaemonStateToJson writes; checks format, version, checksum and that every
-/// pose is a finite rigid transform. Throws InputError naming `origin` and what is wrong.
+/// Parses the text DaemonStateToJson writes; checks format, version, checksum, that every
+/// pose is a finite rigid transform and every camera covariance 36 finite numbers of a
+/// symmetric matrix. Throws InputError naming `origin` and what is wrong.
 DaemonState ParseDaemonState(const std::string& text, const std::string& origin);
 
 }  // namespace handeye::io
