@@ -1,12 +1,10 @@
 // How honest the covariance handeyed publishes is on rendered images: over seeded synthetic
 // runs (the short chessboard scenario, each with its own noise) the NEES of the final
 // calibration.json against the truth. The target is the truth inside the 99 % ellipsoid in
-// at least 95 % of runs with a mean NEES near 6; measured (2026-12-17): 17 of 20 inside, mean
-// 8.9, i.e. the predicted sigma about 1.2x too small here. The chessboard PnP errors are
-// anisotropic and correlated between rotation and translation, which the refinement's four
-// isotropic noise components do not model (the protocol data of the core tests, whose noise
-// is isotropic, give 6). The checks below guard that figure against getting worse; they are
-// not the target.
+// at least 95 % of runs with a mean NEES near 6. Each station carries the shape of its
+// chessboard pose's covariance from the detection (vision::PoseCovarianceShape), which the
+// refinement scales by one estimated image noise; measured (2026-12-17): 20 of 20 inside,
+// mean 4.9 (with isotropic camera noise instead: 17 of 20, mean 8.9).
 
 #include <cmath>
 #include <cstdio>
@@ -61,9 +59,9 @@ TEST_CASE("over seeded runs the published covariance holds the truth", "[daemon]
   CHECK(converged == kSeeds);
   // Guards, not the target: a covariance 1.5x too small in sigma would put about 6 of 20
   // outside and the mean near 13.5.
-  CHECK(inside >= 15);
-  CHECK(mean > 3.0);
-  CHECK(mean < 11.0);
+  CHECK(inside >= 19);
+  CHECK(mean > 4.0);
+  CHECK(mean < 8.0);
 }
 
 }  // namespace
