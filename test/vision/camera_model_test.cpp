@@ -8,6 +8,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 
+#include "handeye/core/lie.h"
 #include "handeye/core/synthetic.h"
 #include "support/matchers.h"
 
@@ -110,6 +111,62 @@ TEST_CASE("CameraModel::Validate names the bad field", "[camera_model]") {
   camera = CameraModel();
   camera.cx = std::nan("");
   CHECK_THROWS_WITH(camera.Validate(), Catch::Contains("cx"));
+}
+
+TEST_CASE("PoseCovarianceShape times the pixel variance is the covariance of PnP poses",
+          "[camera_model][pnp]") {
+  // A 9x6 chessboard of 3 cm squares, tilted, 0.5 m away: Monte Carlo over pixel noise of
+  // 0.5 px, each pose from cv::solvePnP with the camera's distortion; the error as the
+  // right perturbation (R Exp(n), t + n_t) of the truth.
+  const CameraModel camera = DistortedCamera();
+  std::vector<Eigen::Vector3d> object;
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 9; ++c) object.emplace_back(0.03 * c - 0.12, 0.03 * r - 0.075, 0.0);
+  }
+  const Eigen::Isometry3d truth =
+      core::MakeIsometry(Eigen::Vector3d(0.4, -0.3, 0.2), Eigen::Vector3d(0.02, -0.01, 0.5));
+  const Eigen::Matrix<double, 6, 6> shape = PoseCovarianceShape(camera, truth, object);
+  REQUIRE_FALSE(shape.isZero(0.0));
+  constexpr double kSigmaPx = 0.5;
+  const Eigen::Matrix<double, 6, 6> covariance = kSigmaPx * kSigmaPx * shape;
+  cv::Mat K, dist;
+  cv::eigen2cv(CameraMatrix(camera), K);
+  cv::eigen2cv(Eigen::Matrix<double, 5, 1>(camera.distortion), dist);
+  std::vector<cv::Point3d> cv_object;
+  for (const Eigen::Vector3d& p : object) cv_object.emplace_back(p.x(), p.y(), p.z());
+  uint64_t state = 5;
+  constexpr int kTrials = 400;
+  double nees_sum = 0.0;
+  Eigen::Matrix<double, 6, 6> empirical = Eigen::Matrix<double, 6, 6>::Zero();
+  for (int trial = 0; trial < kTrials; ++trial) {
+    std::vector<cv::Point2d> pixels;
+    for (const Eigen::Vector3d& p : object) {
+      const Eigen::Vector2d u = Project(camera, truth * p);
+      pixels.emplace_back(u.x() + kSigmaPx * core::StandardNormal(&state),
+                          u.y() + kSigmaPx * core::StandardNormal(&state));
+    }
+    cv::Mat rvec, tvec;
+    REQUIRE(cv::solvePnP(cv_object, pixels, K, dist, rvec, tvec, false, cv::SOLVEPNP_ITERATIVE));
+    Eigen::Vector3d r, t;
+    cv::cv2eigen(rvec, r);
+    cv::cv2eigen(tvec, t);
+    Eigen::Matrix<double, 6, 1> e;
+    e.head<3>() = core::LogSO3(truth.linear().transpose() * core::ExpSO3(r));
+    e.tail<3>() = t - truth.translation();
+    nees_sum += e.dot(covariance.ldlt().solve(e));
+    empirical += e * e.transpose() / kTrials;
+  }
+  const double mean_nees = nees_sum / kTrials;
+  INFO("mean NEES " << mean_nees << "\nempirical\n" << empirical << "\npredicted\n" << covariance);
+  // Chi-square(6) has mean 6 and variance 12: the mean over 400 trials is 6 +- 0.17.
+  CHECK(mean_nees > 5.4);
+  CHECK(mean_nees < 6.6);
+  for (int k = 0; k < 6; ++k) CHECK(std::abs(empirical(k, k) / covariance(k, k) - 1.0) < 0.25);
+  // Too few points, or one behind the camera: nothing is claimed.
+  CHECK(PoseCovarianceShape(camera, truth, {object[0], object[1]}).isZero(0.0));
+  Eigen::Isometry3d behind = truth;
+  behind.translation().z() = -0.5;
+  CHECK(PoseCovarianceShape(camera, behind, object).isZero(0.0));
 }
 
 }  // namespace
