@@ -148,13 +148,23 @@ struct FitOutcome {
   bool no_fit = false;        // the test rejected nearly everything
 };
 
+// The station test's threshold on a whitened squared residual: the quantile at
+// 1 - outlier_probability / tested (a Bonferroni bound over the stations tested). With the
+// noise estimated from the fit's residuals the test is studentized, 6 F(6, dof) with
+// dof = 6 used - 12 - scales, instead of chi-square(6), which matters with few stations.
+double StationTestThreshold(const CalibrationOptions& options, bool estimated_noise, size_t tested,
+                            size_t used, size_t scales) {
+  const double p =
+      1.0 - options.screening.outlier_probability / static_cast<double>(std::max<size_t>(tested, 1));
+  const double dof = 6.0 * static_cast<double>(used) - 12.0 - static_cast<double>(scales);
+  return estimated_noise && dof > 0.0 ? StudentizedStationQuantile(p, dof) : ChiSquareQuantile(p, 6);
+}
+
 FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
                       const CalibrationOptions& options, std::vector<int> used,
                       LinearMethod linear_method, std::vector<std::string>* notes) {
   const bool screen = Screens(stations, options);
-  const double n = static_cast<double>(std::max<size_t>(stations.size(), 1));
   FitOutcome out{used, SolveLinear(stations, used, setup, options, linear_method), {}, false, {}, 0.0, {}};
-  const double p = 1.0 - options.screening.outlier_probability / n;
   for (int round = 0; round < kMaxScreeningRounds; ++round) {
     if (out.linear.solution.status != HandEyeSolution::Status::kFull) {
       if (out.refined) {
@@ -206,12 +216,8 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
     }
     out.fit = fit;
     out.fit_used = out.used;
-    // With the noise estimated from the fit's residuals the test is studentized: 6 F(6, dof)
-    // instead of chi-square(6), which matters with few stations (dof = 6 n - 12 - scales).
-    const double dof = 6.0 * static_cast<double>(out.used.size()) - 12.0 -
-                       static_cast<double>(fit.scales.size());
-    out.threshold = ro.estimate_noise && dof > 0.0 ? StudentizedStationQuantile(p, dof)
-                                                   : ChiSquareQuantile(p, 6);
+    out.threshold = StationTestThreshold(options, ro.estimate_noise, stations.size(),
+                                         out.used.size(), fit.scales.size());
     out.refined = true;
     out.test = TestStations(stations, out.used, setup, options.solver.known_scale, fit);
     if (!screen) {
@@ -493,13 +499,8 @@ bool AgreesWithCalibration(const Station& station, Setup setup, const Calibratio
   if (!cal.refined || !options.solver.known_scale) return false;
   const RefinementResult& fit = cal.refinement;
   const StationTest test = TestStations({station}, {}, setup, true, fit);
-  const double n = static_cast<double>(cal.used.size() + 1);
-  const double p = 1.0 - options.screening.outlier_probability / n;
-  const double dof = 6.0 * n - 12.0;
-  const double threshold = options.refinement.estimate_noise && dof > 0.0
-                               ? StudentizedStationQuantile(p, dof)
-                               : ChiSquareQuantile(p, 6);
-  return test.squared.front() <= threshold;
+  const size_t n = cal.used.size() + 1;
+  return test.squared.front() <= StationTestThreshold(options, options.refinement.estimate_noise, n, n, 0);
 }
 
 const char* ToString(CalibrationMethod m) {
