@@ -19,6 +19,8 @@ void EstimatorPolicy::Validate() const {
 StationEstimator::StationEstimator(core::Setup setup, const EstimatorPolicy& policy)
     : setup_(setup), policy_(policy) {
   policy_.Validate();
+  // Room for the cap and the one station over it, so that the vector never reallocates.
+  stations_.reserve(static_cast<size_t>(policy_.max_stations) + 1);
 }
 
 namespace {
@@ -68,6 +70,7 @@ const EstimatorUpdate& StationEstimator::AddQuick(const core::Station& station) 
   // The stations the last refinement used, and the newer ones that agree with it (all of
   // them before the first refinement).
   std::vector<core::Station> quick;
+  quick.reserve(stations_.size());
   const bool have = accepted_ && accepted_->generation == generation_;
   const int64_t newer_from = have ? accepted_->first_serial + accepted_->count : first_serial_;
   if (have) {
@@ -202,6 +205,7 @@ void StationEstimator::DropBefore(int64_t serial) {
 const EstimatorUpdate& StationEstimator::Restore(std::vector<core::Station> stations) {
   first_serial_ += static_cast<int64_t>(stations_.size());
   stations_ = std::move(stations);
+  stations_.reserve(static_cast<size_t>(policy_.max_stations) + 1);
   const int64_t excess = static_cast<int64_t>(stations_.size()) - policy_.max_stations;
   if (excess > 0) DropBefore(first_serial_ + excess);
   ever_converged_ = false;
