@@ -944,6 +944,30 @@ bool ParameterCovariance(const Eigen::Matrix3d& Sw, const MatB& It, MatB* cov) {
   return true;
 }
 
+// How many times too small the covariance of the pair residuals is, pairs being counted as
+// independent. A segment whose m stations were added as stations (AddStation: all pairs)
+// reuses each station in m - 1 pairs: for pair rows that are differences of station terms
+// the least-squares estimate's variance is m / 2 times what independent pairs would give.
+// And its m (m - 1) / 2 pairs' residual variance, fitted, has about m - 2 station-level
+// degrees of freedom per row where the pair count suggests m (m - 1) / 2 - 1: another
+// (m - 1) / (m - 2). Pairs given one by one (Add) count once. The product over 8 to 60
+// stations puts the linear solution's mean NEES near 6 (test/core/calibration_test.cpp,
+// "the linear estimate's covariance holds the truth"); without it, 32 to 190.
+double PairReuseInflation(const KroneckerAccumulator& acc) {
+  double station_pairs = 0.0;
+  double inflated = 0.0;
+  for (int k = 0; k < acc.SegmentCount(); ++k) {
+    const double m = static_cast<double>(acc.StationCount(acc.SegmentAt(k).segment));
+    if (m < 3.0) continue;
+    const double pairs = 0.5 * m * (m - 1.0);
+    station_pairs += pairs;
+    inflated += pairs * (0.5 * m) * (m - 1.0) / (m - 2.0);
+  }
+  const double single_pairs = std::max(0.0, acc.Weight() - station_pairs);
+  const double total = single_pairs + station_pairs;
+  return total > 0.0 ? std::max(1.0, (single_pairs + inflated) / total) : 1.0;
+}
+
 }  // namespace
 
 MotionClassification ClassifyMotions(const KroneckerAccumulator& acc,
@@ -995,7 +1019,7 @@ void UpdateDiagnostics(const KroneckerAccumulator& acc, const SolverOptions& opt
   if (!OmegaCovariance(acc, blocks, options, sol, info, Ir, It, &Sw)) return;
   if (!ParameterCovariance(Sw, It, &cov)) return;
   const MatB full = T * cov * T.transpose();
-  sol.covariance = full.topLeftCorner<6, 6>();
+  sol.covariance = PairReuseInflation(acc) * full.topLeftCorner<6, 6>();
 }
 
 HandEyeSolution SolveHandEye(const KroneckerAccumulator& acc, const SolverOptions& options) {

@@ -244,6 +244,49 @@ TEST_CASE("the published covariance is calibrated at any noise level and ratio",
   CHECK(inside >= 0.95 * kTrials);
 }
 
+// The linear estimate the daemon publishes between refinements (CalibrateLinear over all
+// pairs of stations it has tested) claims no more than it knows: its covariance, inflated for
+// the reuse of each station in every pair, holds the truth as often as a covariance should.
+// Measured (2026-12-17): mean NEES 5.7 to 7.0 and 143 to 148 of 150 inside over the table
+// (32 to 190 and as few as 0 of 150 before the inflation).
+TEST_CASE("the linear estimate's covariance holds the truth at any noise level and ratio",
+          "[calibration][covariance]") {
+  const auto [rot_factor, trans_factor] = GENERATE(table<double, double>({
+      {1.0, 1.0},
+      {0.1, 1.0},
+      {1.0, 0.1},
+      {0.25, 0.25},
+      {4.0, 4.0},
+  }));
+  const int stations = GENERATE(8, 15, 60);
+  constexpr int kTrials = 150;
+  const double inside_bound = ChiSquareQuantile(0.99, 6);
+  double nees_sum = 0.0;
+  int inside = 0, full = 0;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    ProtocolOptions po;
+    po.stations = stations;
+    po.robot_rot_noise_rad *= rot_factor;
+    po.camera_rot_noise_rad *= rot_factor;
+    po.robot_trans_noise_m *= trans_factor;
+    po.camera_trans_noise_m *= trans_factor;
+    const SyntheticDataset data = MakeProtocolDataset(po, 2000 + static_cast<uint64_t>(trial));
+    const Calibration c = CalibrateLinear(data.stations, data.setup, CalibrationOptions{});
+    if (c.solution.status != HandEyeSolution::Status::kFull) continue;
+    ++full;
+    const double nees = test::Nees(c.solution.X, data.X, c.solution.covariance);
+    nees_sum += nees;
+    if (nees <= inside_bound) ++inside;
+  }
+  const double mean_nees = nees_sum / std::max(full, 1);
+  INFO(stations << " stations, rotation noise x" << rot_factor << ", translation noise x" << trans_factor
+                << ": full " << full << ", mean NEES " << mean_nees << ", inside " << inside);
+  CHECK(full >= 0.8 * kTrials);
+  CHECK(mean_nees >= 4.5);
+  CHECK(mean_nees <= 8.0);
+  CHECK(inside >= 0.95 * full);
+}
+
 TEST_CASE("a robot that never moves is insufficient, not pure translation", "[calibration]") {
   // Every station at the same pose, measured with the protocol's noise.
   ProtocolOptions po;

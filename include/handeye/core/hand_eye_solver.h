@@ -83,8 +83,10 @@ struct HandEyeSolution {
   Conditioning conditioning;
   Residuals residuals;
   /// Covariance of the right perturbation X Exp(d), d = [omega; v] (rad, m), from the
-  /// residuals and the normal matrices. Pairs are treated as independent, which is
-  /// optimistic for all-pairs data; unobservable directions get zero (see `unobservable`).
+  /// residuals and the normal matrices, inflated for the stations that all-pairs data
+  /// (KroneckerAccumulator::AddStation) reuse in every pair: about m / 2 for m stations, so
+  /// that it holds the truth as often as it claims; pairs added one by one count as
+  /// independent. Unobservable directions get zero (see `unobservable`).
   Matrix6d covariance = Matrix6d::Zero();
   double pair_weight = 0.0;
   /// Joint solution: the translation-row weight it used, 1/m^2 (see SolverOptions).
