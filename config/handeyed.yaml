@@ -83,6 +83,12 @@ daemon:
   # full its oldest message is dropped and counted in status_t.
   joint_state_queue: 500    # joint states: 2 s at 250 Hz
   image_queue: 30           # images: 1 s at 30 fps
+  # Where live images come from: lcm (image_t on camera.channel), video:FILE (a video file
+  # played at its own frame rate, as a camera would; relative to this file's folder) or
+  # v4l2:DEVICE (e.g. v4l2:/dev/video0). Grabbed frames are stamped when the read returns, on
+  # the clock LCM uses, and join the camera channel's queue; time_offset_s takes the camera's
+  # latency out. Their size must be the camera section's. A replay takes the log's images.
+  image_source: lcm
   max_reprojection_px: 2.0  # target observations with a larger RMS reprojection are not used
   # Estimation: station screening (consensus and the station test), the noise estimated from the
   # residuals, and the bounds on the predicted 1-sigma below which the status is converged

@@ -7,11 +7,12 @@ add_library(handeye_daemon STATIC
   daemon.cpp
   daemon_log.cpp
   refinement_worker.cpp
+  frame_capture.cpp
   systemd_notify.cpp
 )
 target_include_directories(handeye_daemon PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(handeye_daemon PRIVATE HANDEYE_VERSION="${PROJECT_VERSION}")
-target_link_libraries(handeye_daemon PUBLIC handeye::pipeline handeye::io
+target_link_libraries(handeye_daemon PUBLIC handeye::pipeline handeye::io handeye::vision
                                      PRIVATE CLI11::CLI11 Threads::Threads handeye::warnings)
 
 add_executable(handeyed handeyed_main.cpp)

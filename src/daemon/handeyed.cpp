@@ -6,12 +6,14 @@
 #include <exception>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <CLI/CLI.hpp>
 
 #include "daemon.h"
 #include "daemon_log.h"
+#include "frame_capture.h"
 #include "handeye/core/error.h"
 #include "handeye/io/lcm_bus.h"
 #include "handeye/io/scenario_file.h"
@@ -36,6 +38,21 @@ struct Arguments {
   std::string record;
 };
 
+// The live image source of daemon.image_source (video:FILE or v4l2:DEVICE), opened and
+// checked against the camera section before anything runs.
+std::unique_ptr<vision::VideoSource> OpenImageSource(const io::Scenario& config) {
+  auto source = std::make_unique<vision::VideoSource>(
+      vision::VideoSourceSpec::Parse(config.daemon.image_source));
+  const vision::CameraModel& model = config.camera.model;
+  if (source->width() != model.width || source->height() != model.height) {
+    throw Error(ErrorKind::kBadInput,
+                config.daemon.image_source + ": " + std::to_string(source->width()) + "x" +
+                    std::to_string(source->height()) + " frames, but the camera section is " +
+                    std::to_string(model.width) + "x" + std::to_string(model.height));
+  }
+  return source;
+}
+
 // Runs the daemon on the bus until a stop signal or the end of a replay.
 int Run(const Arguments& args) {
   const io::Scenario config = io::ReadScenarioFile(args.config, io::ScenarioUse::kConfiguration);
@@ -44,6 +61,8 @@ int Run(const Arguments& args) {
 
   std::unique_ptr<io::Bus> bus;
   io::LogReplayBus* replay = nullptr;
+  io::QueuedLcmBus* live = nullptr;
+  std::unique_ptr<vision::VideoSource> source;
   if (!args.replay.empty()) {
     io::LogReplayOptions ro;
     ro.record_path = args.record;
@@ -62,11 +81,18 @@ int Run(const Arguments& args) {
     if (!args.record.empty()) {
       throw Error(ErrorKind::kBadOption, "--record needs --replay (record a live run with lcm-logger)");
     }
-    bus = std::make_unique<io::QueuedLcmBus>(
+    auto queued = std::make_unique<io::QueuedLcmBus>(
         args.lcm_url,
         std::map<std::string, size_t>{
             {config.joint_states.channel, static_cast<size_t>(config.daemon.joint_state_queue)},
             {config.camera.channel, static_cast<size_t>(config.daemon.image_queue)}});
+    live = queued.get();
+    bus = std::move(queued);
+    if (config.daemon.image_source != "lcm") source = OpenImageSource(config);
+  }
+  if (replay && config.daemon.image_source != "lcm") {
+    log.Info("daemon.image_source " + config.daemon.image_source +
+             " not used: a replay takes its images from the log");
   }
 
   // A replay refines each station before it goes on (deterministic, one estimate per
@@ -76,6 +102,9 @@ int Run(const Arguments& args) {
   std::signal(SIGTERM, OnStopSignal);
   std::signal(SIGINT, OnStopSignal);
   daemon.Start();
+  // Frames grabbed here join the camera channel's queue once the daemon has subscribed to it.
+  std::unique_ptr<FrameCapture> capture;
+  if (source) capture = std::make_unique<FrameCapture>(std::move(source), live, config.camera.channel);
   SystemdNotifier notifier;
   notifier.Notify("READY=1\nSTATUS=" + daemon.Summary());
   log.Info(std::string("running: ") + (replay ? "replaying " + args.replay : "on " + args.lcm_url) +
@@ -95,6 +124,11 @@ int Run(const Arguments& args) {
     }
     if (handled < 0) break;  // the replay is over
     daemon.Tick();
+    if (capture) {
+      if (std::optional<std::string> end = capture->TakeEnd()) {
+        log.Warning(*end + " (" + std::to_string(capture->frames()) + " frames captured); no more images");
+      }
+    }
     if (notifier.watchdog_usec() > 0 && Clock::now() - last_ping >= ping_every) {
       notifier.Notify("WATCHDOG=1\nSTATUS=" + daemon.Summary());
       last_ping = Clock::now();

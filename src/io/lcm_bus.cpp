@@ -115,25 +115,32 @@ struct QueuedLcmBus::Subscription {
   Slot dispatch;
   QueueStats stats;
 
+  std::regex pattern;  // regex as a whole channel, for Inject
+
+  // With the bus's mutex held: `size` bytes into the ring, the oldest dropped when it is full.
+  void Enqueue(const std::string& channel, const uint8_t* bytes, size_t size, int64_t utime) {
+    if (count == ring.size()) {  // full: the oldest goes
+      head = (head + 1) % ring.size();
+      --count;
+      ++stats.dropped;
+    }
+    Slot& slot = ring[(head + count) % ring.size()];
+    slot.channel.assign(channel);
+    slot.data.assign(bytes, bytes + size);
+    slot.utime = utime;
+    slot.order = bus->next_order_++;
+    ++count;
+    ++stats.received;
+    stats.depth = static_cast<int32_t>(count);
+    stats.max_depth = std::max(stats.max_depth, stats.depth);
+  }
+
   // On the receive thread, inside LCM's handle.
   static void OnMessage(const lcm::ReceiveBuffer* buffer, const std::string& channel,
                         Subscription* self) {
-    const auto* bytes = static_cast<const uint8_t*>(buffer->data);
     std::lock_guard<std::mutex> lock(self->bus->mutex_);
-    if (self->count == self->ring.size()) {  // full: the oldest goes
-      self->head = (self->head + 1) % self->ring.size();
-      --self->count;
-      ++self->stats.dropped;
-    }
-    Slot& slot = self->ring[(self->head + self->count) % self->ring.size()];
-    slot.channel.assign(channel);
-    slot.data.assign(bytes, bytes + buffer->data_size);
-    slot.utime = buffer->recv_utime;
-    slot.order = self->bus->next_order_++;
-    ++self->count;
-    ++self->stats.received;
-    self->stats.depth = static_cast<int32_t>(self->count);
-    self->stats.max_depth = std::max(self->stats.max_depth, self->stats.depth);
+    self->Enqueue(channel, static_cast<const uint8_t*>(buffer->data), buffer->data_size,
+                  buffer->recv_utime);
     self->bus->arrived_.notify_one();
   }
 };
@@ -176,10 +183,20 @@ void QueuedLcmBus::Publish(const std::string& channel, const uint8_t* data, size
   PublishOn(*lcm_, url_, channel, data, size);
 }
 
+void QueuedLcmBus::Inject(const std::string& channel, const uint8_t* data, size_t size,
+                          int64_t utime) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& sub : subscriptions_) {
+    if (std::regex_match(channel, sub->pattern)) sub->Enqueue(channel, data, size, utime);
+  }
+  arrived_.notify_one();
+}
+
 void QueuedLcmBus::Subscribe(const std::string& channel_regex, Handler handler) {
-  CompileChannelRegex(channel_regex, "LCM on '" + url_ + "'");
+  std::regex pattern = CompileChannelRegex(channel_regex, "LCM on '" + url_ + "'");
   const auto capacity = capacities_.find(channel_regex);
   auto sub = std::make_unique<Subscription>();
+  sub->pattern = std::move(pattern);
   sub->bus = this;
   sub->regex = channel_regex;
   sub->handler = std::move(handler);

@@ -535,7 +535,8 @@ void ReadScene(YamlReader& y, const YAML::Node& root, SceneConfig* scene) {
   }
 }
 
-void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
+void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::path& folder,
+                DaemonSettings* d) {
   const YAML::Node node = y.Section(root, "daemon", "", false);
   if (!node.IsDefined()) return;
   const std::string w = "daemon";
@@ -546,7 +547,7 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
                         "settle_s", "min_rotation_deg", "min_translation_m", "max_pending_frames",
                         "track_target", "target_still_px", "redetect_every_frames",
                         "track_window_px", "track_pyramid_levels", "track_min_points_fraction",
-                        "joint_state_queue", "image_queue",
+                        "joint_state_queue", "image_queue", "image_source",
                         "max_reprojection_px", "screening", "estimate_noise",
                         "max_rotation_sigma_deg", "max_translation_sigma_rel", "degraded_after",
                         "auto_restart", "max_stations", "advice_max_angle_deg"});
@@ -584,6 +585,18 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, DaemonSettings* d) {
   y.ReadNumber(node, "track_min_points_fraction", w, &d->track_min_points_fraction, 0.01, 1.0);
   if (y.ReadInt(node, "joint_state_queue", w, &v, 1, 1000000)) d->joint_state_queue = static_cast<int>(v);
   if (y.ReadInt(node, "image_queue", w, &v, 1, 10000)) d->image_queue = static_cast<int>(v);
+  if (y.Read(node, "image_source", w, &d->image_source) && d->image_source != "lcm") {
+    // video:FILE (relative to this file's folder) or v4l2:DEVICE.
+    const size_t colon = d->image_source.find(':');
+    const std::string kind = colon == std::string::npos ? "" : d->image_source.substr(0, colon);
+    const std::string where = colon == std::string::npos ? "" : d->image_source.substr(colon + 1);
+    if ((kind != "video" && kind != "v4l2") || where.empty()) {
+      y.Problem(node["image_source"], "'daemon.image_source' is '" + d->image_source +
+                                          "': use lcm, video:FILE or v4l2:DEVICE");
+    } else if (kind == "video" && !std::filesystem::path(where).is_absolute()) {
+      d->image_source = "video:" + (folder / where).lexically_normal().string();
+    }
+  }
   y.ReadNumber(node, "max_reprojection_px", w, &d->max_reprojection_px, 1e-3, 100.0);
   y.Read(node, "screening", w, &d->screening);
   y.Read(node, "estimate_noise", w, &d->estimate_noise);
@@ -769,7 +782,7 @@ Scenario ParseScenario(const std::string& text, const std::string& path, Scenari
   ReadCamera(y, root, &s.camera);
   ReadScene(y, root, &s.scene);
   if (s.has_trajectory) ReadTrajectory(y, root, synthesis, &s.trajectory);
-  ReadDaemon(y, root, &s.daemon);
+  ReadDaemon(y, root, folder, &s.daemon);
   if (!y.problems().empty()) {
     std::vector<InputProblem> problems = std::move(y.problems());
     std::stable_sort(problems.begin(), problems.end(),

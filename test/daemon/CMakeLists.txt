@@ -1,7 +1,7 @@
 add_executable(handeye_daemon_tests daemon_test.cpp station_taker_test.cpp station_estimator_test.cpp
                                     covariance_test.cpp)
 target_link_libraries(handeye_daemon_tests PRIVATE handeye_test_support handeye_daemon handeye::io
-                                                   handeye::warnings)
+                                                   handeye::warnings opencv_core opencv_videoio)
 target_compile_definitions(handeye_daemon_tests PRIVATE
   HANDEYE_BINARY="$<TARGET_FILE:handeye>" HANDEYED_BINARY="$<TARGET_FILE:handeyed>"
   HANDEYE_VERSION="${PROJECT_VERSION}" HANDEYE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

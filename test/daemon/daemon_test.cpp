@@ -7,11 +7,13 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <set>
 #include <string>
@@ -21,6 +23,7 @@
 #include <catch2/catch.hpp>
 
 #include "daemon_log.h"
+#include "frame_capture.h"
 #include "handeye/io/calibration_json.h"
 #include "handeye/io/daemon_state.h"
 #include "handeye/io/lcm_bus.h"
@@ -33,6 +36,9 @@
 #include "support/run_handeye.h"
 #include "daemon/synth_fixture.h"
 #include "support/temp_dir.h"
+#include "support/video_file.h"
+#include "handeye/vision/image_codec.h"
+#include "handeye/vision/video_source.h"
 
 namespace handeye::daemon {
 namespace {
@@ -847,6 +853,149 @@ TEST_CASE("an AprilTag board scenario converges to the truth", "[daemon]") {
   CHECK(last.status == io::EstimateStatus::kConverged);
   CHECK_THAT(last.X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
   CHECK(r.taker.target_not_found == 0);
+}
+
+// The camera images of `log` as a video at `fps`: slot k (from the first image's stamp) holds
+// the newest image at or before it, as a camera's stream would show a dropped frame's scene.
+// Returns the first image's stamp.
+int64_t WriteLogVideo(const std::string& log, const std::string& channel, double fps,
+                      const std::string& path) {
+  io::LogReader reader(log);
+  std::vector<std::pair<int64_t, vision::GrayImage>> images;
+  std::vector<uint8_t> data;
+  for (size_t i = 0; i < reader.size(); ++i) {
+    if (reader.Info(i).channel != channel) continue;
+    reader.ReadData(i, &data);
+    const auto image = io::DecodeImage(data.data(), data.size());
+    REQUIRE(image.ok());
+    images.emplace_back(image.value.utime, vision::Decode(image.value));
+  }
+  REQUIRE(images.size() >= 2);
+  const int64_t t0 = images.front().first;
+  const double period_us = 1e6 / fps;
+  std::vector<vision::GrayImage> slots;
+  size_t newest = 0;
+  for (int k = 0; t0 + std::llround(k * period_us) <= images.back().first; ++k) {
+    const int64_t t = t0 + std::llround(k * period_us);
+    while (newest + 1 < images.size() && images[newest + 1].first <= t + 1000) ++newest;
+    slots.push_back(images[newest].second);
+  }
+  test::WriteVideo(path, slots, fps);
+  return t0;
+}
+
+TEST_CASE("live with a video file as the camera: frames stamped on capture and joint states "
+          "over LCM converge to the truth",
+          "[daemon][video]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_video");
+  const io::Scenario scenario = io::ReadScenarioFile(synth.scenario, io::ScenarioUse::kConfiguration);
+  const double fps = scenario.camera.frame_rate_hz;
+  const int64_t t0 = WriteLogVideo(synth.log, scenario.camera.channel, fps, dir.Path("camera.avi"));
+  // The daemon's configuration: the scenario's, its camera a video file beside it.
+  const std::string config_path =
+      dir.Write("config.yaml", Slurp(synth.scenario) + "\ndaemon:\n  image_source: video:camera.avi\n");
+  const io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
+  REQUIRE(config.daemon.image_source == "video:" + dir.Path("camera.avi"));
+
+  io::QueuedLcmBus bus("memq://", {{config.joint_states.channel, 500}, {config.camera.channel, 30}});
+  std::ostringstream log_text;
+  Log log(&log_text, Log::Level::kWarning);
+  Daemon daemon(config, &bus, dir.Path("state"), &log, RefinementMode::kWorker);
+  std::vector<io::EstimateMessage> estimates;
+  bus.Subscribe(config.daemon.estimate_channel, [&estimates](const io::BusMessage& m) {
+    const auto e = io::DecodeEstimate(m.data, m.size);
+    if (e.ok()) estimates.push_back(e.value);
+  });
+  daemon.Start();
+  // The camera and the robot start together: the video's first frame now, the joint states
+  // restamped on the same clock and published as the robot driver would, at their own pace.
+  FrameCapture capture(std::make_unique<vision::VideoSource>(
+                           vision::VideoSourceSpec::Parse(config.daemon.image_source)),
+                       &bus, config.camera.channel);
+  const int64_t wall0 = bus.NowUtime();
+  std::atomic<bool> played{false};
+  std::thread robot([&] {
+    io::LogReader reader(synth.log);
+    std::vector<uint8_t> data;
+    for (size_t i = 0; i < reader.size(); ++i) {
+      if (reader.Info(i).channel != config.joint_states.channel) continue;
+      reader.ReadData(i, &data);
+      auto state = io::DecodeJointState(data.data(), data.size());
+      if (!state.ok() || state.value.utime < t0) continue;
+      state.value.utime = wall0 + (state.value.utime - t0);
+      std::this_thread::sleep_for(std::chrono::microseconds(std::max<int64_t>(0, state.value.utime - bus.NowUtime())));
+      const std::vector<uint8_t> bytes = io::EncodeJointState(state.value);
+      bus.Publish(config.joint_states.channel, bytes.data(), bytes.size(), state.value.utime);
+    }
+    played = true;
+  });
+  std::optional<std::string> end;
+  while (!played || !end) {
+    bus.HandleOne(20);
+    daemon.Tick();
+    if (!end) end = capture.TakeEnd();
+  }
+  robot.join();
+  for (int i = 0; i < 10; ++i) {  // what is still queued
+    bus.HandleOne(20);
+    daemon.Tick();
+  }
+  daemon.Stop();
+  for (int i = 0; i < 5; ++i) bus.HandleOne(20);  // the estimates Stop published
+  INFO(log_text.str());
+  CHECK(*end == "video:" + dir.Path("camera.avi") + ": end of the file after " +
+                    std::to_string(capture.frames()) + " frames");
+  CHECK(daemon.counters().frames_received == capture.frames());
+  CHECK(daemon.counters().rejected_invalid == 0);
+  CHECK(daemon.counters().rejected_decode == 0);
+  CHECK(daemon.taker().counters().stations >= 9);
+  REQUIRE_FALSE(estimates.empty());
+  const pipeline::EstimatorUpdate& refined = daemon.estimator().refined();
+  CHECK(refined.status == io::EstimateStatus::kConverged);
+  CHECK_THAT(refined.calibration.solution.X, test::IsometryNear(synth.X, kRotationTolRad, kTranslationTolM));
+  CHECK_THAT(estimates.back().X, test::IsometryNear(refined.calibration.solution.X, 1e-9, 1e-9));
+}
+
+TEST_CASE("handeyed takes its images from a video file, says when it ends, and refuses one that "
+          "does not fit the camera",
+          "[daemon][video]") {
+  TempDir dir("handeyed_video_cli");
+  const std::string scenario = Slurp(std::string(HANDEYE_SOURCE_DIR) + "/config/handeyed.yaml");
+  std::vector<vision::GrayImage> frames(15, vision::GrayImage{640, 480, std::vector<uint8_t>(640 * 480, 90)});
+  test::WriteVideo(dir.Path("clip.avi"), frames, 30.0);
+  std::vector<vision::GrayImage> small(3, vision::GrayImage{320, 240, std::vector<uint8_t>(320 * 240, 90)});
+  test::WriteVideo(dir.Path("small.avi"), small, 30.0);
+  auto with_source = [&](const std::string& name, const std::string& source) {
+    std::string text = scenario;
+    const std::string key = "image_source: lcm";
+    REQUIRE(text.find(key) != std::string::npos);
+    text.replace(text.find(key), key.size(), "image_source: " + source);
+    return dir.Write(name, text);
+  };
+  // No robot here: the frames are received and counted, the end of the file said, no station.
+  const std::string good = with_source("good.yaml", "video:clip.avi");
+  const test::RunResult run = test::Run("timeout", "--preserve-status -s TERM 2 " + std::string(HANDEYED_BINARY) +
+                                                       " --config " + good + " --lcm-url memq:// --state-dir " +
+                                                       dir.Path("state"));
+  INFO(run.output);
+  CHECK(run.exit_code == 0);
+  CHECK_THAT(run.output, Catch::Contains("video:" + dir.Path("clip.avi") +
+                                         ": end of the file after 15 frames (15 frames captured); no more images"));
+  CHECK_THAT(run.output, Catch::Contains("0 stations, 15 frames"));
+
+  const test::RunResult small_run = test::Run(HANDEYED_BINARY, "--config " + with_source("small.yaml", "video:small.avi") +
+                                                                   " --lcm-url memq:// --state-dir " + dir.Path("s2"));
+  CHECK(small_run.exit_code == 2);
+  CHECK_THAT(small_run.output, Catch::Contains("small.avi: 320x240 frames, but the camera section is 640x480"));
+  const test::RunResult missing = test::Run(HANDEYED_BINARY, "--config " + with_source("missing.yaml", "v4l2:/dev/video-none") +
+                                                                 " --lcm-url memq:// --state-dir " + dir.Path("s3"));
+  CHECK(missing.exit_code == 2);
+  CHECK_THAT(missing.output, Catch::Contains("v4l2:/dev/video-none: no such device"));
+  const test::RunResult bad = test::Run(HANDEYED_BINARY, "--config " + with_source("bad.yaml", "camera0") +
+                                                             " --lcm-url memq:// --state-dir " + dir.Path("s4"));
+  CHECK(bad.exit_code == 2);
+  CHECK_THAT(bad.output, Catch::Contains("'daemon.image_source' is 'camera0': use lcm, video:FILE or v4l2:DEVICE"));
 }
 
 }  // namespace

@@ -139,6 +139,11 @@ class QueuedLcmBus final : public Bus {
   void Publish(const std::string& channel, const uint8_t* data, size_t size,
                int64_t utime) override;
   void Subscribe(const std::string& channel_regex, Handler handler) override;
+  /// Queues `size` bytes on `channel` for this bus's own subscribers, as if LCM had received
+  /// them at `utime`, without sending anything: how a frame grabbed in this process (a V4L2
+  /// device, a video file) joins the images that LCM delivers. Same queues, same drop-oldest
+  /// rule; any thread.
+  void Inject(const std::string& channel, const uint8_t* data, size_t size, int64_t utime);
   /// Never returns -1; throws BusError when the receive thread saw LCM fail.
   int HandleOne(int timeout_ms) override;
   int64_t NowUtime() const override;

@@ -162,6 +162,10 @@ struct DaemonSettings {
   double track_min_points_fraction = 0.5;  ///< lost when fewer of the detected points survive
   int joint_state_queue = 500;      ///< receive queue of joint states (live bus), messages
   int image_queue = 30;             ///< receive queue of images (live bus), messages
+  /// Where live images come from: "lcm" (image_t on camera.channel), "video:FILE" (a video
+  /// file played at its frame rate; a relative FILE is resolved against the configuration's
+  /// folder) or "v4l2:DEVICE" (a V4L2 capture device). Replays always take the log's images.
+  std::string image_source = "lcm";
   double max_reprojection_px = 2.0; ///< target observations above this RMS are not used
   // Estimation.
   bool screening = true;            ///< station screening (consensus and test)
