@@ -87,7 +87,9 @@ daemon:
   # played at its own frame rate, as a camera would; relative to this file's folder) or
   # v4l2:DEVICE (e.g. v4l2:/dev/video0). Grabbed frames are stamped when the read returns, on
   # the clock LCM uses, and join the camera channel's queue; time_offset_s takes the camera's
-  # latency out. Their size must be the camera section's. A replay takes the log's images.
+  # latency out. Their size must be the camera section's. The robot driver must then stamp its
+  # joint states on this host's clock too (synchronised, e.g. by chrony): a frame is matched to
+  # the joints by stamp. A replay takes the log's images.
   image_source: lcm
   max_reprojection_px: 2.0  # target observations with a larger RMS reprojection are not used
   # Estimation: station screening (consensus and the station test), the noise estimated from the
