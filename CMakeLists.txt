@@ -20,7 +20,7 @@ set(HANDEYE_MODULE_DIR_FROM_BIN "${HANDEYE_BIN_TO_LIB}/handeye")
 set(HANDEYE_INSTALL_MODULEDIR "${CMAKE_INSTALL_LIBDIR}/handeye")
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV 4 REQUIRED COMPONENTS core calib3d imgproc imgcodecs videoio)
+find_package(OpenCV 4 REQUIRED COMPONENTS core calib3d imgproc imgcodecs video videoio)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(CLI11 REQUIRED)

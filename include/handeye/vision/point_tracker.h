@@ -1,0 +1,76 @@
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "handeye/vision/image.h"
+
+namespace handeye::vision {
+
+/// Options of PointTracker; Validate() is called by its constructor.
+struct PointTrackerOptions {
+  int max_tracks = 300;           ///< tracks kept at most
+  int min_tracks = 200;           ///< below this, new features are detected in the empty regions
+  int window_px = 15;             ///< side of the Lucas-Kanade window (OpenCV's winSize), pixels
+  int pyramid_levels = 3;         ///< levels above the full image
+  double quality = 0.01;          ///< good-features quality, relative to the best corner
+  double min_distance_px = 12.0;  ///< between features, and from a new feature to any track
+  /// A track is dropped when tracking it back from the new frame lands farther than this from
+  /// where it was (the forward-backward check), pixels.
+  double max_forward_backward_px = 0.5;
+  /// ... or when the patch it arrived at differs from the one it left by more than this mean
+  /// absolute grey difference (an occlusion, a patch that happened to track both ways).
+  double max_patch_error = 12.0;
+  int border_px = 8;              ///< tracks this close to the image border are dropped
+  /// Throws std::invalid_argument naming the field.
+  void Validate() const;
+};
+
+/// One tracked point in the current frame.
+struct Track {
+  int64_t id = 0;  ///< the same from frame to frame while the point is tracked; never reused
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();  ///< distorted image coordinates
+};
+
+/// What one frame did to the tracks.
+struct TrackerFrameStats {
+  int tracked = 0;             ///< tracks carried over from the previous frame
+  int lost = 0;                ///< not found by KLT
+  int forward_backward = 0;    ///< dropped by the forward-backward or the patch check
+  int border = 0;              ///< dropped at the border
+  int detected = 0;            ///< new tracks
+};
+
+/// Image-to-image point tracking for the targetless mode: ViSP's pyramidal KLT (vpKltOpencv)
+/// from frame to frame, a forward-backward check (each point tracked back into the previous
+/// frame with OpenCV's pyramidal Lucas-Kanade must land within max_forward_backward_px of
+/// where it started, and its patch match within max_patch_error), and when fewer than min_tracks survive, good features detected away from
+/// the surviving tracks (min_distance_px), so that the tracks cover the image and their number
+/// stays up. Track ids survive across frames. Pixels stay distorted: the reconstruction
+/// undistorts through the camera model.
+class PointTracker {
+ public:
+  /// Throws std::invalid_argument for invalid options.
+  explicit PointTracker(const PointTrackerOptions& options = {});
+  ~PointTracker();
+  PointTracker(const PointTracker&) = delete;
+  PointTracker& operator=(const PointTracker&) = delete;
+
+  /// Tracks into `image` (the first image, or one of another size than the last, starts
+  /// afresh with detection only). Returns the tracks in it.
+  const std::vector<Track>& Process(const GrayImage& image);
+  /// Forgets every track (a dark frame, a cut in the stream); the next image starts afresh.
+  void Reset();
+
+  const std::vector<Track>& tracks() const;
+  const TrackerFrameStats& last_frame() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace handeye::vision

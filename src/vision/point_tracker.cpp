@@ -1,0 +1,187 @@
+#include "handeye/vision/point_tracker.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
+#include <visp3/klt/vpKltOpencv.h>
+
+namespace handeye::vision {
+namespace {
+
+cv::Mat Wrap(const GrayImage& image) {
+  return cv::Mat(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.pixels.data()));
+}
+
+}  // namespace
+
+void PointTrackerOptions::Validate() const {
+  auto fail = [](const std::string& what) { throw std::invalid_argument("point tracker: " + what); };
+  if (max_tracks < 8 || max_tracks > 100000) fail("max_tracks must be within 8..100000");
+  if (min_tracks < 0 || min_tracks > max_tracks) fail("min_tracks must be within 0..max_tracks");
+  if (window_px < 3 || window_px > 101) fail("window_px must be within 3..101");
+  if (pyramid_levels < 0 || pyramid_levels > 8) fail("pyramid_levels must be within 0..8");
+  if (!(quality > 0.0 && quality < 1.0)) fail("quality must be in (0, 1)");
+  if (!(min_distance_px >= 1.0 && min_distance_px <= 1000.0)) fail("min_distance_px must be within 1..1000");
+  if (!(max_forward_backward_px > 0.0) || !std::isfinite(max_forward_backward_px)) {
+    fail("max_forward_backward_px must be a positive number");
+  }
+  if (!(max_patch_error > 0.0) || !std::isfinite(max_patch_error)) fail("max_patch_error must be a positive number");
+  if (border_px < 0 || border_px > 1000) fail("border_px must be within 0..1000");
+}
+
+struct PointTracker::Impl {
+  PointTrackerOptions options;
+  vpKltOpencv klt;
+  bool started = false;
+  int64_t next_id = 0;
+  cv::Mat previous;  // a copy of the last image (the backward check tracks into it)
+  std::vector<cv::Point2f> previous_points;  // the tracks in `previous`, by id below
+  std::vector<int64_t> previous_ids;
+  std::vector<Track> tracks;
+  TrackerFrameStats stats;
+  // Scratch, kept between frames.
+  std::vector<cv::Point2f> forward, backward, fresh;
+  std::vector<uchar> status;
+  std::vector<float> error;
+
+  // New features away from the current tracks, up to max_tracks; their ids are fresh.
+  void Detect(const cv::Mat& image) {
+    const int room = options.max_tracks - static_cast<int>(tracks.size());
+    if (room <= 0) return;
+    cv::Mat mask(image.size(), CV_8UC1, cv::Scalar(255));
+    const int radius = static_cast<int>(std::ceil(options.min_distance_px));
+    for (const Track& t : tracks) {
+      cv::circle(mask, cv::Point(static_cast<int>(std::lround(t.pixel.x())), static_cast<int>(std::lround(t.pixel.y()))),
+                 radius, cv::Scalar(0), cv::FILLED);
+    }
+    const int b = options.border_px;
+    if (b > 0) {
+      mask.rowRange(0, std::min(b, mask.rows)).setTo(0);
+      mask.rowRange(std::max(0, mask.rows - b), mask.rows).setTo(0);
+      mask.colRange(0, std::min(b, mask.cols)).setTo(0);
+      mask.colRange(std::max(0, mask.cols - b), mask.cols).setTo(0);
+    }
+    fresh.clear();
+    cv::goodFeaturesToTrack(image, fresh, room, options.quality, options.min_distance_px, mask, 3, false);
+    for (const cv::Point2f& p : fresh) {
+      const int64_t id = next_id++;
+      klt.addFeature(static_cast<long>(id), p.x, p.y);
+      tracks.push_back({id, Eigen::Vector2d(p.x, p.y)});
+    }
+    stats.detected = static_cast<int>(fresh.size());
+  }
+
+  void Remember(const cv::Mat& image) {
+    image.copyTo(previous);
+    previous_points.clear();
+    previous_ids.clear();
+    for (const Track& t : tracks) {
+      previous_points.emplace_back(static_cast<float>(t.pixel.x()), static_cast<float>(t.pixel.y()));
+      previous_ids.push_back(t.id);
+    }
+  }
+};
+
+PointTracker::PointTracker(const PointTrackerOptions& options) : impl_(std::make_unique<Impl>()) {
+  options.Validate();
+  impl_->options = options;
+  impl_->klt.setMaxFeatures(options.max_tracks);
+  impl_->klt.setWindowSize(options.window_px);
+  impl_->klt.setPyramidLevels(options.pyramid_levels);
+  impl_->klt.setQuality(options.quality);
+  impl_->klt.setMinDistance(options.min_distance_px);
+  impl_->klt.setBlockSize(3);
+  impl_->klt.setUseHarris(0);
+}
+
+PointTracker::~PointTracker() = default;
+
+void PointTracker::Reset() {
+  impl_->started = false;
+  impl_->tracks.clear();
+  impl_->previous.release();
+}
+
+const std::vector<Track>& PointTracker::tracks() const { return impl_->tracks; }
+const TrackerFrameStats& PointTracker::last_frame() const { return impl_->stats; }
+
+const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
+  Impl& m = *impl_;
+  m.stats = TrackerFrameStats{};
+  if (image.width <= 0 || image.height <= 0 ||
+      image.pixels.size() != static_cast<size_t>(image.width) * static_cast<size_t>(image.height)) {
+    throw std::invalid_argument("PointTracker::Process: image " + std::to_string(image.width) + "x" +
+                                std::to_string(image.height) + " with " +
+                                std::to_string(image.pixels.size()) + " pixels");
+  }
+  const cv::Mat frame = Wrap(image);
+  if (m.started && (frame.cols != m.previous.cols || frame.rows != m.previous.rows)) Reset();
+  if (!m.started) {
+    // An empty start: ViSP's tracker then holds exactly the features Detect adds.
+    m.klt.initTracking(frame, std::vector<cv::Point2f>{}, std::vector<long>{});
+    m.tracks.clear();
+    m.started = true;
+    m.Detect(frame);
+    m.Remember(frame);
+    return m.tracks;
+  }
+  // ViSP's tracker refuses to track nothing (the last frame had no features: a flat image).
+  if (m.klt.getNbFeatures() > 0) m.klt.track(frame);
+  const std::vector<cv::Point2f> points = m.klt.getFeatures();
+  const std::vector<long> ids = m.klt.getFeaturesId();
+  m.stats.lost = static_cast<int>(m.previous_ids.size()) - static_cast<int>(points.size());
+  // Where each survivor was in the previous frame (ids ascend there: they were added in order).
+  m.forward.clear();
+  std::vector<cv::Point2f> before;
+  before.reserve(points.size());
+  for (size_t k = 0; k < points.size(); ++k) {
+    const auto it = std::lower_bound(m.previous_ids.begin(), m.previous_ids.end(), static_cast<int64_t>(ids[k]));
+    before.push_back(m.previous_points[static_cast<size_t>(it - m.previous_ids.begin())]);
+    m.forward.push_back(points[k]);
+  }
+  m.backward = before;  // the starting guess of the backward pass
+  if (!m.forward.empty()) {
+    const int w = m.options.window_px;
+    cv::calcOpticalFlowPyrLK(frame, m.previous, m.forward, m.backward, m.status, m.error, cv::Size(w, w),
+                             m.options.pyramid_levels,
+                             cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01),
+                             cv::OPTFLOW_USE_INITIAL_FLOW);
+  }
+  // Drop the failures from ViSP's tracker (from the back, so that indices stay valid).
+  m.tracks.clear();
+  std::vector<bool> keep(points.size(), true);
+  const double b = m.options.border_px;
+  for (size_t k = 0; k < points.size(); ++k) {
+    const cv::Point2f& p = points[k];
+    if (p.x < b || p.y < b || p.x > frame.cols - 1 - b || p.y > frame.rows - 1 - b) {
+      keep[k] = false;
+      ++m.stats.border;
+      continue;
+    }
+    const double dx = m.backward[k].x - before[k].x, dy = m.backward[k].y - before[k].y;
+    if (!m.status[k] || std::sqrt(dx * dx + dy * dy) > m.options.max_forward_backward_px ||
+        !(m.error[k] <= m.options.max_patch_error)) {
+      keep[k] = false;
+      ++m.stats.forward_backward;
+    }
+  }
+  for (size_t k = points.size(); k-- > 0;) {
+    if (!keep[k]) m.klt.suppressFeature(static_cast<int>(k));
+  }
+  for (size_t k = 0; k < points.size(); ++k) {
+    if (keep[k]) m.tracks.push_back({static_cast<int64_t>(ids[k]), Eigen::Vector2d(points[k].x, points[k].y)});
+  }
+  m.stats.tracked = static_cast<int>(m.tracks.size());
+  if (static_cast<int>(m.tracks.size()) < m.options.min_tracks) m.Detect(frame);
+  // Ids ascend in m.tracks (survivors in ViSP's order, then fresh ones), as Remember needs.
+  std::sort(m.tracks.begin(), m.tracks.end(), [](const Track& a, const Track& c) { return a.id < c.id; });
+  m.Remember(frame);
+  return m.tracks;
+}
+
+}  // namespace handeye::vision
