@@ -8,6 +8,8 @@ add_executable(handeye_vision_tests
   apriltag_test.cpp
   corner_tracker_test.cpp
   video_source_test.cpp
+  point_tracker_test.cpp
+  reconstruction_test.cpp
 )
 target_link_libraries(handeye_vision_tests PRIVATE handeye::vision handeye_test_support
                                                    handeye::warnings opencv_core opencv_calib3d

@@ -1,0 +1,492 @@
+#include "handeye/vision/reconstruction.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/core/eigen.hpp>
+
+#include "handeye/core/lie.h"
+#include "pnp.h"
+
+namespace handeye::vision {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+// Gauss-Newton steps of a point against its keyframes.
+constexpr int kPointIterations = 5;
+// A segment's first pair: keyframe k and one of the next this many.
+constexpr int kMaxInitialSpan = 4;
+// Bundle-adjustment iterations after each keyframe is added.
+constexpr int kRoundsPerKeyframe = 3;
+// The PnP RANSAC of a new keyframe accepts this many times inlier_px: its points are not yet
+// refined with it; the refinement then keeps those within inlier_px.
+constexpr double kPnpThresholdFactor = 2.0;
+
+// A keyframe's tracks as undistorted normalised coordinates (the unit-z plane), by track id.
+using Observations = std::unordered_map<int64_t, Eigen::Vector2d>;
+
+Eigen::Vector2d ProjectNormalised(const Eigen::Isometry3d& T_cam_world, const Eigen::Vector3d& p) {
+  const Eigen::Vector3d c = T_cam_world * p;
+  return c.head<2>() / c.z();
+}
+
+double Depth(const Eigen::Isometry3d& T_cam_world, const Eigen::Vector3d& p) { return (T_cam_world * p).z(); }
+
+// The angle between the rays from the two camera centres to p.
+double Parallax(const Eigen::Isometry3d& T_a, const Eigen::Isometry3d& T_b, const Eigen::Vector3d& p) {
+  const Eigen::Vector3d ca = T_a.inverse().translation(), cb = T_b.inverse().translation();
+  const Eigen::Vector3d ra = (p - ca).normalized(), rb = (p - cb).normalized();
+  return std::acos(std::clamp(ra.dot(rb), -1.0, 1.0));
+}
+
+// Linear triangulation (DLT) from two or more views, then Gauss-Newton on the normalised
+// reprojection error. nullopt when the system is degenerate.
+std::optional<Eigen::Vector3d> Triangulate(const std::vector<const Eigen::Isometry3d*>& poses,
+                                           const std::vector<Eigen::Vector2d>& xs) {
+  const int n = static_cast<int>(poses.size());
+  Eigen::MatrixXd A(2 * n, 4);
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Matrix<double, 3, 4> P = poses[static_cast<size_t>(k)]->matrix().topRows<3>();
+    A.row(2 * k) = xs[static_cast<size_t>(k)].x() * P.row(2) - P.row(0);
+    A.row(2 * k + 1) = xs[static_cast<size_t>(k)].y() * P.row(2) - P.row(1);
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
+  const Eigen::Vector4d h = svd.matrixV().col(3);
+  if (!(std::abs(h(3)) > 1e-12)) return std::nullopt;
+  Eigen::Vector3d p = h.head<3>() / h(3);
+  for (int it = 0; it < kPointIterations; ++it) {
+    Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    for (int k = 0; k < n; ++k) {
+      const Eigen::Isometry3d& T = *poses[static_cast<size_t>(k)];
+      const Eigen::Vector3d c = T * p;
+      if (!(c.z() > 1e-9)) return std::nullopt;
+      Eigen::Matrix<double, 2, 3> J;
+      J << 1.0 / c.z(), 0.0, -c.x() / (c.z() * c.z()), 0.0, 1.0 / c.z(), -c.y() / (c.z() * c.z());
+      const Eigen::Matrix<double, 2, 3> Jp = J * T.linear();
+      const Eigen::Vector2d r = c.head<2>() / c.z() - xs[static_cast<size_t>(k)];
+      H += Jp.transpose() * Jp;
+      g += Jp.transpose() * r;
+    }
+    const Eigen::Vector3d step = H.ldlt().solve(-g);
+    if (!step.allFinite()) return std::nullopt;
+    p += step;
+    if (step.norm() < 1e-12 * (1.0 + p.norm())) break;
+  }
+  return p;
+}
+
+struct Segment {
+  std::vector<int> keyframes;  // indices, ascending
+  std::map<int64_t, Eigen::Vector3d> points;
+};
+
+class Builder {
+ public:
+  Builder(const std::vector<std::vector<Track>>& keyframes, const CameraModel& camera,
+          const ReconstructionOptions& options)
+      : camera_(camera), options_(options), f_(0.5 * (camera.fx + camera.fy)) {
+    obs_.resize(keyframes.size());
+    for (size_t k = 0; k < keyframes.size(); ++k) {
+      for (const Track& t : keyframes[k]) {
+        const Eigen::Vector3d ray = Unproject(camera_, t.pixel);
+        obs_[k][t.id] = ray.head<2>();
+      }
+    }
+    out_.keyframes.resize(keyframes.size());
+  }
+
+  Reconstruction Run() {
+    const int n = static_cast<int>(obs_.size());
+    std::string reason = "first keyframes";
+    int k = 0;
+    while (k + 1 < n) {
+      Segment seg;
+      std::string why;
+      // The first pair: keyframe k and the nearest later one that gives enough points with
+      // enough parallax (keyframes on a moving arm may be too close together).
+      int b = k + 1;
+      bool started = false;
+      for (; b < n && b <= k + kMaxInitialSpan && !started; ++b) started = Initialise(k, b, &seg, &why);
+      if (!started) {
+        out_.keyframes[static_cast<size_t>(k)].message = "no segment starts here: " + why;
+        reason = "keyframe " + std::to_string(k) + " could not start one: " + why;
+        ++k;
+        continue;
+      }
+      --b;  // the keyframe the segment started with
+      const int id = out_.segments++;
+      out_.segment_reasons.push_back(reason);
+      // Keyframes inside the first pair: posed against it, or left out (the segment goes on).
+      for (int j = k + 1; j < b; ++j) {
+        if (!AddKeyframe(j, &seg, &why)) {
+          out_.keyframes[static_cast<size_t>(j)].message = "not posed inside the first pair: " + why;
+        }
+      }
+      std::sort(seg.keyframes.begin(), seg.keyframes.end());
+      int j = b + 1;
+      for (; j < n; ++j) {
+        if (!AddKeyframe(j, &seg, &why)) {
+          reason = "keyframe " + std::to_string(j) + " could not be posed: " + why;
+          out_.keyframes[static_cast<size_t>(j)].message = reason;
+          break;
+        }
+        // The new views improve the points (and the points the poses) before the next PnP.
+        Refine(&seg, kRoundsPerKeyframe);
+      }
+      Refine(&seg, options_.refinement_rounds);
+      for (int kf : seg.keyframes) {
+        KeyframePose& p = out_.keyframes[static_cast<size_t>(kf)];
+        p.posed = true;
+        p.segment = id;
+        p.message.clear();
+        p.T_cam_world = poses_.at(kf);
+        Score(kf, seg, &p);
+      }
+      out_.points += static_cast<int>(seg.points.size());
+      k = j;
+    }
+    return out_;
+  }
+
+ private:
+  double InlierNormalised() const { return options_.inlier_px / f_; }
+
+  // The essential matrix between keyframes a and b, the relative pose, the first points.
+  bool Initialise(int a, int b, Segment* seg, std::string* why) {
+    std::vector<cv::Point2d> pa, pb;
+    std::vector<int64_t> ids;
+    for (const auto& [id, x] : obs_[static_cast<size_t>(a)]) {
+      const auto it = obs_[static_cast<size_t>(b)].find(id);
+      if (it == obs_[static_cast<size_t>(b)].end()) continue;
+      pa.emplace_back(x.x(), x.y());
+      pb.emplace_back(it->second.x(), it->second.y());
+      ids.push_back(id);
+    }
+    if (static_cast<int>(ids.size()) < options_.min_init_points) {
+      *why = std::to_string(ids.size()) + " tracks shared with the next keyframe (need " +
+             std::to_string(options_.min_init_points) + ")";
+      return false;
+    }
+    cv::Mat mask;
+    const cv::Mat E = cv::findEssentialMat(pa, pb, 1.0, cv::Point2d(0, 0), cv::RANSAC, 0.999,
+                                           InlierNormalised(), mask);
+    if (E.rows != 3 || E.cols != 3) {
+      *why = "no essential matrix";
+      return false;
+    }
+    cv::Mat R, t;
+    cv::recoverPose(E, pa, pb, R, t, 1.0, cv::Point2d(0, 0), mask);
+    Eigen::Matrix3d Re;
+    Eigen::Vector3d te;
+    cv::cv2eigen(R, Re);
+    cv::cv2eigen(t, te);
+    Eigen::Isometry3d Ta = Eigen::Isometry3d::Identity(), Tb = Eigen::Isometry3d::Identity();
+    Tb.linear() = Re;
+    Tb.translation() = te.normalized();
+    poses_[a] = Ta;
+    poses_[b] = Tb;
+    seg->keyframes = {a, b};
+    std::vector<double> parallax;
+    for (size_t i = 0; i < ids.size(); ++i) {
+      if (!mask.at<uchar>(static_cast<int>(i))) continue;
+      const std::optional<Eigen::Vector3d> p = Triangulate({&poses_[a], &poses_[b]},
+                                                           {Eigen::Vector2d(pa[i].x, pa[i].y), Eigen::Vector2d(pb[i].x, pb[i].y)});
+      if (!p || !Good(*p, {a, b}, ids[i])) continue;
+      const double angle = Parallax(Ta, Tb, *p);
+      if (angle < options_.min_point_parallax_deg * kDeg) continue;
+      seg->points[ids[i]] = *p;
+      parallax.push_back(angle);
+    }
+    if (static_cast<int>(seg->points.size()) < options_.min_init_points) {
+      *why = std::to_string(seg->points.size()) + " points triangulated (need " +
+             std::to_string(options_.min_init_points) + ")";
+      return false;
+    }
+    std::nth_element(parallax.begin(), parallax.begin() + static_cast<long>(parallax.size() / 2), parallax.end());
+    if (parallax[parallax.size() / 2] < options_.min_init_parallax_deg * kDeg) {
+      *why = "median parallax " + std::to_string(parallax[parallax.size() / 2] / kDeg) + " deg (need " +
+             std::to_string(options_.min_init_parallax_deg) + ")";
+      return false;
+    }
+    return true;
+  }
+
+  // In front of every camera and within the inlier threshold in each.
+  bool Good(const Eigen::Vector3d& p, const std::vector<int>& kfs, int64_t id) const {
+    for (int kf : kfs) {
+      const Eigen::Isometry3d& T = poses_.at(kf);
+      if (!(Depth(T, p) > 0.0)) return false;
+      const auto it = obs_[static_cast<size_t>(kf)].find(id);
+      if (it == obs_[static_cast<size_t>(kf)].end()) continue;
+      if ((ProjectNormalised(T, p) - it->second).norm() > InlierNormalised()) return false;
+    }
+    return true;
+  }
+
+  // PnP with RANSAC on the segment's points keyframe j sees, refined on the inliers; then the
+  // new points it shares with the segment's keyframes.
+  bool AddKeyframe(int j, Segment* seg, std::string* why) {
+    std::vector<cv::Point3d> object;
+    std::vector<cv::Point2d> image;
+    for (const auto& [id, x] : obs_[static_cast<size_t>(j)]) {
+      const auto it = seg->points.find(id);
+      if (it == seg->points.end()) continue;
+      object.emplace_back(it->second.x(), it->second.y(), it->second.z());
+      image.emplace_back(x.x(), x.y());
+    }
+    if (static_cast<int>(object.size()) < options_.min_pose_inliers) {
+      *why = std::to_string(object.size()) + " structure points seen (need " +
+             std::to_string(options_.min_pose_inliers) + ")";
+      return false;
+    }
+    const cv::Mat K = cv::Mat::eye(3, 3, CV_64F);
+    cv::Mat rvec, tvec;
+    std::vector<int> inliers;
+    if (!cv::solvePnPRansac(object, image, K, cv::noArray(), rvec, tvec, false, 200, static_cast<float>(kPnpThresholdFactor * InlierNormalised()),
+                            0.999, inliers, cv::SOLVEPNP_EPNP) ||
+        static_cast<int>(inliers.size()) < options_.min_pose_inliers) {
+      *why = std::to_string(inliers.size()) + " PnP inliers of " + std::to_string(object.size()) +
+             " (need " + std::to_string(options_.min_pose_inliers) + ")";
+      return false;
+    }
+    std::vector<cv::Point3d> in_object;
+    std::vector<cv::Point2d> in_image;
+    for (int i : inliers) {
+      in_object.push_back(object[static_cast<size_t>(i)]);
+      in_image.push_back(image[static_cast<size_t>(i)]);
+    }
+    cv::solvePnP(in_object, in_image, K, cv::noArray(), rvec, tvec, true, cv::SOLVEPNP_ITERATIVE);
+    poses_[j] = detail::ToIsometry(rvec, tvec);
+    seg->keyframes.push_back(j);
+    // New points: against the earliest keyframe of the segment that saw them.
+    for (const auto& [id, x] : obs_[static_cast<size_t>(j)]) {
+      if (seg->points.count(id)) continue;
+      for (int kf : seg->keyframes) {
+        if (kf == j) break;
+        const auto it = obs_[static_cast<size_t>(kf)].find(id);
+        if (it == obs_[static_cast<size_t>(kf)].end()) continue;
+        const std::optional<Eigen::Vector3d> p = Triangulate({&poses_[kf], &poses_[j]}, {it->second, x});
+        if (p && Good(*p, {kf, j}, id) &&
+            Parallax(poses_[kf], poses_[j], *p) >= options_.min_point_parallax_deg * kDeg) {
+          seg->points[id] = *p;
+        }
+        break;
+      }
+    }
+    return true;
+  }
+
+  // Bundle adjustment of the segment: Levenberg-Marquardt on the normalised reprojection
+  // errors of the observations within inlier_px at the start (fixed during the call), over
+  // every keyframe pose but the first and every point seen at least twice among them, with the
+  // points eliminated (Schur complement: the reduced system has one 6x6 block per keyframe);
+  // then the gauge is restored (the first keyframe's camera is the world, the first two a unit
+  // apart). Points with fewer than two inlier observations are left as they are.
+  void Refine(Segment* seg, int iterations) {
+    if (iterations <= 0 || seg->keyframes.size() < 2) return;
+    struct Obs {
+      int cam;  // index into seg->keyframes; 0 is held fixed
+      int point;
+      Eigen::Vector2d x;
+    };
+    std::vector<int64_t> point_ids;
+    std::vector<Eigen::Vector3d> points;
+    std::vector<Obs> obs;
+    for (const auto& [id, p] : seg->points) {
+      std::vector<Obs> mine;
+      for (size_t c = 0; c < seg->keyframes.size(); ++c) {
+        const int kf = seg->keyframes[c];
+        const auto o = obs_[static_cast<size_t>(kf)].find(id);
+        if (o == obs_[static_cast<size_t>(kf)].end()) continue;
+        if (!(Depth(poses_[kf], p) > 0.0) || (ProjectNormalised(poses_[kf], p) - o->second).norm() > InlierNormalised()) continue;
+        mine.push_back({static_cast<int>(c), static_cast<int>(points.size()), o->second});
+      }
+      if (mine.size() < 2) continue;
+      point_ids.push_back(id);
+      points.push_back(p);
+      obs.insert(obs.end(), mine.begin(), mine.end());
+    }
+    const int cams = static_cast<int>(seg->keyframes.size());
+    std::vector<Eigen::Isometry3d> T(static_cast<size_t>(cams));
+    for (int c = 0; c < cams; ++c) T[static_cast<size_t>(c)] = poses_[seg->keyframes[static_cast<size_t>(c)]];
+    auto cost_of = [&](const std::vector<Eigen::Isometry3d>& poses, const std::vector<Eigen::Vector3d>& pts) {
+      double cost = 0.0;
+      for (const Obs& o : obs) {
+        const Eigen::Vector3d c = poses[static_cast<size_t>(o.cam)] * pts[static_cast<size_t>(o.point)];
+        if (!(c.z() > 0.0)) return std::numeric_limits<double>::infinity();
+        cost += (c.head<2>() / c.z() - o.x).squaredNorm();
+      }
+      return cost;
+    };
+    double cost = cost_of(T, points);
+    double lambda = 1e-3;
+    const int unknown_cams = cams - 1;
+    using Mat6 = Eigen::Matrix<double, 6, 6>;
+    using Mat63 = Eigen::Matrix<double, 6, 3>;
+    for (int it = 0; it < iterations; ++it) {
+      std::vector<Mat6> U(static_cast<size_t>(cams), Mat6::Zero());
+      std::vector<Eigen::Matrix<double, 6, 1>> gc(static_cast<size_t>(cams), Eigen::Matrix<double, 6, 1>::Zero());
+      std::vector<Eigen::Matrix3d> V(points.size(), Eigen::Matrix3d::Zero());
+      std::vector<Eigen::Vector3d> gp(points.size(), Eigen::Vector3d::Zero());
+      std::vector<Mat63> W(obs.size());
+      for (size_t k = 0; k < obs.size(); ++k) {
+        const Obs& o = obs[k];
+        const Eigen::Isometry3d& Tc = T[static_cast<size_t>(o.cam)];
+        const Eigen::Vector3d c = Tc * points[static_cast<size_t>(o.point)];
+        Eigen::Matrix<double, 2, 3> Jpi;
+        Jpi << 1.0 / c.z(), 0.0, -c.x() / (c.z() * c.z()), 0.0, 1.0 / c.z(), -c.y() / (c.z() * c.z());
+        const Eigen::Vector2d r = c.head<2>() / c.z() - o.x;
+        Eigen::Matrix<double, 3, 6> dc;  // left perturbation Exp([w; v]) T
+        dc.leftCols<3>() = -core::Hat(c);
+        dc.rightCols<3>().setIdentity();
+        const Eigen::Matrix<double, 2, 6> Jc = Jpi * dc;
+        const Eigen::Matrix<double, 2, 3> Jp = Jpi * Tc.linear();
+        V[static_cast<size_t>(o.point)] += Jp.transpose() * Jp;
+        gp[static_cast<size_t>(o.point)] += Jp.transpose() * r;
+        if (o.cam > 0) {
+          U[static_cast<size_t>(o.cam)] += Jc.transpose() * Jc;
+          gc[static_cast<size_t>(o.cam)] += Jc.transpose() * r;
+          W[k] = Jc.transpose() * Jp;
+        }
+      }
+      bool accepted = false;
+      for (int attempt = 0; attempt < 10 && !accepted; ++attempt) {
+        // Reduced camera system S dc = b over cameras 1..cams-1.
+        Eigen::MatrixXd S = Eigen::MatrixXd::Zero(6 * unknown_cams, 6 * unknown_cams);
+        Eigen::VectorXd b = Eigen::VectorXd::Zero(6 * unknown_cams);
+        for (int c = 1; c < cams; ++c) {
+          Mat6 Uc = U[static_cast<size_t>(c)];
+          Uc.diagonal() *= 1.0 + lambda;
+          S.block<6, 6>(6 * (c - 1), 6 * (c - 1)) += Uc;
+          b.segment<6>(6 * (c - 1)) -= gc[static_cast<size_t>(c)];
+        }
+        std::vector<Eigen::Matrix3d> Vinv(points.size());
+        for (size_t i = 0; i < points.size(); ++i) {
+          Eigen::Matrix3d Vi = V[i];
+          Vi.diagonal() *= 1.0 + lambda;
+          Vinv[i] = Vi.inverse();
+        }
+        // Observations are grouped by point (they were appended point by point).
+        for (size_t a = 0; a < obs.size();) {
+          size_t e = a;
+          while (e < obs.size() && obs[e].point == obs[a].point) ++e;
+          const size_t i = static_cast<size_t>(obs[a].point);
+          for (size_t k = a; k < e; ++k) {
+            if (obs[k].cam == 0) continue;
+            const Mat63 WV = W[k] * Vinv[i];
+            b.segment<6>(6 * (obs[k].cam - 1)) += WV * gp[i];
+            for (size_t l = a; l < e; ++l) {
+              if (obs[l].cam == 0) continue;
+              S.block<6, 6>(6 * (obs[k].cam - 1), 6 * (obs[l].cam - 1)) -= WV * W[l].transpose();
+            }
+          }
+          a = e;
+        }
+        const Eigen::VectorXd dc = S.ldlt().solve(b);
+        if (!dc.allFinite()) {
+          lambda *= 10.0;
+          continue;
+        }
+        std::vector<Eigen::Isometry3d> T_new = T;
+        for (int c = 1; c < cams; ++c) {
+          const Eigen::Matrix<double, 6, 1> d = dc.segment<6>(6 * (c - 1));
+          Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
+          step.linear() = core::ExpSO3(d.head<3>());
+          step.translation() = d.tail<3>();
+          T_new[static_cast<size_t>(c)] = step * T[static_cast<size_t>(c)];
+        }
+        std::vector<Eigen::Vector3d> points_new = points;
+        std::vector<Eigen::Vector3d> rhs = gp;
+        for (Eigen::Vector3d& v : rhs) v = -v;
+        for (size_t k = 0; k < obs.size(); ++k) {
+          if (obs[k].cam > 0) rhs[static_cast<size_t>(obs[k].point)] -= W[k].transpose() * dc.segment<6>(6 * (obs[k].cam - 1));
+        }
+        for (size_t i = 0; i < points.size(); ++i) points_new[i] += Vinv[i] * rhs[i];
+        const double new_cost = cost_of(T_new, points_new);
+        if (new_cost < cost) {
+          accepted = true;
+          const bool converged = cost - new_cost < 1e-10 * cost;
+          T.swap(T_new);
+          points.swap(points_new);
+          cost = new_cost;
+          lambda = std::max(1e-9, lambda * 0.3);
+          if (converged) it = iterations;
+        } else {
+          lambda *= 10.0;
+        }
+      }
+      if (!accepted) break;
+    }
+    for (int c = 0; c < cams; ++c) poses_[seg->keyframes[static_cast<size_t>(c)]] = T[static_cast<size_t>(c)];
+    for (size_t i = 0; i < points.size(); ++i) seg->points[point_ids[i]] = points[i];
+    Gauge(seg);
+  }
+
+  void Gauge(Segment* seg) {
+    const Eigen::Isometry3d T0 = poses_[seg->keyframes[0]];
+    const Eigen::Isometry3d T0_inv = T0.inverse();
+    const Eigen::Isometry3d T1 = poses_[seg->keyframes[1]] * T0_inv;
+    const double baseline = T1.inverse().translation().norm();
+    const double s = baseline > 0.0 ? 1.0 / baseline : 1.0;
+    for (int kf : seg->keyframes) {
+      Eigen::Isometry3d T = poses_[kf] * T0_inv;
+      T.translation() *= s;
+      poses_[kf] = T;
+    }
+    for (auto& [id, p] : seg->points) p = s * (T0 * p);
+  }
+
+  void Score(int kf, const Segment& seg, KeyframePose* out) const {
+    double sum = 0.0;
+    int n = 0;
+    for (const auto& [id, x] : obs_[static_cast<size_t>(kf)]) {
+      const auto it = seg.points.find(id);
+      if (it == seg.points.end()) continue;
+      const double e = (ProjectNormalised(poses_.at(kf), it->second) - x).norm();
+      if (e > InlierNormalised()) continue;
+      sum += e * e;
+      ++n;
+    }
+    out->inliers = n;
+    out->reprojection_rms_px = n > 0 ? f_ * std::sqrt(sum / n) : 0.0;
+  }
+
+  CameraModel camera_;
+  ReconstructionOptions options_;
+  double f_;
+  std::vector<Observations> obs_;
+  std::map<int, Eigen::Isometry3d> poses_;
+  Reconstruction out_;
+};
+
+}  // namespace
+
+void ReconstructionOptions::Validate() const {
+  auto fail = [](const std::string& what) { throw std::invalid_argument("reconstruction: " + what); };
+  if (!(inlier_px > 0.0) || !std::isfinite(inlier_px)) fail("inlier_px must be a positive number");
+  if (min_init_points < 8) fail("min_init_points must be at least 8");
+  if (!(min_init_parallax_deg >= 0.0 && min_init_parallax_deg < 90.0)) fail("min_init_parallax_deg must be in [0, 90)");
+  if (!(min_point_parallax_deg >= 0.0 && min_point_parallax_deg < 90.0)) fail("min_point_parallax_deg must be in [0, 90)");
+  if (min_pose_inliers < 6) fail("min_pose_inliers must be at least 6");
+  if (refinement_rounds < 0 || refinement_rounds > 1000) fail("refinement_rounds must be within 0..1000");
+}
+
+Reconstruction ReconstructKeyframes(const std::vector<std::vector<Track>>& keyframes,
+                                    const CameraModel& camera, const ReconstructionOptions& options) {
+  options.Validate();
+  camera.Validate();
+  return Builder(keyframes, camera, options).Run();
+}
+
+}  // namespace handeye::vision

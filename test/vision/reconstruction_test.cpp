@@ -1,0 +1,148 @@
+#include "handeye/vision/reconstruction.h"
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include <catch2/catch.hpp>
+
+#include "handeye/core/lie.h"
+
+namespace handeye::vision {
+namespace {
+
+CameraModel Camera() {
+  CameraModel c;
+  c.fx = c.fy = 610.0;
+  c.cx = 321.3;
+  c.cy = 238.7;
+  c.distortion << -0.08, 0.05, 0.0004, -0.0003, 0.0;
+  return c;
+}
+
+struct World {
+  std::vector<Eigen::Vector3d> points;            // world frame
+  std::vector<Eigen::Isometry3d> T_cam_world;    // per keyframe
+};
+
+// Points in a box 0.6 m in front of the first camera, cameras moving about it.
+World MakeWorld(int keyframes, int points, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  World w;
+  for (int i = 0; i < points; ++i) w.points.emplace_back(0.3 * u(rng), 0.22 * u(rng), 0.6 + 0.15 * u(rng));
+  for (int k = 0; k < keyframes; ++k) {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    const Eigen::Vector3d centre(0.04 * k * std::cos(k) , 0.03 * k * std::sin(1.3 * k), 0.02 * u(rng));
+    T.linear() = core::ExpSO3(Eigen::Vector3d(0.05 * u(rng), 0.08 * u(rng), 0.1 * u(rng)));
+    T.translation() = -T.linear() * centre;
+    w.T_cam_world.push_back(T);
+  }
+  return w;
+}
+
+std::vector<std::vector<Track>> Observe(const World& w, const CameraModel& camera, double noise_px,
+                                        uint32_t seed, const std::vector<int>& first_point = {},
+                                        const std::vector<int>& last_point = {}) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n(0.0, 1.0);
+  std::vector<std::vector<Track>> kfs;
+  for (size_t k = 0; k < w.T_cam_world.size(); ++k) {
+    std::vector<Track> tracks;
+    const int from = first_point.empty() ? 0 : first_point[k];
+    const int to = last_point.empty() ? static_cast<int>(w.points.size()) : last_point[k];
+    for (int i = from; i < to; ++i) {
+      const Eigen::Vector3d c = w.T_cam_world[k] * w.points[static_cast<size_t>(i)];
+      if (c.z() <= 0.1) continue;
+      const Eigen::Vector2d px = Project(camera, c) + noise_px * Eigen::Vector2d(n(rng), n(rng));
+      if (px.x() < 0 || px.y() < 0 || px.x() > camera.width - 1 || px.y() > camera.height - 1) continue;
+      tracks.push_back({i, px});
+    }
+    kfs.push_back(tracks);
+  }
+  return kfs;
+}
+
+// The recovered camera motions k -> 0 against the true ones: rotation angle (rad) and
+// translation error relative to the true first baseline, the scale taken from that baseline.
+void MotionErrors(const World& w, const Reconstruction& r, double* rot, double* trans) {
+  *rot = *trans = 0.0;
+  const double true_baseline =
+      (w.T_cam_world[1] * w.T_cam_world[0].inverse()).inverse().translation().norm();
+  for (size_t k = 1; k < w.T_cam_world.size(); ++k) {
+    const Eigen::Isometry3d truth = w.T_cam_world[k] * w.T_cam_world[0].inverse();
+    Eigen::Isometry3d got = r.keyframes[k].T_cam_world * r.keyframes[0].T_cam_world.inverse();
+    got.translation() *= true_baseline;
+    *rot = std::max(*rot, core::RotationAngle(truth.linear().transpose() * got.linear()));
+    *trans = std::max(*trans, (truth.translation() - got.translation()).norm() / true_baseline);
+  }
+}
+
+TEST_CASE("exact tracks give the camera motions exactly, one segment at one scale", "[reconstruction]") {
+  const CameraModel camera = Camera();
+  const World w = MakeWorld(8, 300, 1);
+  const Reconstruction r = ReconstructKeyframes(Observe(w, camera, 0.0, 2), camera);
+  REQUIRE(r.segments == 1);
+  CHECK(r.segment_reasons == std::vector<std::string>{"first keyframes"});
+  for (const KeyframePose& k : r.keyframes) {
+    INFO(k.message);
+    REQUIRE(k.posed);
+    CHECK(k.segment == 0);
+    CHECK(k.reprojection_rms_px < 1e-6);
+  }
+  // The gauge: the first camera is the world, the first two are a unit apart.
+  CHECK(r.keyframes[0].T_cam_world.isApprox(Eigen::Isometry3d::Identity(), 1e-12));
+  CHECK(r.keyframes[1].T_cam_world.inverse().translation().norm() == Approx(1.0).epsilon(1e-9));
+  double rot = 0, trans = 0;
+  MotionErrors(w, r, &rot, &trans);
+  CHECK(rot < 1e-8);
+  CHECK(trans < 1e-7);
+}
+
+// Measured (2026-12-17): 0.065 deg and 4.9 % of the first baseline (the gauge's baseline is
+// itself measured); without the outliers 0.059 deg and 1.0 %.
+TEST_CASE("noisy tracks with gross outliers give the motions to the noise's order", "[reconstruction]") {
+  const CameraModel camera = Camera();
+  const World w = MakeWorld(10, 300, 3);
+  std::vector<std::vector<Track>> kfs = Observe(w, camera, 0.3, 4);
+  // One track in ten is 25 px off in every keyframe (a mismatch).
+  for (auto& kf : kfs) {
+    for (size_t i = 0; i < kf.size(); i += 10) kf[i].pixel += Eigen::Vector2d(25.0, -18.0);
+  }
+  const Reconstruction r = ReconstructKeyframes(kfs, camera);
+  REQUIRE(r.segments == 1);
+  for (const KeyframePose& k : r.keyframes) {
+    INFO(k.message);
+    REQUIRE(k.posed);
+    CHECK(k.reprojection_rms_px < 0.5);
+  }
+  double rot = 0, trans = 0;
+  MotionErrors(w, r, &rot, &trans);
+  INFO("rotation " << rot * 180 / M_PI << " deg, translation " << trans << " of the first baseline");
+  CHECK(rot * 180.0 / M_PI < 0.1);
+  CHECK(trans < 0.07);
+}
+
+TEST_CASE("a keyframe that sees none of the structure starts a new segment and says why",
+          "[reconstruction]") {
+  const CameraModel camera = Camera();
+  const World w = MakeWorld(8, 400, 5);
+  // Keyframes 0-3 see points 0-199, keyframes 4-7 points 200-399.
+  const Reconstruction r = ReconstructKeyframes(
+      Observe(w, camera, 0.0, 6, {0, 0, 0, 0, 200, 200, 200, 200}, {200, 200, 200, 200, 400, 400, 400, 400}),
+      camera);
+  REQUIRE(r.segments == 2);
+  REQUIRE(r.segment_reasons.size() == 2);
+  CHECK_THAT(r.segment_reasons[1], Catch::StartsWith("keyframe 4 could not be posed: 0 structure points seen"));
+  for (int k = 0; k < 8; ++k) {
+    INFO("keyframe " << k);
+    CHECK(r.keyframes[static_cast<size_t>(k)].posed);
+    CHECK(r.keyframes[static_cast<size_t>(k)].segment == (k < 4 ? 0 : 1));
+  }
+  CHECK(r.keyframes[4].T_cam_world.isApprox(Eigen::Isometry3d::Identity(), 1e-12));
+  CHECK_THROWS_WITH(ReconstructKeyframes({}, camera, ReconstructionOptions{0.0}), Catch::Contains("inlier_px"));
+  CHECK(ReconstructKeyframes({}, camera).segments == 0);
+}
+
+}  // namespace
+}  // namespace handeye::vision
