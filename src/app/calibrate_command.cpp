@@ -53,6 +53,7 @@ struct CalibrateArgs {
   std::string match = "index";  // with --images: index or stamp
   std::string setup;  // empty: from --config with --log, else eye-in-hand
   std::string scale = "known";
+  std::string mode = "auto";  // with --log: target, targetless, or auto (targetless without a target)
   std::string pairs = "all";
   double max_dt_s = 0.02;
   std::string time_offset = "0";  // seconds, or "auto"
@@ -182,9 +183,10 @@ std::vector<core::Station> StationsFromPoseFiles(const CalibrateArgs& args, core
 
 // Stations from an LCM log: joint states through the configured robot, chessboard detections
 // in the images taken while the arm was still.
-std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
-                                               const io::Scenario& config, int64_t* dropped) {
+std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args, const io::Scenario& config,
+                                               bool targetless, int64_t* dropped) {
   LogStationOptions lo;
+  lo.targetless = targetless;
   lo.time_offset_us = std::llround(args.time_offset_s * 1e6);
   lo.max_gap_us = std::max<int64_t>(1, std::llround(args.max_dt_s * 1e6));
   lo.still_window_us = std::llround(args.still_window_s * 1e6);
@@ -203,8 +205,18 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args,
             << found.undecodable << " messages undecodable, " << found.log_defects
             << " log defects), " << found.still_periods << " still periods ("
             << found.unknown_stillness << " images without joint states around them), "
-            << found.stations.size() << " stations (target not found in "
-            << found.target_not_found << ")\n";
+            << found.stations.size() << " stations ("
+            << (targetless ? "keyframes not posed: " : "target not found in ") << found.target_not_found << ")\n";
+  if (targetless) {
+    std::cerr << "handeye calibrate: targetless: " << found.segments << " segment(s) of unknown scale";
+    for (size_t k = 0; k < found.segment_reasons.size(); ++k) {
+      std::cerr << (k == 0 ? ": " : "; ") << "segment " << k << " from " << found.segment_reasons[k];
+    }
+    std::cerr << "; tracks at the keyframes:";
+    for (int n : found.keyframe_tracks) std::cerr << " " << n;
+    std::cerr << "; median " << Fixed(found.median_track_survival_percent, 0)
+              << " % of a keyframe's tracks reach the next\n";
+  }
   if (found.stations.size() < 3) {
     throw Error(ErrorKind::kBadOption, "too few stations from " + args.log + ": " +
                                            std::to_string(found.stations.size()) +
@@ -335,6 +347,7 @@ struct CalibratePlan {
   std::optional<io::Scenario> config;
   core::Setup setup = core::Setup::kEyeInHand;
   bool known_scale = true;
+  bool targetless = false;  // --log without a target model: reconstruction up to scale
   core::PairPolicy pairs = core::PairPolicy::kAll;
   std::optional<vision::PeerMethod> peer;  // a reference method instead of ours
   bool auto_offset = false;                // --time-offset auto
@@ -460,6 +473,17 @@ CalibratePlan PlanCalibration(CalibrateArgs* args) {
                 "--scale must be known or unknown, got '" + args->scale + "'");
   }
   plan.known_scale = args->scale == "known";
+  if (args->mode != "auto" && args->mode != "target" && args->mode != "targetless") {
+    throw Error(ErrorKind::kBadOption, "--mode must be auto, target or targetless, got '" + args->mode + "'");
+  }
+  if (args->mode != "auto" && !plan.from_log) throw Error(ErrorKind::kBadOption, "--mode needs --log");
+  if (plan.from_log) {
+    const bool has_target =
+        !plan.config->scene.chessboards.empty() || !plan.config->scene.apriltag_boards.empty();
+    plan.targetless = args->mode == "targetless" || (args->mode == "auto" && !has_target);
+    // The reconstruction knows camera translations up to one scale per segment.
+    if (plan.targetless) plan.known_scale = false;
+  }
   if (args->pairs != "all" && args->pairs != "consecutive") {
     throw Error(ErrorKind::kBadOption,
                 "--pairs must be all or consecutive, got '" + args->pairs + "'");
@@ -495,7 +519,7 @@ CalibrationInputs ReadInputs(const CalibrateArgs& args, const CalibratePlan& pla
   CalibrationInputs inputs;
   if (plan.auto_offset) inputs.offset.emplace();
   if (plan.from_log) {
-    inputs.stations = StationsFromLogFile(args, *plan.config, &inputs.dropped);
+    inputs.stations = StationsFromLogFile(args, *plan.config, plan.targetless, &inputs.dropped);
   } else if (plan.from_images) {
     inputs.stations = StationsFromImages(args, &problems, &inputs.dropped);
   } else {
@@ -525,6 +549,7 @@ core::CalibrationOptions CalibrationOptionsOf(const CalibrateArgs& args,
   co.refinement.noise = args.noise;
   co.refinement.estimate_noise = args.noise_model == "estimate";
   co.screening.enabled = args.screening == "on";
+  co.reconstructed_camera_poses = plan.targetless;
   return co;
 }
 
@@ -639,6 +664,11 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
   cmd->add_option("--log", args->log,
                   "instead of pose files: an LCM log of joint_state_t and image_t (e.g. from "
                   "`handeye synth`); stations are the still periods with the target found");
+  cmd->add_option("--mode", args->mode,
+                  "with --log: target (detect the configuration's target), targetless (track points "
+                  "and reconstruct up to scale; implies --scale unknown) or auto: targetless when the "
+                  "configuration's scene has no target")
+      ->capture_default_str();
   cmd->add_option("--images", args->images,
                   "instead of camera pose files: a folder (its image files) or a glob pattern of "
                   "images, sorted by name, with robot poses from --base-T-ee or --ee-T-base; the "

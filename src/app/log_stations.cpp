@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -12,6 +13,8 @@
 #include "handeye/io/pose_file.h"
 #include "handeye/robot/joint_pose_buffer.h"
 #include "handeye/vision/image_codec.h"
+#include "handeye/vision/point_tracker.h"
+#include "handeye/vision/reconstruction.h"
 #include "handeye/pipeline/station_taker.h"
 
 namespace handeye::app {
@@ -22,6 +25,12 @@ constexpr size_t kMaxWarnings = 8;
 // Frames of a still period tried, from the middle outwards, before it counts as not found.
 constexpr int kDetectionTries = 5;
 
+// Targetless: with fewer still periods than this, keyframes are taken on the moving arm each
+// time the flange has turned or moved this much since the last keyframe.
+constexpr size_t kMinStillKeyframes = 3;
+constexpr double kMovingKeyframeRotationRad = 4.0 * M_PI / 180.0;
+constexpr double kMovingKeyframeTranslationM = 0.03;
+
 enum class Stillness { kMoving, kStill, kUnknown };
 
 struct StampedImageEvent {
@@ -29,6 +38,115 @@ struct StampedImageEvent {
   int64_t robot_utime = 0;  // image stamp + time offset
   Stillness stillness = Stillness::kUnknown;
 };
+
+// Keeps `text` for the user when there is room.
+void Warn(LogStations* out, const std::string& text) {
+  if (out->warnings.size() < kMaxWarnings) out->warnings.push_back(text);
+}
+
+// The targetless stations: points tracked through every image of `stream` (time order), the
+// middle image of each run of still images in `judged` a keyframe, the keyframes
+// reconstructed up to scale, one station per posed keyframe with its segment.
+void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
+                        const std::vector<StampedImageEvent>& stream,
+                        const std::vector<StampedImageEvent>& judged,
+                        const robot::JointPoseBuffer& buffer, const std::string& log_path,
+                        LogStations* out) {
+  std::vector<size_t> keyframe_events;  // reader indices of the keyframes, ascending
+  for (size_t begin = 0; begin < judged.size();) {
+    if (judged[begin].stillness != Stillness::kStill) {
+      ++begin;
+      continue;
+    }
+    size_t end = begin;
+    while (end < judged.size() && judged[end].stillness == Stillness::kStill) ++end;
+    ++out->still_periods;
+    keyframe_events.push_back(judged[(begin + end) / 2].index);
+    begin = end;
+  }
+  if (keyframe_events.size() < kMinStillKeyframes) {
+    // A routine that never stops (the seed's Experiment 2 tracks through the moves): keyframes
+    // on the moving arm, each time the flange has turned or moved enough since the last one.
+    keyframe_events.clear();
+    std::optional<Eigen::Isometry3d> last;
+    for (const StampedImageEvent& e : judged) {
+      const robot::PoseAtResult pose = buffer.PoseAt(e.robot_utime);
+      if (pose.status != robot::PoseStatus::kOk) continue;
+      if (last) {
+        const Eigen::Isometry3d d = last->inverse() * pose.T_base_ee;
+        const double angle = Eigen::AngleAxisd(d.linear()).angle();
+        if (angle < kMovingKeyframeRotationRad && d.translation().norm() < kMovingKeyframeTranslationM) continue;
+      }
+      keyframe_events.push_back(e.index);
+      last = pose.T_base_ee;
+    }
+  }
+  vision::PointTracker tracker;
+  std::vector<std::vector<vision::Track>> keyframes;
+  std::vector<int64_t> keyframe_utimes;
+  std::vector<uint8_t> data;
+  size_t next = 0;
+  for (const StampedImageEvent& e : stream) {
+    if (next == keyframe_events.size()) break;
+    reader.ReadData(e.index, &data);
+    const io::DecodeResult<vision::EncodedImage> encoded = io::DecodeImage(data.data(), data.size());
+    vision::GrayImage gray;
+    try {
+      if (!encoded.ok()) throw vision::ImageDecodeError(encoded.message);
+      gray = vision::Decode(encoded.value);
+    } catch (const vision::ImageDecodeError& error) {
+      // A frame lost in the middle of the stream: the tracks jump it (KLT's pyramid reaches
+      // over one frame's motion at a station's pace).
+      Warn(out, log_path + ": image at event " + std::to_string(e.index) + ": " + error.what());
+      continue;
+    }
+    const std::vector<vision::Track>& tracks = tracker.Process(gray);
+    if (e.index == keyframe_events[next]) {
+      keyframes.push_back(tracks);
+      keyframe_utimes.push_back(e.robot_utime);
+      out->keyframe_tracks.push_back(static_cast<int>(tracks.size()));
+      ++next;
+    }
+  }
+  // How many of a keyframe's tracks reach the next one: the tracks that survive a move.
+  std::vector<double> survival;
+  for (size_t k = 0; k + 1 < keyframes.size(); ++k) {
+    if (keyframes[k].empty()) continue;
+    size_t shared = 0;
+    size_t j = 0;
+    for (const vision::Track& t : keyframes[k]) {  // both sorted by id
+      while (j < keyframes[k + 1].size() && keyframes[k + 1][j].id < t.id) ++j;
+      shared += j < keyframes[k + 1].size() && keyframes[k + 1][j].id == t.id;
+    }
+    survival.push_back(100.0 * static_cast<double>(shared) / static_cast<double>(keyframes[k].size()));
+  }
+  if (!survival.empty()) {
+    std::nth_element(survival.begin(), survival.begin() + static_cast<long>(survival.size() / 2), survival.end());
+    out->median_track_survival_percent = survival[survival.size() / 2];
+  }
+  const vision::Reconstruction rec = vision::ReconstructKeyframes(keyframes, config.camera.model);
+  out->segments = rec.segments;
+  out->segment_reasons = rec.segment_reasons;
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    const vision::KeyframePose& kp = rec.keyframes[k];
+    if (!kp.posed) {
+      ++out->target_not_found;
+      Warn(out, log_path + ": keyframe at utime " + std::to_string(keyframe_utimes[k]) + " not posed: " + kp.message);
+      continue;
+    }
+    const robot::PoseAtResult pose = buffer.PoseAt(keyframe_utimes[k]);
+    if (pose.status != robot::PoseStatus::kOk) {  // judged still, so joints are around it
+      ++out->target_not_found;
+      continue;
+    }
+    core::Station station;
+    station.utime = keyframe_utimes[k];
+    station.T_base_ee = pose.T_base_ee;
+    station.T_cam_ref = kp.T_cam_world;
+    station.segment = kp.segment;
+    out->stations.push_back(station);
+  }
+}
 
 }  // namespace
 
@@ -38,7 +156,7 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
   // The daemon's front end for the configuration's target (gate included).
   std::unique_ptr<pipeline::FrontEnd> front_end;
   try {
-    front_end = pipeline::MakeTargetFrontEnd(config);
+    if (!options.targetless) front_end = pipeline::MakeTargetFrontEnd(config);
   } catch (const std::invalid_argument& e) {
     std::string why = e.what();
     const std::string prefix = config.path + ": ";
@@ -49,11 +167,9 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
   io::LogReader reader(log_path);
   LogStations out;
   out.log_defects = static_cast<int64_t>(reader.defects().size());
-  auto warn = [&](const std::string& text) {
-    if (out.warnings.size() < kMaxWarnings) out.warnings.push_back(text);
-  };
+  auto warn = [&out](const std::string& text) { Warn(&out, text); };
   for (const io::LogDefect& d : reader.defects()) warn(log_path + ": " + d.message);
-  if (config.scene.chessboards.size() > 1) {
+  if (!options.targetless && config.scene.chessboards.size() > 1) {
     warn(config.path + ": several chessboards; the first defines the target frame");
   }
 
@@ -120,12 +236,19 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
     out.still_images += e.stillness == Stillness::kStill;
     out.unknown_stillness += e.stillness == Stillness::kUnknown;
   }
+  // Every image, for the tracking of the targetless mode.
+  const std::vector<StampedImageEvent> stream = images;
   // Unknown images are set aside: they neither extend nor end a still period.
   std::vector<StampedImageEvent> judged;
   for (const StampedImageEvent& e : images) {
     if (e.stillness != Stillness::kUnknown) judged.push_back(e);
   }
   images.swap(judged);
+
+  if (options.targetless) {
+    TargetlessStations(reader, config, stream, images, buffer, log_path, &out);
+    return out;
+  }
 
   // Pass 3: one station per run of consecutive still images, detected in the middle one.
   for (size_t begin = 0; begin < images.size();) {

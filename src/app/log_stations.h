@@ -22,6 +22,11 @@ struct LogStationOptions {
   double still_tolerance_rad = 2e-4;
   /// Largest interval between two joint states the poses are interpolated across.
   int64_t max_gap_us = 20'000;
+  /// Targetless (the seed paper's section 4): no target model; points are tracked through
+  /// every image, the still periods' middle images are keyframes, and the camera poses come
+  /// from the reconstruction up to one scale per segment (Station::segment). Otherwise the
+  /// target of config.scene is detected.
+  bool targetless = false;
   /// Throws std::invalid_argument naming the field. Inline: `handeye` checks the options
   /// before it loads the vision module that reads the log.
   void Validate() const {
@@ -43,13 +48,22 @@ struct LogStations {
   int64_t still_images = 0;
   int64_t unknown_stillness = 0;        ///< images without joint states around them
   int64_t still_periods = 0;
-  int64_t target_not_found = 0;         ///< still periods without a usable detection
+  int64_t target_not_found = 0;         ///< still periods without a usable detection (targetless:
+                                        ///< keyframes the reconstruction could not pose)
+  /// Targetless: the reconstruction's segments (each a new unknown scale) and why each began,
+  /// and the tracks: per keyframe how many, and of the tracks at one keyframe how many reach
+  /// the next (the median over keyframe pairs, percent).
+  int segments = 0;
+  std::vector<std::string> segment_reasons;
+  std::vector<int> keyframe_tracks;
+  double median_track_survival_percent = 0.0;
   int64_t log_defects = 0;              ///< garbage or truncated stretches of the log file
   std::vector<std::string> warnings;    ///< first few problems, for the user
 };
 
 /// Replays the log, turns joint states into flange poses with the configured robot, finds
-/// the periods in which the arm is still, and in the middle image of each detects the target
+/// the periods in which the arm is still, and (targetless: see LogStationOptions) in the
+/// middle image of each detects the target
 /// of config.scene (its first chessboard, a warning when there are several, or its first
 /// AprilTag board; a scene with both is refused) to get T_cam_target. An image whose
 /// stillness cannot be judged (joint states missing around it) neither extends nor ends a

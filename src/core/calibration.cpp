@@ -335,6 +335,12 @@ void JudgeStatus(const std::vector<Station>& stations, const Calibration& cal,
     Downgrade(sol, HandEyeSolution::Status::kPartial,
               "not verified against the station noise model (see above)", notes);
   }
+  if (options.reconstructed_camera_poses && sol->status == HandEyeSolution::Status::kFull) {
+    // Everything stays determined; what is not known is how far to trust it.
+    sol->status = HandEyeSolution::Status::kPartial;
+    notes->push_back("camera poses from one reconstruction: their correlated errors are not in "
+                     "the predicted sigma, which may be several times too small");
+  }
   const StatusBounds& b = options.bounds;
   const double n = static_cast<double>(stations.size());
   const double rejected_fraction = n > 0.0 ? static_cast<double>(cal.rejected.size()) / n : 0.0;

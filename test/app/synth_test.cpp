@@ -391,6 +391,42 @@ TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]
   CHECK(cal2.X.isApprox(cal.X, 1e-12));
 }
 
+// The seed paper's targetless mode on its textured, target-free scenario: points tracked
+// through every frame of a routine that never stops, keyframes on the moving arm, the
+// reconstruction up to scale and X solved with the scale. The issue's bounds are 0.3 deg and
+// 3 mm; measured (2026-12-17, seed 21 and six other seeds): 0.015 to 0.084 deg, 0.2 to 1.5 mm.
+// The predicted sigma ignores the reconstruction's correlated errors, so the status says partial.
+TEST_CASE("calibrate --log without a target tracks points, reconstructs up to scale and recovers X",
+          "[synth][calibrate][targetless]") {
+  TempDir dir("synth_calibrate_targetless");
+  const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml";
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r =
+      Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+              " --output " + dir.Path("cal.json") + " --truth " + dir.Path("out/truth.json"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 3);  // partial
+  CHECK_THAT(r.output, Contains("targetless: 1 segment(s) of unknown scale: segment 0 from first keyframes"));
+  CHECK_THAT(r.output, Contains("status:      partial (method refined)"));
+  CHECK_THAT(r.output, Contains("camera poses from one reconstruction"));
+  const io::CalibrationReport truth =
+      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
+  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI < 0.3);
+  CHECK((truth.X.translation() - cal.X.translation()).norm() < 0.003);
+  REQUIRE(cal.scale.has_value());
+  CHECK(*cal.scale > 0.0);
+  // --mode target on a scene without a target is refused with the configuration named.
+  const test::RunResult t = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+                                    scenario + " --mode target");
+  CHECK(t.exit_code == 2);
+  CHECK_THAT(t.output, Contains(scenario));
+  const test::RunResult bad = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+                                      scenario + " --mode sfm");
+  CHECK(bad.exit_code == 2);
+  CHECK_THAT(bad.output, Contains("--mode must be auto, target or targetless, got 'sfm'"));
+}
+
 TEST_CASE("calibrate --log recovers X with an AprilTag board as the target", "[synth][calibrate]") {
   TempDir dir("synth_calibrate_apriltag");
   const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_apriltag.yaml";

@@ -48,6 +48,12 @@ struct CalibrationOptions {
   RefinementOptions refinement;
   ScreeningOptions screening;
   StatusBounds bounds;
+  /// The camera poses come from one reconstruction (the targetless mode, vision's
+  /// ReconstructKeyframes): their errors are correlated through the shared structure, which the
+  /// predicted standard deviations do not model (on the synthetic targetless scenario the true
+  /// error was 1 to 7 times the predicted sigma). A full status is then reported as partial
+  /// (the observability stays full) with a note saying so, however small the predicted sigma.
+  bool reconstructed_camera_poses = false;
   /// Throws std::invalid_argument naming the offending field.
   void Validate() const;
 };
