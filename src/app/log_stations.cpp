@@ -25,9 +25,8 @@ constexpr size_t kMaxWarnings = 8;
 // Frames of a still period tried, from the middle outwards, before it counts as not found.
 constexpr int kDetectionTries = 5;
 
-// Targetless: with fewer still periods than this, keyframes are taken on the moving arm each
-// time the flange has turned or moved this much since the last keyframe.
-constexpr size_t kMinStillKeyframes = 3;
+// Targetless: besides the still periods' middle images, keyframes are taken on the moving arm
+// each time the flange has turned or moved this much since the last keyframe.
 constexpr double kMovingKeyframeRotationRad = 4.0 * M_PI / 180.0;
 constexpr double kMovingKeyframeTranslationM = 0.03;
 
@@ -64,22 +63,27 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
     keyframe_events.push_back(judged[(begin + end) / 2].index);
     begin = end;
   }
-  if (keyframe_events.size() < kMinStillKeyframes) {
-    // A routine that never stops (the seed's Experiment 2 tracks through the moves): keyframes
-    // on the moving arm, each time the flange has turned or moved enough since the last one.
-    keyframe_events.clear();
+  // Between stations (and through a routine that never stops, as in the seed's Experiment 2),
+  // keyframes on the moving arm too, each time the flange has turned or moved enough since the
+  // last keyframe: they carry the structure across the moves.
+  {
+    std::vector<size_t> all;
     std::optional<Eigen::Isometry3d> last;
+    size_t next_still = 0;
     for (const StampedImageEvent& e : judged) {
       const robot::PoseAtResult pose = buffer.PoseAt(e.robot_utime);
       if (pose.status != robot::PoseStatus::kOk) continue;
-      if (last) {
+      const bool station = next_still < keyframe_events.size() && keyframe_events[next_still] == e.index;
+      if (station) ++next_still;
+      if (!station && last) {
         const Eigen::Isometry3d d = last->inverse() * pose.T_base_ee;
         const double angle = Eigen::AngleAxisd(d.linear()).angle();
         if (angle < kMovingKeyframeRotationRad && d.translation().norm() < kMovingKeyframeTranslationM) continue;
       }
-      keyframe_events.push_back(e.index);
+      all.push_back(e.index);
       last = pose.T_base_ee;
     }
+    keyframe_events.swap(all);
   }
   vision::PointTracker tracker;
   std::vector<std::vector<vision::Track>> keyframes;
