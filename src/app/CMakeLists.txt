@@ -54,9 +54,10 @@ if(HANDEYE_BUILD_BENCHMARKS)
     bench_plot.cpp
     bench_workers.cpp
     bench_render.cpp
+    bench_tracking.cpp
   )
   target_link_libraries(handeye_bench PRIVATE handeye::core handeye::io handeye::vision
-                                              CLI11::CLI11 opencv_core opencv_imgproc
+                                              CLI11::CLI11 opencv_core opencv_imgproc opencv_video
                                               opencv_imgcodecs nlohmann_json::nlohmann_json
                                               handeye::warnings)
   set_target_properties(handeye_bench PROPERTIES OUTPUT_NAME handeye-bench)

@@ -24,6 +24,7 @@
 #include "bench_accuracy.h"
 #include "bench_plot.h"
 #include "bench_render.h"
+#include "bench_tracking.h"
 #include "bench_report.h"
 #include "bench_timing.h"
 #include "bench_workers.h"
@@ -46,6 +47,8 @@ struct BenchArgs {
   bool quick = false;
   /// `--render`: time the synthetic-scene renderer instead (bench_render.h).
   bool render = false;
+  /// `--tracking`: time and check the targetless point tracking instead (bench_tracking.h).
+  bool tracking = false;
   RenderBenchOptions render_options;
   /// Internal: `--visp-worker IN OUT` runs one ViSP worker process (see VispWorkers).
   std::vector<std::string> visp_worker;
@@ -169,6 +172,20 @@ int RunRenderBenchCommand(const BenchArgs& args) {
   return kExitFull;
 }
 
+int RunTrackingBenchCommand(const BenchArgs& args) {
+  TrackingBenchOptions options;
+  options.seed = args.seed;
+  options.frames = args.quick ? 60 : args.render_options.frames;
+  try {
+    options.Validate();
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "handeye-bench --tracking: " << e.what() << "\n";
+    return kExitBadInput;
+  }
+  std::cout << RunTrackingBench(options);
+  return kExitFull;
+}
+
 int RunBench(const BenchArgs& args) {
   const std::vector<std::string> problems = CheckOutputs(args);
   if (!problems.empty()) {
@@ -279,7 +296,11 @@ int RunHandeyeBench(int argc, char** argv) {
   bench->add_flag("--render", args->render,
                   "Instead: time the synthetic-scene renderer (640 x 480, one thread; ms per "
                   "frame, median and p95) on a chessboard and textured boxes");
-  bench->add_option("--frames", args->render_options.frames, "With --render: timed frames")
+  bench->add_flag("--tracking", args->tracking,
+                  "Instead: the targetless point tracking (ViSP KLT with a forward-backward check) "
+                  "against OpenCV's Lucas-Kanade defaults on rendered frames: ms per frame and "
+                  "endpoint errors against the truth");
+  bench->add_option("--frames", args->render_options.frames, "With --render or --tracking: frames")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   bench->add_option("--supersampling", args->render_options.supersampling,
@@ -297,6 +318,10 @@ int RunHandeyeBench(int argc, char** argv) {
     }
     if (args->render) {
       exit_code = RunRenderBenchCommand(*args);
+      return;
+    }
+    if (args->tracking) {
+      exit_code = RunTrackingBenchCommand(*args);
       return;
     }
     if (args->quick && trials->count() == 0) args->trials = kQuickTrials;

@@ -32,6 +32,8 @@ double ThreadCpuMs() {
   return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
 }
 
+}  // namespace
+
 // The scene of the benchmark's "typical" case: the chessboard in the middle, boxes around and
 // in front of it at several depths, a textured wall behind, all in the board frame `ref`.
 vision::Scene BenchScene(uint64_t seed, const vision::ChessboardTarget& board) {
@@ -58,8 +60,19 @@ vision::Scene BenchScene(uint64_t seed, const vision::ChessboardTarget& board) {
   return scene;
 }
 
-// Camera k of the path: 0.6 m from the board centre, swinging +-25 degrees.
-Eigen::Isometry3d CameraPose(const Eigen::Vector3d& centre_ref, int k) {
+vision::CameraModel BenchCamera() {
+  vision::CameraModel camera;
+  camera.fx = 610.0;
+  camera.fy = 605.0;
+  camera.cx = 322.3;
+  camera.cy = 236.8;
+  camera.distortion << -0.12, 0.05, 0.0008, -0.0005, 0.0;
+  return camera;
+}
+
+Eigen::Isometry3d BenchCameraPose(const vision::ChessboardTarget& board, int k) {
+  const Eigen::Vector3d centre_ref(0.5 * (board.inner_cols - 1) * board.square_m,
+                                   0.5 * (board.inner_rows - 1) * board.square_m, 0.0);
   const double phase = 0.05 * k;
   const Eigen::Matrix3d R = (Eigen::AngleAxisd(0.3 * std::sin(phase), Eigen::Vector3d::UnitX()) *
                              Eigen::AngleAxisd(0.45 * std::sin(0.7 * phase), Eigen::Vector3d::UnitY()) *
@@ -70,6 +83,8 @@ Eigen::Isometry3d CameraPose(const Eigen::Vector3d& centre_ref, int k) {
   T_cam_ref.translation() = Eigen::Vector3d(0.0, 0.0, 0.6 + 0.1 * std::sin(phase)) - R * centre_ref;
   return T_cam_ref;
 }
+
+namespace {
 
 double Percentile(std::vector<double> sorted, double fraction) {
   std::sort(sorted.begin(), sorted.end());
@@ -106,18 +121,11 @@ void RenderBenchOptions::Validate() const {
 
 RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
   options.Validate();
-  vision::CameraModel camera;
-  camera.fx = 610.0;
-  camera.fy = 605.0;
-  camera.cx = 322.3;
-  camera.cy = 236.8;
-  camera.distortion << -0.12, 0.05, 0.0008, -0.0005, 0.0;
+  const vision::CameraModel camera = BenchCamera();
   vision::RenderOptions render;
   render.supersampling = options.supersampling;
   const vision::ChessboardTarget board;
   const vision::Scene scene = BenchScene(options.seed, board);
-  const Eigen::Vector3d centre(0.5 * (board.inner_cols - 1) * board.square_m,
-                               0.5 * (board.inner_rows - 1) * board.square_m, 0.0);
 
   RenderBenchResult result;
   {
@@ -137,7 +145,7 @@ RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
   double cpu_total_ms = 0.0, total_ms = 0.0;
   double coverage = 0.0;
   for (int k = 0; k < options.warmup_frames + options.frames; ++k) {
-    const Eigen::Isometry3d T_cam_ref = CameraPose(centre, k);
+    const Eigen::Isometry3d T_cam_ref = BenchCameraPose(board, k);
     const auto start = Clock::now();
     const double cpu_start = ThreadCpuMs();
     const vision::GrayImage image = renderer.Render(scene, T_cam_ref, options.seed + k);

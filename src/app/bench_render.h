@@ -3,6 +3,11 @@
 #include <cstdint>
 #include <string>
 
+#include <Eigen/Geometry>
+
+#include "handeye/vision/camera_model.h"
+#include "handeye/vision/scene.h"
+
 namespace handeye::app {
 
 /// `handeye-bench --render`: single-threaded timing of vision::Renderer on a typical scene
@@ -26,12 +31,20 @@ struct RenderBenchResult {
   double mean_ms = 0.0;  ///< wall clock of all timed frames / frames
   double cpu_median_ms = 0.0, cpu_p95_ms = 0.0, cpu_max_ms = 0.0;  ///< CPU time of the rendering thread
   double cpu_mean_ms = 0.0;  ///< CPU time of all timed frames / frames: the sustained cost
-  int cpu_max_frame = 0;     ///< pose index k (CameraPose(centre, k)) of the frame of cpu_max_ms
+  int cpu_max_frame = 0;     ///< pose index k (BenchCameraPose(board, k)) of the frame of cpu_max_ms
   std::string load_average = "unknown";  ///< /proc/loadavg before the run
   double mean_coverage = 0.0;  ///< fraction of pixels that are not background, mean over frames
 };
 
 RenderBenchResult RunRenderBench(const RenderBenchOptions& options);
+
+/// The benchmark's typical scene (a 9 x 6 chessboard, four textured boxes, a textured wall, in
+/// the board frame), its camera (640 x 480, lens distortion) and its camera path: frame k is
+/// 0.6 m from the board centre, swinging up to 25 degrees (about 1 degree a frame at most).
+/// Shared with `--tracking`.
+vision::Scene BenchScene(uint64_t seed, const vision::ChessboardTarget& board);
+vision::CameraModel BenchCamera();
+Eigen::Isometry3d BenchCameraPose(const vision::ChessboardTarget& board, int k);
 
 /// A markdown report with the figures and what they were measured on.
 std::string FormatRenderBench(const RenderBenchOptions& options, const RenderBenchResult& result);

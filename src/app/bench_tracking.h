@@ -1,0 +1,23 @@
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace handeye::app {
+
+/// `handeye-bench --tracking`: the targetless mode's point tracking on the benchmark's rendered
+/// frames (bench_render.h: 640 x 480, lens distortion, a camera swinging up to about 1 degree
+/// a frame), single-threaded, against OpenCV's pyramidal Lucas-Kanade at its defaults on the
+/// same frames, with the true endpoint of every carried track (the tracked pixel's ray cast into
+/// the scene in one frame and projected into the next).
+struct TrackingBenchOptions {
+  int frames = 300;  ///< rendered and tracked frames
+  uint64_t seed = 1;
+  /// Throws std::invalid_argument naming the field.
+  void Validate() const;
+};
+
+/// Runs the benchmark and returns its markdown report.
+std::string RunTrackingBench(const TrackingBenchOptions& options);
+
+}  // namespace handeye::app
