@@ -29,6 +29,9 @@ constexpr int kDetectionTries = 5;
 // each time the flange has turned or moved this much since the last keyframe.
 constexpr double kMovingKeyframeRotationRad = 4.0 * M_PI / 180.0;
 constexpr double kMovingKeyframeTranslationM = 0.03;
+// A keyframe closer than this (both) to the last one is not taken, station or not.
+constexpr double kSamePlaceRotationRad = 0.5 * M_PI / 180.0;
+constexpr double kSamePlaceTranslationM = 0.005;
 
 enum class Stillness { kMoving, kStill, kUnknown };
 
@@ -75,10 +78,14 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
       if (pose.status != robot::PoseStatus::kOk) continue;
       const bool station = next_still < keyframe_events.size() && keyframe_events[next_still] == e.index;
       if (station) ++next_still;
-      if (!station && last) {
+      if (last) {
         const Eigen::Isometry3d d = last->inverse() * pose.T_base_ee;
         const double angle = Eigen::AngleAxisd(d.linear()).angle();
-        if (angle < kMovingKeyframeRotationRad && d.translation().norm() < kMovingKeyframeTranslationM) continue;
+        const double moved = d.translation().norm();
+        // A station where the last keyframe was adds no view (and two views from one place
+        // would let the reconstruction start from a baseline of noise).
+        if (angle < kSamePlaceRotationRad && moved < kSamePlaceTranslationM) continue;
+        if (!station && angle < kMovingKeyframeRotationRad && moved < kMovingKeyframeTranslationM) continue;
       }
       all.push_back(e.index);
       last = pose.T_base_ee;

@@ -416,6 +416,20 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   CHECK((truth.X.translation() - cal.X.translation()).norm() < 0.003);
   REQUIRE(cal.scale.has_value());
   CHECK(*cal.scale > 0.0);
+  // Intrinsics 2 % wrong in focal length (the paper claims tolerance to rough intrinsics):
+  // measured 0.12 deg and 7.8 mm (0.08 deg and 1.5 mm with the right ones).
+  std::string rough = test::Slurp(scenario);
+  for (const std::string key : {"fx: 610.0", "fy: 610.0"}) {
+    REQUIRE(rough.find(key) != std::string::npos);
+    rough.replace(rough.find(key), key.size(), key.substr(0, 4) + "622.2");
+  }
+  const test::RunResult f = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+                                    dir.Write("rough.yaml", rough) + " --output " + dir.Path("rough.json"));
+  INFO(f.output);
+  REQUIRE(f.exit_code == 3);
+  const io::CalibrationReport off = io::ParseCalibrationJson(test::Slurp(dir.Path("rough.json")), "rough");
+  CHECK(core::RotationAngle(truth.X.linear().transpose() * off.X.linear()) * 180.0 / M_PI < 0.3);
+  CHECK((truth.X.translation() - off.X.translation()).norm() < 0.015);
   // --mode target on a scene without a target is refused with the configuration named.
   const test::RunResult t = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
                                     scenario + " --mode target");
@@ -425,6 +439,33 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
                                       scenario + " --mode sfm");
   CHECK(bad.exit_code == 2);
   CHECK_THAT(bad.output, Contains("--mode must be auto, target or targetless, got 'sfm'"));
+}
+
+// Table 1 with the scale: pure translations determine R_X and the scale only, and the
+// targetless mode says so. (Two keyframes from one place would let the reconstruction start
+// from a baseline of noise: the routine's first stations are at home, and the keyframe
+// selection skips a keyframe where the last one was.) Measured (2026-12-17): rotation 0.38 deg
+// off, the scale within 1 % of the first baseline's true length (0.0389 against 0.0385 m).
+TEST_CASE("calibrate --log targetless on pure translations gives the rotation and the scale only",
+          "[synth][calibrate][targetless]") {
+  TempDir dir("synth_calibrate_targetless_translation");
+  const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_pure_translation.yaml";
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r =
+      Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+              " --mode targetless --output " + dir.Path("cal.json"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 3);
+  CHECK_THAT(r.output, Contains("pure-translation: pure translations: rotation only"));
+  const io::CalibrationReport truth =
+      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
+  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI < 0.6);
+  CHECK(cal.observability.translation == core::TranslationObservability::kNone);
+  REQUIRE(cal.scale.has_value());
+  // The first keyframes are a few centimetres apart: metres per unit of that order.
+  CHECK(*cal.scale > 0.01);
+  CHECK(*cal.scale < 0.1);
 }
 
 TEST_CASE("calibrate --log recovers X with an AprilTag board as the target", "[synth][calibrate]") {
