@@ -1,5 +1,6 @@
 #include "log_stations.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <memory>
@@ -138,6 +139,21 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
   const vision::Reconstruction rec = vision::ReconstructKeyframes(keyframes, config.camera.model);
   out->segments = rec.segments;
   out->segment_reasons = rec.segment_reasons;
+  // Each segment has its own world frame (its first keyframe's camera), but the refinement
+  // holds one reference pose Z for all stations: until it holds one per segment, only the
+  // segment with the most keyframes is used, and the others are said to be left out.
+  std::vector<int> posed_in(static_cast<size_t>(rec.segments), 0);
+  for (const vision::KeyframePose& kp : rec.keyframes) {
+    if (kp.posed) ++posed_in[static_cast<size_t>(kp.segment)];
+  }
+  const int used_segment = static_cast<int>(std::max_element(posed_in.begin(), posed_in.end()) - posed_in.begin());
+  for (int seg = 0; seg < rec.segments; ++seg) {
+    if (seg == used_segment) continue;
+    out->target_not_found += posed_in[static_cast<size_t>(seg)];
+    Warn(out, log_path + ": segment " + std::to_string(seg) + " (" + std::to_string(posed_in[static_cast<size_t>(seg)]) +
+                  " keyframes) not used: the refinement has one reference frame, and segment " +
+                  std::to_string(used_segment) + " has the most keyframes");
+  }
   for (size_t k = 0; k < keyframes.size(); ++k) {
     const vision::KeyframePose& kp = rec.keyframes[k];
     if (!kp.posed) {
@@ -145,6 +161,7 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
       Warn(out, log_path + ": keyframe at utime " + std::to_string(keyframe_utimes[k]) + " not posed: " + kp.message);
       continue;
     }
+    if (kp.segment != used_segment) continue;
     const robot::PoseAtResult pose = buffer.PoseAt(keyframe_utimes[k]);
     if (pose.status != robot::PoseStatus::kOk) {  // judged still, so joints are around it
       ++out->target_not_found;
@@ -154,7 +171,7 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
     station.utime = keyframe_utimes[k];
     station.T_base_ee = pose.T_base_ee;
     station.T_cam_ref = kp.T_cam_world;
-    station.segment = kp.segment;
+    station.segment = 0;
     out->stations.push_back(station);
   }
 }

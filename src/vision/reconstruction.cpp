@@ -120,13 +120,17 @@ class Builder {
       for (; b < n && b <= k + kMaxInitialSpan && !started; ++b) started = Initialise(k, b, &seg, &why);
       if (!started) {
         out_.keyframes[static_cast<size_t>(k)].message = "no segment starts here: " + why;
-        reason = "keyframe " + std::to_string(k) + " could not start one: " + why;
+        // The first keyframe that could not start one, unless the last segment's end is why.
+        if (reason.empty() || (out_.segments == 0 && k == 0)) {
+          reason = "keyframe " + std::to_string(k) + " could not start one: " + why;
+        }
         ++k;
         continue;
       }
       --b;  // the keyframe the segment started with
       const int id = out_.segments++;
       out_.segment_reasons.push_back(reason);
+      reason.clear();
       // Keyframes inside the first pair: posed against it, or left out (the segment goes on).
       for (int j = k + 1; j < b; ++j) {
         if (!AddKeyframe(j, &seg, &why)) {

@@ -441,6 +441,56 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   CHECK_THAT(bad.output, Contains("--mode must be auto, target or targetless, got 'sfm'"));
 }
 
+// Tracking lost halfway: two seconds of black frames in the middle of the targetless routine
+// (a lamp switched off, a lens cap). The keyframes there see nothing, the reconstruction
+// cannot go on, and a second segment with its own scale and world frame starts after the
+// dark. The refinement has one reference frame, so the larger segment alone is calibrated
+// (the other is named as left out) and still meets the bounds.
+TEST_CASE("calibrate --log targetless survives a run of dark frames with a second segment",
+          "[synth][calibrate][targetless]") {
+  TempDir dir("synth_calibrate_targetless_dark");
+  const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml";
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  {
+    io::LogReader reader(dir.Path("out/synth.lcm"));
+    io::LogWriter writer(dir.Path("dark.lcm"));
+    io::LogEvent event;
+    const int64_t t0 = reader.Info(0).utime;
+    int darkened = 0;
+    for (size_t i = 0; i < reader.size(); ++i) {
+      event.utime = reader.Info(i).utime;
+      event.channel = reader.Info(i).channel;
+      reader.ReadData(i, &event.data);
+      const double t = 1e-6 * static_cast<double>(event.utime - t0);
+      if (event.channel == "CAMERA" && t > 6.0 && t < 8.0) {
+        const auto image = io::DecodeImage(event.data.data(), event.data.size());
+        REQUIRE(image.ok());
+        const vision::GrayImage black{image.value.width, image.value.height,
+                                      std::vector<uint8_t>(static_cast<size_t>(image.value.width * image.value.height), 3)};
+        event.data = io::EncodeImage(vision::Encode(black, vision::PixelFormat::kGray, image.value.utime));
+        ++darkened;
+      }
+      writer.Write(event.utime, event.channel, event.data.data(), event.data.size());
+    }
+    writer.Close();
+    REQUIRE(darkened > 50);
+  }
+  const test::RunResult r = Handeye("calibrate --log " + dir.Path("dark.lcm") + " --config " + scenario +
+                                    " --output " + dir.Path("cal.json"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 3);
+  CHECK_THAT(r.output, Contains("targetless: 2 segment(s) of unknown scale"));
+  CHECK_THAT(r.output, Contains("could not be posed: 0 structure points seen"));
+  // The refinement holds one reference frame: the smaller segment is said to be left out.
+  CHECK_THAT(r.output, Contains("not used: the refinement has one reference frame"));
+  const io::CalibrationReport truth =
+      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
+  CHECK(cal.scales.size() == 1);
+  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI < 0.3);
+  CHECK((truth.X.translation() - cal.X.translation()).norm() < 0.003);
+}
+
 // Table 1 with the scale: pure translations determine R_X and the scale only, and the
 // targetless mode says so. (Two keyframes from one place would let the reconstruction start
 // from a baseline of noise: the routine's first stations are at home, and the keyframe
