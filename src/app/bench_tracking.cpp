@@ -116,6 +116,10 @@ void TrackingBenchOptions::Validate() const {
 
 std::string RunTrackingBench(const TrackingBenchOptions& options) {
   options.Validate();
+  // One core, as the figures are stated: OpenCV's own worker threads would do part of the
+  // work outside the thread whose CPU time is measured.
+  const int threads = cv::getNumThreads();
+  cv::setNumThreads(1);
   const vision::CameraModel camera = BenchCamera();
   const vision::ChessboardTarget board;
   const vision::Scene scene = BenchScene(options.seed, board);
@@ -133,72 +137,68 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
   };
   const vision::PointTrackerOptions ours;
 
-  // OpenCV's pyramidal Lucas-Kanade at its defaults (21 x 21, 3 levels, 30 iterations),
-  // forward only, with the same detection policy as ours (good features when fewer than
-  // min_tracks remain, away from the tracks).
+  // Frame by frame, both on the same frame one after the other, so that both see the same
+  // phase of the machine. OpenCV's pyramidal Lucas-Kanade at its defaults (21 x 21, 3 levels,
+  // 30 iterations), forward only, with the same detection policy as ours (good features when
+  // fewer than min_tracks remain, away from the tracks); ours, vision::PointTracker (ViSP's
+  // KLT, the forward-backward and patch checks, detection).
   std::vector<double> cv_track_ms;
   Accuracy cv_accuracy;
-  {
-    std::vector<cv::Point2f> points, next;
-    std::vector<uchar> status;
-    std::vector<float> error;
-    for (int k = 0; k < options.frames; ++k) {
-      const cv::Mat frame = wrap(frames[static_cast<size_t>(k)]);
-      if (k > 0 && !points.empty()) {
-        const double start = ThreadCpuMs();
-        cv::calcOpticalFlowPyrLK(wrap(frames[static_cast<size_t>(k - 1)]), frame, points, next, status, error);
-        cv_track_ms.push_back(ThreadCpuMs() - start);
-        std::vector<cv::Point2f> kept;
-        for (size_t i = 0; i < points.size(); ++i) {
-          if (!status[i]) continue;
-          const std::optional<Eigen::Vector2d> truth =
-              TrueEndpoint(scene, camera, poses[static_cast<size_t>(k - 1)], poses[static_cast<size_t>(k)],
-                           Eigen::Vector2d(points[i].x, points[i].y));
-          if (truth) cv_accuracy.Add((*truth - Eigen::Vector2d(next[i].x, next[i].y)).norm());
-          if (next[i].x >= 0 && next[i].y >= 0 && next[i].x < static_cast<float>(frame.cols) &&
-              next[i].y < static_cast<float>(frame.rows)) {
-            kept.push_back(next[i]);
-          }
-        }
-        points.swap(kept);
-      }
-      if (static_cast<int>(points.size()) < ours.min_tracks) {
-        cv::Mat mask(frame.size(), CV_8UC1, cv::Scalar(255));
-        for (const cv::Point2f& p : points) cv::circle(mask, p, static_cast<int>(ours.min_distance_px), cv::Scalar(0), cv::FILLED);
-        std::vector<cv::Point2f> fresh;
-        cv::goodFeaturesToTrack(frame, fresh, ours.max_tracks - static_cast<int>(points.size()), ours.quality,
-                                ours.min_distance_px, mask);
-        points.insert(points.end(), fresh.begin(), fresh.end());
-      }
-    }
-  }
-
-  // Ours: vision::PointTracker (ViSP's KLT, the forward-backward and patch checks, detection).
+  std::vector<cv::Point2f> points, next;
+  std::vector<uchar> status;
+  std::vector<float> error;
   std::vector<double> ours_ms, ours_detect_ms;
   Accuracy ours_accuracy;
   int64_t dropped_checks = 0, carried = 0;
-  {
-    vision::PointTracker tracker(ours);
-    std::map<int64_t, Eigen::Vector2d> before;
-    for (int k = 0; k < options.frames; ++k) {
+  vision::PointTracker tracker(ours);
+  std::map<int64_t, Eigen::Vector2d> before;
+  for (int k = 0; k < options.frames; ++k) {
+    const cv::Mat frame = wrap(frames[static_cast<size_t>(k)]);
+    if (k > 0 && !points.empty()) {
       const double start = ThreadCpuMs();
-      const std::vector<vision::Track>& tracks = tracker.Process(frames[static_cast<size_t>(k)]);
-      const double ms = ThreadCpuMs() - start;
-      if (k > 0) (tracker.last_frame().detected > 0 ? ours_detect_ms : ours_ms).push_back(ms);
-      dropped_checks += tracker.last_frame().forward_backward;
-      std::map<int64_t, Eigen::Vector2d> now;
-      for (const vision::Track& t : tracks) {
-        now[t.id] = t.pixel;
-        const auto it = before.find(t.id);
-        if (it == before.end()) continue;
-        ++carried;
+      cv::calcOpticalFlowPyrLK(wrap(frames[static_cast<size_t>(k - 1)]), frame, points, next, status, error);
+      cv_track_ms.push_back(ThreadCpuMs() - start);
+      std::vector<cv::Point2f> kept;
+      for (size_t i = 0; i < points.size(); ++i) {
+        if (!status[i]) continue;
         const std::optional<Eigen::Vector2d> truth =
-            TrueEndpoint(scene, camera, poses[static_cast<size_t>(k - 1)], poses[static_cast<size_t>(k)], it->second);
-        if (truth) ours_accuracy.Add((*truth - t.pixel).norm());
+            TrueEndpoint(scene, camera, poses[static_cast<size_t>(k - 1)], poses[static_cast<size_t>(k)],
+                         Eigen::Vector2d(points[i].x, points[i].y));
+        if (truth) cv_accuracy.Add((*truth - Eigen::Vector2d(next[i].x, next[i].y)).norm());
+        if (next[i].x >= 0 && next[i].y >= 0 && next[i].x < static_cast<float>(frame.cols) &&
+            next[i].y < static_cast<float>(frame.rows)) {
+          kept.push_back(next[i]);
+        }
       }
-      before.swap(now);
+      points.swap(kept);
     }
+    if (static_cast<int>(points.size()) < ours.min_tracks) {
+      cv::Mat mask(frame.size(), CV_8UC1, cv::Scalar(255));
+      for (const cv::Point2f& p : points) cv::circle(mask, p, static_cast<int>(ours.min_distance_px), cv::Scalar(0), cv::FILLED);
+      std::vector<cv::Point2f> fresh;
+      cv::goodFeaturesToTrack(frame, fresh, ours.max_tracks - static_cast<int>(points.size()), ours.quality,
+                              ours.min_distance_px, mask);
+      points.insert(points.end(), fresh.begin(), fresh.end());
+    }
+
+    const double start = ThreadCpuMs();
+    const std::vector<vision::Track>& tracks = tracker.Process(frames[static_cast<size_t>(k)]);
+    const double ms = ThreadCpuMs() - start;
+    if (k > 0) (tracker.last_frame().detected > 0 ? ours_detect_ms : ours_ms).push_back(ms);
+    dropped_checks += tracker.last_frame().forward_backward;
+    std::map<int64_t, Eigen::Vector2d> now;
+    for (const vision::Track& t : tracks) {
+      now[t.id] = t.pixel;
+      const auto it = before.find(t.id);
+      if (it == before.end()) continue;
+      ++carried;
+      const std::optional<Eigen::Vector2d> truth =
+          TrueEndpoint(scene, camera, poses[static_cast<size_t>(k - 1)], poses[static_cast<size_t>(k)], it->second);
+      if (truth) ours_accuracy.Add((*truth - t.pixel).norm());
+    }
+    before.swap(now);
   }
+  cv::setNumThreads(threads);
   std::vector<double> ours_all = ours_ms;
   ours_all.insert(ours_all.end(), ours_detect_ms.begin(), ours_detect_ms.end());
 
@@ -209,7 +209,7 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
      << options.frames << " rendered frames, " << camera.width << "x" << camera.height
      << " with lens distortion, the camera swinging up to about 1 degree a frame (seed " << options.seed
      << "); " << ours.max_tracks << " tracks at most, new features below " << ours.min_tracks
-     << "; one thread, CPU time of the thread.\n\n"
+     << "; one thread (OpenCV's own threads off), CPU time of the thread.\n\n"
      << "| per frame | frames | median ms | p99 ms | max ms |\n|---|---|---|---|---|\n"
      << Row("OpenCV calcOpticalFlowPyrLK at its defaults (21x21, 3 levels, 30 iterations), forward only", cv_track_ms)
      << Row("ours (ViSP vpKltOpencv " + std::to_string(ours.window_px) + "x" + std::to_string(ours.window_px) + ", " +

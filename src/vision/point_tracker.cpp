@@ -13,6 +13,9 @@
 namespace handeye::vision {
 namespace {
 
+// Pyramid levels of the backward pass (see Process).
+constexpr int kBackwardLevels = 0;
+
 cv::Mat Wrap(const GrayImage& image) {
   return cv::Mat(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.pixels.data()));
 }
@@ -147,9 +150,12 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
   m.backward = before;  // the starting guess of the backward pass
   if (!m.forward.empty()) {
     const int w = m.options.window_px;
+    // Started where each point was, the backward pass only has to confirm it: a good track
+    // comes back within a fraction of a pixel, which the full image alone resolves, so no
+    // pyramid is built for it (a track that would need the pyramid to come back fails).
     cv::calcOpticalFlowPyrLK(frame, m.previous, m.forward, m.backward, m.status, m.error, cv::Size(w, w),
-                             m.options.pyramid_levels,
-                             cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01),
+                             kBackwardLevels,
+                             cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 10, 0.01),
                              cv::OPTFLOW_USE_INITIAL_FLOW);
   }
   // Drop the failures from ViSP's tracker (from the back, so that indices stay valid).
