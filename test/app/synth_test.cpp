@@ -441,6 +441,33 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   CHECK_THAT(bad.output, Contains("--mode must be auto, target or targetless, got 'sfm'"));
 }
 
+// The seed's Experiment 2 setting: few stations (five moves with the arm still at each end),
+// points tracked through the moves between them; keyframes at the stations and on the moving
+// arm. Measured (2026-12-17): 6 still periods, 24 keyframes, 0.052 deg and 1.4 mm.
+TEST_CASE("calibrate --log targetless from five stations with the points tracked through the moves",
+          "[synth][calibrate][targetless]") {
+  TempDir dir("synth_calibrate_targetless_few");
+  std::string text = test::Slurp(std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml");
+  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
+           {"  profile: continuous", "  profile: quintic\n  dwell_s: 0.6"}, {"  stations: 10", "  stations: 5"}}) {
+    REQUIRE(text.find(from) != std::string::npos);
+    text.replace(text.find(from), from.size(), to);
+  }
+  const std::string scenario = dir.Write("few.yaml", text);
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+                                    " --output " + dir.Path("cal.json"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 3);
+  CHECK_THAT(r.output, Contains("6 still periods"));
+  CHECK_THAT(r.output, Contains("targetless: 1 segment(s)"));
+  const io::CalibrationReport truth =
+      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
+  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI < 0.3);
+  CHECK((truth.X.translation() - cal.X.translation()).norm() < 0.003);
+}
+
 // Tracking lost halfway: two seconds of black frames in the middle of the targetless routine
 // (a lamp switched off, a lens cap). The keyframes there see nothing, the reconstruction
 // cannot go on, and a second segment with its own scale and world frame starts after the
