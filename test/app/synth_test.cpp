@@ -351,6 +351,22 @@ TEST_CASE("a malformed scenario is named with key and line, nothing is written",
   CHECK_FALSE(std::filesystem::exists(dir.Path("out/synth.lcm")));
 }
 
+// The calibration dir/`file` and its errors against dir/out/truth.json (what `handeye synth`
+// wrote): rotation in degrees, translation in metres.
+struct TruthError {
+  io::CalibrationReport truth, cal;
+  double rotation_deg = 0.0;
+  double translation_m = 0.0;
+};
+TruthError ErrorToTruth(const TempDir& dir, const std::string& file) {
+  TruthError e;
+  e.truth = io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+  e.cal = io::ParseCalibrationJson(test::Slurp(dir.Path(file)), file);
+  e.rotation_deg = core::RotationAngle(e.truth.X.linear().transpose() * e.cal.X.linear()) * 180.0 / M_PI;
+  e.translation_m = (e.truth.X.translation() - e.cal.X.translation()).norm();
+  return e;
+}
+
 TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]") {
   TempDir dir("synth_calibrate");
   const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 8, 5.0));
@@ -393,7 +409,7 @@ TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]
 
 // The seed paper's targetless mode on its textured, target-free scenario: points tracked
 // through every frame of a routine that never stops, keyframes on the moving arm, the
-// reconstruction up to scale and X solved with the scale. The issue's bounds are 0.3 deg and
+// reconstruction up to scale and X solved with the scale. The bounds are 0.3 deg and
 // 3 mm; measured (2026-12-17, seed 21 and six other seeds): 0.015 to 0.084 deg, 0.2 to 1.5 mm.
 // The predicted sigma ignores the reconstruction's correlated errors, so the status says partial.
 TEST_CASE("calibrate --log without a target tracks points, reconstructs up to scale and recovers X",
@@ -409,11 +425,10 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   CHECK_THAT(r.output, Contains("targetless: 1 segment(s) of unknown scale: segment 0 from first keyframes"));
   CHECK_THAT(r.output, Contains("status:      partial (method refined)"));
   CHECK_THAT(r.output, Contains("camera poses from one reconstruction"));
-  const io::CalibrationReport truth =
-      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
-  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
-  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI < 0.3);
-  CHECK((truth.X.translation() - cal.X.translation()).norm() < 0.003);
+  const TruthError e = ErrorToTruth(dir, "cal.json");
+  const io::CalibrationReport& cal = e.cal;
+  CHECK(e.rotation_deg < 0.3);
+  CHECK(e.translation_m < 0.003);
   REQUIRE(cal.scale.has_value());
   CHECK(*cal.scale > 0.0);
   // Intrinsics 2 % wrong in focal length (the paper claims tolerance to rough intrinsics):
@@ -427,9 +442,9 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
                                     dir.Write("rough.yaml", rough) + " --output " + dir.Path("rough.json"));
   INFO(f.output);
   REQUIRE(f.exit_code == 3);
-  const io::CalibrationReport off = io::ParseCalibrationJson(test::Slurp(dir.Path("rough.json")), "rough");
-  CHECK(core::RotationAngle(truth.X.linear().transpose() * off.X.linear()) * 180.0 / M_PI < 0.3);
-  CHECK((truth.X.translation() - off.X.translation()).norm() < 0.015);
+  const TruthError off = ErrorToTruth(dir, "rough.json");
+  CHECK(off.rotation_deg < 0.3);
+  CHECK(off.translation_m < 0.015);
   // --mode target on a scene without a target is refused with the configuration named.
   const test::RunResult t = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
                                     scenario + " --mode target");
@@ -461,11 +476,9 @@ TEST_CASE("calibrate --log targetless from five stations with the points tracked
   REQUIRE(r.exit_code == 3);
   CHECK_THAT(r.output, Contains("6 still periods"));
   CHECK_THAT(r.output, Contains("targetless: 1 segment(s)"));
-  const io::CalibrationReport truth =
-      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
-  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
-  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI < 0.3);
-  CHECK((truth.X.translation() - cal.X.translation()).norm() < 0.003);
+  const TruthError e = ErrorToTruth(dir, "cal.json");
+  CHECK(e.rotation_deg < 0.3);
+  CHECK(e.translation_m < 0.003);
 }
 
 // Tracking lost halfway: two seconds of black frames in the middle of the targetless routine
@@ -510,12 +523,10 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
   CHECK_THAT(r.output, Contains("could not be posed: 0 structure points seen"));
   // The refinement holds one reference frame: the smaller segment is said to be left out.
   CHECK_THAT(r.output, Contains("not used: the refinement has one reference frame"));
-  const io::CalibrationReport truth =
-      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
-  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
-  CHECK(cal.scales.size() == 1);
-  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI < 0.3);
-  CHECK((truth.X.translation() - cal.X.translation()).norm() < 0.003);
+  const TruthError e = ErrorToTruth(dir, "cal.json");
+  CHECK(e.cal.scales.size() == 1);
+  CHECK(e.rotation_deg < 0.3);
+  CHECK(e.translation_m < 0.003);
 }
 
 // Table 1 with the scale: pure translations determine R_X and the scale only, and the
@@ -534,10 +545,9 @@ TEST_CASE("calibrate --log targetless on pure translations gives the rotation an
   INFO(r.output);
   REQUIRE(r.exit_code == 3);
   CHECK_THAT(r.output, Contains("pure-translation: pure translations: rotation only"));
-  const io::CalibrationReport truth =
-      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
-  const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
-  CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI < 0.6);
+  const TruthError e = ErrorToTruth(dir, "cal.json");
+  const io::CalibrationReport& cal = e.cal;
+  CHECK(e.rotation_deg < 0.6);
   CHECK(cal.observability.translation == core::TranslationObservability::kNone);
   REQUIRE(cal.scale.has_value());
   // The first keyframes are a few centimetres apart: metres per unit of that order.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 #include <vector>
 
 #include <catch2/catch.hpp>
@@ -207,29 +208,40 @@ TEST_CASE("the same data in millimetres give the same rotation and 1000x the tra
   }
 }
 
-// The covariance is calibrated: over seeded trials the mean NEES is close to 6, and the
-// truth lies within the chi-square(6) 99 % ellipsoid in at least 95 % of the runs.
-TEST_CASE("the published covariance is calibrated at any noise level and ratio",
-          "[calibration][covariance]") {
-  const auto [rot_factor, trans_factor] = GENERATE(table<double, double>({
+// The protocol's rotation and translation noise (robot and camera) scaled by these factors,
+// and the protocol with `stations` stations at such a noise.
+Catch::Generators::GeneratorWrapper<std::tuple<double, double>> NoiseFactors() {
+  return Catch::Generators::table<double, double>({
       {1.0, 1.0},
       {0.1, 1.0},
       {1.0, 0.1},
       {0.25, 0.25},
       {4.0, 4.0},
-  }));
+  });
+}
+
+ProtocolOptions ScaledNoise(int stations, double rot_factor, double trans_factor) {
+  ProtocolOptions po;
+  po.stations = stations;
+  po.robot_rot_noise_rad *= rot_factor;
+  po.camera_rot_noise_rad *= rot_factor;
+  po.robot_trans_noise_m *= trans_factor;
+  po.camera_trans_noise_m *= trans_factor;
+  return po;
+}
+
+// The covariance is calibrated: over seeded trials the mean NEES is close to 6, and the
+// truth lies within the chi-square(6) 99 % ellipsoid in at least 95 % of the runs.
+TEST_CASE("the published covariance is calibrated at any noise level and ratio",
+          "[calibration][covariance]") {
+  const auto [rot_factor, trans_factor] = GENERATE(NoiseFactors());
   constexpr int kTrials = 150;
   const double inside_bound = ChiSquareQuantile(0.99, 6);
   double nees_sum = 0.0;
   int inside = 0;
   for (int trial = 0; trial < kTrials; ++trial) {
-    ProtocolOptions po;
-    po.stations = 15;
-    po.robot_rot_noise_rad *= rot_factor;
-    po.camera_rot_noise_rad *= rot_factor;
-    po.robot_trans_noise_m *= trans_factor;
-    po.camera_trans_noise_m *= trans_factor;
-    const SyntheticDataset data = MakeProtocolDataset(po, 1000 + static_cast<uint64_t>(trial));
+    const SyntheticDataset data =
+        MakeProtocolDataset(ScaledNoise(15, rot_factor, trans_factor), 1000 + static_cast<uint64_t>(trial));
     const Calibration c = CalibrateStations(data.stations, data.setup, CalibrationOptions{});
     REQUIRE(c.solution.status == HandEyeSolution::Status::kFull);
     const double nees = test::Nees(c.solution.X, data.X, c.solution.covariance);
@@ -251,26 +263,15 @@ TEST_CASE("the published covariance is calibrated at any noise level and ratio",
 // (32 to 190 and as few as 0 of 150 before the inflation).
 TEST_CASE("the linear estimate's covariance holds the truth at any noise level and ratio",
           "[calibration][covariance]") {
-  const auto [rot_factor, trans_factor] = GENERATE(table<double, double>({
-      {1.0, 1.0},
-      {0.1, 1.0},
-      {1.0, 0.1},
-      {0.25, 0.25},
-      {4.0, 4.0},
-  }));
+  const auto [rot_factor, trans_factor] = GENERATE(NoiseFactors());
   const int stations = GENERATE(8, 15, 60);
   constexpr int kTrials = 150;
   const double inside_bound = ChiSquareQuantile(0.99, 6);
   double nees_sum = 0.0;
   int inside = 0, full = 0;
   for (int trial = 0; trial < kTrials; ++trial) {
-    ProtocolOptions po;
-    po.stations = stations;
-    po.robot_rot_noise_rad *= rot_factor;
-    po.camera_rot_noise_rad *= rot_factor;
-    po.robot_trans_noise_m *= trans_factor;
-    po.camera_trans_noise_m *= trans_factor;
-    const SyntheticDataset data = MakeProtocolDataset(po, 2000 + static_cast<uint64_t>(trial));
+    const SyntheticDataset data =
+        MakeProtocolDataset(ScaledNoise(stations, rot_factor, trans_factor), 2000 + static_cast<uint64_t>(trial));
     const Calibration c = CalibrateLinear(data.stations, data.setup, CalibrationOptions{});
     if (c.solution.status != HandEyeSolution::Status::kFull) continue;
     ++full;
