@@ -47,9 +47,10 @@ void Warn(LogStations* out, const std::string& text) {
   if (out->warnings.size() < kMaxWarnings) out->warnings.push_back(text);
 }
 
-// The targetless stations: points tracked through every image of `stream` (time order), the
-// middle image of each run of still images in `judged` a keyframe, the keyframes
-// reconstructed up to scale, one station per posed keyframe with its segment.
+// The targetless stations: points tracked through every image of `stream` (time order);
+// keyframes at the middle image of each run of still images in `judged` and on the moving arm
+// between them; the keyframes reconstructed up to scale; one station per posed keyframe of
+// the largest segment.
 void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
                         const std::vector<StampedImageEvent>& stream,
                         const std::vector<StampedImageEvent>& judged,
@@ -110,6 +111,10 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
       // A frame lost in the middle of the stream: the tracks jump it (KLT's pyramid reaches
       // over one frame's motion at a station's pace).
       Warn(out, log_path + ": image at event " + std::to_string(e.index) + ": " + error.what());
+      if (e.index == keyframe_events[next]) {  // a keyframe without an image: not posed
+        ++next;
+        ++out->target_not_found;
+      }
       continue;
     }
     const std::vector<vision::Track>& tracks = tracker.Process(gray);

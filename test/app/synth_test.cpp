@@ -482,7 +482,8 @@ TEST_CASE("calibrate --log targetless from five stations with the points tracked
 }
 
 // Tracking lost halfway: two seconds of black frames in the middle of the targetless routine
-// (a lamp switched off, a lens cap). The keyframes there see nothing, the reconstruction
+// (a lamp switched off, a lens cap), and before them a few frames whose JPEG is cut short (a
+// driver's glitch: each named and skipped). The keyframes there see nothing, the reconstruction
 // cannot go on, and a second segment with its own scale and world frame starts after the
 // dark. The refinement has one reference frame, so the larger segment alone is calibrated
 // (the other is named as left out) and still meets the bounds.
@@ -496,12 +497,20 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
     io::LogWriter writer(dir.Path("dark.lcm"));
     io::LogEvent event;
     const int64_t t0 = reader.Info(0).utime;
-    int darkened = 0;
+    int darkened = 0, corrupted = 0;
     for (size_t i = 0; i < reader.size(); ++i) {
       event.utime = reader.Info(i).utime;
       event.channel = reader.Info(i).channel;
       reader.ReadData(i, &event.data);
       const double t = 1e-6 * static_cast<double>(event.utime - t0);
+      if (event.channel == "CAMERA" && t > 3.0 && t < 3.2) {
+        // A few frames whose JPEG is garbage (a camera driver's glitch): named, skipped.
+        auto image = io::DecodeImage(event.data.data(), event.data.size());
+        REQUIRE(image.ok());
+        image.value.data.resize(20);  // a JPEG cut short after its first bytes
+        event.data = io::EncodeImage(image.value);
+        ++corrupted;
+      }
       if (event.channel == "CAMERA" && t > 6.0 && t < 8.0) {
         const auto image = io::DecodeImage(event.data.data(), event.data.size());
         REQUIRE(image.ok());
@@ -514,6 +523,7 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
     }
     writer.Close();
     REQUIRE(darkened > 50);
+    REQUIRE(corrupted >= 5);
   }
   const test::RunResult r = Handeye("calibrate --log " + dir.Path("dark.lcm") + " --config " + scenario +
                                     " --output " + dir.Path("cal.json"));
@@ -523,6 +533,7 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
   CHECK_THAT(r.output, Contains("could not be posed: 0 structure points seen"));
   // The refinement holds one reference frame: the smaller segment is said to be left out.
   CHECK_THAT(r.output, Contains("not used: the refinement has one reference frame"));
+  CHECK_THAT(r.output, Contains("corrupt JPEG"));
   const TruthError e = ErrorToTruth(dir, "cal.json");
   CHECK(e.cal.scales.size() == 1);
   CHECK(e.rotation_deg < 0.3);
