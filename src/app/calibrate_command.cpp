@@ -61,6 +61,7 @@ struct CalibrateArgs {
   double still_window_s = 0.1;
   double still_tolerance_rad = 2e-4;
   std::string output;
+  std::string save_stations;  // a directory for the stations as pose files
   std::string method = "refined";
   std::string truth;
   core::PoseNoise noise;
@@ -626,9 +627,27 @@ void PrintTruthError(const io::CalibrationReport& report, const Eigen::Isometry3
   }
 }
 
+// The stations as TUM pose files in `dir` (base_T_ee.tum, cam_T_target.tum; T_ee_base and
+// T_target_cam are not written: the files hold the solver's convention), which `handeye
+// calibrate --base-T-ee ... --cam-T-target ...` reads back: the keyframes of a log or of
+// images, and in the targetless mode the reconstruction's camera poses (in its unit).
+void SaveStations(const std::string& dir, const std::vector<core::Station>& stations, bool known_scale) {
+  std::vector<io::StampedPose> robot, camera;
+  for (const core::Station& s : stations) {
+    robot.push_back({s.utime, s.T_base_ee});
+    camera.push_back({s.utime, s.T_cam_ref});
+  }
+  io::CreateDirectories(dir);
+  io::WriteFileAtomically(dir + "/base_T_ee.tum", io::FormatTum(robot, "T_base_ee of the stations, metres"));
+  io::WriteFileAtomically(dir + "/cam_T_target.tum",
+                          io::FormatTum(camera, known_scale ? "T_cam_target of the stations, metres"
+                                                            : "T_cam_ref of the stations, up to scale"));
+}
+
 int RunCalibrate(CalibrateArgs args) {
   const CalibratePlan plan = PlanCalibration(&args);
   const CalibrationInputs inputs = ReadInputs(args, plan);
+  if (!args.save_stations.empty()) SaveStations(args.save_stations, inputs.stations, plan.known_scale);
   const core::CalibrationOptions options = CalibrationOptionsOf(args, plan);
   const core::Calibration cal = core::CalibrateStations(inputs.stations, plan.setup, options);
   Estimate estimate{cal.solution, cal.method};
@@ -714,6 +733,9 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
                   "streams (searched within +-0.5 s)")
       ->capture_default_str();
   cmd->add_option("--output", args->output, "write the result as JSON to this file (atomically)");
+  cmd->add_option("--save-stations", args->save_stations,
+                  "write the stations to this directory as base_T_ee.tum and cam_T_target.tum "
+                  "(the keyframes of --log or --images; targetless: the reconstruction's poses)");
   cmd->add_option("--method", args->method,
                   "refined, two-step, joint, or a reference method: tsai, park, horaud, "
                   "andreff, daniilidis (OpenCV), visp")

@@ -4,6 +4,7 @@
 // recovers X from a log or says what Table 1 says the motions cannot determine.
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <utility>
@@ -18,6 +19,7 @@
 #include "handeye/io/calibration_json.h"
 #include "handeye/io/lcm_log.h"
 #include "handeye/io/lcm_messages.h"
+#include "handeye/io/pose_file.h"
 #include "handeye/vision/camera_model.h"
 #include "handeye/vision/image_codec.h"
 #include "handeye/vision/scene.h"
@@ -419,7 +421,8 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
   const test::RunResult r =
       Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
-              " --output " + dir.Path("cal.json") + " --truth " + dir.Path("out/truth.json"));
+              " --output " + dir.Path("cal.json") + " --truth " + dir.Path("out/truth.json") +
+              " --save-stations " + dir.Path("stations"));
   INFO(r.output);
   REQUIRE(r.exit_code == 3);  // partial
   CHECK_THAT(r.output, Contains("targetless: 1 segment(s) of unknown scale: segment 0 from first keyframes"));
@@ -430,7 +433,30 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   CHECK(e.rotation_deg < 0.3);
   CHECK(e.translation_m < 0.003);
   REQUIRE(cal.scale.has_value());
-  CHECK(*cal.scale > 0.0);
+  // The scale against the truth: the keyframes' camera centres in the base frame
+  // (T_base_ee X, the true X) against those of the reconstruction, their distances from the
+  // first keyframe summed. Measured (2026-12-17): 0.23 % off (0.020645 against 0.020691).
+  const std::vector<io::StampedPose> robot = io::ReadPoseFile(dir.Path("stations/base_T_ee.tum"));
+  const std::vector<io::StampedPose> sfm = io::ReadPoseFile(dir.Path("stations/cam_T_target.tum"));
+  REQUIRE(robot.size() == sfm.size());
+  REQUIRE(robot.size() >= 10);
+  double metres = 0.0, units = 0.0;
+  for (size_t k = 1; k < robot.size(); ++k) {
+    metres += ((robot[k].T * e.truth.X).translation() - (robot[0].T * e.truth.X).translation()).norm();
+    units += (sfm[k].T.inverse().translation() - sfm[0].T.inverse().translation()).norm();
+  }
+  const double true_scale = metres / units;
+  INFO("scale " << *cal.scale << " m per unit, true " << true_scale);
+  CHECK(std::abs(*cal.scale / true_scale - 1.0) < 0.01);
+  // The saved stations calibrate again from pose files, with the same result.
+  const test::RunResult again = Handeye("calibrate --base-T-ee " + dir.Path("stations/base_T_ee.tum") +
+                                        " --cam-T-target " + dir.Path("stations/cam_T_target.tum") +
+                                        " --scale unknown --output " + dir.Path("again.json"));
+  INFO(again.output);
+  CHECK(again.exit_code == 0);  // full: pose files do not say the poses were reconstructed
+  const TruthError e2 = ErrorToTruth(dir, "again.json");
+  CHECK(e2.rotation_deg < 0.3);
+  CHECK(e2.translation_m < 0.003);
   // Intrinsics 2 % wrong in focal length (the paper claims tolerance to rough intrinsics):
   // measured 0.12 deg and 7.8 mm (0.08 deg and 1.5 mm with the right ones).
   std::string rough = test::Slurp(scenario);
