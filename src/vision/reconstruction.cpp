@@ -24,6 +24,9 @@ namespace {
 constexpr double kDeg = M_PI / 180.0;
 // Gauss-Newton steps of a point against its keyframes.
 constexpr int kPointIterations = 5;
+// A first pair whose matches a rotation alone explains to within this fraction of
+// min_init_parallax_deg (median) has no baseline to start from.
+constexpr double kMinBaselineFraction = 0.25;
 // A segment's first pair: keyframe k and one of the next this many.
 constexpr int kMaxInitialSpan = 4;
 // Bundle-adjustment iterations after each keyframe is added.
@@ -84,6 +87,27 @@ std::optional<Eigen::Vector3d> Triangulate(const std::vector<const Eigen::Isomet
     if (step.norm() < 1e-12 * (1.0 + p.norm())) break;
   }
   return p;
+}
+
+// The median angle between the rays of b and those of a turned by the rotation that fits them
+// best (Kabsch): what is left of the matches once a pure rotation has explained what it can,
+// which only a baseline leaves (parallax).
+double RotationOnlyResidual(const std::vector<cv::Point2d>& pa, const std::vector<cv::Point2d>& pb) {
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  std::vector<Eigen::Vector3d> ra, rb;
+  for (size_t i = 0; i < pa.size(); ++i) {
+    ra.push_back(Eigen::Vector3d(pa[i].x, pa[i].y, 1.0).normalized());
+    rb.push_back(Eigen::Vector3d(pb[i].x, pb[i].y, 1.0).normalized());
+    H += rb.back() * ra.back().transpose();
+  }
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
+  const Eigen::Matrix3d R = svd.matrixU() * D * svd.matrixV().transpose();
+  std::vector<double> angles;
+  for (size_t i = 0; i < ra.size(); ++i) angles.push_back(std::acos(std::clamp((R * ra[i]).dot(rb[i]), -1.0, 1.0)));
+  std::nth_element(angles.begin(), angles.begin() + static_cast<long>(angles.size() / 2), angles.end());
+  return angles[angles.size() / 2];
 }
 
 struct Segment {
@@ -180,6 +204,14 @@ class Builder {
     if (static_cast<int>(ids.size()) < options_.min_init_points) {
       *why = std::to_string(ids.size()) + " tracks shared with the next keyframe (need " +
              std::to_string(options_.min_init_points) + ")";
+      return false;
+    }
+    // Two views from one place fit a rotation alone, and the essential matrix of such a pair
+    // is noise (its twisted-pair solution even passes the cheirality and parallax checks).
+    const double rotation_only = RotationOnlyResidual(pa, pb);
+    if (rotation_only < kMinBaselineFraction * options_.min_init_parallax_deg * kDeg) {
+      *why = "the views are from one place (a rotation alone explains them to " +
+             std::to_string(rotation_only / kDeg) + " deg)";
       return false;
     }
     cv::Mat mask;

@@ -569,8 +569,8 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
 // Table 1 with the scale: pure translations determine R_X and the scale only, and the
 // targetless mode says so. (Two keyframes from one place would let the reconstruction start
 // from a baseline of noise: the routine's first stations are at home, and the keyframe
-// selection skips a keyframe where the last one was.) Measured (2026-12-17): rotation 0.38 deg
-// off, the scale within 1 % of the first baseline's true length (0.0389 against 0.0385 m).
+// selection skips a keyframe where the last one was.) Measured (2026-12-17): rotation 0.18 deg
+// off, the scale within 1 % of the first baseline's true length (0.0390 against 0.0385 m).
 TEST_CASE("calibrate --log targetless on pure translations gives the rotation and the scale only",
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_targetless_translation");

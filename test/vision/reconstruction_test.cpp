@@ -123,6 +123,30 @@ TEST_CASE("noisy tracks with gross outliers give the motions to the noise's orde
   CHECK(trans < 0.07);
 }
 
+TEST_CASE("two keyframes from one place do not start a segment", "[reconstruction]") {
+  const CameraModel camera = Camera();
+  World w = MakeWorld(8, 300, 7);
+  // Keyframe 1 where keyframe 0 was, turned by 3 degrees: no baseline, only noise.
+  w.T_cam_world[1] = w.T_cam_world[0];
+  w.T_cam_world[1].linear() = core::ExpSO3(Eigen::Vector3d(0.0, 0.05, 0.0)) * w.T_cam_world[0].linear();
+  w.T_cam_world[1].translation() = core::ExpSO3(Eigen::Vector3d(0.0, 0.05, 0.0)) * w.T_cam_world[0].translation();
+  const Reconstruction r = ReconstructKeyframes(Observe(w, camera, 0.3, 8), camera);
+  REQUIRE(r.segments >= 1);
+  // Keyframe 0 started with a later one instead, and keyframe 1 was posed against it.
+  for (const KeyframePose& k : r.keyframes) {
+    INFO(k.message);
+    CHECK(k.posed);
+  }
+  double rot = 0, trans = 0;
+  MotionErrors(w, r, &rot, &trans);
+  CHECK(rot * 180.0 / M_PI < 0.2);
+  // Only the pair (0, 1) is refused: ask for it alone.
+  const std::vector<std::vector<Track>> pair = {Observe(w, camera, 0.3, 8)[0], Observe(w, camera, 0.3, 8)[1]};
+  const Reconstruction p = ReconstructKeyframes(pair, camera);
+  CHECK(p.segments == 0);
+  CHECK_THAT(p.keyframes[0].message, Catch::Contains("the views are from one place"));
+}
+
 TEST_CASE("a keyframe that sees none of the structure starts a new segment and says why",
           "[reconstruction]") {
   const CameraModel camera = Camera();
