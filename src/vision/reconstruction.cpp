@@ -111,83 +111,123 @@ double RotationOnlyResidual(const std::vector<cv::Point2d>& pa, const std::vecto
 }
 
 struct Segment {
+  int id = -1;
   std::vector<int> keyframes;  // indices, ascending
   std::map<int64_t, Eigen::Vector3d> points;
 };
 
-class Builder {
- public:
-  Builder(const std::vector<std::vector<Track>>& keyframes, const CameraModel& camera,
-          const ReconstructionOptions& options)
-      : camera_(camera), options_(options), f_(0.5 * (camera.fx + camera.fy)) {
-    obs_.resize(keyframes.size());
-    for (size_t k = 0; k < keyframes.size(); ++k) {
-      for (const Track& t : keyframes[k]) {
-        const Eigen::Vector3d ray = Unproject(camera_, t.pixel);
-        obs_[k][t.id] = ray.head<2>();
-      }
-    }
-    out_.keyframes.resize(keyframes.size());
-  }
+}  // namespace
 
-  Reconstruction Run() {
+struct IncrementalReconstruction::Impl {
+  Impl(const CameraModel& camera, const ReconstructionOptions& options)
+      : camera_(camera), options_(options), f_(0.5 * (camera.fx + camera.fy)) {}
+
+  int Add(const std::vector<Track>& tracks) {
     const int n = static_cast<int>(obs_.size());
-    std::string reason = "first keyframes";
-    int k = 0;
-    while (k + 1 < n) {
-      Segment seg;
+    Observations& o = obs_.emplace_back();
+    for (const Track& t : tracks) o[t.id] = Unproject(camera_, t.pixel).head<2>();
+    out_.keyframes.emplace_back();
+    if (open_) {
       std::string why;
-      // The first pair: keyframe k and the nearest later one that gives enough points with
-      // enough parallax (keyframes on a moving arm may be too close together).
-      int b = k + 1;
-      bool started = false;
-      for (; b < n && b <= k + kMaxInitialSpan && !started; ++b) started = Initialise(k, b, &seg, &why);
-      if (!started) {
-        out_.keyframes[static_cast<size_t>(k)].message = "no segment starts here: " + why;
-        // The first keyframe that could not start one, unless the last segment's end is why.
-        if (reason.empty() || (out_.segments == 0 && k == 0)) {
-          reason = "keyframe " + std::to_string(k) + " could not start one: " + why;
-        }
-        ++k;
-        continue;
+      if (AddKeyframe(n, &seg_, &why)) {
+        // The new view improves the points (and the points the poses) before the next PnP.
+        Refine(&seg_, kRoundsPerKeyframe, options_.window_keyframes);
+        Publish(options_.window_keyframes);
+        return n;
       }
-      --b;  // the keyframe the segment started with
-      const int id = out_.segments++;
-      out_.segment_reasons.push_back(reason);
-      reason.clear();
-      // Keyframes inside the first pair: posed against it, or left out (the segment goes on).
-      for (int j = k + 1; j < b; ++j) {
-        if (!AddKeyframe(j, &seg, &why)) {
-          out_.keyframes[static_cast<size_t>(j)].message = "not posed inside the first pair: " + why;
-        }
-      }
-      std::sort(seg.keyframes.begin(), seg.keyframes.end());
-      int j = b + 1;
-      for (; j < n; ++j) {
-        if (!AddKeyframe(j, &seg, &why)) {
-          reason = "keyframe " + std::to_string(j) + " could not be posed: " + why;
-          out_.keyframes[static_cast<size_t>(j)].message = reason;
-          break;
-        }
-        // The new views improve the points (and the points the poses) before the next PnP.
-        Refine(&seg, kRoundsPerKeyframe);
-      }
-      Refine(&seg, options_.refinement_rounds);
-      for (int kf : seg.keyframes) {
-        KeyframePose& p = out_.keyframes[static_cast<size_t>(kf)];
-        p.posed = true;
-        p.segment = id;
-        p.message.clear();
-        p.T_cam_world = poses_.at(kf);
-        Score(kf, seg, &p);
-      }
-      out_.points += static_cast<int>(seg.points.size());
-      k = j;
+      reason_ = "keyframe " + std::to_string(n) + " could not be posed: " + why;
+      out_.keyframes[static_cast<size_t>(n)].message = reason_;
+      Close();
     }
-    return out_;
+    pending_.push_back(n);
+    TryStart(n);
+    return n;
   }
 
- private:
+  void Finish() {
+    if (open_) {
+      Refine(&seg_, options_.refinement_rounds, 0);
+      Publish(0);
+    }
+    for (const int k : pending_) {
+      std::string& message = out_.keyframes[static_cast<size_t>(k)].message;
+      if (message.empty()) message = "no segment starts here: no later keyframe to pair it with";
+    }
+  }
+
+  // A segment from the pending keyframes: the earliest one and the nearest later one (within
+  // kMaxInitialSpan) that give enough points with enough parallax (keyframes on a moving arm
+  // may be too close together), tried as the keyframes arrive; a keyframe that can start no
+  // segment is left out.
+  void TryStart(int newest) {
+    while (!pending_.empty()) {
+      const int a = pending_.front();
+      // The pairs (a, b) not tried yet: all of them when a has just become the earliest.
+      const bool fresh = a != tried_from_;
+      tried_from_ = a;
+      for (const int b : pending_) {
+        if (b == a || (!fresh && b != newest) || b > a + kMaxInitialSpan) continue;
+        Segment seg;
+        if (Initialise(a, b, &seg, &why_not_)) {
+          Open(std::move(seg), b);
+          return;
+        }
+        out_.keyframes[static_cast<size_t>(a)].message = "no segment starts here: " + why_not_;
+      }
+      if (newest < a + kMaxInitialSpan) return;  // later keyframes may still pair with a
+      // The first keyframe that could not start one, unless the last segment's end is why.
+      if (reason_.empty()) reason_ = "keyframe " + std::to_string(a) + " could not start one: " + why_not_;
+      pending_.erase(pending_.begin());
+    }
+  }
+
+  // The segment started by keyframes (a, b), with the pending keyframes between them posed
+  // against the pair (or left out: the segment goes on).
+  void Open(Segment seg, int b) {
+    seg.id = out_.segments++;
+    out_.segment_reasons.push_back(reason_.empty() ? "first keyframes" : reason_);
+    reason_.clear();
+    seg_ = std::move(seg);
+    open_ = true;
+    std::string why;
+    for (const int j : pending_) {
+      if (j == seg_.keyframes[0] || j >= b) continue;
+      if (!AddKeyframe(j, &seg_, &why)) {
+        out_.keyframes[static_cast<size_t>(j)].message = "not posed inside the first pair: " + why;
+      }
+    }
+    std::sort(seg_.keyframes.begin(), seg_.keyframes.end());
+    pending_.clear();
+    tried_from_ = -1;
+    Refine(&seg_, kRoundsPerKeyframe, options_.window_keyframes);
+    Publish(0);
+  }
+
+  // The open segment ends: bundle-adjusted whole, its points counted.
+  void Close() {
+    Refine(&seg_, options_.refinement_rounds, 0);
+    Publish(0);
+    closed_points_ += static_cast<int>(seg_.points.size());
+    seg_ = Segment{};
+    open_ = false;
+  }
+
+  // The open segment's poses into the result; the newest `scored` keyframes (0: all) scored.
+  void Publish(int scored) {
+    out_.points = closed_points_ + static_cast<int>(seg_.points.size());
+    const size_t count = seg_.keyframes.size();
+    const size_t from = scored > 0 && count > static_cast<size_t>(scored) ? count - static_cast<size_t>(scored) : 0;
+    for (size_t c = 0; c < count; ++c) {
+      const int kf = seg_.keyframes[c];
+      KeyframePose& p = out_.keyframes[static_cast<size_t>(kf)];
+      p.posed = true;
+      p.segment = seg_.id;
+      p.message.clear();
+      p.T_cam_world = poses_.at(kf);
+      if (c >= from) Score(kf, seg_, &p);
+    }
+  }
+
   double InlierNormalised() const { return options_.inlier_px / f_; }
 
   // The essential matrix between keyframes a and b, the relative pose, the first points.
@@ -325,35 +365,61 @@ class Builder {
 
   // Bundle adjustment of the segment: Levenberg-Marquardt on the normalised reprojection
   // errors of the observations within inlier_px at the start (fixed during the call), over
-  // every keyframe pose but the first and every point seen at least twice among them, with the
-  // points eliminated (Schur complement: the reduced system has one 6x6 block per keyframe);
-  // then the gauge is restored (the first keyframe's camera is the world, the first two a unit
-  // apart). Points with fewer than two inlier observations are left as they are.
-  void Refine(Segment* seg, int iterations) {
+  // the newest `window` keyframe poses (0, or a segment that short: every pose but the first)
+  // and every point they see that is seen at least twice, with the points eliminated (Schur
+  // complement: the reduced system has one 6x6 block per moving keyframe). The older
+  // keyframes' observations of those points count, their poses held. Then, when every pose
+  // but the first moved, the gauge is restored (the first keyframe's camera is the world, the
+  // first two a unit apart); otherwise the held poses keep it. Points with fewer than two
+  // inlier observations are left as they are.
+  void Refine(Segment* seg, int iterations, int window) {
     if (iterations <= 0 || seg->keyframes.size() < 2) return;
+    const int cams = static_cast<int>(seg->keyframes.size());
+    const int free_from = window > 0 && cams - window > 1 ? cams - window : 1;
     struct Obs {
-      int cam;  // index into seg->keyframes; 0 is held fixed
+      int cam;  // index into seg->keyframes; those before free_from are held
       int point;
       Eigen::Vector2d x;
     };
+    // The points the moving keyframes see. A track is seen by one run of keyframes (its id is
+    // never reused), so a window's points are found from its keyframes and their other
+    // observations by walking back from the newest keyframe.
+    std::vector<int64_t> candidates;
+    if (free_from == 1) {
+      for (const auto& entry : seg->points) candidates.push_back(entry.first);
+    } else {
+      for (int c = free_from; c < cams; ++c) {
+        for (const auto& entry : obs_[static_cast<size_t>(seg->keyframes[static_cast<size_t>(c)])]) {
+          if (seg->points.count(entry.first)) candidates.push_back(entry.first);
+        }
+      }
+      std::sort(candidates.begin(), candidates.end());
+      candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+    }
     std::vector<int64_t> point_ids;
     std::vector<Eigen::Vector3d> points;
     std::vector<Obs> obs;
-    for (const auto& [id, p] : seg->points) {
-      std::vector<Obs> mine;
-      for (size_t c = 0; c < seg->keyframes.size(); ++c) {
-        const int kf = seg->keyframes[c];
+    std::vector<Obs> mine;
+    for (const int64_t id : candidates) {
+      const Eigen::Vector3d& p = seg->points.at(id);
+      mine.clear();
+      bool seen = false;
+      for (int c = cams - 1; c >= 0; --c) {
+        const int kf = seg->keyframes[static_cast<size_t>(c)];
         const auto o = obs_[static_cast<size_t>(kf)].find(id);
-        if (o == obs_[static_cast<size_t>(kf)].end()) continue;
+        if (o == obs_[static_cast<size_t>(kf)].end()) {
+          if (seen && free_from > 1) break;  // before the run of keyframes that saw it
+          continue;
+        }
+        seen = true;
         if (!(Depth(poses_[kf], p) > 0.0) || (ProjectNormalised(poses_[kf], p) - o->second).norm() > InlierNormalised()) continue;
-        mine.push_back({static_cast<int>(c), static_cast<int>(points.size()), o->second});
+        mine.push_back({c, static_cast<int>(points.size()), o->second});
       }
       if (mine.size() < 2) continue;
       point_ids.push_back(id);
       points.push_back(p);
-      obs.insert(obs.end(), mine.begin(), mine.end());
+      obs.insert(obs.end(), mine.rbegin(), mine.rend());
     }
-    const int cams = static_cast<int>(seg->keyframes.size());
     std::vector<Eigen::Isometry3d> T(static_cast<size_t>(cams));
     for (int c = 0; c < cams; ++c) T[static_cast<size_t>(c)] = poses_[seg->keyframes[static_cast<size_t>(c)]];
     auto cost_of = [&](const std::vector<Eigen::Isometry3d>& poses, const std::vector<Eigen::Vector3d>& pts) {
@@ -367,7 +433,7 @@ class Builder {
     };
     double cost = cost_of(T, points);
     double lambda = 1e-3;
-    const int unknown_cams = cams - 1;
+    const int unknown_cams = cams - free_from;
     using Mat6 = Eigen::Matrix<double, 6, 6>;
     using Mat63 = Eigen::Matrix<double, 6, 3>;
     for (int it = 0; it < iterations; ++it) {
@@ -390,7 +456,7 @@ class Builder {
         const Eigen::Matrix<double, 2, 3> Jp = Jpi * Tc.linear();
         V[static_cast<size_t>(o.point)] += Jp.transpose() * Jp;
         gp[static_cast<size_t>(o.point)] += Jp.transpose() * r;
-        if (o.cam > 0) {
+        if (o.cam >= free_from) {
           U[static_cast<size_t>(o.cam)] += Jc.transpose() * Jc;
           gc[static_cast<size_t>(o.cam)] += Jc.transpose() * r;
           W[k] = Jc.transpose() * Jp;
@@ -398,14 +464,14 @@ class Builder {
       }
       bool accepted = false;
       for (int attempt = 0; attempt < 10 && !accepted; ++attempt) {
-        // Reduced camera system S dc = b over cameras 1..cams-1.
+        // Reduced camera system S dc = b over the moving cameras.
         Eigen::MatrixXd S = Eigen::MatrixXd::Zero(6 * unknown_cams, 6 * unknown_cams);
         Eigen::VectorXd b = Eigen::VectorXd::Zero(6 * unknown_cams);
-        for (int c = 1; c < cams; ++c) {
+        for (int c = free_from; c < cams; ++c) {
           Mat6 Uc = U[static_cast<size_t>(c)];
           Uc.diagonal() *= 1.0 + lambda;
-          S.block<6, 6>(6 * (c - 1), 6 * (c - 1)) += Uc;
-          b.segment<6>(6 * (c - 1)) -= gc[static_cast<size_t>(c)];
+          S.block<6, 6>(6 * (c - free_from), 6 * (c - free_from)) += Uc;
+          b.segment<6>(6 * (c - free_from)) -= gc[static_cast<size_t>(c)];
         }
         std::vector<Eigen::Matrix3d> Vinv(points.size());
         for (size_t i = 0; i < points.size(); ++i) {
@@ -419,12 +485,12 @@ class Builder {
           while (e < obs.size() && obs[e].point == obs[a].point) ++e;
           const size_t i = static_cast<size_t>(obs[a].point);
           for (size_t k = a; k < e; ++k) {
-            if (obs[k].cam == 0) continue;
+            if (obs[k].cam < free_from) continue;
             const Mat63 WV = W[k] * Vinv[i];
-            b.segment<6>(6 * (obs[k].cam - 1)) += WV * gp[i];
+            b.segment<6>(6 * (obs[k].cam - free_from)) += WV * gp[i];
             for (size_t l = a; l < e; ++l) {
-              if (obs[l].cam == 0) continue;
-              S.block<6, 6>(6 * (obs[k].cam - 1), 6 * (obs[l].cam - 1)) -= WV * W[l].transpose();
+              if (obs[l].cam < free_from) continue;
+              S.block<6, 6>(6 * (obs[k].cam - free_from), 6 * (obs[l].cam - free_from)) -= WV * W[l].transpose();
             }
           }
           a = e;
@@ -435,8 +501,8 @@ class Builder {
           continue;
         }
         std::vector<Eigen::Isometry3d> T_new = T;
-        for (int c = 1; c < cams; ++c) {
-          const Eigen::Matrix<double, 6, 1> d = dc.segment<6>(6 * (c - 1));
+        for (int c = free_from; c < cams; ++c) {
+          const Eigen::Matrix<double, 6, 1> d = dc.segment<6>(6 * (c - free_from));
           Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
           step.linear() = core::ExpSO3(d.head<3>());
           step.translation() = d.tail<3>();
@@ -446,7 +512,7 @@ class Builder {
         std::vector<Eigen::Vector3d> rhs = gp;
         for (Eigen::Vector3d& v : rhs) v = -v;
         for (size_t k = 0; k < obs.size(); ++k) {
-          if (obs[k].cam > 0) rhs[static_cast<size_t>(obs[k].point)] -= W[k].transpose() * dc.segment<6>(6 * (obs[k].cam - 1));
+          if (obs[k].cam >= free_from) rhs[static_cast<size_t>(obs[k].point)] -= W[k].transpose() * dc.segment<6>(6 * (obs[k].cam - free_from));
         }
         for (size_t i = 0; i < points.size(); ++i) points_new[i] += Vinv[i] * rhs[i];
         const double new_cost = cost_of(T_new, points_new);
@@ -464,9 +530,9 @@ class Builder {
       }
       if (!accepted) break;
     }
-    for (int c = 0; c < cams; ++c) poses_[seg->keyframes[static_cast<size_t>(c)]] = T[static_cast<size_t>(c)];
+    for (int c = free_from; c < cams; ++c) poses_[seg->keyframes[static_cast<size_t>(c)]] = T[static_cast<size_t>(c)];
     for (size_t i = 0; i < points.size(); ++i) seg->points[point_ids[i]] = points[i];
-    Gauge(seg);
+    if (free_from == 1) Gauge(seg);
   }
 
   void Gauge(Segment* seg) {
@@ -501,12 +567,17 @@ class Builder {
   CameraModel camera_;
   ReconstructionOptions options_;
   double f_;
-  std::vector<Observations> obs_;
+  std::vector<Observations> obs_;  // per keyframe
   std::map<int, Eigen::Isometry3d> poses_;
   Reconstruction out_;
+  Segment seg_;                 // the open segment, when open_
+  bool open_ = false;
+  std::vector<int> pending_;    // keyframes waiting to start a segment, ascending
+  int tried_from_ = -1;         // the pending keyframe whose pairs were tried last
+  std::string why_not_;         // why the last pair tried did not start a segment
+  std::string reason_;          // why the next segment starts
+  int closed_points_ = 0;       // structure points of the closed segments
 };
-
-}  // namespace
 
 void ReconstructionOptions::Validate() const {
   auto fail = [](const std::string& what) { throw std::invalid_argument("reconstruction: " + what); };
@@ -516,13 +587,34 @@ void ReconstructionOptions::Validate() const {
   if (!(min_point_parallax_deg >= 0.0 && min_point_parallax_deg < 90.0)) fail("min_point_parallax_deg must be in [0, 90)");
   if (min_pose_inliers < 6) fail("min_pose_inliers must be at least 6");
   if (refinement_rounds < 0 || refinement_rounds > 1000) fail("refinement_rounds must be within 0..1000");
+  if (window_keyframes < 0 || window_keyframes == 1) fail("window_keyframes must be 0 (all) or at least 2");
 }
+
+IncrementalReconstruction::IncrementalReconstruction(const CameraModel& camera,
+                                                     const ReconstructionOptions& options) {
+  options.Validate();
+  camera.Validate();
+  impl_ = std::make_unique<Impl>(camera, options);
+}
+
+IncrementalReconstruction::~IncrementalReconstruction() = default;
+IncrementalReconstruction::IncrementalReconstruction(IncrementalReconstruction&&) noexcept = default;
+IncrementalReconstruction& IncrementalReconstruction::operator=(IncrementalReconstruction&&) noexcept = default;
+
+int IncrementalReconstruction::Add(const std::vector<Track>& tracks) { return impl_->Add(tracks); }
+
+void IncrementalReconstruction::Finish() { impl_->Finish(); }
+
+const Reconstruction& IncrementalReconstruction::result() const { return impl_->out_; }
+
+int IncrementalReconstruction::keyframes() const { return static_cast<int>(impl_->obs_.size()); }
 
 Reconstruction ReconstructKeyframes(const std::vector<std::vector<Track>>& keyframes,
                                     const CameraModel& camera, const ReconstructionOptions& options) {
-  options.Validate();
-  camera.Validate();
-  return Builder(keyframes, camera, options).Run();
+  IncrementalReconstruction r(camera, options);
+  for (const std::vector<Track>& tracks : keyframes) r.Add(tracks);
+  r.Finish();
+  return r.result();
 }
 
 }  // namespace handeye::vision

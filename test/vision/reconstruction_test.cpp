@@ -168,5 +168,81 @@ TEST_CASE("a keyframe that sees none of the structure starts a new segment and s
   CHECK(ReconstructKeyframes({}, camera).segments == 0);
 }
 
+
+// A camera sliding 1.5 m past a long textured wall: each point is seen by a run of keyframes,
+// as tracks are.
+World MakeCorridor(int keyframes, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  World w;
+  for (int i = 0; i < 1500; ++i) {
+    w.points.emplace_back(-0.4 + 2.3 * (i + 0.5) / 1500.0 + 0.001 * u(rng), 0.3 * u(rng), 0.7 + 0.2 * u(rng));
+  }
+  for (int k = 0; k < keyframes; ++k) {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    const Eigen::Vector3d centre(1.5 * k / (keyframes - 1), 0.05 * std::sin(0.7 * k), 0.03 * u(rng));
+    T.linear() = core::ExpSO3(Eigen::Vector3d(0.06 * u(rng), 0.06 * u(rng), 0.1 * u(rng)));
+    T.translation() = -T.linear() * centre;
+    w.T_cam_world.push_back(T);
+  }
+  return w;
+}
+
+TEST_CASE("keyframe by keyframe with a window: every keyframe posed as it arrives, the motions to the noise's order",
+          "[reconstruction]") {
+  const CameraModel camera = Camera();
+  const World w = MakeCorridor(30, 11);
+  const std::vector<std::vector<Track>> kfs = Observe(w, camera, 0.3, 12);
+  ReconstructionOptions options;
+  options.window_keyframes = 6;
+  IncrementalReconstruction inc(camera, options);
+  for (size_t k = 0; k < kfs.size(); ++k) {
+    CHECK(inc.Add(kfs[k]) == static_cast<int>(k));
+    // Once a segment has started, each keyframe is posed when it is added.
+    if (k >= 1) {
+      INFO("keyframe " << k << ": " << inc.result().keyframes[k].message);
+      CHECK(inc.result().keyframes[k].posed);
+    }
+  }
+  REQUIRE(inc.result().segments == 1);
+  double rot = 0, trans = 0;
+  MotionErrors(w, inc.result(), &rot, &trans);
+  INFO("windowed: rotation " << rot * 180 / M_PI << " deg, translation " << trans << " of the first baseline");
+  CHECK(rot * 180.0 / M_PI < 0.3);
+  CHECK(trans < 0.1);
+  // The whole-segment adjustment at the end agrees with the offline reconstruction.
+  inc.Finish();
+  const Reconstruction offline = ReconstructKeyframes(kfs, camera);
+  double rot_off = 0, trans_off = 0, rot_fin = 0, trans_fin = 0;
+  MotionErrors(w, offline, &rot_off, &trans_off);
+  MotionErrors(w, inc.result(), &rot_fin, &trans_fin);
+  INFO("offline " << rot_off * 180 / M_PI << " deg, " << trans_off << "; windowed then finished "
+                  << rot_fin * 180 / M_PI << " deg, " << trans_fin);
+  CHECK(rot_fin < 1.5 * rot_off + 1e-4);
+  CHECK(trans_fin < 1.5 * trans_off + 1e-3);
+  CHECK_THROWS_WITH(IncrementalReconstruction(camera, ReconstructionOptions{1.5, 40, 1.0, 2.0, 20, 20, 1}),
+                    Catch::Contains("window_keyframes"));
+}
+
+TEST_CASE("a keyframe waiting for a segment is not posed until a later one pairs with it", "[reconstruction]") {
+  const CameraModel camera = Camera();
+  const World w = MakeWorld(4, 300, 1);
+  const std::vector<std::vector<Track>> kfs = Observe(w, camera, 0.0, 2);
+  IncrementalReconstruction inc(camera);
+  inc.Add(kfs[0]);
+  CHECK_FALSE(inc.result().keyframes[0].posed);
+  CHECK(inc.result().keyframes[0].message.empty());
+  CHECK(inc.result().segments == 0);
+  inc.Add(kfs[1]);
+  CHECK(inc.result().segments == 1);
+  CHECK(inc.result().keyframes[0].posed);
+  CHECK(inc.result().keyframes[1].posed);
+  // Alone, a keyframe can start nothing, and Finish says so.
+  IncrementalReconstruction lone(camera);
+  lone.Add(kfs[0]);
+  lone.Finish();
+  CHECK_THAT(lone.result().keyframes[0].message, Catch::Contains("no later keyframe"));
+}
+
 }  // namespace
 }  // namespace handeye::vision

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -10,7 +11,7 @@
 
 namespace handeye::vision {
 
-/// Options of ReconstructKeyframes; Validate() is called by it.
+/// Options of IncrementalReconstruction and ReconstructKeyframes; Validate() is called by them.
 struct ReconstructionOptions {
   /// Epipolar and PnP RANSAC threshold, and the largest reprojection error of an observation
   /// kept in the structure, pixels.
@@ -28,6 +29,12 @@ struct ReconstructionOptions {
   /// keyframe (every keyframe pose and structure point, against the drift of the incremental
   /// poses); a few also run after each keyframe is added.
   int refinement_rounds = 20;
+  /// Keyframes that the few iterations after each new keyframe move: the newest this many of
+  /// the segment, the older ones held (they keep the gauge and anchor the scale), so that a
+  /// keyframe costs the same however long the segment has grown (the daemon's case); 0: every
+  /// keyframe of the segment (the offline default). The bundle adjustment at a segment's end
+  /// always moves every keyframe.
+  int window_keyframes = 0;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
 };
@@ -53,15 +60,45 @@ struct Reconstruction {
   int points = 0;  ///< structure points triangulated, over all segments
 };
 
-/// Euclidean reconstruction up to scale from point tracks at keyframes (the seed paper's
-/// section 4, with OpenCV's geometry): a segment starts from a keyframe pair by the essential
-/// matrix (RANSAC on undistorted normalised points), pose recovery, triangulation with
-/// cheirality, reprojection and parallax checks; each later keyframe is posed by PnP with
-/// RANSAC on the points it sees, so that every camera motion of a segment shares one unknown
-/// scale, and new points are triangulated against the segment's earliest keyframe that saw
-/// them. A keyframe that cannot be posed starts a new segment (with a new unknown scale) from
-/// itself and the next keyframe. Each segment is bundle-adjusted as it grows and at its end. Keyframes are given in time order, tracks with PointTracker ids.
-/// Throws std::invalid_argument for invalid options or camera.
+/// Euclidean reconstruction up to scale from point tracks, one keyframe at a time (the seed
+/// paper's section 4, with OpenCV's geometry): a segment starts from a keyframe pair by the
+/// essential matrix (RANSAC on undistorted normalised points), pose recovery, triangulation
+/// with cheirality, reprojection and parallax checks; the pair is the earliest keyframe not in
+/// a segment and the first of the next four that gives enough points with enough parallax
+/// (tried as they arrive; a keyframe that pairs with none of them is left out). Each later
+/// keyframe is posed by PnP with RANSAC on the points it sees, so that every camera motion of
+/// a segment shares one unknown scale, new points are triangulated against the segment's
+/// earliest keyframe that saw them, and a few bundle-adjustment iterations follow (over the
+/// newest window_keyframes). A keyframe that cannot be posed closes the segment (bundle-adjusted
+/// whole) and waits to start a new one, with a new unknown scale. result() holds every
+/// keyframe added: the open segment's poses as they are now (later keyframes still move
+/// them), a keyframe waiting to start a segment not posed with an empty message. Not
+/// thread-safe; movable.
+class IncrementalReconstruction {
+ public:
+  /// Throws std::invalid_argument for invalid options or camera.
+  explicit IncrementalReconstruction(const CameraModel& camera, const ReconstructionOptions& options = {});
+  ~IncrementalReconstruction();
+  IncrementalReconstruction(IncrementalReconstruction&&) noexcept;
+  IncrementalReconstruction& operator=(IncrementalReconstruction&&) noexcept;
+
+  /// Adds the next keyframe (tracks with PointTracker ids; keyframes in time order). Returns
+  /// its index in result().keyframes.
+  int Add(const std::vector<Track>& tracks);
+  /// Bundle-adjusts the open segment over all its keyframes (refinement_rounds), as its end
+  /// would; the keyframes still waiting for a segment are said not to start one. Adding more
+  /// keyframes afterwards goes on from there.
+  void Finish();
+  const Reconstruction& result() const;
+  int keyframes() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// The keyframes (time order) through an IncrementalReconstruction, then Finish(): what the
+/// offline calibration uses. Throws std::invalid_argument for invalid options or camera.
 Reconstruction ReconstructKeyframes(const std::vector<std::vector<Track>>& keyframes,
                                     const CameraModel& camera,
                                     const ReconstructionOptions& options = {});
