@@ -121,7 +121,11 @@ void PrintSummary(const io::CalibrationReport& r, size_t stations, int64_t camer
   } else if (r.observability.translation == core::TranslationObservability::kNone) {
     os << "  translation not determined by these motions\n";
   }
-  if (r.scale) os << "  scale [m per camera unit]: " << *r.scale << "\n";
+  if (r.scale) {
+    os << "  scale [m per camera unit]: " << *r.scale;
+    if (r.scale_stddev) os << " (1-sigma " << *r.scale_stddev << ")";
+    os << "\n";
+  }
   const double sigma_rot = std::sqrt(std::max(0.0, r.covariance.topLeftCorner<3, 3>().trace()));
   const double sigma_t = std::sqrt(std::max(0.0, r.covariance.bottomRightCorner<3, 3>().trace()));
   os << "  1-sigma:     rotation " << Fixed(sigma_rot * 180.0 / M_PI, 4) << " deg, translation "

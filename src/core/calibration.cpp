@@ -462,6 +462,7 @@ Calibration CalibrateStations(const std::vector<Station>& stations, Setup setup,
   if (options.method == CalibrationMethod::kRefined && fit.refined) {
     sol.X = fit.fit.X;
     sol.scales = fit.fit.scales;
+    sol.scale_stddevs = fit.fit.scale_stddevs;
     UpdateDiagnostics(fit.linear.estimator.accumulator(), fit.linear.estimator.options().solver, &sol);
     sol.covariance = fit.fit.covariance;
     cal.method = "refined";

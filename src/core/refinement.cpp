@@ -918,16 +918,17 @@ double LargestRelativeChange(const NoiseVariances& a, const NoiseVariances& b) {
 }
 
 // The X block of the inverse normal matrix times the variance factor sum w s / dof (none for
-// dof 0).
-bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance) {
+// dof 0), and the standard deviations of the scales (the parameters after X and Z).
+bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance, std::vector<double>* scale_stddevs) {
   const Eigen::LLT<Eigen::MatrixXd> llt(problem.normal());
   if (llt.info() != Eigen::Success) return false;
   const double variance_factor =
       dof > 0 ? problem.WeightedSquaredSum() / static_cast<double>(dof) : 1.0;
-  const Eigen::MatrixXd inverse_cols =
-      llt.solve(Eigen::MatrixXd::Identity(problem.Dim(), problem.Dim()).leftCols(6));
-  *covariance = variance_factor * inverse_cols.topRows(6);
+  const Eigen::MatrixXd inverse = llt.solve(Eigen::MatrixXd::Identity(problem.Dim(), problem.Dim()));
+  *covariance = variance_factor * inverse.topLeftCorner<6, 6>();
   *covariance = 0.5 * (*covariance + covariance->transpose()).eval();
+  scale_stddevs->clear();
+  for (int k = 12; k < problem.Dim(); ++k) scale_stddevs->push_back(std::sqrt(variance_factor * inverse(k, k)));
   return true;
 }
 
@@ -1027,7 +1028,7 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
     problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
     covariance_dof = 0;
   }
-  if (!XCovariance(problem, covariance_dof, &result.covariance)) {
+  if (!XCovariance(problem, covariance_dof, &result.covariance, &result.scale_stddevs)) {
     return Fail(result, "the normal matrix is not positive definite at the solution");
   }
 

@@ -429,6 +429,7 @@ CalibrationReport MakeCalibrationReport(const core::Calibration& calibration,
   if (!known_scale && !sol.scales.empty()) {
     report.scale = sol.scales.front();
     report.scales = sol.scales;
+    if (sol.scale_stddevs.size() == sol.scales.size()) report.scale_stddev = sol.scale_stddevs.front();
   }
   report.observability = sol.observability;
   report.conditioning = sol.conditioning;
@@ -454,6 +455,9 @@ std::string ToJson(const CalibrationReport& report) {
   doc["message"] = report.message;
   doc[XKey(report.setup)] = PoseJson(report.X);
   doc["scale"] = report.scale ? OrderedJson(*report.scale) : OrderedJson(nullptr);
+  doc["scale_stddev"] = report.scale_stddev && std::isfinite(*report.scale_stddev)
+                            ? OrderedJson(*report.scale_stddev)
+                            : OrderedJson(nullptr);
   doc["scales"] = OrderedJson::array();
   for (double s : report.scales) {
     doc["scales"].push_back(std::isfinite(s) ? OrderedJson(s) : OrderedJson(nullptr));
@@ -554,6 +558,16 @@ CalibrationReport ParseCalibrationJson(const std::string& text, const std::strin
         report.scale = scale;
       } else {
         reader.Problem("scale", "expected a positive number or null, got " + v->dump());
+      }
+    }
+  }
+  if (doc.contains("scale_stddev") && !doc.at("scale_stddev").is_null()) {
+    double stddev = 0.0;
+    if (reader.Number(doc.at("scale_stddev"), "scale_stddev", NullIs::kError, &stddev)) {
+      if (std::isfinite(stddev) && stddev >= 0.0) {
+        report.scale_stddev = stddev;
+      } else {
+        reader.Problem("scale_stddev", "expected a number >= 0 or null, got " + doc.at("scale_stddev").dump());
       }
     }
   }

@@ -182,7 +182,7 @@ TEST_CASE("ToJson writes the calibration.json schema", "[calibration_json]") {
   std::sort(keys.begin(), keys.end());
   CHECK(keys == std::vector<std::string>{"T_ee_cam", "conditioning", "covariance", "message",
                                          "method", "motions", "noise", "observability",
-                                         "residuals", "scale", "scales", "setup", "stations",
+                                         "residuals", "scale", "scale_stddev", "scales", "setup", "stations",
                                          "status", "time_offset"});
   CHECK(doc["status"] == "full");
   CHECK(doc["message"] == r.message);

@@ -78,6 +78,8 @@ struct HandEyeSolution {
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
   /// Unknown-scale mode: metres per camera unit, one per segment (segment-id order).
   std::vector<double> scales;
+  /// 1-sigma of each scale where computed (the refinement's), else empty.
+  std::vector<double> scale_stddevs;
   std::vector<int> scale_segments;
   Observability observability;
   Conditioning conditioning;

@@ -85,6 +85,8 @@ struct RefinementResult {
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d Z = Eigen::Isometry3d::Identity();
   std::vector<double> scales;  ///< per segment (segment-id order); empty in metric mode
+  /// 1-sigma of each scale, from the same inverse normal matrix as covariance.
+  std::vector<double> scale_stddevs;
   /// Covariance of X's right perturbation X Exp(d), d = [omega; v] (rad, m): the X block of
   /// the inverse normal matrix over (X, Z, scales), times the variance factor
   /// sum(w_i |r_w,i|^2) / (6 n - 12 - n_scales).

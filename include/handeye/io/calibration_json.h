@@ -30,6 +30,8 @@ struct CalibrationReport {
   /// Metres per camera unit in unknown-scale (SfM) mode; nullopt when the scale is known.
   /// With several segments (tracking restarted), the first segment's.
   std::optional<double> scale;
+  /// 1-sigma of `scale` where the solver gave one (the refinement), metres per camera unit.
+  std::optional<double> scale_stddev;
   /// Every segment's scale in segment order (unknown-scale mode); empty when known.
   std::vector<double> scales;
   core::Observability observability;
@@ -71,7 +73,8 @@ CalibrationReport MakeCalibrationReport(const core::Calibration& calibration,
 /// "eye-to-hand"), "status" ("full" | "partial" | "insufficient"), "message", then "T_ee_cam"
 /// (eye-in-hand) or "T_base_cam" (eye-to-hand) as {"translation": [x, y, z], "quaternion_xyzw":
 /// [x, y, z, w] with w >= 0, "matrix": 4 rows of 4}; "scale" (number or null: the first
-/// segment's); "scales" (one number per segment, [] when the scale is known);
+/// segment's); "scale_stddev" (its 1-sigma, or null where not computed: the linear
+/// solutions); "scales" (one number per segment, [] when the scale is known);
 /// "observability": {"rotation": bool, "translation": "full" | "line" | "none", "free_axis":
 /// [x, y, z] or null (null unless translation is "line"), "scale": bool}; "conditioning":
 /// {"rotation_eigenvalues": [9], "translation_eigenvalues": [3], "rotation_gap",
