@@ -92,6 +92,22 @@ daemon:
   # the joints by stamp. A replay takes the log's images.
   image_source: lcm
   max_reprojection_px: 2.0  # target observations with a larger RMS reprojection are not used
+  # Target or not: "target" detects the scene's chessboard (or AprilTag board) and measures the
+  # camera poses in metres; "targetless" tracks points through every frame (ViSP's KLT with a
+  # forward-backward and patch check) and reconstructs the camera poses up to one unknown
+  # scale, solved with the hand-eye transform; "auto" is targetless when the scene section
+  # names no target. Targetless keyframes: one per still period (settled, moved
+  # min_rotation_deg or min_translation_m since the last keyframe) and on the moving arm every
+  # keyframe_rotation_deg or keyframe_translation_m (these need time_offset_s right). The
+  # reconstruction runs on its own thread; a keyframe that cannot be posed on the structure
+  # starts a new segment with a new scale (status_t counts them and says why each began).
+  mode: auto
+  points_max: 300           # point tracks kept at most
+  points_min: 200           # below this many, new features are detected in the empty regions
+  points_window_px: 15      # side of the point tracker's Lucas-Kanade window, pixels
+  keyframe_rotation_deg: 4.0
+  keyframe_translation_m: 0.03
+  reconstruction_window: 10 # newest keyframes the bundle adjustment after each keyframe moves
   # Estimation: station screening (consensus and the station test), the noise estimated from the
   # residuals, and the bounds on the predicted 1-sigma below which the status is converged
   # (rotation in degrees, translation as a fraction of the RMS camera-to-target distance).

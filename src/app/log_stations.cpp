@@ -15,7 +15,7 @@
 #include "handeye/robot/joint_pose_buffer.h"
 #include "handeye/vision/image_codec.h"
 #include "handeye/vision/point_tracker.h"
-#include "handeye/vision/reconstruction.h"
+#include "handeye/pipeline/keyframe_reconstruction.h"
 #include "handeye/pipeline/station_taker.h"
 
 namespace handeye::app {
@@ -141,44 +141,28 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
     std::nth_element(survival.begin(), survival.begin() + static_cast<long>(survival.size() / 2), survival.end());
     out->median_track_survival_percent = survival[survival.size() / 2];
   }
-  const vision::Reconstruction rec = vision::ReconstructKeyframes(keyframes, config.camera.model);
-  out->segments = rec.segments;
-  out->segment_reasons = rec.segment_reasons;
-  // Each segment has its own world frame (its first keyframe's camera), but the refinement
-  // holds one reference pose Z for all stations: until it holds one per segment, only the
-  // segment with the most keyframes is used, and the others are said to be left out.
-  std::vector<int> posed_in(static_cast<size_t>(rec.segments), 0);
-  for (const vision::KeyframePose& kp : rec.keyframes) {
-    if (kp.posed) ++posed_in[static_cast<size_t>(kp.segment)];
-  }
-  const int used_segment = static_cast<int>(std::max_element(posed_in.begin(), posed_in.end()) - posed_in.begin());
-  for (int seg = 0; seg < rec.segments; ++seg) {
-    if (seg == used_segment) continue;
-    out->target_not_found += posed_in[static_cast<size_t>(seg)];
-    Warn(out, log_path + ": segment " + std::to_string(seg) + " (" + std::to_string(posed_in[static_cast<size_t>(seg)]) +
-                  " keyframes) not used: the refinement has one reference frame, and segment " +
-                  std::to_string(used_segment) + " has the most keyframes");
-  }
+  pipeline::KeyframeReconstruction rec(config.camera.model, {}, std::max(3, static_cast<int>(keyframes.size())));
   for (size_t k = 0; k < keyframes.size(); ++k) {
-    const vision::KeyframePose& kp = rec.keyframes[k];
+    // Judged still or moving, so the joints are around it.
+    rec.Add({keyframe_utimes[k], buffer.PoseAt(keyframe_utimes[k]).T_base_ee, keyframes[k], false});
+  }
+  rec.Finish();
+  const vision::Reconstruction& r = rec.reconstruction();
+  out->segments = r.segments;
+  out->segment_reasons = r.segment_reasons;
+  const std::vector<int> posed = rec.PosedPerSegment();
+  for (int seg = 0; seg < r.segments; ++seg) {
+    if (seg != rec.UsedSegment()) out->target_not_found += posed[static_cast<size_t>(seg)];
+  }
+  for (const std::string& note : rec.Notes()) Warn(out, log_path + ": " + note);
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    const vision::KeyframePose& kp = r.keyframes[k];
     if (!kp.posed) {
       ++out->target_not_found;
       Warn(out, log_path + ": keyframe at utime " + std::to_string(keyframe_utimes[k]) + " not posed: " + kp.message);
-      continue;
     }
-    if (kp.segment != used_segment) continue;
-    const robot::PoseAtResult pose = buffer.PoseAt(keyframe_utimes[k]);
-    if (pose.status != robot::PoseStatus::kOk) {  // judged still, so joints are around it
-      ++out->target_not_found;
-      continue;
-    }
-    core::Station station;
-    station.utime = keyframe_utimes[k];
-    station.T_base_ee = pose.T_base_ee;
-    station.T_cam_ref = kp.T_cam_world;
-    station.segment = 0;
-    out->stations.push_back(station);
   }
+  out->stations = rec.Stations();
 }
 
 }  // namespace

@@ -99,6 +99,11 @@ std::string EstimateLine(const io::EstimateMessage& e, const io::ConditioningMes
   const double st = BlockSigma(e.covariance, 3);
   line += "  sigma " + (std::isfinite(sr) ? Format("%.3f", sr * 180.0 / M_PI) + " deg" : "-") +
           " " + (std::isfinite(st) ? Format("%.2f", st * 1000.0) + " mm" : "-");
+  if (!e.scale_known) {
+    line += "  scale " + (std::isfinite(e.scale) ? Format("%.6g", e.scale) : std::string("-")) +
+            (std::isfinite(e.scale_stddev) ? " +- " + Format("%.2g", e.scale_stddev) : std::string()) +
+            " m/unit";
+  }
   if (c != nullptr) {
     line += "  missing: " + Missing(*c);
     if (c->next_rotation_angle_rad > 0.0) line += NextMotion(*c);
@@ -121,6 +126,17 @@ std::string StatusLine(const io::StatusMessage& s, int64_t origin_utime) {
                      std::to_string(s.rejected_invalid) + " invalid, " +
                      std::to_string(s.rejected_no_pose) + " without a pose, " +
                      std::to_string(s.target_not_found) + " still periods without the target";
+  if (s.frames_tracked > 0 || s.tracking_lost > 0) {
+    line += "; tracked in " + std::to_string(s.frames_tracked) + " frames, lost in " +
+            std::to_string(s.tracking_lost);
+    if (s.target_moving > 0) line += ", target moving in " + std::to_string(s.target_moving);
+  }
+  if (s.keyframes > 0 || s.segments > 0) {
+    line += "; targetless: " + std::to_string(s.keyframes) + " keyframes, " + std::to_string(s.tracks) +
+            " tracks, " + std::to_string(s.segments) + " segment(s)";
+    if (s.used_segment >= 0) line += ", segment " + std::to_string(s.used_segment) + " used";
+    if (!s.segment_reasons.empty() && s.segments > 1) line += " (the last began: " + s.segment_reasons.back() + ")";
+  }
   if (s.paused) line += ", paused";
   if (!s.note.empty()) line += "; " + s.note;
   return line;

@@ -1,12 +1,13 @@
 # handeyed, the LCM daemon. Its logic is the static library handeye_daemon (headers private to
 # src/daemon), linked into the executable and the daemon tests; it links the pipeline, and so
 # OpenCV and ViSP through vision.
-find_package(Threads REQUIRED)  # the refinement worker
+find_package(Threads REQUIRED)  # the refinement and reconstruction workers
 add_library(handeye_daemon STATIC
   handeyed.cpp
   daemon.cpp
   daemon_log.cpp
   refinement_worker.cpp
+  reconstruction_worker.cpp
   frame_capture.cpp
   systemd_notify.cpp
 )

@@ -38,8 +38,38 @@ pipeline::StationPolicy MakeStationPolicy(const io::DaemonSettings& d) {
   return p;
 }
 
-pipeline::EstimatorPolicy MakeEstimatorPolicy(const io::DaemonSettings& d) {
+bool HasTarget(const io::Scenario& config) {
+  return !config.scene.chessboards.empty() || !config.scene.apriltag_boards.empty();
+}
+
+bool Targetless(const io::Scenario& config) {
+  return config.daemon.mode == "targetless" || (config.daemon.mode == "auto" && !HasTarget(config));
+}
+
+pipeline::StationTaker MakeTaker(const io::Scenario& config) {
+  if (!Targetless(config)) {
+    return pipeline::StationTaker(io::BuildChain(config.robot), pipeline::MakeTargetFrontEnd(config),
+                                  MakeStationPolicy(config.daemon));
+  }
+  const io::DaemonSettings& d = config.daemon;
+  pipeline::StationPolicy policy = MakeStationPolicy(d);
+  policy.moving_keyframe_rotation_deg = d.keyframe_rotation_deg;
+  policy.moving_keyframe_translation_m = d.keyframe_translation_m;
+  policy.Validate();
+  vision::PointTrackerOptions tracking;
+  tracking.max_tracks = d.points_max;
+  tracking.min_tracks = d.points_min;
+  tracking.window_px = d.points_window_px;
+  return pipeline::StationTaker(io::BuildChain(config.robot), tracking, policy);
+}
+
+pipeline::EstimatorPolicy MakeEstimatorPolicy(const io::Scenario& config) {
+  const io::DaemonSettings& d = config.daemon;
   pipeline::EstimatorPolicy p;
+  if (Targetless(config)) {
+    p.calibration.solver.known_scale = false;
+    p.calibration.reconstructed_camera_poses = true;
+  }
   p.calibration.screening.enabled = d.screening;
   p.calibration.refinement.estimate_noise = d.estimate_noise;
   p.calibration.bounds.max_rotation_std_rad = d.max_rotation_sigma_deg * M_PI / 180.0;
@@ -60,11 +90,23 @@ Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, 
       bus_(bus),
       state_dir_(std::move(state_dir)),
       log_(log),
-      taker_(io::BuildChain(config.robot), pipeline::MakeTargetFrontEnd(config),
-             MakeStationPolicy(config.daemon)),
-      estimator_(config.setup, MakeEstimatorPolicy(config.daemon)) {
+      known_scale_(!Targetless(config)),
+      taker_(MakeTaker(config)),
+      estimator_(config.setup, MakeEstimatorPolicy(config)) {
   if (mode == RefinementMode::kWorker) {
     worker_ = std::make_unique<RefinementWorker>(config.setup, estimator_.policy());
+  }
+  if (Targetless(config)) {
+    if (config.daemon.auto_restart) {
+      throw std::invalid_argument(config.path + ": daemon.auto_restart is for the target mode (the "
+                                  "targetless stations are the reconstruction's, not kept apart)");
+    }
+    vision::ReconstructionOptions options;
+    options.window_keyframes = config.daemon.reconstruction_window;
+    reconstruction_ = std::make_unique<ReconstructionWorker>(
+        config.camera.model, options, config.daemon.max_stations,
+        mode == RefinementMode::kWorker ? ReconstructionWorker::Threading::kThreaded
+                                        : ReconstructionWorker::Threading::kInline);
   }
 }
 
@@ -190,6 +232,10 @@ void Daemon::OnCommand(const io::BusMessage& m) {
     case io::CommandMessage::Command::kReset:
       estimator_.Reset();
       taker_.Restart();
+      if (reconstruction_) {
+        reconstruction_->Reset();
+        reconstructed_ = ReconstructionSnapshot{};
+      }
       last_estimate_status_ = io::EstimateStatus::kInitialising;
       Save();
       break;
@@ -211,8 +257,41 @@ void Daemon::OnCommand(const io::BusMessage& m) {
 
 void Daemon::ProcessStations(std::chrono::steady_clock::time_point received) {
   new_stations_.clear();
-  taker_.Process(&new_stations_);
+  new_keyframes_.clear();
+  taker_.Process(&new_stations_, &new_keyframes_);
   for (const core::Station& s : new_stations_) OnStation(s, received);
+  for (pipeline::Keyframe& k : new_keyframes_) OnKeyframe(std::move(k));
+}
+
+void Daemon::OnKeyframe(pipeline::Keyframe keyframe) {
+  if (paused_) {
+    ++counters_.stations_paused;
+    return;
+  }
+  reconstruction_->Submit(std::move(keyframe));
+  if (!worker_) TakeReconstruction();
+}
+
+void Daemon::TakeReconstruction() {
+  std::optional<ReconstructionSnapshot> snapshot = reconstruction_->TakeSnapshot();
+  if (!snapshot) return;
+  const bool changed = snapshot->stations.size() != reconstructed_.stations.size() ||
+                       snapshot->segments != reconstructed_.segments;
+  reconstructed_ = std::move(*snapshot);
+  if (reconstructed_.stations.empty()) {
+    if (changed) PublishStatus();
+    return;
+  }
+  ++stations_since_save_;
+  estimator_.Revise(reconstructed_.stations);
+  if (!worker_) {
+    const pipeline::RefinementJob job = estimator_.Job();
+    const pipeline::EstimatorUpdate& u = estimator_.Accept(job, pipeline::StationEstimator::Refine(job, config_.setup, estimator_.policy()));
+    PublishEstimate(u, std::nullopt);
+    OnRefined(u);
+    return;
+  }
+  StartRefinement();
 }
 
 void Daemon::OnStation(const core::Station& station,
@@ -237,7 +316,8 @@ void Daemon::StartRefinement() {
 }
 
 bool Daemon::RefinementPending() const {
-  return worker_ && (worker_->Busy() || estimator_.RefinementPending());
+  return worker_ && (worker_->Busy() || estimator_.RefinementPending() ||
+                     (reconstruction_ && reconstruction_->Busy()));
 }
 
 // A refined update: logged, published (the worker's; the inline one was published with its
@@ -338,6 +418,18 @@ io::StatusMessage Daemon::CurrentStatus() const {
   s.frames_tracked = t.frames_tracked;
   s.tracking_lost = t.tracking_lost;
   s.target_moving = t.target_moving;
+  if (reconstruction_) {
+    s.keyframes = t.keyframes;
+    s.tracks = taker_.LastTrackCount();
+    s.segments = reconstructed_.segments;
+    s.used_segment = reconstructed_.used_segment;
+    s.segment_reasons = reconstructed_.segment_reasons;
+    std::vector<std::string> notes = reconstructed_.notes;
+    if (const int64_t dropped = reconstruction_->dropped(); dropped > 0) {
+      notes.push_back(std::to_string(dropped) + " keyframes dropped: the reconstruction fell behind");
+    }
+    for (const std::string& n : notes) s.note = s.note.empty() ? n : s.note + "; " + n;
+  }
   return s;
 }
 
@@ -356,6 +448,7 @@ void Daemon::PublishStatus() {
 }
 
 void Daemon::Tick() {
+  if (reconstruction_ && worker_) TakeReconstruction();
   if (worker_) {
     if (std::optional<RefinementWorker::Result> r = worker_->TakeResult()) {
       // A refinement begun before a reset or restart is of no use any more.
@@ -395,6 +488,7 @@ void Daemon::Save() {
 
 void Daemon::Stop() {
   while (RefinementPending()) {
+    if (reconstruction_) reconstruction_->Wait();
     worker_->Wait();
     Tick();
   }

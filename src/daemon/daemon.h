@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "daemon_log.h"
+#include "reconstruction_worker.h"
 #include "refinement_worker.h"
 #include "handeye/io/lcm_bus.h"
 #include "handeye/io/lcm_messages.h"
@@ -47,7 +48,11 @@ enum class RefinementMode {
 /// obeyed. status_t, the state (stations) and calibration.json report the refined estimate;
 /// the state is written atomically every save_every stations once refined, on save and on
 /// Stop(). Handlers never throw: bad messages are counted by kind and logged at a limited rate.
-/// Everything but the worker's refinement runs in the bus's HandleOne() and Tick().
+/// Everything but the worker's refinement runs in the bus's HandleOne() and Tick(). In the
+/// targetless mode the taker gives keyframes instead, the reconstruction (its own thread with
+/// the worker, inline otherwise) turns them into stations in one unknown scale, and each new
+/// set replaces the estimator's (StationEstimator::Revise) and is refined; only refined
+/// estimates are published there.
 class Daemon {
  public:
   /// Builds the chain and the front end from `config` (robot, camera, scene.chessboards[0],
@@ -73,6 +78,8 @@ class Daemon {
 
   const DaemonCounters& counters() const { return counters_; }
   const pipeline::StationTaker& taker() const { return taker_; }
+  /// The targetless mode (daemon.mode, or auto without a target in the scene).
+  bool targetless() const { return reconstruction_ != nullptr; }
   const pipeline::StationEstimator& estimator() const { return estimator_; }
   io::StatusMessage CurrentStatus() const;
   /// One line for systemd's STATUS=.
@@ -88,6 +95,9 @@ class Daemon {
   bool StampTooFarAhead(int64_t stamp, const io::BusMessage& m, const char* what);
   void ProcessStations(std::chrono::steady_clock::time_point received);
   void OnStation(const core::Station& station, std::chrono::steady_clock::time_point received);
+  void OnKeyframe(pipeline::Keyframe keyframe);
+  // Targetless: a new reconstruction snapshot becomes the estimator's stations.
+  void TakeReconstruction();
   void OnRefined(const pipeline::EstimatorUpdate& u);
   void StartRefinement();
   void PublishEstimate(const pipeline::EstimatorUpdate& u,
@@ -103,6 +113,8 @@ class Daemon {
   pipeline::StationTaker taker_;
   pipeline::StationEstimator estimator_;
   std::unique_ptr<RefinementWorker> worker_;  // null: RefinementMode::kInline
+  std::unique_ptr<ReconstructionWorker> reconstruction_;  // targetless only
+  ReconstructionSnapshot reconstructed_;  // the newest snapshot taken in (targetless)
   DaemonCounters counters_;
   bool paused_ = false;
   int64_t last_request_id_ = -1;
@@ -115,6 +127,7 @@ class Daemon {
   int stations_since_save_ = 0;
   io::EstimateStatus last_estimate_status_ = io::EstimateStatus::kInitialising;
   std::vector<core::Station> new_stations_;  // reused between messages
+  std::vector<pipeline::Keyframe> new_keyframes_;
   // Latency from an image's receipt to the estimate it produced, over the heartbeat period.
   int64_t latency_sum_us_ = 0;
   int64_t latency_count_ = 0;

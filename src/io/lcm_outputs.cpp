@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <limits>
 #include <string>
 
@@ -234,13 +235,28 @@ std::vector<uint8_t> EncodeStatus(const StatusMessage& m) {
   s.frames_tracked = m.frames_tracked;
   s.tracking_lost = m.tracking_lost;
   s.target_moving = m.target_moving;
+  s.keyframes = m.keyframes;
+  s.tracks = m.tracks;
+  s.segments = m.segments;
+  s.used_segment = m.used_segment;
+  const size_t reasons = std::min(m.segment_reasons.size(), kMaxStatusSegmentReasons);
+  s.segment_reason.assign(m.segment_reasons.end() - static_cast<long>(reasons), m.segment_reasons.end());
+  for (std::string& r : s.segment_reason) r = r.substr(0, kMaxStatusNote);
+  s.num_segment_reasons = static_cast<int16_t>(reasons);
   return Encode(s);
 }
 
 DecodeResult<StatusMessage> DecodeStatus(const uint8_t* data, size_t size) {
   handeye::status_t s{};
-  if (data == nullptr || size > static_cast<size_t>(std::numeric_limits<int>::max()) ||
-      s.decode(data, 0, static_cast<int>(size)) != static_cast<int>(size)) {
+  int decoded = -1;
+  if (data != nullptr && size <= static_cast<size_t>(std::numeric_limits<int>::max())) {
+    try {  // a negative array length makes the generated decoder throw (std::length_error)
+      decoded = s.decode(data, 0, static_cast<int>(size));
+    } catch (const std::exception&) {
+      decoded = -1;
+    }
+  }
+  if (decoded != static_cast<int>(size)) {
     return Malformed<StatusMessage>("status_t: " + std::to_string(size) +
                                     " bytes that are not one status_t (wrong fingerprint, "
                                     "truncated or trailing bytes)");
@@ -272,6 +288,11 @@ DecodeResult<StatusMessage> DecodeStatus(const uint8_t* data, size_t size) {
   m.frames_tracked = s.frames_tracked;
   m.tracking_lost = s.tracking_lost;
   m.target_moving = s.target_moving;
+  m.keyframes = s.keyframes;
+  m.tracks = s.tracks;
+  m.segments = s.segments;
+  m.used_segment = s.used_segment;
+  m.segment_reasons = s.segment_reason;
   return Ok(m);
 }
 
@@ -310,8 +331,10 @@ EstimateMessage MakeEstimateMessage(const core::Calibration& calibration, core::
   if (!known_scale) {
     m.scale = solution.scales.empty() ? std::numeric_limits<double>::quiet_NaN()
                                       : solution.scales.back();
-    // The linear and refined solutions publish no scale variance: NaN says "not computed".
-    m.scale_stddev = std::numeric_limits<double>::quiet_NaN();
+    // The linear solution has no scale variance: NaN says "not computed".
+    m.scale_stddev = solution.scale_stddevs.size() == solution.scales.size() && !solution.scales.empty()
+                         ? solution.scale_stddevs.back()
+                         : std::numeric_limits<double>::quiet_NaN();
   }
   m.covariance = solution.covariance;
   // A zero variance would read as "known exactly": what is not determined is NaN instead.

@@ -550,7 +550,9 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
                         "joint_state_queue", "image_queue", "image_source",
                         "max_reprojection_px", "screening", "estimate_noise",
                         "max_rotation_sigma_deg", "max_translation_sigma_rel", "degraded_after",
-                        "auto_restart", "max_stations", "advice_max_angle_deg"});
+                        "auto_restart", "max_stations", "advice_max_angle_deg", "mode",
+                        "points_max", "points_min", "points_window_px", "keyframe_rotation_deg",
+                        "keyframe_translation_m", "reconstruction_window"});
   for (const auto& [key, out] : {std::pair<const char*, std::string*>{"estimate_channel", &d->estimate_channel},
                                  {"conditioning_channel", &d->conditioning_channel},
                                  {"status_channel", &d->status_channel},
@@ -606,6 +608,20 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
   y.Read(node, "auto_restart", w, &d->auto_restart);
   if (y.ReadInt(node, "max_stations", w, &v, 3, 100000)) d->max_stations = static_cast<int>(v);
   y.ReadNumber(node, "advice_max_angle_deg", w, &d->advice_max_angle_deg, 1.0, 90.0);
+  const std::vector<std::string> modes = {"auto", "target", "targetless"};
+  int mode = 0;
+  if (y.ReadChoice(node, "mode", w, modes, &mode)) d->mode = modes[static_cast<size_t>(mode)];
+  if (y.ReadInt(node, "points_max", w, &v, 10, 10000)) d->points_max = static_cast<int>(v);
+  if (y.ReadInt(node, "points_min", w, &v, 0, 10000)) d->points_min = static_cast<int>(v);
+  if (d->points_min > d->points_max) {
+    y.Problem(node["points_min"], "'daemon.points_min' (" + std::to_string(d->points_min) +
+                                      ") must not exceed 'daemon.points_max' (" +
+                                      std::to_string(d->points_max) + ")");
+  }
+  if (y.ReadInt(node, "points_window_px", w, &v, 3, 101)) d->points_window_px = static_cast<int>(v);
+  y.ReadNumber(node, "keyframe_rotation_deg", w, &d->keyframe_rotation_deg, 0.0, 180.0);
+  y.ReadNumber(node, "keyframe_translation_m", w, &d->keyframe_translation_m, 0.0, 100.0);
+  if (y.ReadInt(node, "reconstruction_window", w, &v, 2, 1000)) d->reconstruction_window = static_cast<int>(v);
 }
 
 void ReadTrajectory(YamlReader& y, const YAML::Node& root, bool required, TrajectoryConfig* traj) {

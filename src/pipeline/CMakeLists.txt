@@ -5,4 +5,5 @@ handeye_module(pipeline
   SOURCES
     station_taker.cpp
     station_estimator.cpp
+    keyframe_reconstruction.cpp
   PUBLIC_LIBS handeye::core handeye::robot handeye::io handeye::vision)

@@ -202,6 +202,13 @@ void StationEstimator::DropBefore(int64_t serial) {
   first_serial_ += drop;
 }
 
+void StationEstimator::Revise(std::vector<core::Station> stations) {
+  first_serial_ += static_cast<int64_t>(stations_.size());
+  stations_ = std::move(stations);
+  const int64_t excess = static_cast<int64_t>(stations_.size()) - policy_.max_stations;
+  if (excess > 0) DropBefore(first_serial_ + excess);
+}
+
 const EstimatorUpdate& StationEstimator::Restore(std::vector<core::Station> stations) {
   first_serial_ += static_cast<int64_t>(stations_.size());
   stations_ = std::move(stations);

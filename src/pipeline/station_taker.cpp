@@ -158,6 +158,12 @@ void StationPolicy::Validate() const {
     fail("target_still_px must be a positive number");
   }
   if (redetect_every_frames < 1) fail("redetect_every_frames must be >= 1");
+  if (!(moving_keyframe_rotation_deg >= 0.0) || !std::isfinite(moving_keyframe_rotation_deg)) {
+    fail("moving_keyframe_rotation_deg must be a number >= 0");
+  }
+  if (!(moving_keyframe_translation_m >= 0.0) || !std::isfinite(moving_keyframe_translation_m)) {
+    fail("moving_keyframe_translation_m must be a number >= 0");
+  }
   try {
     tracker.Validate();
   } catch (const std::invalid_argument& e) {
@@ -190,6 +196,19 @@ StationTaker::StationTaker(const robot::SerialChain& chain, std::unique_ptr<Fron
     // The first judged frame tries a full detection.
     frames_since_detection_ = policy_.redetect_every_frames;
   }
+}
+
+StationTaker::StationTaker(const robot::SerialChain& chain, const vision::PointTrackerOptions& tracking,
+                           const StationPolicy& policy)
+    : buffer_(chain, BufferOptions(policy)),
+      policy_(policy),
+      points_(std::make_unique<vision::PointTracker>(tracking)) {
+  policy_.Validate();
+}
+
+const FrontEnd& StationTaker::front_end() const {
+  HANDEYE_CHECK(front_end_ != nullptr, "StationTaker::front_end: the targetless mode has none");
+  return *front_end_;
 }
 
 robot::JointRejection StationTaker::AddJointState(const robot::JointState& state) {
@@ -294,10 +313,7 @@ void StationTaker::HandleFrame(PendingFrame* frame, std::vector<core::Station>* 
     if (!TargetStill(gray, stillness == Stillness::kStill)) stillness = Stillness::kMoving;
   }
   if (stillness == Stillness::kMoving) {
-    if (still_since_ && !period_done_ && period_tries_ > 0) ++counters_.target_not_found;
-    still_since_.reset();
-    period_done_ = false;
-    period_tries_ = 0;
+    EndStillPeriod();
     return;
   }
   if (!still_since_) still_since_ = frame->robot_utime;
@@ -335,14 +351,89 @@ void StationTaker::HandleFrame(PendingFrame* frame, std::vector<core::Station>* 
   period_done_ = true;
 }
 
-void StationTaker::Process(std::vector<core::Station>* stations) {
+void StationTaker::EndStillPeriod() {
+  if (still_since_ && !period_done_ && period_tries_ > 0) ++counters_.target_not_found;
+  still_since_.reset();
+  period_done_ = false;
+  period_tries_ = 0;
+}
+
+void StationTaker::HandleTargetlessFrame(PendingFrame* frame, std::vector<Keyframe>* keyframes) {
+  // Every frame is tracked, judged or not, so that the tracks run through the moves.
+  vision::GrayImage gray;
+  if (!DecodeFrame(*frame, &gray)) return;
+  const std::vector<vision::Track>& tracks = points_->Process(gray);
+  counters_.tracks_detected += points_->last_frame().detected;
+  last_track_count_ = static_cast<int>(tracks.size());
+  last_found_ = !tracks.empty();
+  if (tracks.empty()) {
+    ++counters_.tracking_lost;
+    last_not_found_ = "no point tracked";
+  } else {
+    ++counters_.frames_tracked;
+  }
+  const Stillness stillness = Judge(frame->robot_utime);
+  const robot::PoseAtResult pose = stillness == Stillness::kUnknown
+                                       ? robot::PoseAtResult{}
+                                       : buffer_.PoseAt(frame->robot_utime);
+  if (stillness == Stillness::kUnknown || pose.status != robot::PoseStatus::kOk) {
+    ++counters_.frames_no_pose;
+    return;
+  }
+  auto take = [&](bool still) {
+    keyframes->push_back({frame->robot_utime, pose.T_base_ee, tracks, still});
+    ++counters_.keyframes;
+    counters_.stations += still;
+    last_station_pose_ = pose.T_base_ee;
+  };
+  if (stillness == Stillness::kMoving) {
+    EndStillPeriod();
+    if (tracks.empty()) return;
+    if (!last_station_pose_) {  // a routine that never stops starts on the moving arm
+      if (policy_.moving_keyframe_rotation_deg > 0.0 || policy_.moving_keyframe_translation_m > 0.0) take(false);
+      return;
+    }
+    const Eigen::Isometry3d d = last_station_pose_->inverse() * pose.T_base_ee;
+    const double angle_deg = core::RotationAngle(d.linear()) * 180.0 / M_PI;
+    const bool turned = policy_.moving_keyframe_rotation_deg > 0.0 &&
+                        angle_deg >= policy_.moving_keyframe_rotation_deg;
+    const bool moved = policy_.moving_keyframe_translation_m > 0.0 &&
+                       d.translation().norm() >= policy_.moving_keyframe_translation_m;
+    if (turned || moved) take(false);
+    return;
+  }
+  if (!still_since_) still_since_ = frame->robot_utime;
+  if (period_done_ || frame->robot_utime - *still_since_ < policy_.settle_us) return;
+  if (!MovedEnough(pose.T_base_ee)) {
+    ++counters_.too_close;
+    period_done_ = true;
+    return;
+  }
+  ++period_tries_;
+  if (tracks.empty()) {  // a dark frame: the next still frames may see again
+    if (period_tries_ >= policy_.detection_tries) {
+      ++counters_.target_not_found;
+      period_done_ = true;
+    }
+    return;
+  }
+  take(true);
+  period_done_ = true;
+}
+
+void StationTaker::Process(std::vector<core::Station>* stations, std::vector<Keyframe>* keyframes) {
+  HANDEYE_CHECK(!points_ || keyframes != nullptr, "StationTaker::Process: the targetless mode gives keyframes");
   while (!pending_.empty()) {
     PendingFrame& frame = pending_.front();
     // Its stillness needs the joints up to t + w.
     if (buffer_.Size() == 0 || buffer_.LastUtime() < frame.robot_utime + policy_.still_window_us) {
       return;
     }
-    HandleFrame(&frame, stations);
+    if (points_) {
+      HandleTargetlessFrame(&frame, keyframes);
+    } else {
+      HandleFrame(&frame, stations);
+    }
     pending_.pop_front();
   }
 }

@@ -1000,3 +1000,128 @@ TEST_CASE("handeyed takes its images from a video file, says when it ends, and r
 
 }  // namespace
 }  // namespace handeye::daemon
+
+namespace handeye::daemon {
+namespace {
+
+// The targetless mode's bound (as for handeye calibrate --log): 0.3 deg and 3 mm.
+constexpr double kTargetlessRotationTolRad = 0.3 * M_PI / 180.0;
+constexpr double kTargetlessTranslationTolM = 3e-3;
+
+// Measured (2026-12-17, inline): 0.053 deg and 1.1 mm from the truth with 41 of 42 stations.
+TEST_CASE("targetless: a replayed log without a target converges to the truth with its scale, "
+          "segments and tracks in status_t",
+          "[daemon][targetless]") {
+  const test::SynthLog* synth = nullptr;
+  const ReplayRun r = ReplayScenario("ur5e_targetless", &synth);
+  INFO(r.log_text);
+  const io::EstimateMessage& last = r.published.estimates.back();
+  CHECK_FALSE(last.scale_known);
+  CHECK(last.scale > 0.0);
+  CHECK(last.scale_stddev > 0.0);
+  CHECK(last.scale_stddev < 0.01 * last.scale);
+  CHECK_THAT(last.X, test::IsometryNear(synth->X, kTargetlessRotationTolRad, kTargetlessTranslationTolM));
+  // Every determined part, but the sigma does not model the reconstruction: partial, said why.
+  CHECK(last.status == io::EstimateStatus::kPartial);
+  CHECK_THAT(r.status.note, Catch::Contains("camera poses from one reconstruction"));
+  // Each keyframe revises the reconstruction and the refinement follows: once the motions
+  // determine X, every estimate published is refined (no quick linear one in between).
+  bool refined = false;
+  for (const io::EstimateMessage& e : r.published.estimates) {
+    if (refined) CHECK(e.solver == io::EstimateSolver::kRefined);
+    refined = refined || e.solver == io::EstimateSolver::kRefined;
+  }
+  CHECK(refined);
+  CHECK(r.stations.size() >= 30);
+  CHECK(r.status.keyframes == r.taker.keyframes);
+  CHECK(r.status.keyframes >= static_cast<int64_t>(r.stations.size()));
+  CHECK(r.status.tracks >= 150);
+  CHECK(r.status.segments == 1);
+  CHECK(r.status.used_segment == 0);
+  CHECK(r.status.segment_reasons == std::vector<std::string>{"first keyframes"});
+  CHECK(r.status.frames_tracked >= r.taker.frames - r.taker.frames_no_pose);
+  CHECK(r.status.tracking_lost == 0);
+  CHECK(r.status.tracker_state == io::StatusMessage::Tracker::kTracking);
+  CHECK(r.latest.calibration.solution.scales.size() == 1);
+}
+
+TEST_CASE("targetless with the reconstruction on its own thread ends where the inline replay ends",
+          "[daemon][targetless]") {
+  const test::SynthLog& synth = test::ScenarioLog("ur5e_targetless");
+  TempDir dir("handeyed_targetless_worker");
+  const ReplayRun threaded = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("out.lcm"),
+                                    RefinementMode::kWorker);
+  const ReplayRun inline_run = Replay(synth.scenario, synth.log, dir.Path("state-inline"), dir.Path("inline.lcm"));
+  INFO(threaded.log_text);
+  REQUIRE(!threaded.published.estimates.empty());
+  CHECK(threaded.stations.size() == inline_run.stations.size());
+  CHECK(threaded.status.keyframes == inline_run.status.keyframes);
+  const io::EstimateMessage& last = threaded.published.estimates.back();
+  CHECK_THAT(last.X, test::IsometryNear(inline_run.published.estimates.back().X, 1e-9, 1e-9));
+  CHECK(last.scale == Approx(inline_run.published.estimates.back().scale).epsilon(1e-9));
+  CHECK(threaded.status.station_queue_depth == 0);
+}
+
+TEST_CASE("targetless: two seconds of dark frames start a second segment, named with its reason in "
+          "status_t, and the estimate still holds",
+          "[daemon][targetless]") {
+  const test::SynthLog& synth = test::ScenarioLog("ur5e_targetless");
+  TempDir dir("handeyed_targetless_dark");
+  int darkened = 0;
+  int64_t t0 = -1;
+  RewriteLog(synth.log, dir.Path("dark.lcm"), [&](io::LogEvent* e, io::LogWriter*) {
+    if (t0 < 0) t0 = e->utime;
+    const double t = 1e-6 * static_cast<double>(e->utime - t0);
+    if (e->channel != "CAMERA" || t < 6.0 || t > 8.0) return true;
+    const auto image = io::DecodeImage(e->data.data(), e->data.size());
+    REQUIRE(image.ok());
+    const vision::GrayImage black{image.value.width, image.value.height,
+                                  std::vector<uint8_t>(static_cast<size_t>(image.value.width * image.value.height), 3)};
+    e->data = io::EncodeImage(vision::Encode(black, vision::PixelFormat::kGray, image.value.utime));
+    ++darkened;
+    return true;
+  });
+  REQUIRE(darkened > 50);
+  const ReplayRun r = Replay(synth.scenario, dir.Path("dark.lcm"), dir.Path("state"), dir.Path("out.lcm"));
+  INFO(r.log_text);
+  REQUIRE(!r.published.estimates.empty());
+  CHECK(r.status.segments == 2);
+  REQUIRE(r.status.segment_reasons.size() == 2);
+  CHECK(r.status.segment_reasons[0] == "first keyframes");
+  CHECK_THAT(r.status.segment_reasons[1], Catch::Contains("could not be posed"));
+  CHECK(r.taker.tracking_lost > 50);
+  CHECK_THAT(r.status.note, Catch::Contains("not used: the refinement has one reference frame"));
+  // The status_t on the wire carries them too.
+  CHECK(r.published.statuses.back().segment_reasons == r.status.segment_reasons);
+  CHECK_THAT(r.published.estimates.back().X,
+             test::IsometryNear(synth.X, kTargetlessRotationTolRad, kTargetlessTranslationTolM));
+}
+
+TEST_CASE("targetless refuses auto_restart, and mode target refuses a scene without a target",
+          "[daemon][targetless]") {
+  const test::SynthLog& synth = test::ScenarioLog("ur5e_targetless");
+  TempDir dir("handeyed_targetless_config");
+  io::LcmBus bus("memq://");
+  std::ostringstream text;
+  Log log(&text, Log::Level::kInfo);
+  {
+    const io::Scenario c = io::ReadScenarioFile(
+        dir.Write("restart.yaml", Slurp(synth.scenario) + "daemon:\n  auto_restart: true\n"), io::ScenarioUse::kConfiguration);
+    CHECK_THROWS_WITH(Daemon(c, &bus, dir.Path("s1"), &log), Catch::Contains("auto_restart"));
+  }
+  {
+    const io::Scenario c = io::ReadScenarioFile(
+        dir.Write("target.yaml", Slurp(synth.scenario) + "daemon:\n  mode: target\n"), io::ScenarioUse::kConfiguration);
+    CHECK_THROWS_WITH(Daemon(c, &bus, dir.Path("s2"), &log), Catch::Contains("target mode needs"));
+  }
+  CHECK_THROWS_WITH(io::ReadScenarioFile(dir.Write("bad.yaml", Slurp(synth.scenario) + "daemon:\n  mode: sfm\n"),
+                                         io::ScenarioUse::kConfiguration),
+                    Catch::Contains("daemon.mode"));
+  CHECK_THROWS_WITH(io::ReadScenarioFile(dir.Write("points.yaml", Slurp(synth.scenario) +
+                                                                      "daemon:\n  points_min: 400\n  points_max: 300\n"),
+                                         io::ScenarioUse::kConfiguration),
+                    Catch::Contains("points_min"));
+}
+
+}  // namespace
+}  // namespace handeye::daemon

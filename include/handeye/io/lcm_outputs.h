@@ -99,7 +99,16 @@ struct StatusMessage {
   int64_t frames_tracked = 0;
   int64_t tracking_lost = 0;
   int64_t target_moving = 0;
+  int64_t keyframes = 0;
+  int32_t tracks = 0;
+  int32_t segments = 0;
+  int32_t used_segment = -1;
+  /// Why each of the newest segments began; EncodeStatus sends the last kMaxStatusSegmentReasons.
+  std::vector<std::string> segment_reasons;
 };
+
+/// The most segment reasons status_t carries (the newest).
+constexpr size_t kMaxStatusSegmentReasons = 16;
 
 /// handeye.command_t as a plain struct.
 struct CommandMessage {

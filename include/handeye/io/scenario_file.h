@@ -167,6 +167,17 @@ struct DaemonSettings {
   /// folder) or "v4l2:DEVICE" (a V4L2 capture device). Replays always take the log's images.
   std::string image_source = "lcm";
   double max_reprojection_px = 2.0; ///< target observations above this RMS are not used
+  /// "target" (the scene's chessboard or AprilTag board), "targetless" (points tracked and
+  /// the camera poses reconstructed up to scale) or "auto": targetless when the scene has no
+  /// target.
+  std::string mode = "auto";
+  // Targetless.
+  int points_max = 300;             ///< point tracks kept at most
+  int points_min = 200;             ///< below this, new features are detected
+  int points_window_px = 15;        ///< side of the point tracker's Lucas-Kanade window
+  double keyframe_rotation_deg = 4.0;    ///< a keyframe on the moving arm each time it turned this much ...
+  double keyframe_translation_m = 0.03;  ///< ... or moved this much (both 0: none)
+  int reconstruction_window = 10;   ///< newest keyframes the bundle adjustment moves per keyframe
   // Estimation.
   bool screening = true;            ///< station screening (consensus and test)
   bool estimate_noise = true;       ///< noise estimated from the residuals

@@ -96,6 +96,12 @@ class StationEstimator {
   /// Takes in a refinement of Job(); one of an older generation (after Reset, Restore or a
   /// restart) is ignored. Returns the update (also latest()).
   const EstimatorUpdate& Accept(const RefinementJob& job, RefinementOutcome outcome);
+  /// Replaces the stations by a revised set without refining (the targetless mode: each
+  /// keyframe moves the reconstruction's earlier camera poses, so its stations come as a
+  /// whole): they get new serials, the next refinement judges them afresh, and one still
+  /// running on the previous set is taken in when it ends. The status history is kept; with
+  /// more than max_stations the oldest are dropped.
+  void Revise(std::vector<core::Station> stations);
   /// Replaces the stations (a reloaded state) and refines at once.
   const EstimatorUpdate& Restore(std::vector<core::Station> stations);
   /// Forgets every station.

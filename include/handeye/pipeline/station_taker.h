@@ -18,6 +18,7 @@
 #include "handeye/vision/camera_model.h"
 #include "handeye/vision/corner_tracker.h"
 #include "handeye/vision/image.h"
+#include "handeye/vision/point_tracker.h"
 #include "handeye/vision/scene.h"
 
 namespace handeye::pipeline {
@@ -132,6 +133,13 @@ struct StationPolicy {
   double target_still_px = 0.3;
   int redetect_every_frames = 10;
   vision::CornerTrackerOptions tracker;
+  /// Targetless (the StationTaker built with point-tracker options): besides the keyframes
+  /// with the arm still (a station: settled, and moved min_rotation_deg or min_translation_m
+  /// since the last keyframe), keyframes on the moving arm each time the flange has turned
+  /// this much or moved this much since the last keyframe (0 for both: none on the moving
+  /// arm). Interpolating the flange pose on a moving arm needs the time offset right.
+  double moving_keyframe_rotation_deg = 4.0;
+  double moving_keyframe_translation_m = 0.03;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
 };
@@ -150,9 +158,21 @@ struct StationTakerCounters {
   int64_t too_close = 0;               ///< still periods too near the previous station
   int64_t stations = 0;
   // With track_target:
-  int64_t frames_tracked = 0;   ///< frames in which the target was tracked
-  int64_t tracking_lost = 0;    ///< frames in which tracking was lost
+  int64_t frames_tracked = 0;   ///< frames in which the target (targetless: any point) was tracked
+  int64_t tracking_lost = 0;    ///< frames in which tracking was lost (targetless: no point left)
   int64_t target_moving = 0;    ///< frames with the arm still and the tracked target moving
+  // Targetless:
+  int64_t keyframes = 0;        ///< keyframes taken (stations counts those with the arm still)
+  int64_t tracks_detected = 0;  ///< new point tracks started
+};
+
+/// A keyframe of the targetless mode: the point tracks of one frame and the flange pose at it,
+/// for the reconstruction (pipeline::KeyframeReconstruction).
+struct Keyframe {
+  int64_t utime = 0;  ///< robot clock, microseconds
+  Eigen::Isometry3d T_base_ee = Eigen::Isometry3d::Identity();
+  std::vector<vision::Track> tracks;
+  bool still = false;  ///< taken with the arm still (else on the moving arm)
 };
 
 /// Turns joint states and images into stations, on line: robot poses from the joints
@@ -171,6 +191,13 @@ class StationTaker {
   /// policy, or for track_target with a front end that has no tracker.
   StationTaker(const robot::SerialChain& chain, std::unique_ptr<FrontEnd> front_end,
                const StationPolicy& policy);
+  /// The targetless mode: every frame is decoded and its points tracked (vision::PointTracker,
+  /// frames in stamp order, those that are judged or not), and keyframes come out instead of
+  /// stations: one per still period (settled, moved enough since the last keyframe) and on
+  /// the moving arm (StationPolicy::moving_keyframe_*). Throws std::invalid_argument for an
+  /// invalid policy or tracker options.
+  StationTaker(const robot::SerialChain& chain, const vision::PointTrackerOptions& tracking,
+               const StationPolicy& policy);
 
   /// Adds one joint state; a rejected one is counted and changes nothing.
   robot::JointRejection AddJointState(const robot::JointState& state);
@@ -179,8 +206,12 @@ class StationTaker {
   /// Queues one image (stamped on the camera clock). Frames whose stamp is not after the
   /// previous frame's are counted and dropped.
   void AddImage(const vision::EncodedImage& image);
-  /// Judges every queued frame whose joints have arrived; appends the stations taken.
-  void Process(std::vector<core::Station>* stations);
+  /// Judges every queued frame whose joints have arrived; appends the stations taken (target
+  /// mode) or the keyframes (targetless; precondition, aborts: keyframes not null).
+  void Process(std::vector<core::Station>* stations, std::vector<Keyframe>* keyframes = nullptr);
+  bool targetless() const { return points_ != nullptr; }
+  /// Targetless: the tracks in the last frame tracked.
+  int LastTrackCount() const { return last_track_count_; }
 
   /// Forgets the previous station and the current still period (after a reset).
   void Restart();
@@ -191,7 +222,8 @@ class StationTaker {
   /// last tracked frame kept it, whichever came last (nullopt before either).
   std::optional<bool> LastObservationFound() const { return last_found_; }
   const std::string& LastNotFoundMessage() const { return last_not_found_; }
-  const FrontEnd& front_end() const { return *front_end_; }
+  /// Precondition (aborts): not targetless().
+  const FrontEnd& front_end() const;
 
  private:
   enum class Stillness { kMoving, kStill, kUnknown };
@@ -201,6 +233,9 @@ class StationTaker {
   };
   Stillness Judge(int64_t robot_utime);
   void HandleFrame(PendingFrame* frame, std::vector<core::Station>* stations);
+  void HandleTargetlessFrame(PendingFrame* frame, std::vector<Keyframe>* keyframes);
+  // Ends the current still period (the arm or the target moved).
+  void EndStillPeriod();
   bool MovedEnough(const Eigen::Isometry3d& T_base_ee) const;
   // Decodes the frame's pixels; false (counted) when they cannot be decoded.
   bool DecodeFrame(const PendingFrame& frame, vision::GrayImage* gray);
@@ -213,6 +248,8 @@ class StationTaker {
   std::unique_ptr<FrontEnd> front_end_;
   StationPolicy policy_;
   std::unique_ptr<vision::CornerTracker> tracker_;  // with track_target only
+  std::unique_ptr<vision::PointTracker> points_;    // targetless only
+  int last_track_count_ = 0;
   int frames_since_detection_ = 0;
   std::deque<PendingFrame> pending_;
   int64_t last_frame_utime_ = std::numeric_limits<int64_t>::min();
@@ -220,7 +257,7 @@ class StationTaker {
   std::optional<int64_t> still_since_;
   bool period_done_ = false;
   int period_tries_ = 0;
-  std::optional<Eigen::Isometry3d> last_station_pose_;
+  std::optional<Eigen::Isometry3d> last_station_pose_;  // targetless: of the last keyframe
   std::optional<bool> last_found_;
   std::string last_not_found_;
   Eigen::VectorXd q_at_, q_near_;

@@ -1,0 +1,110 @@
+#include "reconstruction_worker.h"
+
+#include <utility>
+
+namespace handeye::daemon {
+
+ReconstructionWorker::ReconstructionWorker(const vision::CameraModel& camera,
+                                           const vision::ReconstructionOptions& options,
+                                           int max_stations, Threading threading, int max_waiting)
+    : camera_(camera),
+      options_(options),
+      max_stations_(max_stations),
+      max_waiting_(max_waiting),
+      rec_(camera, options, max_stations) {
+  if (threading == Threading::kThreaded) thread_ = std::thread([this] { Run(); });
+}
+
+ReconstructionWorker::~ReconstructionWorker() {
+  if (!thread_.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  changed_.notify_all();
+  thread_.join();
+}
+
+void ReconstructionWorker::Submit(pipeline::Keyframe keyframe) {
+  if (!thread_.joinable()) {
+    Reconstruct(keyframe);
+    return;
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (static_cast<int>(waiting_.size()) >= max_waiting_) {
+      waiting_.pop_front();
+      ++dropped_;
+    }
+    waiting_.push_back(std::move(keyframe));
+  }
+  changed_.notify_all();
+}
+
+std::optional<ReconstructionSnapshot> ReconstructionWorker::TakeSnapshot() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::optional<ReconstructionSnapshot> out = std::move(snapshot_);
+  snapshot_.reset();
+  return out;
+}
+
+bool ReconstructionWorker::Busy() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return running_ || !waiting_.empty();
+}
+
+void ReconstructionWorker::Wait() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  changed_.wait(lock, [this] { return !running_ && waiting_.empty(); });
+}
+
+void ReconstructionWorker::Reset() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  waiting_.clear();
+  snapshot_.reset();
+  if (running_) {
+    reset_ = true;  // the thread starts afresh once its keyframe is done
+  } else {
+    rec_ = pipeline::KeyframeReconstruction(camera_, options_, max_stations_);
+  }
+}
+
+int64_t ReconstructionWorker::dropped() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return dropped_;
+}
+
+void ReconstructionWorker::Reconstruct(const pipeline::Keyframe& keyframe) {
+  rec_.Add(keyframe);
+  ReconstructionSnapshot s;
+  s.stations = rec_.Stations();
+  s.keyframes = rec_.reconstruction().keyframes.size();
+  s.segments = rec_.reconstruction().segments;
+  s.used_segment = rec_.UsedSegment();
+  s.segment_reasons = rec_.reconstruction().segment_reasons;
+  s.notes = rec_.Notes();
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!reset_) snapshot_ = std::move(s);
+}
+
+void ReconstructionWorker::Run() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  while (true) {
+    changed_.wait(lock, [this] { return stop_ || !waiting_.empty(); });
+    if (stop_) return;
+    pipeline::Keyframe keyframe = std::move(waiting_.front());
+    waiting_.pop_front();
+    running_ = true;
+    lock.unlock();
+    Reconstruct(keyframe);
+    lock.lock();
+    running_ = false;
+    if (reset_) {
+      rec_ = pipeline::KeyframeReconstruction(camera_, options_, max_stations_);
+      reset_ = false;
+    }
+    changed_.notify_all();
+  }
+}
+
+}  // namespace handeye::daemon

@@ -1,0 +1,76 @@
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "handeye/core/motion.h"
+#include "handeye/pipeline/keyframe_reconstruction.h"
+#include "handeye/pipeline/station_taker.h"
+
+namespace handeye::daemon {
+
+/// What the targetless reconstruction gives after a keyframe: the stations of the segment in
+/// use and the segments' story, for the estimator and status_t.
+struct ReconstructionSnapshot {
+  std::vector<core::Station> stations;
+  int64_t keyframes = 0;  ///< keyframes reconstructed so far
+  int segments = 0;
+  int used_segment = -1;
+  std::vector<std::string> segment_reasons;
+  std::vector<std::string> notes;  ///< the segments left out, one line each
+};
+
+/// The targetless reconstruction (pipeline::KeyframeReconstruction) as a stage: keyframes in,
+/// snapshots out. With a thread (Threaded) the pose of each keyframe, its triangulation and
+/// bundle adjustment run off the frame path and keyframes queue while one is reconstructed
+/// (bounded: the oldest waiting is dropped and counted); inline (replays, tests) Submit does
+/// the work. Either way the result is the same: keyframes are taken in order.
+class ReconstructionWorker {
+ public:
+  enum class Threading { kInline, kThreaded };
+  /// Throws std::invalid_argument for invalid options or camera.
+  ReconstructionWorker(const vision::CameraModel& camera, const vision::ReconstructionOptions& options,
+                       int max_stations, Threading threading, int max_waiting = 64);
+  /// Finishes the keyframe in hand, then stops the thread (waiting keyframes are not done).
+  ~ReconstructionWorker();
+  ReconstructionWorker(const ReconstructionWorker&) = delete;
+  ReconstructionWorker& operator=(const ReconstructionWorker&) = delete;
+
+  void Submit(pipeline::Keyframe keyframe);
+  /// The newest snapshot not yet taken (nullopt when nothing changed).
+  std::optional<ReconstructionSnapshot> TakeSnapshot();
+  /// Keyframes waiting or being reconstructed.
+  bool Busy() const;
+  /// Blocks until every submitted keyframe is reconstructed.
+  void Wait();
+  /// Forgets the reconstruction (a reset): the next keyframe starts a new one.
+  void Reset();
+  int64_t dropped() const;
+
+ private:
+  void Run();
+  void Reconstruct(const pipeline::Keyframe& keyframe);  // with the lock not held
+
+  const vision::CameraModel camera_;
+  const vision::ReconstructionOptions options_;
+  const int max_stations_;
+  const int max_waiting_;
+  pipeline::KeyframeReconstruction rec_;  // the worker thread's (inline: the caller's)
+  mutable std::mutex mutex_;
+  std::condition_variable changed_;
+  std::deque<pipeline::Keyframe> waiting_;
+  std::optional<ReconstructionSnapshot> snapshot_;
+  bool running_ = false;
+  bool reset_ = false;  // Reset() asked while running
+  bool stop_ = false;
+  int64_t dropped_ = 0;
+  std::thread thread_;  // last: started once the members above exist; empty inline
+};
+
+}  // namespace handeye::daemon
