@@ -80,14 +80,20 @@ struct StationTest {
 
 StationTest TestStations(const std::vector<Station>& stations, const std::vector<int>& used,
                          Setup setup, bool known_scale, const RefinementResult& fit) {
+  // The scale and the reference frame of each segment the fit had (one Z in metric mode).
   std::map<int, double> scale_of_segment;
+  std::map<int, Eigen::Isometry3d> z_of_segment;
   if (!known_scale) {
     const std::vector<int> ids = SegmentIds(stations, used);
-    for (size_t k = 0; k < ids.size() && k < fit.scales.size(); ++k) scale_of_segment[ids[k]] = fit.scales[k];
+    for (size_t k = 0; k < ids.size() && k < fit.scales.size(); ++k) {
+      scale_of_segment[ids[k]] = fit.scales[k];
+      z_of_segment[ids[k]] = k < fit.Zs.size() ? fit.Zs[k] : fit.Z;
+    }
   }
   StationTest test;
   for (const Station& s : stations) {
     double scale = 1.0;
+    Eigen::Isometry3d Z = fit.Z;
     if (!known_scale) {
       const auto it = scale_of_segment.find(s.segment);
       if (it == scale_of_segment.end()) {
@@ -97,8 +103,9 @@ StationTest TestStations(const std::vector<Station>& stations, const std::vector
         continue;
       }
       scale = it->second;
+      Z = z_of_segment.at(s.segment);
     }
-    const StationResidual r = EvaluateStationResidual(s, setup, fit.X, fit.Z, scale, fit.noise);
+    const StationResidual r = EvaluateStationResidual(s, setup, fit.X, Z, scale, fit.noise);
     const Eigen::LLT<Matrix6d> llt(r.covariance);
     const double squared = llt.info() == Eigen::Success
                                ? r.residual.dot(llt.solve(r.residual))
@@ -151,12 +158,13 @@ struct FitOutcome {
 // The station test's threshold on a whitened squared residual: the quantile at
 // 1 - outlier_probability / tested (a Bonferroni bound over the stations tested). With the
 // noise estimated from the fit's residuals the test is studentized, 6 F(6, dof) with
-// dof = 6 used - 12 - scales, instead of chi-square(6), which matters with few stations.
+// dof = 6 used - RefinementParameters(scales), instead of chi-square(6), which matters with few
+// stations.
 double StationTestThreshold(const CalibrationOptions& options, bool estimated_noise, size_t tested,
                             size_t used, size_t scales) {
   const double p =
       1.0 - options.screening.outlier_probability / static_cast<double>(std::max<size_t>(tested, 1));
-  const double dof = 6.0 * static_cast<double>(used) - 12.0 - static_cast<double>(scales);
+  const double dof = 6.0 * static_cast<double>(used) - RefinementParameters(static_cast<int>(scales));
   return estimated_noise && dof > 0.0 ? StudentizedStationQuantile(p, dof) : ChiSquareQuantile(p, 6);
 }
 

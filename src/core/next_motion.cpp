@@ -84,10 +84,17 @@ struct Accumulated {
   double sum_squared_distance = 0.0;  // sum of |t_cam_ref|^2
 };
 
-Accumulated Accumulate(const std::vector<Station>& stations, const std::vector<int>& used,
+// Over the used stations of the newest used station's segment: each segment has its own
+// reference frame, and the next motion extends the newest.
+Accumulated Accumulate(const std::vector<Station>& stations, const std::vector<int>& all_used,
                        Setup setup, const Eigen::Isometry3d& X, const PoseNoise& noise) {
   Accumulated acc;
-  if (used.empty()) return acc;
+  if (all_used.empty()) return acc;
+  std::vector<int> used;
+  const int segment = stations[static_cast<size_t>(all_used.back())].segment;
+  for (int i : all_used) {
+    if (stations[static_cast<size_t>(i)].segment == segment) used.push_back(i);
+  }
   Eigen::Matrix3d R_sum = Eigen::Matrix3d::Zero();
   Eigen::Vector3d t_sum = Eigen::Vector3d::Zero();
   for (int i : used) {

@@ -15,10 +15,22 @@ namespace handeye::core {
 
 namespace {
 
-// Parameter block layout of the normal equations: [omega_X, v_X, omega_Z, v_Z, scales...].
-constexpr int kPoseParams = 12;
+// Parameter layout of the normal equations: [omega_X, v_X, (omega_Z, v_Z) per reference
+// frame, scales...]. One reference frame Z in metric mode; in unknown-scale mode one per
+// segment (each reconstruction segment has its own world), in the scales' order.
+struct Layout {
+  int num_z = 1;
+  int num_scales = 0;
+  int Dim() const { return 6 + 6 * num_z + num_scales; }
+  int ZOffset(int z) const { return 6 + 6 * z; }
+  int ScaleOffset(int k) const { return 6 + 6 * num_z + k; }
+};
 
-using Matrix6x12d = Eigen::Matrix<double, 6, kPoseParams>;
+// A station's Jacobian columns: X, its Z, its scale (a zero column in metric mode).
+constexpr int kStationParams = 13;
+using Matrix6x13d = Eigen::Matrix<double, 6, kStationParams>;
+using Matrix13d = Eigen::Matrix<double, kStationParams, kStationParams>;
+using Vector13d = Eigen::Matrix<double, kStationParams, 1>;
 // Products of these small fixed-size blocks are written lazyProduct: beyond 20 in rows +
 // columns + depth Eigen otherwise takes its blocked matrix-product path, whose set-up costs
 // more than the product at this size (the per-station loops are the refinement's hot path).
@@ -45,6 +57,7 @@ struct StationData {
   // Perturbation of H, (R_H Exp(h), t_H + h_t), per perturbation of the measured T_base_ee.
   Matrix6d J_H_robot;
   int scale_index = -1;  // -1 in metric mode
+  int z_index = 0;       // its reference frame: its scale's segment, or 0 in metric mode
   // Station::camera_covariance, when the camera term follows it (see CovarianceParts).
   bool shaped = false;
   Matrix6d camera_shape = Matrix6d::Zero();
@@ -281,13 +294,33 @@ struct Loss {
   }
 };
 
+// The global indices of a station's 13 Jacobian columns (X, its Z, its scale), and how many
+// of them are real (12 in metric mode).
+int StationColumns(const Layout& layout, int z_index, int scale_index, std::array<int, kStationParams>* idx) {
+  for (int k = 0; k < 6; ++k) (*idx)[static_cast<size_t>(k)] = k;
+  for (int k = 0; k < 6; ++k) (*idx)[static_cast<size_t>(6 + k)] = layout.ZOffset(z_index) + k;
+  if (scale_index < 0) return 12;
+  (*idx)[12] = layout.ScaleOffset(scale_index);
+  return kStationParams;
+}
+
+// The 6x13 Jacobian of a station's residual in its columns.
+Matrix6x13d StationJacobian(const StationResidual& sr, bool scaled) {
+  Matrix6x13d J;
+  J.leftCols<6>() = sr.J_X;
+  J.middleCols<6>(6) = sr.J_Z;
+  J.col(12) = scaled ? sr.J_scale : Vector6d::Zero();
+  return J;
+}
+
 // The refinement problem: station data, the current estimate and its linearisation, with
 // every buffer sized once so that iterations do not allocate.
 class Problem {
  public:
-  Problem(std::vector<StationData> data, int num_scales, const RefinementOptions& options)
+  Problem(std::vector<StationData> data, const Layout& layout, const RefinementOptions& options)
       : data_(std::move(data)),
-        dim_(kPoseParams + num_scales),
+        layout_(layout),
+        dim_(layout.Dim()),
         var_(Variances(options.noise, Shaped())),
         loss_{options.loss, 6.0 * options.loss_scale * options.loss_scale},
         information_(data_.size()),
@@ -301,11 +334,15 @@ class Problem {
         llt_(dim_) {}
 
   int Dim() const { return dim_; }
+  const Layout& layout() const { return layout_; }
   // Whether the camera term follows the stations' shapes (all of them have one).
   bool Shaped() const { return !data_.empty() && data_.front().shaped; }
 
   double Scale(const std::vector<double>& scales, const StationData& d) const {
     return d.scale_index < 0 ? 1.0 : scales[static_cast<size_t>(d.scale_index)];
+  }
+  static const Eigen::Isometry3d& ZOf(const std::vector<Eigen::Isometry3d>& Z, const StationData& d) {
+    return Z[static_cast<size_t>(d.z_index)];
   }
 
   // How Linearize treats the per-station information matrices W_i.
@@ -329,20 +366,20 @@ class Problem {
   // normal matrix keeps only the IRLS part sum rho' J^T W J. The rank-one rho'' terms of the
   // exact Hessian would speed up convergence near the optimum but make the first steps from
   // a far seed overshoot (rho'' < 0 in the tails), as Ceres also avoids.
-  double Linearize(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+  double Linearize(const Eigen::Isometry3d& X, const std::vector<Eigen::Isometry3d>& Z,
                    const std::vector<double>& scales, Weights weights) {
     normal_.setZero();
     gradient_.setZero();
-    normal_pose_.setZero();
     double cost = 0.0;
     StationResidual sr;
+    std::array<int, kStationParams> idx{};
     for (size_t i = 0; i < data_.size(); ++i) {
       const StationData& d = data_[i];
       if (weights == Weights::kRefresh) {
-        LinearizeStation(d, X, Z, Scale(scales, d), &var_, &sr);
+        LinearizeStation(d, X, ZOf(Z, d), Scale(scales, d), &var_, &sr);
         if (!InvertSpd(sr.covariance, &information_[i])) return std::nan("");
       } else {
-        LinearizeStation(d, X, Z, Scale(scales, d), nullptr, &sr);
+        LinearizeStation(d, X, ZOf(Z, d), Scale(scales, d), nullptr, &sr);
       }
       const double s = sr.residual.dot(information_[i] * sr.residual);
       const double w = loss_.Weight(s);
@@ -350,35 +387,27 @@ class Problem {
       weights_[i] = w;
       cost += loss_.Rho(s);
 
-      Matrix6x12d J;
-      J.leftCols<6>() = sr.J_X;
-      J.rightCols<6>() = sr.J_Z;
-      const Eigen::Matrix<double, kPoseParams, 6> JtW = w * J.transpose().lazyProduct(information_[i]);
-      normal_pose_.noalias() += JtW.lazyProduct(J);
-      gradient_.head<kPoseParams>().noalias() += JtW * sr.residual;
-      if (d.scale_index >= 0) {
-        const int k = kPoseParams + d.scale_index;
-        const Vector6d WJs = w * information_[i] * sr.J_scale;
-        normal_.block<kPoseParams, 1>(0, k).noalias() += J.transpose() * WJs;
-        normal_(k, k) += sr.J_scale.dot(WJs);
-        gradient_(k) += WJs.dot(sr.residual);
+      const int cols = StationColumns(layout_, d.z_index, d.scale_index, &idx);
+      const Matrix6x13d J = StationJacobian(sr, d.scale_index >= 0);
+      const Eigen::Matrix<double, kStationParams, 6> JtW = w * J.transpose().lazyProduct(information_[i]);
+      const Matrix13d block = JtW.lazyProduct(J);
+      const Vector13d g = JtW * sr.residual;
+      for (int a = 0; a < cols; ++a) {
+        gradient_(idx[static_cast<size_t>(a)]) += g(a);
+        for (int b = 0; b < cols; ++b) normal_(idx[static_cast<size_t>(a)], idx[static_cast<size_t>(b)]) += block(a, b);
       }
-    }
-    normal_.topLeftCorner<kPoseParams, kPoseParams>() = normal_pose_;
-    for (int k = kPoseParams; k < dim_; ++k) {
-      normal_.block(k, 0, 1, kPoseParams) = normal_.block(0, k, kPoseParams, 1).transpose();
     }
     return cost;
   }
 
   // Cost at (X, Z, scales) with the information matrices of the last linearisation held
   // fixed, so that a trial step is compared with the current point on the same terms.
-  double Cost(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+  double Cost(const Eigen::Isometry3d& X, const std::vector<Eigen::Isometry3d>& Z,
               const std::vector<double>& scales) const {
     double cost = 0.0;
     Prediction p;
     for (size_t i = 0; i < data_.size(); ++i) {
-      Predict(data_[i], X, Z, Scale(scales, data_[i]), &p);
+      Predict(data_[i], X, ZOf(Z, data_[i]), Scale(scales, data_[i]), &p);
       cost += loss_.Rho(p.r.dot(information_[i] * p.r));
     }
     return cost;
@@ -428,13 +457,13 @@ class Problem {
     return static_cast<int>(std::count_if(weights_.begin(), weights_.end(),
                                           [](double w) { return w < kOutlierWeight; }));
   }
-  void RmsResiduals(const Eigen::Isometry3d& X, const Eigen::Isometry3d& Z,
+  void RmsResiduals(const Eigen::Isometry3d& X, const std::vector<Eigen::Isometry3d>& Z,
                     const std::vector<double>& scales, double* rot_rad, double* trans_m) const {
     double rot = 0.0;
     double trans = 0.0;
     Prediction p;
     for (const StationData& d : data_) {
-      Predict(d, X, Z, Scale(scales, d), &p);
+      Predict(d, X, ZOf(Z, d), Scale(scales, d), &p);
       rot += p.r.head<3>().squaredNorm();
       trans += p.r.tail<3>().squaredNorm();
     }
@@ -450,6 +479,7 @@ class Problem {
 
  private:
   std::vector<StationData> data_;
+  Layout layout_;
   int dim_;
   NoiseVariances var_;
   Loss loss_;
@@ -457,7 +487,6 @@ class Problem {
   std::vector<double> weights_;
   std::vector<double> squared_norms_;
   Eigen::MatrixXd normal_;
-  Eigen::Matrix<double, kPoseParams, kPoseParams> normal_pose_;  // its pose block, accumulated
   Eigen::VectorXd gradient_;
   Eigen::MatrixXd damped_;
   Eigen::VectorXd step_;
@@ -465,33 +494,41 @@ class Problem {
   Eigen::LLT<Eigen::MatrixXd> llt_;
 };
 
-// X (R Exp(a), t + R b), Z (R Exp(c), t + R d) and scales + e.
-void ApplyStep(const Eigen::VectorXd& step, Eigen::Isometry3d* X, Eigen::Isometry3d* Z,
-               std::vector<double>* scales) {
+// X (R Exp(a), t + R b), each Z (R Exp(c), t + R d) and scales + e.
+void ApplyStep(const Layout& layout, const Eigen::VectorXd& step, Eigen::Isometry3d* X,
+               std::vector<Eigen::Isometry3d>* Z, std::vector<double>* scales) {
   X->translation() += X->linear() * step.segment<3>(3);
   X->linear() = X->linear() * ExpSO3(step.segment<3>(0));
-  Z->translation() += Z->linear() * step.segment<3>(9);
-  Z->linear() = Z->linear() * ExpSO3(step.segment<3>(6));
+  for (int z = 0; z < layout.num_z; ++z) {
+    Eigen::Isometry3d& Zz = (*Z)[static_cast<size_t>(z)];
+    Zz.translation() += Zz.linear() * step.segment<3>(layout.ZOffset(z) + 3);
+    Zz.linear() = Zz.linear() * ExpSO3(step.segment<3>(layout.ZOffset(z)));
+  }
   for (size_t k = 0; k < scales->size(); ++k) {
-    (*scales)[k] += step(kPoseParams + static_cast<int>(k));
+    (*scales)[k] += step(layout.ScaleOffset(static_cast<int>(k)));
   }
 }
 
-// Z0 from X0: the chordal mean of H_i X0 C_i (projection of the summed rotations) and the
-// mean of the translations.
-Eigen::Isometry3d InitialZ(const std::vector<StationData>& data, const Eigen::Isometry3d& X0,
-                           const std::vector<double>& scales) {
-  Eigen::Matrix3d R_sum = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d t_sum = Eigen::Vector3d::Zero();
-  for (const StationData& d : data) {
-    const double s = d.scale_index < 0 ? 1.0 : scales[static_cast<size_t>(d.scale_index)];
-    const Eigen::Matrix3d R_HX = d.R_H * X0.linear();
-    R_sum += R_HX * d.R_m;
-    t_sum += R_HX * (s * d.t_m) + d.R_H * X0.translation() + d.t_H;
+// Each Z0 from X0: the chordal mean of H_i X0 C_i over its stations (projection of the
+// summed rotations) and the mean of the translations.
+std::vector<Eigen::Isometry3d> InitialZ(const std::vector<StationData>& data, const Layout& layout,
+                                        const Eigen::Isometry3d& X0, const std::vector<double>& scales) {
+  std::vector<Eigen::Isometry3d> Z(static_cast<size_t>(layout.num_z), Eigen::Isometry3d::Identity());
+  for (int z = 0; z < layout.num_z; ++z) {
+    Eigen::Matrix3d R_sum = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d t_sum = Eigen::Vector3d::Zero();
+    int count = 0;
+    for (const StationData& d : data) {
+      if (d.z_index != z) continue;
+      const double s = d.scale_index < 0 ? 1.0 : scales[static_cast<size_t>(d.scale_index)];
+      const Eigen::Matrix3d R_HX = d.R_H * X0.linear();
+      R_sum += R_HX * d.R_m;
+      t_sum += R_HX * (s * d.t_m) + d.R_H * X0.translation() + d.t_H;
+      ++count;
+    }
+    Z[static_cast<size_t>(z)].linear() = ProjectToSO3(R_sum);
+    Z[static_cast<size_t>(z)].translation() = t_sum / static_cast<double>(std::max(count, 1));
   }
-  Eigen::Isometry3d Z = Eigen::Isometry3d::Identity();
-  Z.linear() = ProjectToSO3(R_sum);
-  Z.translation() = t_sum / static_cast<double>(data.size());
   return Z;
 }
 
@@ -501,27 +538,25 @@ struct ResidualSample {
   Vector6d r;
   CovarianceParts parts;
   double weight;
-  Matrix6x12d J_pose;  // d r / d [X, Z]
-  Vector6d J_scale;    // d r / d scale of the station's segment
-  int scale_index;     // -1 in metric mode
+  Matrix6x13d J;  // d r / d [X, its Z, its scale] (the scale column zero in metric mode)
+  std::array<int, kStationParams> columns;  // their indices in the layout
+  int num_columns;
 };
 
 std::vector<ResidualSample> SampleResiduals(const Problem& problem, const Eigen::Isometry3d& X,
-                                            const Eigen::Isometry3d& Z,
+                                            const std::vector<Eigen::Isometry3d>& Z,
                                             const std::vector<double>& scales) {
   std::vector<ResidualSample> samples(problem.data().size());
   StationResidual sr;
   for (size_t i = 0; i < samples.size(); ++i) {
     const StationData& d = problem.data()[i];
-    LinearizeStation(d, X, Z, problem.Scale(scales, d), &problem.noise(), &sr);
+    LinearizeStation(d, X, Problem::ZOf(Z, d), problem.Scale(scales, d), &problem.noise(), &sr);
     ResidualSample& s = samples[i];
     s.r = sr.residual;
     StationCovarianceParts(sr, d.shaped ? &d.camera_shape : nullptr, &s.parts);
     s.weight = problem.weights()[i];
-    s.J_pose.leftCols<6>() = sr.J_X;
-    s.J_pose.rightCols<6>() = sr.J_Z;
-    s.J_scale = sr.J_scale;
-    s.scale_index = d.scale_index;
+    s.J = StationJacobian(sr, d.scale_index >= 0);
+    s.num_columns = StationColumns(problem.layout(), d.z_index, d.scale_index, &s.columns);
   }
   return samples;
 }
@@ -599,61 +634,49 @@ constexpr double kNoiseTolerance = 1e-2;  // a step of 1 % in a variance; the ne
 // information is approximated by F_kl = c/2 var_k var_l sum_i w_i tr(S^-1 P_ik S^-1 P_il),
 // c = dof / (6 n), which sets the speed of the iteration, not its fixed point. The ratio
 // prior (kRatioPriorInformation) is added to both; components with zero variance stay zero.
-NoiseVariances EstimateNoise(const std::vector<ResidualSample>& samples, const NoiseVariances& start,
-                             const RatioPriors& ratios, double c,
+NoiseVariances EstimateNoise(const std::vector<ResidualSample>& samples, int dim,
+                             const NoiseVariances& start, const RatioPriors& ratios, double c,
                              NoiseVariances* log_variance_var) {
   using Vector4 = Eigen::Matrix<double, kNoiseComponents, 1>;
   using Matrix4 = Eigen::Matrix<double, kNoiseComponents, kNoiseComponents>;
-  int num_scales = 0;
-  for (const ResidualSample& s : samples) num_scales = std::max(num_scales, s.scale_index + 1);
-  const int dim = kPoseParams + num_scales;
-  // Per station: S^-1 and G = S^-1 J in its pose and scale columns; fixed sizes throughout,
-  // the scale columns being one per station.
+  // Per station: S^-1 and G = S^-1 J in its 13 columns (the scale column zero in metric
+  // mode); fixed sizes throughout.
   std::vector<Matrix6d> S_inv(samples.size());
-  std::vector<Matrix6x12d> G_pose(samples.size());
-  std::vector<Vector6d> G_scale(samples.size());
+  std::vector<Matrix6x13d> G(samples.size());
   Eigen::MatrixXd N(dim, dim);
   Eigen::MatrixXd N_inv(dim, dim);
-  Eigen::Matrix<double, kPoseParams, kPoseParams> N_pose;
   NoiseVariances var = start;
   for (int iteration = 0; iteration < kMaxNoiseScoringIterations; ++iteration) {
     N.setZero();
-    N_pose.setZero();
     for (size_t i = 0; i < samples.size(); ++i) {
       const ResidualSample& s = samples[i];
       if (!InvertSpd(Combine(s.parts, var), &S_inv[i])) return start;
-      G_pose[i].noalias() = S_inv[i] * s.J_pose;
-      N_pose.noalias() += s.weight * s.J_pose.transpose().lazyProduct(G_pose[i]);
-      if (s.scale_index >= 0) {
-        const int k = kPoseParams + s.scale_index;
-        G_scale[i].noalias() = S_inv[i] * s.J_scale;
-        N.block<kPoseParams, 1>(0, k).noalias() += s.weight * s.J_pose.transpose() * G_scale[i];
-        N(k, k) += s.weight * s.J_scale.dot(G_scale[i]);
+      G[i].noalias() = S_inv[i] * s.J;
+      const Matrix13d block = s.weight * s.J.transpose().lazyProduct(G[i]);
+      for (int a = 0; a < s.num_columns; ++a) {
+        for (int b = 0; b < s.num_columns; ++b) {
+          N(s.columns[static_cast<size_t>(a)], s.columns[static_cast<size_t>(b)]) += block(a, b);
+        }
       }
-    }
-    N.topLeftCorner<kPoseParams, kPoseParams>() = N_pose;
-    for (int k = kPoseParams; k < dim; ++k) {
-      N.block(k, 0, 1, kPoseParams) = N.block(0, k, kPoseParams, 1).transpose();
     }
     const Eigen::LLT<Eigen::MatrixXd> n_llt(N);
     if (n_llt.info() != Eigen::Success) return start;
     N_inv = n_llt.solve(Eigen::MatrixXd::Identity(dim, dim));
-    const Eigen::Matrix<double, kPoseParams, kPoseParams> N_inv_pose =
-        N_inv.topLeftCorner<kPoseParams, kPoseParams>();
     Vector4 g = Vector4::Zero();
     Matrix4 F = Matrix4::Zero();
     for (size_t i = 0; i < samples.size(); ++i) {
       const ResidualSample& s = samples[i];
       const Vector6d a = S_inv[i] * s.r;
-      // tr(N^-1 G^T P G) = tr(P L) with L = G N^-1 G^T, formed once per station.
-      const Matrix6x12d GN = G_pose[i].lazyProduct(N_inv_pose);
-      Matrix6d L = GN.lazyProduct(G_pose[i].transpose());
-      if (s.scale_index >= 0) {
-        const int k = kPoseParams + s.scale_index;
-        const Vector6d cross = G_pose[i] * N_inv.block<kPoseParams, 1>(0, k);
-        L += cross * G_scale[i].transpose() + G_scale[i] * cross.transpose() +
-             N_inv(k, k) * G_scale[i] * G_scale[i].transpose();
+      // tr(N^-1 G^T P G) = tr(P L) with L = G N^-1 G^T over the station's columns, formed
+      // once per station.
+      Matrix13d N_inv_station = Matrix13d::Zero();
+      for (int p = 0; p < s.num_columns; ++p) {
+        for (int q = 0; q < s.num_columns; ++q) {
+          N_inv_station(p, q) = N_inv(s.columns[static_cast<size_t>(p)], s.columns[static_cast<size_t>(q)]);
+        }
       }
+      const Matrix6x13d GN = G[i].lazyProduct(N_inv_station);
+      const Matrix6d L = GN.lazyProduct(G[i].transpose());
       std::array<Matrix6d, kNoiseComponents> Q;
       for (size_t k = 0; k < Q.size(); ++k) {
         Q[k].noalias() = S_inv[i] * s.parts[k];
@@ -830,6 +853,7 @@ bool PrepareStations(const std::vector<Station>& stations, Setup setup,
       data->back().scale_index = static_cast<int>(
           std::lower_bound(segment_ids.begin(), segment_ids.end(), s.segment) -
           segment_ids.begin());
+      data->back().z_index = data->back().scale_index;
     }
   }
   return true;
@@ -838,7 +862,7 @@ bool PrepareStations(const std::vector<Station>& stations, Setup setup,
 // The estimate Levenberg-Marquardt moves.
 struct Estimate {
   Eigen::Isometry3d X;
-  Eigen::Isometry3d Z;
+  std::vector<Eigen::Isometry3d> Z;  // one per reference frame (Layout::num_z)
   std::vector<double> scales;
 };
 
@@ -879,7 +903,7 @@ MinimizeOutcome Minimize(Problem* problem, const RefinementOptions& options, dou
         (problem->step().cwiseProduct(problem->normal().diagonal().cwiseMax(0.0).cwiseSqrt()))
             .lpNorm<Eigen::Infinity>();
     trial = *estimate;
-    ApplyStep(problem->step(), &trial.X, &trial.Z, &trial.scales);
+    ApplyStep(problem->layout(), problem->step(), &trial.X, &trial.Z, &trial.scales);
     const double trial_cost = problem->Cost(trial.X, trial.Z, trial.scales);
     const double decrease = cost - trial_cost;
     if (std::isfinite(trial_cost) && decrease > 0.0) {
@@ -918,7 +942,7 @@ double LargestRelativeChange(const NoiseVariances& a, const NoiseVariances& b) {
 }
 
 // The X block of the inverse normal matrix times the variance factor sum w s / dof (none for
-// dof 0), and the standard deviations of the scales (the parameters after X and Z).
+// dof 0), and the standard deviations of the scales.
 bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance, std::vector<double>* scale_stddevs) {
   const Eigen::LLT<Eigen::MatrixXd> llt(problem.normal());
   if (llt.info() != Eigen::Success) return false;
@@ -928,7 +952,10 @@ bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance, std::vec
   *covariance = variance_factor * inverse.topLeftCorner<6, 6>();
   *covariance = 0.5 * (*covariance + covariance->transpose()).eval();
   scale_stddevs->clear();
-  for (int k = 12; k < problem.Dim(); ++k) scale_stddevs->push_back(std::sqrt(variance_factor * inverse(k, k)));
+  for (int k = 0; k < problem.layout().num_scales; ++k) {
+    const int j = problem.layout().ScaleOffset(k);
+    scale_stddevs->push_back(std::sqrt(variance_factor * inverse(j, j)));
+  }
   return true;
 }
 
@@ -947,10 +974,14 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   if (!PrepareStations(stations, setup, X0, scales0, &data, &result)) return result;
   const int n = static_cast<int>(stations.size());
   const int num_scales = static_cast<int>(scales0.size());
-  const int dof = 6 * n - kPoseParams - num_scales;
-  Problem problem(std::move(data), num_scales, options);
-  Estimate estimate{X0, InitialZ(problem.data(), X0, scales0), scales0};
-  result.Z = estimate.Z;
+  const int dof = 6 * n - RefinementParameters(num_scales);
+  Layout layout;
+  layout.num_z = std::max(num_scales, 1);
+  layout.num_scales = num_scales;
+  Problem problem(std::move(data), layout, options);
+  Estimate estimate{X0, InitialZ(problem.data(), layout, X0, scales0), scales0};
+  result.Z = estimate.Z.front();
+  result.Zs = estimate.Z;
 
   const NoiseVariances prior = problem.noise();  // scaled to the residuals for the start
   if (options.estimate_noise) {
@@ -988,7 +1019,7 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
     if (!options.estimate_noise) break;
     const NoiseVariances next =
         EstimateNoise(SampleResiduals(problem, estimate.X, estimate.Z, estimate.scales),
-                      problem.noise(), MakeRatioPriors(options.noise, problem.data(), estimate.scales),
+                      problem.Dim(), problem.noise(), MakeRatioPriors(options.noise, problem.data(), estimate.scales),
                       static_cast<double>(dof) / (6.0 * n), &noise_uncertainty);
     const bool settled = LargestRelativeChange(problem.noise(), next) < kNoiseRoundTolerance;
     problem.SetNoise(next);
@@ -1002,7 +1033,8 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   outcome.cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
 
   result.X = estimate.X;
-  result.Z = estimate.Z;
+  result.Z = estimate.Z.front();
+  result.Zs = estimate.Z;
   result.scales = estimate.scales;
   result.noise = Sigmas(problem.noise(), problem.data(), estimate.scales);
   result.iterations = outcome.iterations;

@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <stdexcept>
 
 #include "handeye/core/kronecker_accumulator.h"
@@ -85,20 +86,50 @@ bool SolveTriplet(const std::vector<Station>& stations, Setup setup, const Solve
 }
 
 // Residual of every station against a hypothesis: Z^-1 H X C, rotation angle and translation
-// norm (NaN where the hypothesis has no scale for the station).
+// norm (NaN where the hypothesis has no scale for the station). With unknown scale each
+// segment has its own reference frame: for a segment other than the hypothesis's, its
+// rotation is found from X and that segment's stations (the chordal mean of H X C, taken
+// again over the half that agree best with it), and only rotations are judged there.
 void StationResiduals(const std::vector<Station>& stations, Setup setup, bool known_scale,
                       const Hypothesis& h, std::vector<double>* rot, std::vector<double>* trans) {
   rot->resize(stations.size());
   trans->resize(stations.size());
   const Eigen::Isometry3d Z_inv = h.Z.inverse();
+  std::map<int, std::vector<size_t>> others;  // segment -> stations
   for (size_t i = 0; i < stations.size(); ++i) {
     const Station& s = stations[i];
-    const bool scaled = known_scale || (h.has_scale && s.segment == h.segment);
+    if (!known_scale && s.segment != h.segment) {
+      others[s.segment].push_back(i);
+      continue;
+    }
+    const bool scaled = known_scale || h.has_scale;
     Eigen::Isometry3d C = s.T_cam_ref;
     C.translation() *= known_scale ? 1.0 : h.scale;
     const Eigen::Isometry3d E = Z_inv * HandPose(setup, s.T_base_ee) * h.X * C;
     (*rot)[i] = RotationAngle(E.linear());
     (*trans)[i] = scaled ? E.translation().norm() : std::numeric_limits<double>::quiet_NaN();
+  }
+  for (const auto& [segment, members] : others) {
+    std::vector<Eigen::Matrix3d> R(members.size());
+    Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+    for (size_t k = 0; k < members.size(); ++k) {
+      const Station& s = stations[members[k]];
+      R[k] = HandPose(setup, s.T_base_ee).linear() * h.X.linear() * s.T_cam_ref.linear();
+      sum += R[k];
+    }
+    Eigen::Matrix3d R_Z = ProjectToSO3(sum);
+    std::vector<double> angles(members.size());
+    for (size_t k = 0; k < members.size(); ++k) angles[k] = RotationAngle(R_Z.transpose() * R[k]);
+    const double median = Median(angles);
+    sum.setZero();
+    for (size_t k = 0; k < members.size(); ++k) {
+      if (angles[k] <= median) sum += R[k];
+    }
+    R_Z = ProjectToSO3(sum);
+    for (size_t k = 0; k < members.size(); ++k) {
+      (*rot)[members[k]] = RotationAngle(R_Z.transpose() * R[k]);
+      (*trans)[members[k]] = std::numeric_limits<double>::quiet_NaN();
+    }
   }
 }
 

@@ -379,6 +379,44 @@ TEST_CASE("AgreesWithCalibration passes a station of the same world and fails a 
   CHECK_FALSE(AgreesWithCalibration(d.stations[15], d.setup, cal, unknown_scale));
 }
 
+// Unknown scale, two reconstruction segments, each in its own world frame with its own unit
+// (a tracking loss restarted the reconstruction): the consensus, the refinement and the
+// station test each hold one reference frame per segment, so every station is used, and a
+// station of the second segment that is wrong is still found.
+TEST_CASE("two segments with their own world frames and scales calibrate together",
+          "[calibration]") {
+  const SyntheticDataset d = Protocol(21, 24);
+  std::vector<Station> stations = d.stations;
+  Eigen::Isometry3d W = Eigen::Isometry3d::Identity();  // T_ref_world of the second segment
+  W.linear() = ExpSO3(Eigen::Vector3d(0.4, -0.9, 0.3));
+  W.translation() = Eigen::Vector3d(0.3, -0.2, 0.5);
+  const double units[2] = {0.05, 0.08};  // metres per camera unit
+  for (size_t i = 0; i < stations.size(); ++i) {
+    Station& s = stations[i];
+    s.segment = i < 12 ? 0 : 1;
+    if (s.segment == 1) s.T_cam_ref = s.T_cam_ref * W;
+    s.T_cam_ref.translation() /= units[s.segment];
+  }
+  CalibrationOptions options;
+  options.solver.known_scale = false;
+  const Calibration cal = CalibrateStations(stations, d.setup, options);
+  INFO(cal.solution.message);
+  CHECK(cal.refined);
+  CHECK(cal.used.size() == stations.size());
+  CHECK(cal.solution.status == HandEyeSolution::Status::kFull);
+  REQUIRE(cal.solution.scales.size() == 2);
+  CHECK(cal.solution.scales[0] == Approx(units[0]).epsilon(0.05));
+  CHECK(cal.solution.scales[1] == Approx(units[1]).epsilon(0.05));
+  // The linear solution's error at this noise; the refinement's is smaller.
+  CHECK(RotationError(cal.solution.X, d.X) < 0.5 * kDeg);
+  CHECK(TranslationError(cal.solution.X, d.X) < 0.02);
+  // A station of the second segment whose camera turned 20 degrees is rejected alone.
+  std::vector<Station> bad = stations;
+  bad[18].T_cam_ref.linear() = bad[18].T_cam_ref.linear() * ExpSO3(Eigen::Vector3d(0.0, 20.0 * kDeg, 0.0));
+  const Calibration rejected = CalibrateStations(bad, d.setup, options);
+  CHECK(RejectedIndices(rejected) == std::vector<int>{18});
+}
+
 // Protocol stations whose camera poses carry anisotropic, rotation-translation-correlated
 // noise, each station its own: T_cam_ref perturbed by n = pixel_sigma L z (z standard normal)
 // and Station::camera_covariance = L L^T, as a detector's pose fit would report it. The

@@ -237,6 +237,48 @@ TEST_CASE("Exact data: refinement recovers the truth from a perturbed seed", "[r
   CHECK(r.translation_m_rms < kExactTol);
 }
 
+// Each reconstruction segment has its own world frame: segment k's camera poses are relative
+// to W_k, so its reference pose is Z W_k. The refinement fits one Z per segment.
+TEST_CASE("Exact data, segments with their own world frames: X, every Z and every scale",
+          "[refinement]") {
+  const int seed = GENERATE(range(0, 5));
+  const Setup setup = GENERATE(Setup::kEyeInHand, Setup::kEyeToHand);
+  FamilyOptions fo;
+  fo.setup = setup;
+  fo.camera_unit_m = 0.05;
+  const SyntheticDataset data = MakeFamilyDataset(fo, static_cast<uint64_t>(seed));
+  ScaledData scaled = SplitIntoSegments(data, fo.camera_unit_m);
+  uint64_t state = static_cast<uint64_t>(seed) + 177;
+  std::vector<Eigen::Isometry3d> worlds;  // T_ref_world of segment k (ids 0, 10, 20)
+  for (int k = 0; k < 3; ++k) {
+    Eigen::Isometry3d W = Perturb(Eigen::Isometry3d::Identity(), 40.0 * kDeg, 0.5, &state);
+    W.translation() /= fo.camera_unit_m;  // in the segment's camera unit ...
+    worlds.push_back(W);
+  }
+  const double factors[3] = {1.0, 1.7, 0.6};
+  for (Station& s : scaled.stations) {
+    const int k = s.segment / 10;
+    Eigen::Isometry3d W = worlds[static_cast<size_t>(k)];
+    W.translation() /= factors[k];  // ... of that segment
+    s.T_cam_ref = s.T_cam_ref * W;
+  }
+  std::vector<double> scales0;
+  for (size_t k = 0; k < scaled.scales.size(); ++k) scales0.push_back(scaled.scales[k] * (k % 2 == 0 ? 1.1 : 0.9));
+  const Eigen::Isometry3d X0 = Perturb(data.X, 5.0 * kDeg, 0.05, &state);
+  const RefinementResult r = RefineHandEye(scaled.stations, setup, X0, scales0, RefinementOptions{});
+  INFO("seed " << seed << ": " << r.message);
+  CHECK(r.status == RefinementResult::Status::kConverged);
+  CHECK_THAT(r.X, IsometryNear(data.X, kExactTol, kExactTol));
+  REQUIRE(r.Zs.size() == 3);
+  for (int k = 0; k < 3; ++k) {
+    Eigen::Isometry3d W = worlds[static_cast<size_t>(k)];
+    W.translation() *= fo.camera_unit_m;  // metres
+    CHECK_THAT(r.Zs[static_cast<size_t>(k)], IsometryNear(data.Z * W, kExactTol, kExactTol));
+    CHECK(r.scales[static_cast<size_t>(k)] == Approx(scaled.scales[static_cast<size_t>(k)]).epsilon(kExactTol));
+  }
+  CHECK(r.scale_stddevs.size() == 3);
+}
+
 // The OpenCV regression protocol at 1x noise, 10 stations. Measured medians over these 100
 // seeds (eye-in-hand; eye-to-hand alike): Park's seed 0.169 deg / 11.4 mm, refined
 // 0.093 deg / 8.9 mm. The bounds leave ~30 % margin over the refined figures.

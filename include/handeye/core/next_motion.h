@@ -62,6 +62,8 @@ double WorstStdRatio(const Matrix6d& covariance, const StatusBounds& bounds,
 /// without the variance factor (about 1 with estimated noise) and the robust weights.
 /// Z is the chordal mean of H_k X C_k over the stations. Camera translations are taken as
 /// metric (known scale; in unknown-scale mode scale them first); scales are not unknowns.
+/// Only the used stations of the segment of used.back() count: each segment has its own
+/// reference frame (in metric mode every station is in segment 0).
 ///
 /// Relation to the pairs of A X = X B: eliminating z between stations i and j leaves the
 /// residual of X^-1 A X B^-1, B = C_i C_j^-1 the camera motion (both setups, motion.h). With

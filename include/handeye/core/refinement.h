@@ -66,9 +66,11 @@ struct RefinementOptions {
 /// Maximum-likelihood refinement of the hand-eye transform over stations.
 ///
 /// Unknowns: X (T_ee_cam or T_base_cam), Z (T_base_ref or T_ee_ref) on SE(3) x SE(3), and in
-/// unknown-scale mode one scale per segment (metres per camera unit). Model, per station i
-/// with hand pose H_i = HandPose(setup, T_base_ee(i)) and camera pose C_i = T_cam_ref(i):
-/// C_i = X^-1 H_i^-1 Z, with C_i's translation multiplied by the segment's scale. The
+/// unknown-scale mode one scale per segment (metres per camera unit) and one Z per segment
+/// (each reconstruction segment has its own world frame). Model, per station i with hand pose
+/// H_i = HandPose(setup, T_base_ee(i)) and camera pose C_i = T_cam_ref(i): C_i = X^-1 H_i^-1 Z,
+/// with Z and the scale those of the station's segment and C_i's translation multiplied by
+/// the scale. The
 /// residual of station i is the camera-pose error on SO(3) x R^3,
 /// r_i = [Log(R_C^T R_meas); scale t_meas - t_C], whitened by its covariance S_i = camera
 /// noise plus the robot noise propagated through the chain (the linearised marginal of the
@@ -83,13 +85,15 @@ struct RefinementResult {
   Status status = Status::kFailed;
   std::string message;
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();
-  Eigen::Isometry3d Z = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d Z = Eigen::Isometry3d::Identity();  ///< Zs.front()
+  /// The reference frames: one in metric mode, one per segment (segment-id order) otherwise.
+  std::vector<Eigen::Isometry3d> Zs;
   std::vector<double> scales;  ///< per segment (segment-id order); empty in metric mode
   /// 1-sigma of each scale, from the same inverse normal matrix as covariance.
   std::vector<double> scale_stddevs;
   /// Covariance of X's right perturbation X Exp(d), d = [omega; v] (rad, m): the X block of
-  /// the inverse normal matrix over (X, Z, scales), times the variance factor
-  /// sum(w_i |r_w,i|^2) / (6 n - 12 - n_scales).
+  /// the inverse normal matrix over (X, the Zs, scales), times the variance factor
+  /// sum(w_i |r_w,i|^2) / (6 n - RefinementParameters(n_scales)).
   Matrix6d covariance = Matrix6d::Zero();
   double rotation_deg_rms = 0.0;    ///< camera-pose rotation residual over stations
   double translation_m_rms = 0.0;   ///< camera-pose translation residual over stations, metres
@@ -100,11 +104,15 @@ struct RefinementResult {
   int iterations = 0;
   int outliers = 0;  ///< stations whose robust weight fell below 0.5
   /// sum_i rho(|r_w,i|^2) at the seed and at the solution (rho: the robust loss, identity for
-  /// kNone); about 6 n - 12 - n_scales when the stated noise is right.
+  /// kNone); about 6 n - RefinementParameters(n_scales) when the stated noise is right.
   double initial_cost = 0.0;
   double final_cost = 0.0;
   bool usable() const { return status != Status::kFailed; }
 };
+
+/// The parameters RefineHandEye fits: X and one Z (12) in metric mode (num_scales 0), X and a
+/// Z and a scale per segment (6 + 7 num_scales) otherwise.
+inline int RefinementParameters(int num_scales) { return num_scales == 0 ? 12 : 6 + 7 * num_scales; }
 
 /// Refines X from `stations`, starting at X0 (and scales0 per segment in unknown-scale mode;
 /// pass an empty vector in metric mode). Z starts at the chordal mean of H_i X0 C_i. Needs at
