@@ -50,7 +50,7 @@ void Warn(LogStations* out, const std::string& text) {
 // The targetless stations: points tracked through every image of `stream` (time order);
 // keyframes at the middle image of each run of still images in `judged` and on the moving arm
 // between them; the keyframes reconstructed up to scale; one station per posed keyframe of
-// the largest segment.
+// the segments used (pipeline::KeyframeReconstruction), each segment its own scale and frame.
 void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
                         const std::vector<StampedImageEvent>& stream,
                         const std::vector<StampedImageEvent>& judged,
@@ -151,8 +151,9 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
   out->segments = r.segments;
   out->segment_reasons = r.segment_reasons;
   const std::vector<int> posed = rec.PosedPerSegment();
+  const std::vector<int> used = rec.UsedSegments();
   for (int seg = 0; seg < r.segments; ++seg) {
-    if (seg != rec.UsedSegment()) out->target_not_found += posed[static_cast<size_t>(seg)];
+    if (!std::binary_search(used.begin(), used.end(), seg)) out->target_not_found += posed[static_cast<size_t>(seg)];
   }
   for (const std::string& note : rec.Notes()) Warn(out, log_path + ": " + note);
   for (size_t k = 0; k < keyframes.size(); ++k) {

@@ -134,7 +134,7 @@ std::string StatusLine(const io::StatusMessage& s, int64_t origin_utime) {
   if (s.keyframes > 0 || s.segments > 0) {
     line += "; targetless: " + std::to_string(s.keyframes) + " keyframes, " + std::to_string(s.tracks) +
             " tracks, " + std::to_string(s.segments) + " segment(s)";
-    if (s.used_segment >= 0) line += ", segment " + std::to_string(s.used_segment) + " used";
+    line += ", " + std::to_string(s.segments_used) + " used";
     if (!s.segment_reasons.empty() && s.segments > 1) line += " (the last began: " + s.segment_reasons.back() + ")";
   }
   if (s.paused) line += ", paused";

@@ -422,7 +422,7 @@ io::StatusMessage Daemon::CurrentStatus() const {
     s.keyframes = t.keyframes;
     s.tracks = taker_.LastTrackCount();
     s.segments = reconstructed_.segments;
-    s.used_segment = reconstructed_.used_segment;
+    s.segments_used = reconstructed_.segments_used;
     s.segment_reasons = reconstructed_.segment_reasons;
     std::vector<std::string> notes = reconstructed_.notes;
     if (const int64_t dropped = reconstruction_->dropped(); dropped > 0) {

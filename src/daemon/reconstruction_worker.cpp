@@ -80,7 +80,7 @@ void ReconstructionWorker::Reconstruct(const pipeline::Keyframe& keyframe) {
   s.stations = rec_.Stations();
   s.keyframes = rec_.reconstruction().keyframes.size();
   s.segments = rec_.reconstruction().segments;
-  s.used_segment = rec_.UsedSegment();
+  s.segments_used = static_cast<int>(rec_.UsedSegments().size());
   s.segment_reasons = rec_.reconstruction().segment_reasons;
   s.notes = rec_.Notes();
   std::lock_guard<std::mutex> lock(mutex_);

@@ -21,7 +21,7 @@ struct ReconstructionSnapshot {
   std::vector<core::Station> stations;
   int64_t keyframes = 0;  ///< keyframes reconstructed so far
   int segments = 0;
-  int used_segment = -1;
+  int segments_used = 0;
   std::vector<std::string> segment_reasons;
   std::vector<std::string> notes;  ///< the segments left out, one line each
 };

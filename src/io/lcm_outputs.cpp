@@ -238,7 +238,7 @@ std::vector<uint8_t> EncodeStatus(const StatusMessage& m) {
   s.keyframes = m.keyframes;
   s.tracks = m.tracks;
   s.segments = m.segments;
-  s.used_segment = m.used_segment;
+  s.segments_used = m.segments_used;
   const size_t reasons = std::min(m.segment_reasons.size(), kMaxStatusSegmentReasons);
   s.segment_reason.assign(m.segment_reasons.end() - static_cast<long>(reasons), m.segment_reasons.end());
   for (std::string& r : s.segment_reason) r = r.substr(0, kMaxStatusNote);
@@ -291,7 +291,7 @@ DecodeResult<StatusMessage> DecodeStatus(const uint8_t* data, size_t size) {
   m.keyframes = s.keyframes;
   m.tracks = s.tracks;
   m.segments = s.segments;
-  m.used_segment = s.used_segment;
+  m.segments_used = s.segments_used;
   m.segment_reasons = s.segment_reason;
   return Ok(m);
 }

@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "handeye/core/kronecker_accumulator.h"
+
 namespace handeye::pipeline {
 
 KeyframeReconstruction::KeyframeReconstruction(const vision::CameraModel& camera,
@@ -31,24 +33,30 @@ std::vector<int> KeyframeReconstruction::PosedPerSegment() const {
   return posed;
 }
 
-int KeyframeReconstruction::UsedSegment() const {
+std::vector<int> KeyframeReconstruction::UsedSegments() const {
   const std::vector<int> posed = PosedPerSegment();
-  if (posed.empty()) return -1;
-  return static_cast<int>(std::max_element(posed.begin(), posed.end()) - posed.begin());
+  std::vector<int> used;
+  for (int seg = static_cast<int>(posed.size()) - 1; seg >= 0; --seg) {
+    if (posed[static_cast<size_t>(seg)] < kMinSegmentStations) continue;
+    if (static_cast<int>(used.size()) == core::kMaxSegments) break;
+    used.push_back(seg);
+  }
+  std::reverse(used.begin(), used.end());
+  return used;
 }
 
 std::vector<core::Station> KeyframeReconstruction::Stations() const {
   const vision::Reconstruction& r = rec_.result();
-  const int used = UsedSegment();
+  const std::vector<int> used = UsedSegments();
   std::vector<core::Station> out;
   for (size_t k = 0; k < r.keyframes.size(); ++k) {
     const vision::KeyframePose& kp = r.keyframes[k];
-    if (!kp.posed || kp.segment != used) continue;
+    if (!kp.posed || !std::binary_search(used.begin(), used.end(), kp.segment)) continue;
     core::Station s;
     s.utime = utimes_[k];
     s.T_base_ee = hand_[k];
     s.T_cam_ref = kp.T_cam_world;
-    s.segment = 0;
+    s.segment = kp.segment;
     out.push_back(s);
   }
   if (static_cast<int>(out.size()) > max_stations_) {
@@ -59,13 +67,15 @@ std::vector<core::Station> KeyframeReconstruction::Stations() const {
 
 std::vector<std::string> KeyframeReconstruction::Notes() const {
   const std::vector<int> posed = PosedPerSegment();
-  const int used = UsedSegment();
+  const std::vector<int> used = UsedSegments();
   std::vector<std::string> notes;
   for (int seg = 0; seg < static_cast<int>(posed.size()); ++seg) {
-    if (seg == used) continue;
-    notes.push_back("segment " + std::to_string(seg) + " (" + std::to_string(posed[static_cast<size_t>(seg)]) +
-                    " keyframes) not used: the refinement has one reference frame, and segment " +
-                    std::to_string(used) + " has the most keyframes");
+    if (std::binary_search(used.begin(), used.end(), seg)) continue;
+    const int n = posed[static_cast<size_t>(seg)];
+    notes.push_back("segment " + std::to_string(seg) + " (" + std::to_string(n) + " keyframes) not used: " +
+                    (n < kMinSegmentStations
+                         ? "fewer than " + std::to_string(kMinSegmentStations) + " cannot fit its scale and frame"
+                         : "only the newest " + std::to_string(core::kMaxSegments) + " segments are solved"));
   }
   return notes;
 }

@@ -511,8 +511,8 @@ TEST_CASE("calibrate --log targetless from five stations with the points tracked
 // (a lamp switched off, a lens cap), and before them a few frames whose JPEG is cut short (a
 // driver's glitch: each named and skipped). The keyframes there see nothing, the reconstruction
 // cannot go on, and a second segment with its own scale and world frame starts after the
-// dark. The refinement has one reference frame, so the larger segment alone is calibrated
-// (the other is named as left out) and still meets the bounds.
+// dark. Both segments are calibrated together, each with its scale and reference frame, and
+// the result still meets the bounds.
 TEST_CASE("calibrate --log targetless survives a run of dark frames with a second segment",
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_targetless_dark");
@@ -557,11 +557,10 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
   REQUIRE(r.exit_code == 3);
   CHECK_THAT(r.output, Contains("targetless: 2 segment(s) of unknown scale"));
   CHECK_THAT(r.output, Contains("could not be posed: 0 structure points seen"));
-  // The refinement holds one reference frame: the smaller segment is said to be left out.
-  CHECK_THAT(r.output, Contains("not used: the refinement has one reference frame"));
+  CHECK_THAT(r.output, !Contains("not used"));
   CHECK_THAT(r.output, Contains("corrupt JPEG"));
   const TruthError e = ErrorToTruth(dir, "cal.json");
-  CHECK(e.cal.scales.size() == 1);
+  CHECK(e.cal.scales.size() == 2);
   CHECK(e.rotation_deg < 0.3);
   CHECK(e.translation_m < 0.003);
 }

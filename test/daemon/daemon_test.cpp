@@ -1037,7 +1037,7 @@ TEST_CASE("targetless: a replayed log without a target converges to the truth wi
   CHECK(r.status.keyframes >= static_cast<int64_t>(r.stations.size()));
   CHECK(r.status.tracks >= 150);
   CHECK(r.status.segments == 1);
-  CHECK(r.status.used_segment == 0);
+  CHECK(r.status.segments_used == 1);
   CHECK(r.status.segment_reasons == std::vector<std::string>{"first keyframes"});
   CHECK(r.status.frames_tracked >= r.taker.frames - r.taker.frames_no_pose);
   CHECK(r.status.tracking_lost == 0);
@@ -1063,7 +1063,7 @@ TEST_CASE("targetless with the reconstruction on its own thread ends where the i
 }
 
 TEST_CASE("targetless: two seconds of dark frames start a second segment, named with its reason in "
-          "status_t, and the estimate still holds",
+          "status_t, and both segments calibrate together",
           "[daemon][targetless]") {
   const test::SynthLog& synth = test::ScenarioLog("ur5e_targetless");
   TempDir dir("handeyed_targetless_dark");
@@ -1090,7 +1090,8 @@ TEST_CASE("targetless: two seconds of dark frames start a second segment, named 
   CHECK(r.status.segment_reasons[0] == "first keyframes");
   CHECK_THAT(r.status.segment_reasons[1], Catch::Contains("could not be posed"));
   CHECK(r.taker.tracking_lost > 50);
-  CHECK_THAT(r.status.note, Catch::Contains("not used: the refinement has one reference frame"));
+  CHECK(r.status.segments_used == 2);  // each with its own scale and reference frame
+  CHECK(r.latest.calibration.solution.scales.size() == 2);
   // The status_t on the wire carries them too.
   CHECK(r.published.statuses.back().segment_reasons == r.status.segment_reasons);
   CHECK_THAT(r.published.estimates.back().X,

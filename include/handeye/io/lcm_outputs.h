@@ -102,7 +102,7 @@ struct StatusMessage {
   int64_t keyframes = 0;
   int32_t tracks = 0;
   int32_t segments = 0;
-  int32_t used_segment = -1;
+  int32_t segments_used = 0;
   /// Why each of the newest segments began; EncodeStatus sends the last kMaxStatusSegmentReasons.
   std::vector<std::string> segment_reasons;
 };

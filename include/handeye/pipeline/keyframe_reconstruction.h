@@ -16,9 +16,10 @@ namespace handeye::pipeline {
 /// The targetless mode's stations: keyframes (StationTaker's, or the offline selection's)
 /// reconstructed up to scale one at a time (vision::IncrementalReconstruction), each posed
 /// keyframe with its flange pose a station whose camera pose is T_cam_world in its segment's
-/// unit. The refinement holds one reference frame (core::RefineHandEye's Z), and each segment
-/// has its own world, so the stations are those of one segment: the one with the most posed
-/// keyframes (the earliest of equals); the others are counted and named in the notes. No
+/// world and unit (station.segment: the reconstruction's segment, each with its own unknown
+/// scale and reference frame in the solvers). A segment is used once it has
+/// kMinSegmentStations posed keyframes (fewer cannot fit its scale and frame), and at most the
+/// newest core::kMaxSegments of those; the others are counted and named in the notes. No
 /// threads, no clocks.
 class KeyframeReconstruction {
  public:
@@ -31,15 +32,18 @@ class KeyframeReconstruction {
   /// Bundle-adjusts the open segment whole (the end of a log).
   void Finish();
 
-  /// The stations of the segment used (see the class comment), oldest first, at most
-  /// max_stations newest; station.segment 0 (one unknown scale).
+  /// Posed keyframes a segment needs to be used.
+  static constexpr int kMinSegmentStations = 3;
+
+  /// The stations of the segments used (see the class comment), oldest first, at most
+  /// max_stations newest.
   std::vector<core::Station> Stations() const;
-  /// The segment the stations come from; -1 before any.
-  int UsedSegment() const;
+  /// The segments the stations come from, ascending.
+  std::vector<int> UsedSegments() const;
   /// Posed keyframes of each segment, in segment order.
   std::vector<int> PosedPerSegment() const;
   const vision::Reconstruction& reconstruction() const { return rec_.result(); }
-  /// One line per segment not used ("segment 1 (5 keyframes) not used: ...").
+  /// One line per segment not used ("segment 1 (2 keyframes) not used: ...").
   std::vector<std::string> Notes() const;
   int64_t keyframe_utime(int k) const { return utimes_[static_cast<size_t>(k)]; }
 
