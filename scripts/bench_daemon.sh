@@ -17,13 +17,16 @@
 #   HOURS               robot time for (1) (default 1)
 #   INLINE_HOURS        robot time for (1) with the refinement inline (default 0.3: the
 #                       200-station cap is reached)
-#   TRACK_HOURS         robot time for (1) with tracking (default 0.05)
+#   TRACK_HOURS         robot time for (1) with tracking (default 0.05; 0 skips it)
+#   SCENARIO            the scenario synthesised and played (default
+#                       config/scenarios/ur5e_chessboard.yaml; ur5e_targetless.yaml measures the
+#                       targetless mode, whose per-frame row is the tracking)
 #   HANDEYE_BUILD_DIR   build directory (default: <repo>/build)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build="${HANDEYE_BUILD_DIR:-$root/build}"
 "$root/scripts/build.sh" -DHANDEYE_BUILD_BENCHMARKS=ON >&2
-scenario="$root/config/scenarios/ur5e_chessboard.yaml"
+scenario="${SCENARIO:-$root/config/scenarios/ur5e_chessboard.yaml}"
 work=$(mktemp -d "${TMPDIR:-/tmp}/handeyed-bench.XXXXXX")
 trap 'rm -rf "$work"' EXIT
 synth=$("$build/src/app/handeye" synth "$scenario" --out "$work")
@@ -39,10 +42,12 @@ echo "## (1) handeyed-bench --refinement inline, ${INLINE_HOURS:-0.3} h of robot
 "$build/src/daemon/handeyed-bench" --config "$scenario" --log "$work/synth.lcm" \
   --hours "${INLINE_HOURS:-0.3}" --state-dir "$work/bench-inline-state" --refinement inline
 
-echo
-echo "## (1) handeyed-bench --track-target, ${TRACK_HOURS:-0.05} h of robot time"
-"$build/src/daemon/handeyed-bench" --config "$scenario" --log "$work/synth.lcm" \
-  --hours "${TRACK_HOURS:-0.05}" --state-dir "$work/bench-track-state" --track-target
+if [ "${TRACK_HOURS:-0.05}" != 0 ]; then
+  echo
+  echo "## (1) handeyed-bench --track-target, ${TRACK_HOURS:-0.05} h of robot time"
+  "$build/src/daemon/handeyed-bench" --config "$scenario" --log "$work/synth.lcm" \
+    --hours "${TRACK_HOURS:-0.05}" --state-dir "$work/bench-track-state" --track-target
+fi
 
 echo
 echo "## (2) handeyed --replay, whole process"

@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <memory>
 #include <sstream>
@@ -124,11 +125,17 @@ class LoopBus final : public io::Bus {
     if (lap_ > 0) ShiftStamp(&buffer_, ReadStamp(buffer_) + shift);
     now_ = e.utime + shift;
     const int64_t estimates_before = estimates_;
+    const int64_t judged_before = frames_judged ? frames_judged() : 0;
     const Clock::time_point start = Clock::now();
     for (const auto& [regex, handler] : subscriptions_) {
       if (regex == e.channel) Dispatch(handler, io::BusMessage{e.channel, buffer_.data(), buffer_.size(), now_});
     }
     const double us = std::chrono::duration<double, std::micro>(Clock::now() - start).count();
+    if (frames_judged) {
+      // The frames the message let the taker judge (and so track): its time shared among them.
+      const int64_t judged = frames_judged() - judged_before;
+      for (int64_t k = 0; k < judged; ++k) frame_us.Add(us / static_cast<double>(judged));
+    }
     if (estimates_ > estimates_before) {
       station_us.Add(us);
     } else if (e.channel.find("JOINT") != std::string::npos) {
@@ -145,6 +152,9 @@ class LoopBus final : public io::Bus {
   int64_t NowUtime() const override { return now_; }
 
   Histogram joint_us, image_us, station_us;
+  // Targetless: how many frames the taker has judged so far, and the time per judged frame.
+  std::function<int64_t()> frames_judged;
+  Histogram frame_us;
   int64_t estimates() const { return estimates_; }
 
  private:
@@ -250,6 +260,12 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   Log log(&log_text, Log::Level::kWarning);
   LoopBus bus(events, laps, lap_us);
   Daemon daemon(config, &bus, state_dir, &log, mode);
+  if (daemon.targetless()) {
+    bus.frames_judged = [&daemon] {
+      const pipeline::StationTakerCounters& c = daemon.taker().counters();
+      return c.frames_tracked + c.tracking_lost + c.frames_undecodable;
+    };
+  }
   const double rss_start = ResidentMb();
   daemon.Start();
   const Clock::time_point start = Clock::now();
@@ -290,6 +306,16 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   Histogram frames = bus.image_us;
   frames.Merge(bus.station_us);
   Row("every image", frames);
+  if (daemon.targetless()) {
+    const pipeline::StationTakerCounters& t = daemon.taker().counters();
+    Row("targetless: a frame decoded, its points tracked, its keyframe handed on (inside the message that judged it)",
+        bus.frame_us);
+    std::printf("targetless: %lld keyframes (%lld with the arm still), %lld frames tracked, %lld lost, "
+                "%lld tracks detected\n",
+                static_cast<long long>(t.keyframes), static_cast<long long>(t.stations),
+                static_cast<long long>(t.frames_tracked), static_cast<long long>(t.tracking_lost),
+                static_cast<long long>(t.tracks_detected));
+  }
   std::printf("\nresident memory: %.1f MB before start (the log in memory included)", rss_start);
   if (!rss.empty()) {
     std::printf(", %.1f MB after 1 min, %.1f MB at the end (%.0f min): growth %.2f MB after the first minute\n",

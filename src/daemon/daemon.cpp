@@ -103,6 +103,8 @@ Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, 
     }
     vision::ReconstructionOptions options;
     options.window_keyframes = config.daemon.reconstruction_window;
+    // The estimator keeps max_stations; the reconstruction no more than that and its window.
+    options.max_keyframes = config.daemon.max_stations + config.daemon.reconstruction_window;
     reconstruction_ = std::make_unique<ReconstructionWorker>(
         config.camera.model, options, config.daemon.max_stations,
         mode == RefinementMode::kWorker ? ReconstructionWorker::Threading::kThreaded

@@ -20,6 +20,10 @@ void KeyframeReconstruction::Add(const Keyframe& keyframe) {
   utimes_.push_back(keyframe.utime);
   hand_.push_back(keyframe.T_base_ee);
   rec_.Add(keyframe.tracks);
+  while (utimes_.size() > rec_.result().keyframes.size()) {  // the forgotten ones
+    utimes_.pop_front();
+    hand_.pop_front();
+  }
 }
 
 void KeyframeReconstruction::Finish() { rec_.Finish(); }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <limits>
 #include <map>
 #include <optional>
@@ -122,8 +123,42 @@ struct IncrementalReconstruction::Impl {
   Impl(const CameraModel& camera, const ReconstructionOptions& options)
       : camera_(camera), options_(options), f_(0.5 * (camera.fx + camera.fy)) {}
 
+  // A keyframe's observations and result entry, by keyframe index (first_ and later).
+  Observations& ObsOf(int kf) { return obs_[static_cast<size_t>(kf - first_)]; }
+  const Observations& ObsOf(int kf) const { return obs_[static_cast<size_t>(kf - first_)]; }
+  KeyframePose& Entry(int kf) { return out_.keyframes[static_cast<size_t>(kf - first_)]; }
+
   int Add(const std::vector<Track>& tracks) {
-    const int n = static_cast<int>(obs_.size());
+    const int n = AddTracks(tracks);
+    Forget();
+    return n;
+  }
+
+  // Keeps at most max_keyframes (0: all): the oldest keyframe's observations, result entry
+  // and pose go, with the structure points that no later keyframe sees (a track is seen by
+  // one run of keyframes).
+  void Forget() {
+    if (options_.max_keyframes == 0) return;
+    while (static_cast<int>(obs_.size()) > options_.max_keyframes) {
+      const int k = first_;
+      pending_.erase(std::remove(pending_.begin(), pending_.end(), k), pending_.end());
+      if (tried_from_ == k) tried_from_ = -1;
+      if (open_ && !seg_.keyframes.empty() && seg_.keyframes.front() == k) {
+        seg_.keyframes.erase(seg_.keyframes.begin());
+        const Observations& next = ObsOf(k + 1);
+        for (const auto& entry : ObsOf(k)) {
+          if (!next.count(entry.first)) seg_.points.erase(entry.first);
+        }
+      }
+      poses_.erase(k);
+      obs_.pop_front();
+      out_.keyframes.erase(out_.keyframes.begin());
+      out_.first_keyframe = ++first_;
+    }
+  }
+
+  int AddTracks(const std::vector<Track>& tracks) {
+    const int n = first_ + static_cast<int>(obs_.size());
     Observations& o = obs_.emplace_back();
     for (const Track& t : tracks) o[t.id] = Unproject(camera_, t.pixel).head<2>();
     out_.keyframes.emplace_back();
@@ -136,7 +171,7 @@ struct IncrementalReconstruction::Impl {
         return n;
       }
       reason_ = "keyframe " + std::to_string(n) + " could not be posed: " + why;
-      out_.keyframes[static_cast<size_t>(n)].message = reason_;
+      Entry(n).message = reason_;
       Close();
     }
     pending_.push_back(n);
@@ -150,7 +185,7 @@ struct IncrementalReconstruction::Impl {
       Publish(0);
     }
     for (const int k : pending_) {
-      std::string& message = out_.keyframes[static_cast<size_t>(k)].message;
+      std::string& message = Entry(k).message;
       if (message.empty()) message = "no segment starts here: no later keyframe to pair it with";
     }
   }
@@ -172,7 +207,7 @@ struct IncrementalReconstruction::Impl {
           Open(std::move(seg), b);
           return;
         }
-        out_.keyframes[static_cast<size_t>(a)].message = "no segment starts here: " + why_not_;
+        Entry(a).message = "no segment starts here: " + why_not_;
       }
       if (newest < a + kMaxInitialSpan) return;  // later keyframes may still pair with a
       // The first keyframe that could not start one, unless the last segment's end is why.
@@ -193,7 +228,7 @@ struct IncrementalReconstruction::Impl {
     for (const int j : pending_) {
       if (j == seg_.keyframes[0] || j >= b) continue;
       if (!AddKeyframe(j, &seg_, &why)) {
-        out_.keyframes[static_cast<size_t>(j)].message = "not posed inside the first pair: " + why;
+        Entry(j).message = "not posed inside the first pair: " + why;
       }
     }
     std::sort(seg_.keyframes.begin(), seg_.keyframes.end());
@@ -219,7 +254,7 @@ struct IncrementalReconstruction::Impl {
     const size_t from = scored > 0 && count > static_cast<size_t>(scored) ? count - static_cast<size_t>(scored) : 0;
     for (size_t c = 0; c < count; ++c) {
       const int kf = seg_.keyframes[c];
-      KeyframePose& p = out_.keyframes[static_cast<size_t>(kf)];
+      KeyframePose& p = Entry(kf);
       p.posed = true;
       p.segment = seg_.id;
       p.message.clear();
@@ -234,9 +269,9 @@ struct IncrementalReconstruction::Impl {
   bool Initialise(int a, int b, Segment* seg, std::string* why) {
     std::vector<cv::Point2d> pa, pb;
     std::vector<int64_t> ids;
-    for (const auto& [id, x] : obs_[static_cast<size_t>(a)]) {
-      const auto it = obs_[static_cast<size_t>(b)].find(id);
-      if (it == obs_[static_cast<size_t>(b)].end()) continue;
+    for (const auto& [id, x] : ObsOf(a)) {
+      const auto it = ObsOf(b).find(id);
+      if (it == ObsOf(b).end()) continue;
       pa.emplace_back(x.x(), x.y());
       pb.emplace_back(it->second.x(), it->second.y());
       ids.push_back(id);
@@ -303,8 +338,8 @@ struct IncrementalReconstruction::Impl {
     for (int kf : kfs) {
       const Eigen::Isometry3d& T = poses_.at(kf);
       if (!(Depth(T, p) > 0.0)) return false;
-      const auto it = obs_[static_cast<size_t>(kf)].find(id);
-      if (it == obs_[static_cast<size_t>(kf)].end()) continue;
+      const auto it = ObsOf(kf).find(id);
+      if (it == ObsOf(kf).end()) continue;
       if ((ProjectNormalised(T, p) - it->second).norm() > InlierNormalised()) return false;
     }
     return true;
@@ -315,7 +350,7 @@ struct IncrementalReconstruction::Impl {
   bool AddKeyframe(int j, Segment* seg, std::string* why) {
     std::vector<cv::Point3d> object;
     std::vector<cv::Point2d> image;
-    for (const auto& [id, x] : obs_[static_cast<size_t>(j)]) {
+    for (const auto& [id, x] : ObsOf(j)) {
       const auto it = seg->points.find(id);
       if (it == seg->points.end()) continue;
       object.emplace_back(it->second.x(), it->second.y(), it->second.z());
@@ -346,12 +381,12 @@ struct IncrementalReconstruction::Impl {
     poses_[j] = detail::ToIsometry(rvec, tvec);
     seg->keyframes.push_back(j);
     // New points: against the earliest keyframe of the segment that saw them.
-    for (const auto& [id, x] : obs_[static_cast<size_t>(j)]) {
+    for (const auto& [id, x] : ObsOf(j)) {
       if (seg->points.count(id)) continue;
       for (int kf : seg->keyframes) {
         if (kf == j) break;
-        const auto it = obs_[static_cast<size_t>(kf)].find(id);
-        if (it == obs_[static_cast<size_t>(kf)].end()) continue;
+        const auto it = ObsOf(kf).find(id);
+        if (it == ObsOf(kf).end()) continue;
         const std::optional<Eigen::Vector3d> p = Triangulate({&poses_[kf], &poses_[j]}, {it->second, x});
         if (p && Good(*p, {kf, j}, id) &&
             Parallax(poses_[kf], poses_[j], *p) >= options_.min_point_parallax_deg * kDeg) {
@@ -389,7 +424,7 @@ struct IncrementalReconstruction::Impl {
       for (const auto& entry : seg->points) candidates.push_back(entry.first);
     } else {
       for (int c = free_from; c < cams; ++c) {
-        for (const auto& entry : obs_[static_cast<size_t>(seg->keyframes[static_cast<size_t>(c)])]) {
+        for (const auto& entry : ObsOf(seg->keyframes[static_cast<size_t>(c)])) {
           if (seg->points.count(entry.first)) candidates.push_back(entry.first);
         }
       }
@@ -406,8 +441,8 @@ struct IncrementalReconstruction::Impl {
       bool seen = false;
       for (int c = cams - 1; c >= 0; --c) {
         const int kf = seg->keyframes[static_cast<size_t>(c)];
-        const auto o = obs_[static_cast<size_t>(kf)].find(id);
-        if (o == obs_[static_cast<size_t>(kf)].end()) {
+        const auto o = ObsOf(kf).find(id);
+        if (o == ObsOf(kf).end()) {
           if (seen && free_from > 1) break;  // before the run of keyframes that saw it
           continue;
         }
@@ -552,7 +587,7 @@ struct IncrementalReconstruction::Impl {
   void Score(int kf, const Segment& seg, KeyframePose* out) const {
     double sum = 0.0;
     int n = 0;
-    for (const auto& [id, x] : obs_[static_cast<size_t>(kf)]) {
+    for (const auto& [id, x] : ObsOf(kf)) {
       const auto it = seg.points.find(id);
       if (it == seg.points.end()) continue;
       const double e = (ProjectNormalised(poses_.at(kf), it->second) - x).norm();
@@ -567,7 +602,8 @@ struct IncrementalReconstruction::Impl {
   CameraModel camera_;
   ReconstructionOptions options_;
   double f_;
-  std::vector<Observations> obs_;  // per keyframe
+  std::deque<Observations> obs_;  // per kept keyframe, from first_
+  int first_ = 0;                 // index of the oldest kept keyframe
   std::map<int, Eigen::Isometry3d> poses_;
   Reconstruction out_;
   Segment seg_;                 // the open segment, when open_
@@ -588,6 +624,9 @@ void ReconstructionOptions::Validate() const {
   if (min_pose_inliers < 6) fail("min_pose_inliers must be at least 6");
   if (refinement_rounds < 0 || refinement_rounds > 1000) fail("refinement_rounds must be within 0..1000");
   if (window_keyframes < 0 || window_keyframes == 1) fail("window_keyframes must be 0 (all) or at least 2");
+  if (max_keyframes != 0 && (max_keyframes < 4 || max_keyframes < window_keyframes + 2)) {
+    fail("max_keyframes must be 0 (all) or at least 4 and window_keyframes + 2");
+  }
 }
 
 IncrementalReconstruction::IncrementalReconstruction(const CameraModel& camera,
@@ -607,7 +646,9 @@ void IncrementalReconstruction::Finish() { impl_->Finish(); }
 
 const Reconstruction& IncrementalReconstruction::result() const { return impl_->out_; }
 
-int IncrementalReconstruction::keyframes() const { return static_cast<int>(impl_->obs_.size()); }
+int IncrementalReconstruction::keyframes() const {
+  return impl_->first_ + static_cast<int>(impl_->obs_.size());
+}
 
 Reconstruction ReconstructKeyframes(const std::vector<std::vector<Track>>& keyframes,
                                     const CameraModel& camera, const ReconstructionOptions& options) {

@@ -188,40 +188,72 @@ World MakeCorridor(int keyframes, uint32_t seed) {
   return w;
 }
 
-TEST_CASE("keyframe by keyframe with a window: every keyframe posed as it arrives, the motions to the noise's order",
+TEST_CASE("keyframe by keyframe: every keyframe posed as it arrives, the motions to the noise's order",
           "[reconstruction]") {
   const CameraModel camera = Camera();
   const World w = MakeCorridor(30, 11);
   const std::vector<std::vector<Track>> kfs = Observe(w, camera, 0.3, 12);
   ReconstructionOptions options;
-  options.window_keyframes = 6;
-  IncrementalReconstruction inc(camera, options);
-  for (size_t k = 0; k < kfs.size(); ++k) {
-    CHECK(inc.Add(kfs[k]) == static_cast<int>(k));
-    // Once a segment has started, each keyframe is posed when it is added.
-    if (k >= 1) {
-      INFO("keyframe " << k << ": " << inc.result().keyframes[k].message);
-      CHECK(inc.result().keyframes[k].posed);
+  SECTION("with a window of moving keyframes, then the whole segment adjusted") {
+    options.window_keyframes = 6;
+    IncrementalReconstruction inc(camera, options);
+    for (size_t k = 0; k < kfs.size(); ++k) {
+      CHECK(inc.Add(kfs[k]) == static_cast<int>(k));
+      // Once a segment has started, each keyframe is posed when it is added.
+      if (k >= 1) {
+        INFO("keyframe " << k << ": " << inc.result().keyframes[k].message);
+        CHECK(inc.result().keyframes[k].posed);
+      }
     }
+    REQUIRE(inc.result().segments == 1);
+    double rot = 0, trans = 0;
+    MotionErrors(w, inc.result(), &rot, &trans);
+    INFO("windowed: rotation " << rot * 180 / M_PI << " deg, translation " << trans << " of the first baseline");
+    CHECK(rot * 180.0 / M_PI < 0.3);
+    CHECK(trans < 0.1);
+    // The whole-segment adjustment at the end agrees with the offline reconstruction.
+    inc.Finish();
+    const Reconstruction offline = ReconstructKeyframes(kfs, camera);
+    double rot_off = 0, trans_off = 0, rot_fin = 0, trans_fin = 0;
+    MotionErrors(w, offline, &rot_off, &trans_off);
+    MotionErrors(w, inc.result(), &rot_fin, &trans_fin);
+    INFO("offline " << rot_off * 180 / M_PI << " deg, " << trans_off << "; windowed then finished "
+                    << rot_fin * 180 / M_PI << " deg, " << trans_fin);
+    CHECK(rot_fin < 1.5 * rot_off + 1e-4);
+    CHECK(trans_fin < 1.5 * trans_off + 1e-3);
+    options.window_keyframes = 1;
+    CHECK_THROWS_WITH(IncrementalReconstruction(camera, options), Catch::Contains("window_keyframes"));
   }
-  REQUIRE(inc.result().segments == 1);
-  double rot = 0, trans = 0;
-  MotionErrors(w, inc.result(), &rot, &trans);
-  INFO("windowed: rotation " << rot * 180 / M_PI << " deg, translation " << trans << " of the first baseline");
-  CHECK(rot * 180.0 / M_PI < 0.3);
-  CHECK(trans < 0.1);
-  // The whole-segment adjustment at the end agrees with the offline reconstruction.
-  inc.Finish();
-  const Reconstruction offline = ReconstructKeyframes(kfs, camera);
-  double rot_off = 0, trans_off = 0, rot_fin = 0, trans_fin = 0;
-  MotionErrors(w, offline, &rot_off, &trans_off);
-  MotionErrors(w, inc.result(), &rot_fin, &trans_fin);
-  INFO("offline " << rot_off * 180 / M_PI << " deg, " << trans_off << "; windowed then finished "
-                  << rot_fin * 180 / M_PI << " deg, " << trans_fin);
-  CHECK(rot_fin < 1.5 * rot_off + 1e-4);
-  CHECK(trans_fin < 1.5 * trans_off + 1e-3);
-  CHECK_THROWS_WITH(IncrementalReconstruction(camera, ReconstructionOptions{1.5, 40, 1.0, 2.0, 20, 20, 1}),
-                    Catch::Contains("window_keyframes"));
+  SECTION("with max_keyframes the oldest are forgotten and the newest still posed as they arrive") {
+    options.window_keyframes = 4;
+    options.max_keyframes = 8;
+    IncrementalReconstruction inc(camera, options);
+    for (size_t k = 0; k < kfs.size(); ++k) {
+      inc.Add(kfs[k]);
+      const Reconstruction& r = inc.result();
+      CHECK(static_cast<int>(r.keyframes.size()) == std::min<int>(static_cast<int>(k) + 1, 8));
+      CHECK(r.first_keyframe == std::max<int>(0, static_cast<int>(k) - 7));
+      if (k >= 1) CHECK(r.keyframes.back().posed);
+    }
+    CHECK(inc.keyframes() == 30);
+    const Reconstruction& r = inc.result();
+    REQUIRE(r.segments == 1);
+    // The kept keyframes' motions against the truth, the scale from the first kept pair.
+    const int f = r.first_keyframe;
+    const Eigen::Isometry3d truth01 = w.T_cam_world[static_cast<size_t>(f + 1)] * w.T_cam_world[static_cast<size_t>(f)].inverse();
+    const Eigen::Isometry3d got01 = r.keyframes[1].T_cam_world * r.keyframes[0].T_cam_world.inverse();
+    const double scale = truth01.translation().norm() / got01.translation().norm();
+    for (size_t i = 1; i < r.keyframes.size(); ++i) {
+      const Eigen::Isometry3d truth = w.T_cam_world[static_cast<size_t>(f) + i] * w.T_cam_world[static_cast<size_t>(f)].inverse();
+      Eigen::Isometry3d got = r.keyframes[i].T_cam_world * r.keyframes[0].T_cam_world.inverse();
+      got.translation() *= scale;
+      INFO("kept keyframe " << i);
+      CHECK(core::RotationAngle(truth.linear().transpose() * got.linear()) * 180.0 / M_PI < 0.3);
+      CHECK((truth.translation() - got.translation()).norm() < 0.1 * truth01.translation().norm() + 0.01);
+    }
+    options.max_keyframes = 5;  // below window_keyframes + 2
+    CHECK_THROWS_WITH(IncrementalReconstruction(camera, options), Catch::Contains("max_keyframes"));
+  }
 }
 
 TEST_CASE("a keyframe waiting for a segment is not posed until a later one pairs with it", "[reconstruction]") {

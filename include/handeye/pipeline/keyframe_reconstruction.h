@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <string>
 #include <vector>
 
@@ -23,7 +24,8 @@ namespace handeye::pipeline {
 /// threads, no clocks.
 class KeyframeReconstruction {
  public:
-  /// Throws std::invalid_argument for invalid options or camera, or max_stations < 3.
+  /// Throws std::invalid_argument for invalid options or camera, or max_stations < 3. The
+  /// reconstruction keeps what options.max_keyframes says (0: everything).
   KeyframeReconstruction(const vision::CameraModel& camera, const vision::ReconstructionOptions& options,
                          int max_stations);
 
@@ -45,13 +47,13 @@ class KeyframeReconstruction {
   const vision::Reconstruction& reconstruction() const { return rec_.result(); }
   /// One line per segment not used ("segment 1 (2 keyframes) not used: ...").
   std::vector<std::string> Notes() const;
-  int64_t keyframe_utime(int k) const { return utimes_[static_cast<size_t>(k)]; }
 
  private:
   vision::IncrementalReconstruction rec_;
   int max_stations_;
-  std::vector<int64_t> utimes_;
-  std::vector<Eigen::Isometry3d> hand_;
+  // Of the kept keyframes (reconstruction().keyframes), in the same order.
+  std::deque<int64_t> utimes_;
+  std::deque<Eigen::Isometry3d> hand_;
 };
 
 }  // namespace handeye::pipeline

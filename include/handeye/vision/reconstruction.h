@@ -35,6 +35,11 @@ struct ReconstructionOptions {
   /// keyframe of the segment (the offline default). The bundle adjustment at a segment's end
   /// always moves every keyframe.
   int window_keyframes = 0;
+  /// Keyframes kept: beyond this the oldest is forgotten (its observations, pose and result
+  /// entry, and the structure points only it and older ones saw), so that a reconstruction
+  /// that runs for weeks holds a bounded amount; 0: all (the offline default). At least 4 and
+  /// window_keyframes + 2.
+  int max_keyframes = 0;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
 };
@@ -53,7 +58,9 @@ struct KeyframePose {
 
 /// What the keyframes gave.
 struct Reconstruction {
-  std::vector<KeyframePose> keyframes;  ///< one per input keyframe, in order
+  /// One per keyframe kept, in order: keyframes[i] is keyframe first_keyframe + i.
+  std::vector<KeyframePose> keyframes;
+  int first_keyframe = 0;  ///< keyframes before it were forgotten (max_keyframes)
   int segments = 0;
   /// Why each segment started: "first keyframes", or why the previous one could not go on.
   std::vector<std::string> segment_reasons;
@@ -83,13 +90,14 @@ class IncrementalReconstruction {
   IncrementalReconstruction& operator=(IncrementalReconstruction&&) noexcept;
 
   /// Adds the next keyframe (tracks with PointTracker ids; keyframes in time order). Returns
-  /// its index in result().keyframes.
+  /// its index (0 for the first; result().keyframes[index - result().first_keyframe]).
   int Add(const std::vector<Track>& tracks);
   /// Bundle-adjusts the open segment over all its keyframes (refinement_rounds), as its end
   /// would; the keyframes still waiting for a segment are said not to start one. Adding more
   /// keyframes afterwards goes on from there.
   void Finish();
   const Reconstruction& result() const;
+  /// Keyframes added so far (kept or forgotten).
   int keyframes() const;
 
  private:
