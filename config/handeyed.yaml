@@ -121,6 +121,10 @@ daemon:
   degraded_after: 3
   auto_restart: false
   max_stations: 200         # beyond this the oldest station is forgotten
+  # Live, the refinement runs on a thread of its own and starts at most this often (seconds);
+  # the stations taken meanwhile join the next one. In the targetless mode every keyframe
+  # revises the stations, and a refinement over 200 of them costs tens of milliseconds.
+  refinement_interval_s: 1.0
   # Next-motion advice in conditioning_t: the rotation of the end effector about the target
   # centre (axis in the end-effector frame, angle up to this) that would shrink the largest
   # predicted sigma, relative to its bound, most. Robot reach and joint limits are not checked.

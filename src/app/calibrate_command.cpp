@@ -488,6 +488,11 @@ CalibratePlan PlanCalibration(CalibrateArgs* args) {
     plan.targetless = args->mode == "targetless" || (args->mode == "auto" && !has_target);
     // The reconstruction knows camera translations up to one scale per segment.
     if (plan.targetless) plan.known_scale = false;
+    if (plan.targetless && plan.setup == core::Setup::kEyeToHand) {
+      throw Error(ErrorKind::kBadOption,
+                  "the targetless mode reconstructs the scene a moving camera sees: eye-in-hand "
+                  "only (eye-to-hand needs a target on the flange, --mode target)");
+    }
   }
   if (args->pairs != "all" && args->pairs != "consecutive") {
     throw Error(ErrorKind::kBadOption,

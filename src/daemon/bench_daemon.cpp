@@ -22,9 +22,11 @@
 #include <iostream>
 #include <memory>
 #include <sstream>
+#include <thread>
 #include <string>
 #include <vector>
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -103,11 +105,13 @@ class Histogram {
   double max_ = 0.0;
 };
 
-// Plays `events` `laps` times, shifted by a lap length each time; times each delivery.
+// Plays `events` `laps` times, shifted by a lap length each time; times each delivery. With
+// speed > 0 each event waits for its time on the wall clock (speed 1: real time), so that
+// the worker threads run between messages as they do live; 0: as fast as possible.
 class LoopBus final : public io::Bus {
  public:
-  LoopBus(const std::vector<Event>& events, int laps, int64_t lap_us)
-      : events_(events), laps_(laps), lap_us_(lap_us) {}
+  LoopBus(const std::vector<Event>& events, int laps, int64_t lap_us, double speed)
+      : events_(events), laps_(laps), lap_us_(lap_us), speed_(speed) {}
 
   void Publish(const std::string& channel, const uint8_t*, size_t size, int64_t) override {
     ++published_;
@@ -124,6 +128,11 @@ class LoopBus final : public io::Bus {
     buffer_.assign(e.data.begin(), e.data.end());
     if (lap_ > 0) ShiftStamp(&buffer_, ReadStamp(buffer_) + shift);
     now_ = e.utime + shift;
+    if (speed_ > 0.0) {
+      if (lap_ == 0 && next_ == 0) wall0_ = Clock::now();
+      const double due_us = static_cast<double>(now_ - events_.front().utime) / speed_;
+      std::this_thread::sleep_until(wall0_ + std::chrono::microseconds(static_cast<int64_t>(due_us)));
+    }
     const int64_t estimates_before = estimates_;
     const int64_t judged_before = frames_judged ? frames_judged() : 0;
     const Clock::time_point start = Clock::now();
@@ -161,6 +170,8 @@ class LoopBus final : public io::Bus {
   const std::vector<Event>& events_;
   int laps_;
   int64_t lap_us_;
+  double speed_;
+  Clock::time_point wall0_;
   int lap_ = 0;
   size_t next_ = 0;
   int64_t now_ = 0;
@@ -168,6 +179,14 @@ class LoopBus final : public io::Bus {
   std::vector<uint8_t> buffer_;
   std::vector<std::pair<std::string, Handler>> subscriptions_;
 };
+
+// User and system time of the process (every thread), seconds.
+double CpuSeconds() {
+  rusage u{};
+  ::getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
 
 double ResidentMb() {
   std::ifstream statm("/proc/self/statm");
@@ -235,7 +254,7 @@ void BenchTracking(const io::Scenario& config, const std::vector<Event>& events,
 }
 
 int Run(const std::string& config_path, const std::string& log_path, double hours,
-        const std::string& state_dir, bool track_target, RefinementMode mode) {
+        const std::string& state_dir, bool track_target, RefinementMode mode, double speed) {
   io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
   if (track_target) config.daemon.track_target = true;
   std::vector<Event> events;
@@ -258,7 +277,7 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   io::CreateDirectories(state_dir);
   std::ostringstream log_text;
   Log log(&log_text, Log::Level::kWarning);
-  LoopBus bus(events, laps, lap_us);
+  LoopBus bus(events, laps, lap_us, speed);
   Daemon daemon(config, &bus, state_dir, &log, mode);
   if (daemon.targetless()) {
     bus.frames_judged = [&daemon] {
@@ -268,6 +287,7 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   }
   const double rss_start = ResidentMb();
   daemon.Start();
+  const double cpu_start = CpuSeconds();
   const Clock::time_point start = Clock::now();
   std::vector<std::pair<double, double>> rss;  // (simulated minutes, MB)
   rss.reserve(static_cast<size_t>(hours * 60.0) + 2);
@@ -285,9 +305,12 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   const double simulated_s = static_cast<double>(laps) * static_cast<double>(lap_us) * 1e-6;
 
   std::printf("handeyed-bench: %s, %d laps of %.1f s (%.2f h of robot time), %zu events per lap, "
-              "refinement %s\n",
+              "refinement %s, %s\n",
               log_path.c_str(), laps, static_cast<double>(lap_us) * 1e-6, simulated_s / 3600.0,
-              events.size(), mode == RefinementMode::kWorker ? "on the worker thread" : "inline");
+              events.size(), mode == RefinementMode::kWorker ? "on the worker thread" : "inline",
+              speed > 0.0 ? ("played at " + std::to_string(speed) + "x real time").c_str() : "as fast as possible");
+  std::printf("CPU: %.1f %% of one core over the run (every thread, the log's replay included)\n",
+              100.0 * (CpuSeconds() - cpu_start) / wall_s);
   if (config.daemon.track_target) {
     const pipeline::StationTakerCounters& t = daemon.taker().counters();
     std::printf("tracking on: %lld of %lld images tracked, %lld lost, %lld with the target moving, "
@@ -346,6 +369,12 @@ int main(int argc, char** argv) {
   app.add_option("--state-dir", state_dir, "state directory")->capture_default_str();
   app.add_flag("--track-target", track_target,
                "track the target in every image (daemon.track_target), whatever the configuration says");
+  double speed = 0.0;
+  app.add_option("--speed", speed,
+                 "play at this multiple of real time (1: as live, the worker threads between "
+                 "messages); 0: as fast as possible")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1000.0));
   std::string refinement = "worker";
   app.add_option("--refinement", refinement,
                  "worker: the linear estimate at once, the refined one from the worker thread "
@@ -356,7 +385,8 @@ int main(int argc, char** argv) {
   try {
     return handeye::daemon::Run(config, log, hours, state_dir, track_target,
                                 refinement == "worker" ? handeye::daemon::RefinementMode::kWorker
-                                                       : handeye::daemon::RefinementMode::kInline);
+                                                       : handeye::daemon::RefinementMode::kInline,
+                                speed);
   } catch (const std::exception& e) {
     std::cerr << "handeyed-bench: " << e.what() << "\n";
     return 2;

@@ -97,6 +97,11 @@ Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, 
     worker_ = std::make_unique<RefinementWorker>(config.setup, estimator_.policy());
   }
   if (Targetless(config)) {
+    if (config.setup == core::Setup::kEyeToHand) {
+      throw std::invalid_argument(config.path + ": the targetless mode reconstructs the scene a moving "
+                                  "camera sees: eye-in-hand only (eye-to-hand needs a target on "
+                                  "the flange: daemon.mode target)");
+    }
     if (config.daemon.auto_restart) {
       throw std::invalid_argument(config.path + ": daemon.auto_restart is for the target mode (the "
                                   "targetless stations are the reconstruction's, not kept apart)");
@@ -314,7 +319,16 @@ void Daemon::OnStation(const core::Station& station,
 }
 
 void Daemon::StartRefinement() {
-  if (worker_ && !worker_->Busy() && estimator_.RefinementPending()) worker_->Submit(estimator_.Job());
+  if (!worker_ || worker_->Busy() || !estimator_.RefinementPending()) return;
+  // At most one refinement per refinement_interval_s of bus time: the stations taken
+  // meanwhile wait for the next (Stop does not wait).
+  const int64_t now = bus_->NowUtime();
+  if (!stopping_ && last_refinement_utime_ >= 0 && now >= last_refinement_utime_ &&
+      now - last_refinement_utime_ < Micros(config_.daemon.refinement_interval_s)) {
+    return;
+  }
+  last_refinement_utime_ = now;
+  worker_->Submit(estimator_.Job());
 }
 
 bool Daemon::RefinementPending() const {
@@ -489,6 +503,7 @@ void Daemon::Save() {
 }
 
 void Daemon::Stop() {
+  stopping_ = true;
   while (RefinementPending()) {
     if (reconstruction_) reconstruction_->Wait();
     worker_->Wait();

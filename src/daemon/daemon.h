@@ -117,6 +117,8 @@ class Daemon {
   ReconstructionSnapshot reconstructed_;  // the newest snapshot taken in (targetless)
   DaemonCounters counters_;
   bool paused_ = false;
+  bool stopping_ = false;               // Stop() runs: refinements no longer wait their interval
+  int64_t last_refinement_utime_ = -1;  // bus clock when the last worker refinement started
   int64_t last_request_id_ = -1;
   int64_t last_status_utime_ = 0;
   io::JointStateDecoder joint_decoder_;  // reused: joint states decode without allocating

@@ -480,6 +480,15 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
                                       scenario + " --mode sfm");
   CHECK(bad.exit_code == 2);
   CHECK_THAT(bad.output, Contains("--mode must be auto, target or targetless, got 'sfm'"));
+  // Eye-to-hand: the camera does not move through the scene, there is nothing to reconstruct.
+  std::string text = test::Slurp(scenario);
+  const size_t at = text.find("setup: eye-in-hand");
+  REQUIRE(at != std::string::npos);
+  text.replace(at, 18, "setup: eye-to-hand");
+  const test::RunResult eth = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+                                      dir.Write("eye_to_hand.yaml", text));
+  CHECK(eth.exit_code == 2);
+  CHECK_THAT(eth.output, Contains("eye-in-hand only"));
 }
 
 // The seed's Experiment 2 setting: few stations (five moves with the arm still at each end),

@@ -1098,7 +1098,7 @@ TEST_CASE("targetless: two seconds of dark frames start a second segment, named 
              test::IsometryNear(synth.X, kTargetlessRotationTolRad, kTargetlessTranslationTolM));
 }
 
-TEST_CASE("targetless refuses auto_restart, and mode target refuses a scene without a target",
+TEST_CASE("targetless refuses auto_restart and eye-to-hand, and mode target refuses a scene without a target",
           "[daemon][targetless]") {
   const test::SynthLog& synth = test::ScenarioLog("ur5e_targetless");
   TempDir dir("handeyed_targetless_config");
@@ -1114,6 +1114,14 @@ TEST_CASE("targetless refuses auto_restart, and mode target refuses a scene with
     const io::Scenario c = io::ReadScenarioFile(
         dir.Write("target.yaml", Slurp(synth.scenario) + "daemon:\n  mode: target\n"), io::ScenarioUse::kConfiguration);
     CHECK_THROWS_WITH(Daemon(c, &bus, dir.Path("s2"), &log), Catch::Contains("target mode needs"));
+  }
+  {
+    std::string text = Slurp(synth.scenario);
+    const size_t at = text.find("setup: eye-in-hand");
+    REQUIRE(at != std::string::npos);
+    text.replace(at, 18, "setup: eye-to-hand");
+    const io::Scenario c = io::ReadScenarioFile(dir.Write("eth.yaml", text), io::ScenarioUse::kConfiguration);
+    CHECK_THROWS_WITH(Daemon(c, &bus, dir.Path("s3"), &log), Catch::Contains("eye-in-hand only"));
   }
   CHECK_THROWS_WITH(io::ReadScenarioFile(dir.Write("bad.yaml", Slurp(synth.scenario) + "daemon:\n  mode: sfm\n"),
                                          io::ScenarioUse::kConfiguration),

@@ -186,6 +186,8 @@ struct DaemonSettings {
   int degraded_after = 3;           ///< newest stations disagreeing in a row: degraded
   bool auto_restart = false;        ///< on degraded, restart from the disagreeing stations
   int max_stations = 200;           ///< beyond this the oldest station is forgotten
+  /// Live (the refinement on its worker thread): a refinement starts at most this often, s.
+  double refinement_interval_s = 1.0;
   double advice_max_angle_deg = 30.0;  ///< largest rotation the next-motion advice proposes
 };
 
