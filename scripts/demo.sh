@@ -29,10 +29,17 @@ echo "What it published (handeye monitor --log), against the truth:"
 echo
 echo "The same log offline (handeye calibrate --log), and other methods on its stations:"
 inputs=(--log "$work/synth.lcm" --config "$scenario")
-"$handeye" calibrate "${inputs[@]}" --output "$work/calibration.json" --truth "$work/truth.json" |
-  grep -E "status|vs truth"
+# calibrate exits 3 for a partial result (the targetless mode's, or what Table 1 allows), which
+# is an answer, not a failure of the demo.
+calibrate() {
+  local status=0
+  "$handeye" calibrate "${inputs[@]}" "$@" || status=$?
+  [ "$status" -eq 0 ] || [ "$status" -eq 3 ]
+}
+calibrate --output "$work/calibration.json" --truth "$work/truth.json" | grep -E "status|vs truth"
 for method in joint tsai visp; do
   printf '  %-9s' "$method"
-  "$handeye" calibrate "${inputs[@]}" --method "$method" --truth "$work/truth.json" 2>/dev/null |
-    grep "vs truth" | sed 's/ *vs truth: *//; s/ (.*//'
+  line=$(calibrate --method "$method" --truth "$work/truth.json" 2>&1 |
+    grep -E "vs truth|needs metric" || true)
+  echo "$line" | sed 's/ *vs truth: *//; s/ (.*//; s/^handeye calibrate: //'
 done
