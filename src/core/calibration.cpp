@@ -168,9 +168,21 @@ double StationTestThreshold(const CalibrationOptions& options, bool estimated_no
   return estimated_noise && dof > 0.0 ? StudentizedStationQuantile(p, dof) : ChiSquareQuantile(p, 6);
 }
 
+// Unknown scale: leaves out the stations of segments that keep fewer than
+// kMinSegmentStations in `used` (their scale and reference frame cannot be fitted).
+void DropThinSegments(const std::vector<Station>& stations, bool known_scale, std::vector<int>* used) {
+  if (known_scale) return;
+  std::map<int, int> count;
+  for (int i : *used) ++count[stations[static_cast<size_t>(i)].segment];
+  used->erase(std::remove_if(used->begin(), used->end(),
+                             [&](int i) { return count[stations[static_cast<size_t>(i)].segment] < kMinSegmentStations; }),
+              used->end());
+}
+
 FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
                       const CalibrationOptions& options, std::vector<int> used,
                       LinearMethod linear_method, std::vector<std::string>* notes) {
+  DropThinSegments(stations, options.solver.known_scale, &used);
   const bool screen = Screens(stations, options);
   FitOutcome out{used, SolveLinear(stations, used, setup, options, linear_method), {}, false, {}, 0.0, {}};
   for (int round = 0; round < kMaxScreeningRounds; ++round) {
@@ -244,6 +256,7 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
     for (size_t i = 0; i < stations.size(); ++i) {
       if (out.test.squared[i] <= out.threshold) next.push_back(static_cast<int>(i));
     }
+    DropThinSegments(stations, options.solver.known_scale, &next);
     const bool plain = ro.loss == RefinementOptions::Loss::kNone;
     if (next == out.used && plain) return out;
     if (next.size() < 3) {
@@ -270,6 +283,8 @@ std::vector<RejectedStation> Rejections(const std::vector<Station>& stations,
                                         const std::vector<int>& used,
                                         const ConsensusResult& consensus, const FitOutcome& fit) {
   std::vector<RejectedStation> rejected;
+  std::map<int, int> used_in_segment;
+  for (int i : used) ++used_in_segment[stations[static_cast<size_t>(i)].segment];
   size_t k = 0;
   for (size_t i = 0; i < stations.size(); ++i) {
     if (k < used.size() && used[k] == static_cast<int>(i)) {
@@ -279,7 +294,13 @@ std::vector<RejectedStation> Rejections(const std::vector<Station>& stations,
     RejectedStation r;
     r.index = static_cast<int>(i);
     r.utime = stations[i].utime;
-    if (fit.refined && i < fit.test.squared.size()) {
+    // Failed the test on a residual of its own, rather than for want of its segment's fit.
+    const bool failed = fit.refined && i < fit.test.squared.size() && std::isfinite(fit.test.squared[i]) &&
+                        fit.test.squared[i] > fit.threshold;
+    if (!failed && used_in_segment[stations[i].segment] < kMinSegmentStations) {
+      r.reason = "its segment keeps fewer than " + std::to_string(kMinSegmentStations) +
+                 " stations: too few to fit the segment's scale and reference frame";
+    } else if (fit.refined && i < fit.test.squared.size()) {
       r.reason = "whitened residual " + Number(fit.test.squared[i]) +
                  " above the station-test threshold " + Number(fit.threshold) + " (rotation " +
                  Number(fit.test.rotation_rad[i] * 180.0 / M_PI) + " deg, translation " +

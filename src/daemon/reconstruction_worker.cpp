@@ -78,7 +78,8 @@ void ReconstructionWorker::Reconstruct(const pipeline::Keyframe& keyframe) {
   rec_.Add(keyframe);
   ReconstructionSnapshot s;
   s.stations = rec_.Stations();
-  s.keyframes = rec_.reconstruction().keyframes.size();
+  s.keyframes = rec_.reconstruction().first_keyframe +
+                static_cast<int64_t>(rec_.reconstruction().keyframes.size());
   s.segments = rec_.reconstruction().segments;
   s.segments_used = static_cast<int>(rec_.UsedSegments().size());
   s.segment_reasons = rec_.reconstruction().segment_reasons;

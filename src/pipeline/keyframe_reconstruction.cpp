@@ -1,11 +1,13 @@
 #include "handeye/pipeline/keyframe_reconstruction.h"
 
 #include <algorithm>
+#include <map>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "handeye/core/kronecker_accumulator.h"
+#include "handeye/core/refinement.h"
 
 namespace handeye::pipeline {
 
@@ -37,25 +39,21 @@ std::vector<int> KeyframeReconstruction::PosedPerSegment() const {
   return posed;
 }
 
-std::vector<int> KeyframeReconstruction::UsedSegments() const {
-  const std::vector<int> posed = PosedPerSegment();
-  std::vector<int> used;
-  for (int seg = static_cast<int>(posed.size()) - 1; seg >= 0; --seg) {
-    if (posed[static_cast<size_t>(seg)] < kMinSegmentStations) continue;
-    if (static_cast<int>(used.size()) == core::kMaxSegments) break;
-    used.push_back(seg);
-  }
-  std::reverse(used.begin(), used.end());
-  return used;
-}
-
 std::vector<core::Station> KeyframeReconstruction::Stations() const {
   const vision::Reconstruction& r = rec_.result();
-  const std::vector<int> used = UsedSegments();
+  const std::vector<int> posed = PosedPerSegment();
+  // The newest kMaxSegments segments that can be fitted, ...
+  std::vector<int> candidates;
+  for (int seg = static_cast<int>(posed.size()) - 1; seg >= 0; --seg) {
+    if (posed[static_cast<size_t>(seg)] < core::kMinSegmentStations) continue;
+    if (static_cast<int>(candidates.size()) == core::kMaxSegments) break;
+    candidates.push_back(seg);
+  }
+  std::sort(candidates.begin(), candidates.end());
   std::vector<core::Station> out;
   for (size_t k = 0; k < r.keyframes.size(); ++k) {
     const vision::KeyframePose& kp = r.keyframes[k];
-    if (!kp.posed || !std::binary_search(used.begin(), used.end(), kp.segment)) continue;
+    if (!kp.posed || !std::binary_search(candidates.begin(), candidates.end(), kp.segment)) continue;
     core::Station s;
     s.utime = utimes_[k];
     s.T_base_ee = hand_[k];
@@ -63,10 +61,22 @@ std::vector<core::Station> KeyframeReconstruction::Stations() const {
     s.segment = kp.segment;
     out.push_back(s);
   }
-  if (static_cast<int>(out.size()) > max_stations_) {
-    out.erase(out.begin(), out.end() - max_stations_);
-  }
+  // ... the newest max_stations of their stations, and again only segments that keep enough.
+  if (static_cast<int>(out.size()) > max_stations_) out.erase(out.begin(), out.end() - max_stations_);
+  std::map<int, int> kept;
+  for (const core::Station& s : out) ++kept[s.segment];
+  out.erase(std::remove_if(out.begin(), out.end(),
+                           [&](const core::Station& s) { return kept[s.segment] < core::kMinSegmentStations; }),
+            out.end());
   return out;
+}
+
+std::vector<int> KeyframeReconstruction::UsedSegments() const {
+  std::vector<int> used;
+  for (const core::Station& s : Stations()) {
+    if (used.empty() || used.back() != s.segment) used.push_back(s.segment);
+  }
+  return used;
 }
 
 std::vector<std::string> KeyframeReconstruction::Notes() const {
@@ -77,9 +87,10 @@ std::vector<std::string> KeyframeReconstruction::Notes() const {
     if (std::binary_search(used.begin(), used.end(), seg)) continue;
     const int n = posed[static_cast<size_t>(seg)];
     notes.push_back("segment " + std::to_string(seg) + " (" + std::to_string(n) + " keyframes) not used: " +
-                    (n < kMinSegmentStations
-                         ? "fewer than " + std::to_string(kMinSegmentStations) + " cannot fit its scale and frame"
-                         : "only the newest " + std::to_string(core::kMaxSegments) + " segments are solved"));
+                    (n < core::kMinSegmentStations
+                         ? "fewer than " + std::to_string(core::kMinSegmentStations) + " cannot fit its scale and frame"
+                         : "older than the newest " + std::to_string(core::kMaxSegments) + " segments or " +
+                               std::to_string(max_stations_) + " stations solved"));
   }
   return notes;
 }

@@ -162,13 +162,19 @@ struct IncrementalReconstruction::Impl {
     Observations& o = obs_.emplace_back();
     for (const Track& t : tracks) o[t.id] = Unproject(camera_, t.pixel).head<2>();
     out_.keyframes.emplace_back();
+    Next(n);
+    return n;
+  }
+
+  // Keyframe n extends the open segment, or waits to start one.
+  void Next(int n) {
     if (open_) {
       std::string why;
       if (AddKeyframe(n, &seg_, &why)) {
         // The new view improves the points (and the points the poses) before the next PnP.
         Refine(&seg_, kRoundsPerKeyframe, options_.window_keyframes);
         Publish(options_.window_keyframes);
-        return n;
+        return;
       }
       reason_ = "keyframe " + std::to_string(n) + " could not be posed: " + why;
       Entry(n).message = reason_;
@@ -176,7 +182,6 @@ struct IncrementalReconstruction::Impl {
     }
     pending_.push_back(n);
     TryStart(n);
-    return n;
   }
 
   void Finish() {
@@ -204,7 +209,13 @@ struct IncrementalReconstruction::Impl {
         if (b == a || (!fresh && b != newest) || b > a + kMaxInitialSpan) continue;
         Segment seg;
         if (Initialise(a, b, &seg, &why_not_)) {
+          // The keyframes after the pair that were waiting go on from the new segment.
+          std::vector<int> later;
+          for (const int j : pending_) {
+            if (j > b) later.push_back(j);
+          }
           Open(std::move(seg), b);
+          for (const int j : later) Next(j);
           return;
         }
         Entry(a).message = "no segment starts here: " + why_not_;

@@ -410,6 +410,16 @@ TEST_CASE("two segments with their own world frames and scales calibrate togethe
   // The linear solution's error at this noise; the refinement's is smaller.
   CHECK(RotationError(cal.solution.X, d.X) < 0.5 * kDeg);
   CHECK(TranslationError(cal.solution.X, d.X) < 0.02);
+  // A third segment of two stations cannot fit its scale and frame: left out, and said why.
+  std::vector<Station> thin = stations;
+  for (const int i : {22, 23}) {
+    thin[static_cast<size_t>(i)].segment = 2;
+    thin[static_cast<size_t>(i)].T_cam_ref.translation() *= 1.5;
+  }
+  const Calibration without_thin = CalibrateStations(thin, d.setup, options);
+  CHECK(RejectedIndices(without_thin) == std::vector<int>{22, 23});
+  for (const RejectedStation& r : without_thin.rejected) CHECK_THAT(r.reason, Catch::Contains("fewer than 3"));
+  CHECK(without_thin.solution.scales.size() == 2);
   // A station of the second segment whose camera turned 20 degrees is rejected alone.
   std::vector<Station> bad = stations;
   bad[18].T_cam_ref.linear() = bad[18].T_cam_ref.linear() * ExpSO3(Eigen::Vector3d(0.0, 20.0 * kDeg, 0.0));

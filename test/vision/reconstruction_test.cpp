@@ -256,6 +256,24 @@ TEST_CASE("keyframe by keyframe: every keyframe posed as it arrives, the motions
   }
 }
 
+// Keyframe 4 ends the first segment and pairs with none of the next four; the pair (5, 6)
+// starts the second, and the keyframes that waited after it (7, 8) are posed in it.
+TEST_CASE("the keyframes waiting after a new segment's pair go on in it", "[reconstruction]") {
+  const CameraModel camera = Camera();
+  const World w = MakeWorld(9, 600, 5);
+  const Reconstruction r = ReconstructKeyframes(
+      Observe(w, camera, 0.0, 6, {0, 0, 0, 0, 200, 400, 400, 400, 400}, {200, 200, 200, 200, 400, 600, 600, 600, 600}),
+      camera);
+  REQUIRE(r.segments == 2);
+  CHECK_FALSE(r.keyframes[4].posed);
+  CHECK_THAT(r.keyframes[4].message, Catch::Contains("no segment starts here"));
+  for (int k = 5; k < 9; ++k) {
+    INFO("keyframe " << k << ": " << r.keyframes[static_cast<size_t>(k)].message);
+    CHECK(r.keyframes[static_cast<size_t>(k)].posed);
+    CHECK(r.keyframes[static_cast<size_t>(k)].segment == 1);
+  }
+}
+
 TEST_CASE("a keyframe waiting for a segment is not posed until a later one pairs with it", "[reconstruction]") {
   const CameraModel camera = Camera();
   const World w = MakeWorld(4, 300, 1);

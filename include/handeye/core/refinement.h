@@ -110,6 +110,10 @@ struct RefinementResult {
   bool usable() const { return status != Status::kFailed; }
 };
 
+/// Stations a segment needs in unknown-scale mode for its scale and reference frame to be
+/// fitted with margin (CalibrateStations and the targetless stations leave out thinner ones).
+inline constexpr int kMinSegmentStations = 3;
+
 /// The parameters RefineHandEye fits: X and one Z (12) in metric mode (num_scales 0), X and a
 /// Z and a scale per segment (6 + 7 num_scales) otherwise.
 inline int RefinementParameters(int num_scales) { return num_scales == 0 ? 12 : 6 + 7 * num_scales; }

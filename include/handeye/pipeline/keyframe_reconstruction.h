@@ -19,9 +19,9 @@ namespace handeye::pipeline {
 /// keyframe with its flange pose a station whose camera pose is T_cam_world in its segment's
 /// world and unit (station.segment: the reconstruction's segment, each with its own unknown
 /// scale and reference frame in the solvers). A segment is used once it has
-/// kMinSegmentStations posed keyframes (fewer cannot fit its scale and frame), and at most the
-/// newest core::kMaxSegments of those; the others are counted and named in the notes. No
-/// threads, no clocks.
+/// core::kMinSegmentStations posed keyframes among the newest max_stations stations (fewer
+/// cannot fit its scale and frame), and at most the newest core::kMaxSegments of those; the
+/// others are counted and named in the notes. No threads, no clocks.
 class KeyframeReconstruction {
  public:
   /// Throws std::invalid_argument for invalid options or camera, or max_stations < 3. The
@@ -33,9 +33,6 @@ class KeyframeReconstruction {
   void Add(const Keyframe& keyframe);
   /// Bundle-adjusts the open segment whole (the end of a log).
   void Finish();
-
-  /// Posed keyframes a segment needs to be used.
-  static constexpr int kMinSegmentStations = 3;
 
   /// The stations of the segments used (see the class comment), oldest first, at most
   /// max_stations newest.
