@@ -1,5 +1,6 @@
 #include "reconstruction_worker.h"
 
+#include <algorithm>
 #include <utility>
 
 namespace handeye::daemon {
@@ -82,7 +83,11 @@ void ReconstructionWorker::Reconstruct(const pipeline::Keyframe& keyframe) {
                 static_cast<int64_t>(rec_.reconstruction().keyframes.size());
   s.segments = rec_.reconstruction().segments;
   s.segments_used = static_cast<int>(rec_.UsedSegments().size());
-  s.segment_reasons = rec_.reconstruction().segment_reasons;
+  // The newest that status_t carries: a daemon that loses tracking often for weeks would
+  // otherwise copy every reason ever given with each keyframe.
+  const std::vector<std::string>& reasons = rec_.reconstruction().segment_reasons;
+  const size_t from = reasons.size() - std::min(reasons.size(), io::kMaxStatusSegmentReasons);
+  s.segment_reasons.assign(reasons.begin() + static_cast<long>(from), reasons.end());
   s.notes = rec_.Notes();
   std::lock_guard<std::mutex> lock(mutex_);
   if (!reset_) snapshot_ = std::move(s);

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "handeye/core/motion.h"
+#include "handeye/io/lcm_outputs.h"
 #include "handeye/pipeline/keyframe_reconstruction.h"
 #include "handeye/pipeline/station_taker.h"
 
@@ -22,7 +23,7 @@ struct ReconstructionSnapshot {
   int64_t keyframes = 0;  ///< keyframes reconstructed so far
   int segments = 0;
   int segments_used = 0;
-  std::vector<std::string> segment_reasons;
+  std::vector<std::string> segment_reasons;  ///< why each of the newest segments began (io::kMaxStatusSegmentReasons)
   std::vector<std::string> notes;  ///< the segments left out, one line each
 };
 
