@@ -212,8 +212,10 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
      << "; one thread (OpenCV's own threads off), CPU time of the thread.\n\n"
      << "| per frame | frames | median ms | p99 ms | max ms |\n|---|---|---|---|---|\n"
      << Row("OpenCV calcOpticalFlowPyrLK at its defaults (21x21, 3 levels, 30 iterations), forward only", cv_track_ms)
-     << Row("ours (ViSP vpKltOpencv " + std::to_string(ours.window_px) + "x" + std::to_string(ours.window_px) + ", " +
-                std::to_string(ours.pyramid_levels) + " levels; forward-backward and patch check), frames without detection",
+     << Row("ours (ViSP vpKltOpencv on one pyramid a frame, " + std::to_string(ours.pyramid_levels) + " levels at " +
+                std::to_string(ours.coarse_window_px) + "x" + std::to_string(ours.coarse_window_px) + ", the full image at " +
+                std::to_string(ours.window_px) + "x" + std::to_string(ours.window_px) +
+                "; forward-backward and patch check), frames without detection",
             ours_ms)
      << Row("ours, frames with new features detected", ours_detect_ms) << Row("ours, every frame", ours_all);
   const double ratio = Quantile(ours_ms, 0.5) / Quantile(cv_track_ms, 0.5);

@@ -26,10 +26,6 @@ constexpr size_t kMaxWarnings = 8;
 // Frames of a still period tried, from the middle outwards, before it counts as not found.
 constexpr int kDetectionTries = 5;
 
-// Targetless: besides the still periods' middle images, keyframes are taken on the moving arm
-// each time the flange has turned or moved this much since the last keyframe.
-constexpr double kMovingKeyframeRotationRad = 4.0 * M_PI / 180.0;
-constexpr double kMovingKeyframeTranslationM = 0.03;
 // A keyframe closer than this (both) to the last one is not taken, station or not.
 constexpr double kSamePlaceRotationRad = 0.5 * M_PI / 180.0;
 constexpr double kSamePlaceTranslationM = 0.005;
@@ -72,6 +68,8 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
   // keyframes on the moving arm too, each time the flange has turned or moved enough since the
   // last keyframe: they carry the structure across the moves.
   {
+    // The daemon section's thresholds, as the daemon takes them.
+    const double moving_rotation_rad = config.daemon.keyframe_rotation_deg * M_PI / 180.0;
     std::vector<size_t> all;
     std::optional<Eigen::Isometry3d> last;
     size_t next_still = 0;
@@ -87,14 +85,14 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
         // A station where the last keyframe was adds no view (and two views from one place
         // would let the reconstruction start from a baseline of noise).
         if (angle < kSamePlaceRotationRad && moved < kSamePlaceTranslationM) continue;
-        if (!station && angle < kMovingKeyframeRotationRad && moved < kMovingKeyframeTranslationM) continue;
+        if (!station && angle < moving_rotation_rad && moved < config.daemon.keyframe_translation_m) continue;
       }
       all.push_back(e.index);
       last = pose.T_base_ee;
     }
     keyframe_events.swap(all);
   }
-  vision::PointTracker tracker;
+  vision::PointTracker tracker(pipeline::MakePointTrackerOptions(config));
   std::vector<std::vector<vision::Track>> keyframes;
   std::vector<int64_t> keyframe_utimes;
   std::vector<uint8_t> data;

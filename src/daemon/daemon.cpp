@@ -56,11 +56,7 @@ pipeline::StationTaker MakeTaker(const io::Scenario& config) {
   policy.moving_keyframe_rotation_deg = d.keyframe_rotation_deg;
   policy.moving_keyframe_translation_m = d.keyframe_translation_m;
   policy.Validate();
-  vision::PointTrackerOptions tracking;
-  tracking.max_tracks = d.points_max;
-  tracking.min_tracks = d.points_min;
-  tracking.window_px = d.points_window_px;
-  return pipeline::StationTaker(io::BuildChain(config.robot), tracking, policy);
+  return pipeline::StationTaker(io::BuildChain(config.robot), pipeline::MakePointTrackerOptions(config), policy);
 }
 
 pipeline::EstimatorPolicy MakeEstimatorPolicy(const io::Scenario& config) {

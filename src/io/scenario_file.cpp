@@ -551,7 +551,7 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
                         "max_reprojection_px", "screening", "estimate_noise",
                         "max_rotation_sigma_deg", "max_translation_sigma_rel", "degraded_after",
                         "auto_restart", "max_stations", "advice_max_angle_deg", "mode",
-                        "points_max", "points_min", "points_window_px", "keyframe_rotation_deg",
+                        "points_max", "points_min", "points_window_px", "points_coarse_window_px", "keyframe_rotation_deg",
                         "keyframe_translation_m", "reconstruction_window", "refinement_interval_s"});
   for (const auto& [key, out] : {std::pair<const char*, std::string*>{"estimate_channel", &d->estimate_channel},
                                  {"conditioning_channel", &d->conditioning_channel},
@@ -619,6 +619,14 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
                                       std::to_string(d->points_max) + ")");
   }
   if (y.ReadInt(node, "points_window_px", w, &v, 3, 101)) d->points_window_px = static_cast<int>(v);
+  if (!y.ReadInt(node, "points_coarse_window_px", w, &v, 3, 101)) {
+    d->points_coarse_window_px = std::min(d->points_coarse_window_px, d->points_window_px);
+  } else if ((d->points_coarse_window_px = static_cast<int>(v)) > d->points_window_px) {
+    y.Problem(node["points_coarse_window_px"], "'daemon.points_coarse_window_px' (" +
+                                                   std::to_string(d->points_coarse_window_px) +
+                                                   ") must not exceed 'daemon.points_window_px' (" +
+                                                   std::to_string(d->points_window_px) + ")");
+  }
   y.ReadNumber(node, "keyframe_rotation_deg", w, &d->keyframe_rotation_deg, 0.0, 180.0);
   y.ReadNumber(node, "keyframe_translation_m", w, &d->keyframe_translation_m, 0.0, 100.0);
   if (y.ReadInt(node, "reconstruction_window", w, &v, 2, 1000)) d->reconstruction_window = static_cast<int>(v);

@@ -113,6 +113,17 @@ std::unique_ptr<vision::CornerTracker> AprilTagFrontEnd::MakeTracker(
   return std::make_unique<vision::CornerTracker>(camera_, max_reprojection_rms_px_, options);
 }
 
+vision::PointTrackerOptions MakePointTrackerOptions(const io::Scenario& config) {
+  const io::DaemonSettings& d = config.daemon;
+  vision::PointTrackerOptions tracking;
+  tracking.max_tracks = d.points_max;
+  tracking.min_tracks = d.points_min;
+  tracking.window_px = d.points_window_px;
+  tracking.coarse_window_px = d.points_coarse_window_px;
+  tracking.Validate();
+  return tracking;
+}
+
 std::unique_ptr<FrontEnd> MakeTargetFrontEnd(const io::Scenario& config) {
   const bool chessboard = !config.scene.chessboards.empty();
   const bool board = !config.scene.apriltag_boards.empty();

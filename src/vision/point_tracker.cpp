@@ -20,6 +20,58 @@ cv::Mat Wrap(const GrayImage& image) {
   return cv::Mat(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.pixels.data()));
 }
 
+// ViSP's tracker, fed pyramids: vpKltOpencv::track builds the pyramids of both images (and the
+// derivatives of the older one) on every call, although the newer image's pyramid is the next
+// call's older one and the backward check needs it too. Track does what vpKltOpencv::track
+// does (ViSP keeps the points, their ids and the lost ones' removal) on pyramids, with their
+// derivatives, that PointTracker builds once per frame, in two passes: the levels above the
+// full image with a smaller window (they only bring a point within reach of the full image),
+// then the full image with ViSP's window from there. Everything else is ViSP's.
+class PyramidKlt : public vpKltOpencv {
+ public:
+  void Track(const std::vector<cv::Mat>& previous, const std::vector<cv::Mat>& current, int coarse_window) {
+    std::swap(m_points[1], m_points[0]);
+    const std::vector<cv::Point2f>& from = m_points[0];
+    std::vector<cv::Point2f>& to = m_points[1];
+    status_.assign(from.size(), 1);
+    if (m_pyrMaxLevel > 0 && previous.size() > 2 && current.size() > 2) {
+      // Levels 1 and up (every other entry: the pyramids carry their derivatives).
+      const std::vector<cv::Mat> previous_coarse(previous.begin() + 2, previous.end());
+      const std::vector<cv::Mat> current_coarse(current.begin() + 2, current.end());
+      half_.resize(from.size());
+      for (size_t i = 0; i < from.size(); ++i) half_[i] = 0.5f * from[i];
+      cv::calcOpticalFlowPyrLK(previous_coarse, current_coarse, half_, coarse_, status_, error_,
+                               cv::Size(coarse_window, coarse_window), m_pyrMaxLevel - 1, m_termcrit, 0,
+                               m_minEigThreshold);
+      to.resize(from.size());
+      for (size_t i = 0; i < from.size(); ++i) to[i] = 2.0f * coarse_[i];
+    } else {
+      to = from;
+    }
+    cv::calcOpticalFlowPyrLK(previous, current, from, to, fine_status_, error_, cv::Size(m_winSize, m_winSize), 0,
+                             m_termcrit, cv::OPTFLOW_USE_INITIAL_FLOW, m_minEigThreshold);
+    for (size_t i = 0; i < status_.size(); ++i) status_[i] = status_[i] && fine_status_[i];
+    size_t kept = 0;
+    for (size_t i = 0; i < status_.size(); ++i) {
+      if (!status_[i]) continue;
+      m_points[0][kept] = m_points[0][i];
+      m_points[1][kept] = m_points[1][i];
+      m_points_id[kept] = m_points_id[i];
+      ++kept;
+    }
+    m_points[0].resize(kept);
+    m_points[1].resize(kept);
+    m_points_id.resize(kept);
+  }
+  const std::vector<cv::Point2f>& features() const { return m_points[1]; }
+  const std::vector<long>& feature_ids() const { return m_points_id; }
+
+ private:
+  std::vector<uchar> status_, fine_status_;
+  std::vector<float> error_;
+  std::vector<cv::Point2f> half_, coarse_;
+};
+
 }  // namespace
 
 void PointTrackerOptions::Validate() const {
@@ -27,6 +79,7 @@ void PointTrackerOptions::Validate() const {
   if (max_tracks < 8 || max_tracks > 100000) fail("max_tracks must be within 8..100000");
   if (min_tracks < 0 || min_tracks > max_tracks) fail("min_tracks must be within 0..max_tracks");
   if (window_px < 3 || window_px > 101) fail("window_px must be within 3..101");
+  if (coarse_window_px < 3 || coarse_window_px > window_px) fail("coarse_window_px must be within 3..window_px");
   if (pyramid_levels < 0 || pyramid_levels > 8) fail("pyramid_levels must be within 0..8");
   if (!(quality > 0.0 && quality < 1.0)) fail("quality must be in (0, 1)");
   if (!(min_distance_px >= 1.0 && min_distance_px <= 1000.0)) fail("min_distance_px must be within 1..1000");
@@ -39,10 +92,12 @@ void PointTrackerOptions::Validate() const {
 
 struct PointTracker::Impl {
   PointTrackerOptions options;
-  vpKltOpencv klt;
+  PyramidKlt klt;
   bool started = false;
   int64_t next_id = 0;
-  cv::Mat previous;  // a copy of the last image (the backward check tracks into it)
+  // The pyramids (with derivatives) of the last image and of the new one; swapped each frame.
+  std::vector<cv::Mat> previous, current;
+  cv::Size size;
   std::vector<cv::Point2f> previous_points;  // the tracks in `previous`, by id below
   std::vector<int64_t> previous_ids;
   std::vector<Track> tracks;
@@ -52,17 +107,24 @@ struct PointTracker::Impl {
   std::vector<uchar> status;
   std::vector<float> error;
 
-  // New features away from the current tracks, up to max_tracks; their ids are fresh.
-  void Detect(const cv::Mat& image) {
+  // New features away from the current tracks, up to max_tracks; their ids are fresh. They are
+  // found on the pyramid's first level above the full image when there is one (a quarter of
+  // the pixels: the full image's good-features search is most of a detecting frame's cost,
+  // and a track starts at any textured point, not only at a corner's sub-pixel peak), their
+  // positions doubled.
+  void Detect(const cv::Mat& frame) {
     const int room = options.max_tracks - static_cast<int>(tracks.size());
     if (room <= 0) return;
+    const bool half = current.size() > 2;
+    const cv::Mat& image = half ? current[2] : frame;
+    const double scale = half ? 0.5 : 1.0;
     cv::Mat mask(image.size(), CV_8UC1, cv::Scalar(255));
-    const int radius = static_cast<int>(std::ceil(options.min_distance_px));
+    const int radius = static_cast<int>(std::ceil(scale * options.min_distance_px));
     for (const Track& t : tracks) {
-      cv::circle(mask, cv::Point(static_cast<int>(std::lround(t.pixel.x())), static_cast<int>(std::lround(t.pixel.y()))),
+      cv::circle(mask, cv::Point(static_cast<int>(std::lround(scale * t.pixel.x())), static_cast<int>(std::lround(scale * t.pixel.y()))),
                  radius, cv::Scalar(0), cv::FILLED);
     }
-    const int b = options.border_px;
+    const int b = static_cast<int>(std::ceil(scale * options.border_px));
     if (b > 0) {
       mask.rowRange(0, std::min(b, mask.rows)).setTo(0);
       mask.rowRange(std::max(0, mask.rows - b), mask.rows).setTo(0);
@@ -70,7 +132,8 @@ struct PointTracker::Impl {
       mask.colRange(std::max(0, mask.cols - b), mask.cols).setTo(0);
     }
     fresh.clear();
-    cv::goodFeaturesToTrack(image, fresh, room, options.quality, options.min_distance_px, mask, 3, false);
+    cv::goodFeaturesToTrack(image, fresh, room, options.quality, scale * options.min_distance_px, mask, 3, false);
+    for (cv::Point2f& p : fresh) p *= static_cast<float>(1.0 / scale);
     for (const cv::Point2f& p : fresh) {
       const int64_t id = next_id++;
       klt.addFeature(static_cast<long>(id), p.x, p.y);
@@ -79,8 +142,8 @@ struct PointTracker::Impl {
     stats.detected = static_cast<int>(fresh.size());
   }
 
-  void Remember(const cv::Mat& image) {
-    image.copyTo(previous);
+  void Remember() {
+    std::swap(previous, current);
     previous_points.clear();
     previous_ids.clear();
     for (const Track& t : tracks) {
@@ -107,7 +170,6 @@ PointTracker::~PointTracker() = default;
 void PointTracker::Reset() {
   impl_->started = false;
   impl_->tracks.clear();
-  impl_->previous.release();
 }
 
 const std::vector<Track>& PointTracker::tracks() const { return impl_->tracks; }
@@ -123,20 +185,22 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
                                 std::to_string(image.pixels.size()) + " pixels");
   }
   const cv::Mat frame = Wrap(image);
-  if (m.started && (frame.cols != m.previous.cols || frame.rows != m.previous.rows)) Reset();
+  if (m.started && frame.size() != m.size) Reset();
+  const int w = m.options.window_px;
+  cv::buildOpticalFlowPyramid(frame, m.current, cv::Size(w, w), m.options.pyramid_levels, true);
   if (!m.started) {
     // An empty start: ViSP's tracker then holds exactly the features Detect adds.
     m.klt.initTracking(frame, std::vector<cv::Point2f>{}, std::vector<long>{});
     m.tracks.clear();
     m.started = true;
+    m.size = frame.size();
     m.Detect(frame);
-    m.Remember(frame);
+    m.Remember();
     return m.tracks;
   }
-  // ViSP's tracker refuses to track nothing (the last frame had no features: a flat image).
-  if (m.klt.getNbFeatures() > 0) m.klt.track(frame);
-  const std::vector<cv::Point2f> points = m.klt.getFeatures();
-  const std::vector<long> ids = m.klt.getFeaturesId();
+  if (m.klt.getNbFeatures() > 0) m.klt.Track(m.previous, m.current, m.options.coarse_window_px);
+  const std::vector<cv::Point2f> points = m.klt.features();
+  const std::vector<long> ids = m.klt.feature_ids();
   m.stats.lost = static_cast<int>(m.previous_ids.size()) - static_cast<int>(points.size());
   // Where each survivor was in the previous frame (ids ascend there: they were added in order).
   m.forward.clear();
@@ -149,11 +213,10 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
   }
   m.backward = before;  // the starting guess of the backward pass
   if (!m.forward.empty()) {
-    const int w = m.options.window_px;
     // Started where each point was, the backward pass only has to confirm it: a good track
     // comes back within a fraction of a pixel, which the full image alone resolves, so no
     // pyramid is built for it (a track that would need the pyramid to come back fails).
-    cv::calcOpticalFlowPyrLK(frame, m.previous, m.forward, m.backward, m.status, m.error, cv::Size(w, w),
+    cv::calcOpticalFlowPyrLK(m.current, m.previous, m.forward, m.backward, m.status, m.error, cv::Size(w, w),
                              kBackwardLevels,
                              cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 10, 0.01),
                              cv::OPTFLOW_USE_INITIAL_FLOW);
@@ -186,7 +249,7 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
   if (static_cast<int>(m.tracks.size()) < m.options.min_tracks) m.Detect(frame);
   // Ids ascend in m.tracks (survivors in ViSP's order, then fresh ones), as Remember needs.
   std::sort(m.tracks.begin(), m.tracks.end(), [](const Track& a, const Track& c) { return a.id < c.id; });
-  m.Remember(frame);
+  m.Remember();
   return m.tracks;
 }
 

@@ -100,6 +100,10 @@ class AprilTagFrontEnd final : public FrontEnd {
 /// depend on a rule the user may not know).
 std::unique_ptr<FrontEnd> MakeTargetFrontEnd(const io::Scenario& config);
 
+/// The targetless point tracker's options from the daemon section (points_max, points_min,
+/// points_window_px, points_coarse_window_px); the one place for handeyed and calibrate --log.
+vision::PointTrackerOptions MakePointTrackerOptions(const io::Scenario& config);
+
 /// When a station is taken from the streams. Times in microseconds on the robot clock.
 struct StationPolicy {
   /// Added to every image stamp to express it on the robot clock.

@@ -15,6 +15,10 @@ struct PointTrackerOptions {
   int max_tracks = 300;           ///< tracks kept at most
   int min_tracks = 200;           ///< below this, new features are detected in the empty regions
   int window_px = 15;             ///< side of the Lucas-Kanade window (OpenCV's winSize), pixels
+  /// ... on the pyramid's levels above the full image, which only bring each point within
+  /// reach of the full image's window_px pass (at most window_px: the pyramids are padded
+  /// for window_px).
+  int coarse_window_px = 9;
   int pyramid_levels = 3;         ///< levels above the full image
   double quality = 0.01;          ///< good-features quality, relative to the best corner
   double min_distance_px = 12.0;  ///< between features, and from a new feature to any track
