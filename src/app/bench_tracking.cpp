@@ -108,6 +108,37 @@ std::string AccuracyRow(const std::string& what, const Accuracy& a) {
   return os.str();
 }
 
+// A keyframe every this many frames for the drift measurement (Anchor).
+constexpr int kKeyframeEvery = 5;
+
+// Each track's distance from the truth at keyframes, measured from the pixel where it was
+// first seen, by age (frames since then).
+struct Drift {
+  std::map<int64_t, std::pair<int, Eigen::Vector2d>> first;  // id -> (frame, pixel)
+  std::vector<double> by_age[3];  // 1-19, 20-49, 50 and more frames
+  void Add(const vision::Scene& scene, const vision::CameraModel& camera, const std::vector<Eigen::Isometry3d>& poses,
+           int k, const std::vector<vision::Track>& tracks) {
+    for (const vision::Track& t : tracks) {
+      const auto [it, fresh] = first.emplace(t.id, std::make_pair(k, t.pixel));
+      if (fresh) continue;
+      const int age = k - it->second.first;
+      const std::optional<Eigen::Vector2d> truth =
+          TrueEndpoint(scene, camera, poses[static_cast<size_t>(it->second.first)], poses[static_cast<size_t>(k)], it->second.second);
+      if (truth) by_age[age < 20 ? 0 : age < 50 ? 1 : 2].push_back((*truth - t.pixel).norm());
+    }
+  }
+};
+
+std::string DriftRow(const std::string& what, const Drift& d) {
+  std::ostringstream os;
+  os.setf(std::ios::fixed);
+  os.precision(3);
+  os << "| " << what;
+  for (const std::vector<double>& v : d.by_age) os << " | " << v.size() << ": " << Quantile(v, 0.5) << " / " << Quantile(v, 0.9);
+  os << " |\n";
+  return os.str();
+}
+
 }  // namespace
 
 void TrackingBenchOptions::Validate() const {
@@ -152,6 +183,12 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
   int64_t dropped_checks = 0, carried = 0;
   vision::PointTracker tracker(ours);
   std::map<int64_t, Eigen::Vector2d> before;
+  // Drift: the same tracker again, with every kKeyframeEvery-th frame a keyframe (Anchor);
+  // at those frames, for both, each track's distance from where the point it was found on
+  // (its first pixel's ray cast into the scene) projects now, by the track's age.
+  vision::PointTracker anchored(ours);
+  Drift plain_drift, anchored_drift;
+  std::vector<double> anchor_ms;
   for (int k = 0; k < options.frames; ++k) {
     const cv::Mat frame = wrap(frames[static_cast<size_t>(k)]);
     if (k > 0 && !points.empty()) {
@@ -186,6 +223,14 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
     const double ms = ThreadCpuMs() - start;
     if (k > 0) (tracker.last_frame().detected > 0 ? ours_detect_ms : ours_ms).push_back(ms);
     dropped_checks += tracker.last_frame().forward_backward;
+    anchored.Process(frames[static_cast<size_t>(k)]);
+    if (k % kKeyframeEvery == 0) {
+      const double anchor_start = ThreadCpuMs();
+      const std::vector<vision::Track>& kept = anchored.Anchor();
+      if (k > 0) anchor_ms.push_back(ThreadCpuMs() - anchor_start);
+      anchored_drift.Add(scene, camera, poses, k, kept);
+      plain_drift.Add(scene, camera, poses, k, tracks);
+    }
     std::map<int64_t, Eigen::Vector2d> now;
     for (const vision::Track& t : tracks) {
       now[t.id] = t.pixel;
@@ -223,7 +268,12 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
      << "| endpoint error of carried tracks vs the truth | tracks | median px | p99 px | off by > 1 px |\n|---|---|---|---|---|\n"
      << AccuracyRow("OpenCV defaults, forward only", cv_accuracy) << AccuracyRow("ours, kept tracks", ours_accuracy)
      << "\nours: " << carried << " tracks carried from frame to frame, " << dropped_checks
-     << " dropped by the forward-backward or patch check (target: < 0.01 % of kept tracks off by > 1 px)\n";
+     << " dropped by the forward-backward or patch check (target: < 0.01 % of kept tracks off by > 1 px)\n\n"
+     << "Drift, a keyframe every " << kKeyframeEvery << " frames: each track's distance from where the point it was "
+     << "first seen on projects (tracks, median / p90 px, by age in frames):\n\n"
+     << "| tracker | 1-19 | 20-49 | 50 and more |\n|---|---|---|---|\n"
+     << DriftRow("frame to frame only", plain_drift) << DriftRow("with Anchor at the keyframes", anchored_drift)
+     << "\n" << Row("Anchor, per keyframe", anchor_ms);
   return os.str();
 }
 

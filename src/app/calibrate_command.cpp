@@ -189,7 +189,8 @@ std::vector<core::Station> StationsFromPoseFiles(const CalibrateArgs& args, core
 // Stations from an LCM log: joint states through the configured robot, chessboard detections
 // in the images taken while the arm was still.
 std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args, const io::Scenario& config,
-                                               bool targetless, int64_t* dropped) {
+                                               bool targetless, int64_t* dropped,
+                                               std::vector<core::CameraPoseCovariance>* correlated) {
   LogStationOptions lo;
   lo.targetless = targetless;
   lo.time_offset_us = std::llround(args.time_offset_s * 1e6);
@@ -202,8 +203,8 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args, const 
     throw Error(ErrorKind::kBadOption,
                 std::string("--still-window / --still-tolerance: ") + e.what());
   }
-  const LogStations found =
-      LoadVisionModule("calibrate --log").stations_from_log(args.log, config, lo);
+  LogStations found = LoadVisionModule("calibrate --log").stations_from_log(args.log, config, lo);
+  *correlated = std::move(found.covariances);
   for (const std::string& w : found.warnings) std::cerr << "handeye calibrate: warning: " << w << "\n";
   std::cerr << "handeye calibrate: " << args.log << ": " << found.joint_states << " joint states ("
             << found.joint_states_rejected << " rejected), " << found.images << " images ("
@@ -521,6 +522,8 @@ struct CalibrationInputs {
   int64_t dropped = 0;  // camera samples without a robot pose, or images without the target
   std::optional<robot::TimeOffsetEstimate> offset;  // with --time-offset auto
   std::optional<Eigen::Isometry3d> truth;           // with --truth
+  // Targetless: the reconstruction's joint covariances of the camera poses.
+  std::vector<core::CameraPoseCovariance> correlated;
 };
 
 // Reads the inputs; throws io::InputError listing every problem of all files at once.
@@ -529,7 +532,7 @@ CalibrationInputs ReadInputs(const CalibrateArgs& args, const CalibratePlan& pla
   CalibrationInputs inputs;
   if (plan.auto_offset) inputs.offset.emplace();
   if (plan.from_log) {
-    inputs.stations = StationsFromLogFile(args, *plan.config, plan.targetless, &inputs.dropped);
+    inputs.stations = StationsFromLogFile(args, *plan.config, plan.targetless, &inputs.dropped, &inputs.correlated);
   } else if (plan.from_images) {
     inputs.stations = StationsFromImages(args, &problems, &inputs.dropped);
   } else {
@@ -658,7 +661,7 @@ int RunCalibrate(CalibrateArgs args) {
   const CalibrationInputs inputs = ReadInputs(args, plan);
   if (!args.save_stations.empty()) SaveStations(args.save_stations, inputs.stations, plan.known_scale);
   const core::CalibrationOptions options = CalibrationOptionsOf(args, plan);
-  const core::Calibration cal = core::CalibrateStations(inputs.stations, plan.setup, options);
+  const core::Calibration cal = core::CalibrateStations(inputs.stations, plan.setup, options, inputs.correlated);
   Estimate estimate{cal.solution, cal.method};
   if (plan.peer) {
     const std::optional<Estimate> reference =

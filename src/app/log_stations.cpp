@@ -115,9 +115,10 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
       }
       continue;
     }
-    const std::vector<vision::Track>& tracks = tracker.Process(gray);
+    tracker.Process(gray);
     if (e.index == keyframe_events[next]) {
-      keyframes.push_back(tracks);
+      keyframes.push_back(tracker.Anchor());
+      const std::vector<vision::Track>& tracks = keyframes.back();
       keyframe_utimes.push_back(e.robot_utime);
       out->keyframe_tracks.push_back(static_cast<int>(tracks.size()));
       ++next;
@@ -162,6 +163,7 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
     }
   }
   out->stations = rec.Stations();
+  out->covariances = rec.Covariances();
 }
 
 }  // namespace

@@ -41,6 +41,8 @@ struct LogStationOptions {
 /// What the log gave, and what it did not.
 struct LogStations {
   std::vector<core::Station> stations;  ///< one per still period with the target found
+  /// Targetless: the reconstruction's joint covariances of the stations' camera poses.
+  std::vector<core::CameraPoseCovariance> covariances;
   int64_t joint_states = 0;             ///< decoded and accepted
   int64_t joint_states_rejected = 0;    ///< decoded but rejected by the kinematics
   int64_t images = 0;                   ///< decoded

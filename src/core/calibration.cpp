@@ -16,6 +16,13 @@ namespace {
 
 // Rounds of refit and re-test before the station set is taken as it stands.
 constexpr int kMaxScreeningRounds = 6;
+// Reconstructed camera poses: the largest RefinementResult::correlated_variance_factor (the
+// residuals against the reconstruction's covariance, squared, per degree of freedom) under
+// which the predicted sigma is trusted. The statistic's spread at a few dozen stations is
+// about 0.1; measured 0.35 on the textured targetless scenario, 2.1 on the chessboard's
+// repeated pattern (whose true error was 2 to 4 times the predicted sigma) and 10 with the
+// focal length 2 % wrong (16 times).
+constexpr double kMaxReconstructionMisfit = 1.5;
 
 std::string Number(double v, int digits = 3) {
   std::ostringstream os;
@@ -181,7 +188,8 @@ void DropThinSegments(const std::vector<Station>& stations, bool known_scale, st
 
 FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
                       const CalibrationOptions& options, std::vector<int> used,
-                      LinearMethod linear_method, std::vector<std::string>* notes) {
+                      LinearMethod linear_method, const std::vector<CameraPoseCovariance>& correlated,
+                      std::vector<std::string>* notes) {
   DropThinSegments(stations, options.solver.known_scale, &used);
   const bool screen = Screens(stations, options);
   FitOutcome out{used, SolveLinear(stations, used, setup, options, linear_method), {}, false, {}, 0.0, {}};
@@ -224,7 +232,7 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
     } else if (screen) {
       ro.loss = RefinementOptions::Loss::kNone;
     }
-    const RefinementResult fit = RefineHandEye(Subset(stations, out.used), setup, X0, scales0, ro);
+    const RefinementResult fit = RefineHandEye(Subset(stations, out.used), setup, X0, scales0, ro, correlated);
     if (!fit.usable()) {
       notes->push_back("refinement failed: " + fit.message);
       if (out.refined) {
@@ -364,11 +372,22 @@ void JudgeStatus(const std::vector<Station>& stations, const Calibration& cal,
     Downgrade(sol, HandEyeSolution::Status::kPartial,
               "not verified against the station noise model (see above)", notes);
   }
+  const bool modelled = cal.refined && fit.fit.correlated_stations == static_cast<int>(fit.fit_used.size());
   if (options.reconstructed_camera_poses && sol->status == HandEyeSolution::Status::kFull) {
     // Everything stays determined; what is not known is how far to trust it.
-    sol->status = HandEyeSolution::Status::kPartial;
-    notes->push_back("camera poses from one reconstruction: their correlated errors are not in "
-                     "the predicted sigma, which may be several times too small");
+    if (!modelled) {
+      sol->status = HandEyeSolution::Status::kPartial;
+      notes->push_back("camera poses from one reconstruction: their correlated errors are not in "
+                       "the predicted sigma, which may be several times too small");
+    } else if (!(fit.fit.correlated_variance_factor <= kMaxReconstructionMisfit)) {
+      sol->status = HandEyeSolution::Status::kPartial;
+      notes->push_back("the reconstruction does not fit the robot's motions: the residuals are " +
+                       Number(fit.fit.correlated_variance_factor) +
+                       " times (squared, per degree of freedom) what its covariance predicts (bound " +
+                       Number(kMaxReconstructionMisfit) +
+                       "), so the predicted sigma cannot be trusted (intrinsics off, a repetitive or "
+                       "moving scene?)");
+    }
   }
   const StatusBounds& b = options.bounds;
   const double n = static_cast<double>(stations.size());
@@ -466,7 +485,8 @@ void CalibrationOptions::Validate() const {
 }
 
 Calibration CalibrateStations(const std::vector<Station>& stations, Setup setup,
-                              const CalibrationOptions& options) {
+                              const CalibrationOptions& options,
+                              const std::vector<CameraPoseCovariance>& correlated) {
   options.Validate();
   Calibration cal;
   if (stations.size() < 3) {
@@ -477,7 +497,7 @@ Calibration CalibrateStations(const std::vector<Station>& stations, Setup setup,
   ConsensusResult consensus;
   const std::vector<int> agreeing = ScreenByConsensus(stations, setup, options, &consensus, &cal.notes);
   const LinearMethod linear_method = LinearMethodOf(options.method);
-  FitOutcome fit = FitAndTest(stations, setup, options, agreeing, linear_method, &cal.notes);
+  FitOutcome fit = FitAndTest(stations, setup, options, agreeing, linear_method, correlated, &cal.notes);
 
   cal.used = fit.used;
   cal.rejected = Rejections(stations, cal.used, consensus, fit);

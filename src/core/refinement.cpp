@@ -6,7 +6,9 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <unordered_map>
 #include <utility>
+#include <vector>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -475,6 +477,9 @@ class Problem {
   const std::vector<StationData>& data() const { return data_; }
   const std::vector<double>& weights() const { return weights_; }
   const NoiseVariances& noise() const { return var_; }
+  // Of the last linearisation: station i's information matrix and robust weight.
+  const Matrix6d& information(size_t i) const { return information_[i]; }
+  double weight(size_t i) const { return weights_[i]; }
   void SetNoise(const NoiseVariances& var) { var_ = var; }
 
  private:
@@ -959,12 +964,100 @@ bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance, std::vec
   return true;
 }
 
+// The sandwich covariance (RefinementResult::covariance) at `e`, at the last linearisation's
+// weights: N^-1 M N^-1 with M = sum_ij A_i Cov(r_i, r_j) A_j^T, A_i = w_i J_i^T W_i the
+// station's share of the gradient per unit residual. Cov(r_i, r_j) = J_cam,i C_ij J_cam,j^T for
+// stations of one joint covariance, plus each station's robot part, and its camera part from
+// the fitted noise when no joint covariance covers it; the joint covariances scaled by
+// *variance_factor (below) when it is above 1. Returns the number of stations covered, or -1
+// when N is not positive definite.
+int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vector<Station>& stations,
+                       const std::vector<CameraPoseCovariance>& correlated, Matrix6d* covariance,
+                       std::vector<double>* scale_stddevs, double* variance_factor) {
+  const int dim = problem.Dim();
+  std::unordered_map<int64_t, std::pair<size_t, Eigen::Index>> where;  // utime -> (block, row)
+  std::vector<Eigen::MatrixXd> B(correlated.size());  // per block: A_i J_cam,i side by side
+  for (size_t b = 0; b < correlated.size(); ++b) {
+    for (size_t k = 0; k < correlated[b].utimes.size(); ++k) {
+      where[correlated[b].utimes[k]] = {b, static_cast<Eigen::Index>(6 * k)};
+    }
+    B[b] = Eigen::MatrixXd::Zero(dim, correlated[b].covariance.rows());
+  }
+  const NoiseVariances& var = problem.noise();
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(dim, dim);
+  Eigen::MatrixXd A(dim, 6);
+  StationResidual sr;
+  CovarianceParts parts;
+  std::array<int, kStationParams> idx{};
+  int covered = 0;
+  // The residuals against the covariance this model gives each station alone: their squared
+  // whitened norm per degree of freedom, about 1 or below (the robot noise is fitted to the
+  // same residuals) when the joint covariances explain the errors the fit sees; above, by
+  // how much they understate them (a reconstruction's noise model misses errors that are not
+  // white image noise: tracks sliding along an edge, wrong intrinsics).
+  double chi2 = 0.0;
+  for (size_t i = 0; i < problem.data().size(); ++i) {
+    const StationData& d = problem.data()[i];
+    LinearizeStation(d, e.X, Problem::ZOf(e.Z, d), problem.Scale(e.scales, d), &var, &sr);
+    StationCovarianceParts(sr, d.shaped ? &d.camera_shape : nullptr, &parts);
+    const int cols = StationColumns(problem.layout(), d.z_index, d.scale_index, &idx);
+    const Eigen::Matrix<double, kStationParams, 6> a =
+        problem.weight(i) * StationJacobian(sr, d.scale_index >= 0).transpose() * problem.information(i);
+    A.setZero();
+    for (int r = 0; r < cols; ++r) A.row(idx[static_cast<size_t>(r)]) += a.row(r);
+    M += A * (var[0] * parts[0] + var[1] * parts[1]) * A.transpose();
+    const Matrix6d robot = var[0] * parts[0] + var[1] * parts[1];
+    M += A * robot * A.transpose();
+    const auto it = where.find(stations[i].utime);
+    Matrix6d alone = robot;
+    if (it != where.end()) {
+      const Eigen::Index at = it->second.second;
+      B[it->second.first].middleCols<6>(at) = A * sr.J_camera;
+      alone += sr.J_camera * correlated[it->second.first].covariance.block<6, 6>(at, at) * sr.J_camera.transpose();
+      ++covered;
+    } else {
+      const Matrix6d camera = var[2] * parts[2] + var[3] * parts[3];
+      M += A * camera * A.transpose();
+      alone += camera;
+    }
+    Matrix6d information;
+    if (InvertSpd(alone, &information)) chi2 += sr.residual.dot(information * sr.residual);
+  }
+  const int dof = 6 * static_cast<int>(problem.data().size()) - dim;
+  *variance_factor = dof > 0 ? chi2 / dof : 1.0;
+  for (size_t b = 0; b < correlated.size(); ++b) {
+    M += std::max(1.0, *variance_factor) * (B[b] * correlated[b].covariance * B[b].transpose());
+  }
+  const Eigen::LLT<Eigen::MatrixXd> llt(problem.normal());
+  if (llt.info() != Eigen::Success) return -1;
+  const Eigen::MatrixXd inverse = llt.solve(Eigen::MatrixXd::Identity(dim, dim));
+  const Eigen::MatrixXd sandwich = inverse * M * inverse;
+  *covariance = sandwich.topLeftCorner<6, 6>();
+  *covariance = 0.5 * (*covariance + covariance->transpose()).eval();
+  scale_stddevs->clear();
+  for (int k = 0; k < problem.layout().num_scales; ++k) {
+    const int j = problem.layout().ScaleOffset(k);
+    scale_stddevs->push_back(std::sqrt(sandwich(j, j)));
+  }
+  return covered;
+}
+
 }  // namespace
 
 RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup,
                                const Eigen::Isometry3d& X0, const std::vector<double>& scales0,
-                               const RefinementOptions& options) {
+                               const RefinementOptions& options,
+                               const std::vector<CameraPoseCovariance>& correlated) {
   options.Validate();
+  for (size_t b = 0; b < correlated.size(); ++b) {
+    const Eigen::Index n = 6 * static_cast<Eigen::Index>(correlated[b].utimes.size());
+    if (correlated[b].covariance.rows() != n || correlated[b].covariance.cols() != n) {
+      throw std::invalid_argument("RefineHandEye: joint camera covariance " + std::to_string(b) + " is " +
+                                  std::to_string(correlated[b].covariance.rows()) + "x" +
+                                  std::to_string(correlated[b].covariance.cols()) + " for " +
+                                  std::to_string(correlated[b].utimes.size()) + " stations");
+    }
+  }
   RefinementResult result;
   result.X = X0;
   result.scales = scales0;
@@ -1062,6 +1155,12 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   }
   if (!XCovariance(problem, covariance_dof, &result.covariance, &result.scale_stddevs)) {
     return Fail(result, "the normal matrix is not positive definite at the solution");
+  }
+  if (!correlated.empty()) {
+    result.correlated_stations =
+        SandwichCovariance(problem, estimate, stations, correlated, &result.covariance, &result.scale_stddevs,
+                           &result.correlated_variance_factor);
+    if (result.correlated_stations < 0) return Fail(result, "the normal matrix is not positive definite at the solution");
   }
 
   std::ostringstream os;

@@ -71,6 +71,18 @@ std::vector<core::Station> KeyframeReconstruction::Stations() const {
   return out;
 }
 
+std::vector<core::CameraPoseCovariance> KeyframeReconstruction::Covariances() const {
+  const vision::Reconstruction& r = rec_.result();
+  std::vector<core::CameraPoseCovariance> out;
+  for (const vision::PoseCovariance& p : r.covariances) {
+    core::CameraPoseCovariance c;
+    for (const int kf : p.keyframes) c.utimes.push_back(utimes_[static_cast<size_t>(kf - r.first_keyframe)]);
+    c.covariance = p.covariance;
+    out.push_back(std::move(c));
+  }
+  return out;
+}
+
 std::vector<int> KeyframeReconstruction::UsedSegments() const {
   std::vector<int> used;
   for (const core::Station& s : Stations()) {

@@ -392,7 +392,7 @@ void StationTaker::HandleTargetlessFrame(PendingFrame* frame, std::vector<Keyfra
     return;
   }
   auto take = [&](bool still) {
-    keyframes->push_back({frame->robot_utime, pose.T_base_ee, tracks, still});
+    keyframes->push_back({frame->robot_utime, pose.T_base_ee, points_->Anchor(), still});
     ++counters_.keyframes;
     counters_.stations += still;
     last_station_pose_ = pose.T_base_ee;

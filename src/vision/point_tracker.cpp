@@ -1,11 +1,15 @@
 #include "handeye/vision/point_tracker.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 #include <visp3/klt/vpKltOpencv.h>
@@ -15,6 +19,9 @@ namespace {
 
 // Pyramid levels of the backward pass (see Process).
 constexpr int kBackwardLevels = 0;
+// Anchor: a patch aligned this few frames ago that cannot be aligned now marks a bad track
+// (dropped); after longer, the view may just have changed too much (the patch is retaken).
+constexpr int64_t kRecentAlignmentFrames = 15;
 
 cv::Mat Wrap(const GrayImage& image) {
   return cv::Mat(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.pixels.data()));
@@ -65,11 +72,141 @@ class PyramidKlt : public vpKltOpencv {
   }
   const std::vector<cv::Point2f>& features() const { return m_points[1]; }
   const std::vector<long>& feature_ids() const { return m_points_id; }
+  // Replaces the features (positions and ids, as the next Track starts from them).
+  void SetFeatures(const std::vector<cv::Point2f>& points, const std::vector<long>& ids) {
+    m_points[1] = points;
+    m_points_id = ids;
+  }
 
  private:
   std::vector<uchar> status_, fine_status_;
   std::vector<float> error_;
   std::vector<cv::Point2f> half_, coarse_;
+};
+
+// A track's patch in the image where it was found, and the affine warp that maps it into the
+// newest keyframe (Anchor): inverse-compositional Lucas-Kanade with the six affine parameters
+// and the patch's brightness and contrast normalised (exposure changes). A translation-only
+// window that follows a patch from frame to frame drifts as the view of it changes (a turn,
+// a change of scale; on the tracking benchmark 0.4 px median after 20 to 50 frames), and so
+// does any chain of such steps; the affine warp from the first view follows the change.
+class Patch {
+ public:
+  static constexpr int kHalf = 7;  // a 15 x 15 patch
+  static constexpr int kSide = 2 * kHalf + 1;
+  int64_t aligned_frame = 0;  // the tracker's frame count when it was taken or last aligned
+
+  // From `image` (the full image, with its border) around `at`; false when too flat.
+  bool Capture(const cv::Mat& image, const Eigen::Vector2d& at) {
+    cv::Mat p;
+    cv::getRectSubPix(image, cv::Size(kSide + 2, kSide + 2), cv::Point2f(static_cast<float>(at.x()), static_cast<float>(at.y())), p,
+                      CV_32F);
+    double mean = 0.0;
+    for (int y = 0; y < kSide; ++y) {
+      for (int x = 0; x < kSide; ++x) mean += p.at<float>(y + 1, x + 1);
+    }
+    mean /= kSide * kSide;
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    double var = 0.0;
+    for (int y = 0; y < kSide; ++y) {
+      for (int x = 0; x < kSide; ++x) {
+        const int i = y * kSide + x;
+        t_[i] = p.at<float>(y + 1, x + 1) - static_cast<float>(mean);
+        var += t_[i] * t_[i];
+        const double gx = 0.5 * (p.at<float>(y + 1, x + 2) - p.at<float>(y + 1, x));
+        const double gy = 0.5 * (p.at<float>(y + 2, x + 1) - p.at<float>(y, x + 1));
+        const double u = x - kHalf, v = y - kHalf;
+        sd_.row(i) << gx * u, gy * u, gx * v, gy * v, gx, gy;
+        H += sd_.row(i).transpose() * sd_.row(i);
+      }
+    }
+    sigma_ = std::sqrt(var / (kSide * kSide));
+    A_.setIdentity();
+    // The linear part damped (its diagonal doubled, as a Levenberg-Marquardt step would): on a
+    // patch with little structure the warp's scale and shear are hardly constrained, and an
+    // undamped step lets them wander, dragging the centre along.
+    for (int k = 0; k < 4; ++k) H(k, k) *= 2.0;
+    Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
+    if (ldlt.info() != Eigen::Success || !(sigma_ > 1.0)) return false;
+    H_inv_ = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+    return H_inv_.allFinite();
+  }
+
+  // Aligns the patch with `image` starting at *at (the warp's linear part from the last
+  // alignment); on success *at is where the patch's centre lies. False when it does not
+  // converge, the warp degenerates, or the aligned patch's mean absolute difference (on the
+  // patch's contrast) exceeds max_error.
+  bool Align(const cv::Mat& image, double max_error, Eigen::Vector2d* at) {
+    Eigen::Matrix2d A = A_;
+    Eigen::Vector2d d = *at;
+    std::array<float, kSide * kSide> w{};
+    for (int it = 0; it < kIterations; ++it) {
+      if (!Sample(image, A, d, &w)) return false;
+      double mean = 0.0, var = 0.0;
+      for (float v : w) mean += v;
+      mean /= kSide * kSide;
+      for (float& v : w) {
+        v -= static_cast<float>(mean);
+        var += v * v;
+      }
+      const double gain = std::sqrt(var / (kSide * kSide));
+      if (!(gain > 0.5)) return false;
+      const double g = sigma_ / gain;
+      Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
+      double error = 0.0;
+      for (int i = 0; i < kSide * kSide; ++i) {
+        const double e = g * w[static_cast<size_t>(i)] - t_[i];
+        b += sd_.row(i).transpose() * e;
+        error += std::abs(e);
+      }
+      const Eigen::Matrix<double, 6, 1> dp = H_inv_ * b;
+      // W(x) = A x + d composed with the inverse of the increment's warp.
+      Eigen::Matrix2d Ad;
+      Ad << 1.0 + dp(0), dp(2), dp(1), 1.0 + dp(3);
+      const Eigen::Matrix2d Ad_inv = Ad.inverse();
+      const Eigen::Vector2d shift = -Ad_inv * dp.tail<2>();
+      d += A * shift;
+      A = A * Ad_inv;
+      const double det = A.determinant();
+      if (!A.allFinite() || !(det > 0.25 && det < 4.0)) return false;
+      if ((A * shift).norm() < kConvergedPx) {
+        if (!(error / (kSide * kSide) <= max_error)) return false;
+        A_ = A;
+        *at = d;
+        return true;
+      }
+    }
+    return false;
+  }
+
+ private:
+  static constexpr int kIterations = 15;
+  static constexpr double kConvergedPx = 0.03;
+
+  // The image under the warped patch, bilinear; false when it leaves the image (and border).
+  static bool Sample(const cv::Mat& image, const Eigen::Matrix2d& A, const Eigen::Vector2d& d,
+                     std::array<float, kSide * kSide>* out) {
+    // `image` is a view into a bordered buffer: its own size bounds the samples.
+    for (int y = 0; y < kSide; ++y) {
+      for (int x = 0; x < kSide; ++x) {
+        const Eigen::Vector2d q = A * Eigen::Vector2d(x - kHalf, y - kHalf) + d;
+        if (!(q.x() >= 0.0 && q.y() >= 0.0 && q.x() < image.cols - 1 && q.y() < image.rows - 1)) return false;
+        const int x0 = static_cast<int>(q.x()), y0 = static_cast<int>(q.y());
+        const double fx = q.x() - x0, fy = q.y() - y0;
+        const uchar* r0 = image.ptr<uchar>(y0) + x0;
+        const uchar* r1 = image.ptr<uchar>(y0 + 1) + x0;
+        (*out)[static_cast<size_t>(y * kSide + x)] =
+            static_cast<float>((1 - fy) * ((1 - fx) * r0[0] + fx * r0[1]) + fy * ((1 - fx) * r1[0] + fx * r1[1]));
+      }
+    }
+    return true;
+  }
+
+  std::array<float, kSide * kSide> t_{};  // zero-mean intensities
+  Eigen::Matrix<double, kSide * kSide, 6> sd_;  // steepest-descent images
+  Eigen::Matrix<double, 6, 6> H_inv_ = Eigen::Matrix<double, 6, 6>::Identity();
+  double sigma_ = 0.0;  // the patch's contrast (intensity standard deviation)
+  Eigen::Matrix2d A_ = Eigen::Matrix2d::Identity();
 };
 
 }  // namespace
@@ -87,6 +224,9 @@ void PointTrackerOptions::Validate() const {
     fail("max_forward_backward_px must be a positive number");
   }
   if (!(max_patch_error > 0.0) || !std::isfinite(max_patch_error)) fail("max_patch_error must be a positive number");
+  if (!(max_anchor_shift_px > 0.0) || !std::isfinite(max_anchor_shift_px)) {
+    fail("max_anchor_shift_px must be a positive number");
+  }
   if (border_px < 0 || border_px > 1000) fail("border_px must be within 0..1000");
 }
 
@@ -95,6 +235,7 @@ struct PointTracker::Impl {
   PyramidKlt klt;
   bool started = false;
   int64_t next_id = 0;
+  int64_t frames_seen = 0;  // images processed
   // The pyramids (with derivatives) of the last image and of the new one; swapped each frame.
   std::vector<cv::Mat> previous, current;
   cv::Size size;
@@ -106,6 +247,8 @@ struct PointTracker::Impl {
   std::vector<cv::Point2f> forward, backward, fresh;
   std::vector<uchar> status;
   std::vector<float> error;
+  // Each track's patch where it was found, for Anchor; by id.
+  std::unordered_map<int64_t, Patch> patches;
 
   // New features away from the current tracks, up to max_tracks; their ids are fresh. They are
   // found on the pyramid's first level above the full image when there is one (a quarter of
@@ -138,12 +281,20 @@ struct PointTracker::Impl {
       const int64_t id = next_id++;
       klt.addFeature(static_cast<long>(id), p.x, p.y);
       tracks.push_back({id, Eigen::Vector2d(p.x, p.y)});
+      Patch patch;
+      patch.aligned_frame = frames_seen;
+      if (patch.Capture(current[0], tracks.back().pixel)) patches.emplace(id, std::move(patch));
     }
     stats.detected = static_cast<int>(fresh.size());
   }
 
   void Remember() {
     std::swap(previous, current);
+    for (auto it = patches.begin(); it != patches.end();) {
+      const bool alive = std::binary_search(tracks.begin(), tracks.end(), Track{it->first, {}},
+                                            [](const Track& a, const Track& b) { return a.id < b.id; });
+      it = alive ? std::next(it) : patches.erase(it);
+    }
     previous_points.clear();
     previous_ids.clear();
     for (const Track& t : tracks) {
@@ -170,6 +321,56 @@ PointTracker::~PointTracker() = default;
 void PointTracker::Reset() {
   impl_->started = false;
   impl_->tracks.clear();
+  impl_->patches.clear();
+}
+
+const std::vector<Track>& PointTracker::Anchor() {
+  Impl& m = *impl_;
+  if (!m.started) return m.tracks;
+  // After Process the frame's pyramid is `previous`: its full image, with the border.
+  const cv::Mat& image = m.previous[0];
+  int dropped = 0;
+  size_t kept = 0;
+  for (size_t k = 0; k < m.tracks.size(); ++k) {
+    Track& t = m.tracks[k];
+    const auto it = m.patches.find(t.id);
+    if (it != m.patches.end()) {
+      Eigen::Vector2d at = t.pixel;
+      const bool recent = m.frames_seen - it->second.aligned_frame <= kRecentAlignmentFrames;
+      if (!it->second.Align(image, m.options.max_patch_error, &at)) {
+        if (recent) {  // aligned a few frames ago and lost now: an occlusion, a slide
+          m.patches.erase(it);
+          ++dropped;
+          continue;
+        }
+        // The view has changed too much since the patch was last aligned (a long move
+        // between keyframes): the track goes on from the chain, its patch taken afresh here.
+        if (!it->second.Capture(image, t.pixel)) m.patches.erase(it);
+        it->second.aligned_frame = m.frames_seen;
+        ++m.stats.anchor_retaken;
+      } else if (!((at - t.pixel).norm() <= m.options.max_anchor_shift_px)) {
+        m.patches.erase(it);
+        ++dropped;
+        continue;
+      } else {
+        t.pixel = at;
+        it->second.aligned_frame = m.frames_seen;
+      }
+    }
+    m.tracks[kept++] = t;
+  }
+  m.tracks.resize(kept);
+  std::vector<cv::Point2f> points;
+  std::vector<long> ids;
+  for (const Track& t : m.tracks) {
+    points.emplace_back(static_cast<float>(t.pixel.x()), static_cast<float>(t.pixel.y()));
+    ids.push_back(static_cast<long>(t.id));
+  }
+  m.klt.SetFeatures(points, ids);
+  m.previous_points = points;
+  m.previous_ids.assign(ids.begin(), ids.end());
+  m.stats.anchor_dropped = dropped;
+  return m.tracks;
 }
 
 const std::vector<Track>& PointTracker::tracks() const { return impl_->tracks; }
@@ -178,6 +379,7 @@ const TrackerFrameStats& PointTracker::last_frame() const { return impl_->stats;
 const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
   Impl& m = *impl_;
   m.stats = TrackerFrameStats{};
+  ++m.frames_seen;
   if (image.width <= 0 || image.height <= 0 ||
       image.pixels.size() != static_cast<size_t>(image.width) * static_cast<size_t>(image.height)) {
     throw std::invalid_argument("PointTracker::Process: image " + std::to_string(image.width) + "x" +

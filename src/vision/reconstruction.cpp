@@ -35,6 +35,9 @@ constexpr int kRoundsPerKeyframe = 3;
 // The PnP RANSAC of a new keyframe accepts this many times inlier_px: its points are not yet
 // refined with it; the refinement then keeps those within inlier_px.
 constexpr double kPnpThresholdFactor = 2.0;
+// Eigenvalues of a reduced camera system below this fraction of the largest are its null
+// directions (the scale) in PoseCovariance's pseudo-inverse.
+constexpr double kPseudoInverseTolerance = 1e-10;
 
 // A keyframe's tracks as undistorted normalised coordinates (the unit-z plane), by track id.
 using Observations = std::unordered_map<int64_t, Eigen::Vector2d>;
@@ -150,6 +153,7 @@ struct IncrementalReconstruction::Impl {
           if (!next.count(entry.first)) seg_.points.erase(entry.first);
         }
       }
+      ForgetCovariance(k);
       poses_.erase(k);
       obs_.pop_front();
       out_.keyframes.erase(out_.keyframes.begin());
@@ -188,11 +192,16 @@ struct IncrementalReconstruction::Impl {
     if (open_) {
       Refine(&seg_, options_.refinement_rounds, 0);
       Publish(0);
+      StoreCovariance(seg_);
     }
     for (const int k : pending_) {
       std::string& message = Entry(k).message;
       if (message.empty()) message = "no segment starts here: no later keyframe to pair it with";
     }
+  }
+
+  void UpdateCovariance() {
+    if (open_) StoreCovariance(seg_);
   }
 
   // A segment from the pending keyframes: the earliest one and the nearest later one (within
@@ -253,6 +262,7 @@ struct IncrementalReconstruction::Impl {
   void Close() {
     Refine(&seg_, options_.refinement_rounds, 0);
     Publish(0);
+    StoreCovariance(seg_);
     closed_points_ += static_cast<int>(seg_.points.size());
     seg_ = Segment{};
     open_ = false;
@@ -409,164 +419,212 @@ struct IncrementalReconstruction::Impl {
     return true;
   }
 
-  // Bundle adjustment of the segment: Levenberg-Marquardt on the normalised reprojection
-  // errors of the observations within inlier_px at the start (fixed during the call), over
-  // the newest `window` keyframe poses (0, or a segment that short: every pose but the first)
-  // and every point they see that is seen at least twice, with the points eliminated (Schur
-  // complement: the reduced system has one 6x6 block per moving keyframe). The older
-  // keyframes' observations of those points count, their poses held. Then, when every pose
-  // but the first moved, the gauge is restored (the first keyframe's camera is the world, the
-  // first two a unit apart); otherwise the held poses keep it. Points with fewer than two
-  // inlier observations are left as they are.
-  void Refine(Segment* seg, int iterations, int window) {
-    if (iterations <= 0 || seg->keyframes.size() < 2) return;
-    const int cams = static_cast<int>(seg->keyframes.size());
-    const int free_from = window > 0 && cams - window > 1 ? cams - window : 1;
-    struct Obs {
-      int cam;  // index into seg->keyframes; those before free_from are held
-      int point;
-      Eigen::Vector2d x;
-    };
+  // What a bundle adjustment of a segment works on: the observations within inlier_px (at
+  // the start, fixed during the adjustment) of the points the moving keyframes see, by
+  // keyframe (cam, an index into the segment's keyframes; those before free_from are held)
+  // and point, grouped by point.
+  struct Obs {
+    int cam;
+    int point;
+    Eigen::Vector2d x;
+  };
+  struct Adjustment {
+    int cams = 0;
+    int free_from = 1;
+    std::vector<int64_t> point_ids;
+    std::vector<Eigen::Vector3d> points;
+    std::vector<Obs> obs;
+    std::vector<Eigen::Isometry3d> T;  // the segment's keyframe poses
+  };
+  using Mat6 = Eigen::Matrix<double, 6, 6>;
+  using Mat63 = Eigen::Matrix<double, 6, 3>;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  // The Gauss-Newton blocks of an adjustment: per moving keyframe U and gc, per point V and
+  // gp, per observation of a moving keyframe W (its camera-point block). Left perturbation
+  // Exp([w; v]) T of each pose.
+  struct Blocks {
+    std::vector<Mat6> U;
+    std::vector<Vec6> gc;
+    std::vector<Eigen::Matrix3d> V;
+    std::vector<Eigen::Vector3d> gp;
+    std::vector<Mat63> W;
+  };
+
+  // The newest `window` keyframe poses (0, or a segment that short: every pose but the first)
+  // move, with every point they see that is seen at least twice; the older keyframes'
+  // observations of those points count, their poses held.
+  Adjustment Collect(const Segment& seg, int window) const {
+    Adjustment a;
+    const int cams = static_cast<int>(seg.keyframes.size());
+    a.cams = cams;
+    a.free_from = window > 0 && cams - window > 1 ? cams - window : 1;
     // The points the moving keyframes see. A track is seen by one run of keyframes (its id is
     // never reused), so a window's points are found from its keyframes and their other
     // observations by walking back from the newest keyframe.
     std::vector<int64_t> candidates;
-    if (free_from == 1) {
-      for (const auto& entry : seg->points) candidates.push_back(entry.first);
+    if (a.free_from == 1) {
+      for (const auto& entry : seg.points) candidates.push_back(entry.first);
     } else {
-      for (int c = free_from; c < cams; ++c) {
-        for (const auto& entry : ObsOf(seg->keyframes[static_cast<size_t>(c)])) {
-          if (seg->points.count(entry.first)) candidates.push_back(entry.first);
+      for (int c = a.free_from; c < cams; ++c) {
+        for (const auto& entry : ObsOf(seg.keyframes[static_cast<size_t>(c)])) {
+          if (seg.points.count(entry.first)) candidates.push_back(entry.first);
         }
       }
       std::sort(candidates.begin(), candidates.end());
       candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
     }
-    std::vector<int64_t> point_ids;
-    std::vector<Eigen::Vector3d> points;
-    std::vector<Obs> obs;
     std::vector<Obs> mine;
     for (const int64_t id : candidates) {
-      const Eigen::Vector3d& p = seg->points.at(id);
+      const Eigen::Vector3d& p = seg.points.at(id);
       mine.clear();
       bool seen = false;
       for (int c = cams - 1; c >= 0; --c) {
-        const int kf = seg->keyframes[static_cast<size_t>(c)];
+        const int kf = seg.keyframes[static_cast<size_t>(c)];
         const auto o = ObsOf(kf).find(id);
         if (o == ObsOf(kf).end()) {
-          if (seen && free_from > 1) break;  // before the run of keyframes that saw it
+          if (seen && a.free_from > 1) break;  // before the run of keyframes that saw it
           continue;
         }
         seen = true;
-        if (!(Depth(poses_[kf], p) > 0.0) || (ProjectNormalised(poses_[kf], p) - o->second).norm() > InlierNormalised()) continue;
-        mine.push_back({c, static_cast<int>(points.size()), o->second});
+        const Eigen::Isometry3d& T = poses_.at(kf);
+        if (!(Depth(T, p) > 0.0) || (ProjectNormalised(T, p) - o->second).norm() > InlierNormalised()) continue;
+        mine.push_back({c, static_cast<int>(a.points.size()), o->second});
       }
       if (mine.size() < 2) continue;
-      point_ids.push_back(id);
-      points.push_back(p);
-      obs.insert(obs.end(), mine.rbegin(), mine.rend());
+      a.point_ids.push_back(id);
+      a.points.push_back(p);
+      a.obs.insert(a.obs.end(), mine.rbegin(), mine.rend());
     }
-    std::vector<Eigen::Isometry3d> T(static_cast<size_t>(cams));
-    for (int c = 0; c < cams; ++c) T[static_cast<size_t>(c)] = poses_[seg->keyframes[static_cast<size_t>(c)]];
-    auto cost_of = [&](const std::vector<Eigen::Isometry3d>& poses, const std::vector<Eigen::Vector3d>& pts) {
-      double cost = 0.0;
-      for (const Obs& o : obs) {
-        const Eigen::Vector3d c = poses[static_cast<size_t>(o.cam)] * pts[static_cast<size_t>(o.point)];
-        if (!(c.z() > 0.0)) return std::numeric_limits<double>::infinity();
-        cost += (c.head<2>() / c.z() - o.x).squaredNorm();
+    a.T.resize(static_cast<size_t>(cams));
+    for (int c = 0; c < cams; ++c) a.T[static_cast<size_t>(c)] = poses_.at(seg.keyframes[static_cast<size_t>(c)]);
+    return a;
+  }
+
+  // Sum of squared normalised reprojection errors; infinite when a point is behind a camera.
+  static double Cost(const Adjustment& a, const std::vector<Eigen::Isometry3d>& poses,
+                     const std::vector<Eigen::Vector3d>& pts) {
+    double cost = 0.0;
+    for (const Obs& o : a.obs) {
+      const Eigen::Vector3d c = poses[static_cast<size_t>(o.cam)] * pts[static_cast<size_t>(o.point)];
+      if (!(c.z() > 0.0)) return std::numeric_limits<double>::infinity();
+      cost += (c.head<2>() / c.z() - o.x).squaredNorm();
+    }
+    return cost;
+  }
+
+  static void Linearise(const Adjustment& a, Blocks* g) {
+    g->U.assign(static_cast<size_t>(a.cams), Mat6::Zero());
+    g->gc.assign(static_cast<size_t>(a.cams), Vec6::Zero());
+    g->V.assign(a.points.size(), Eigen::Matrix3d::Zero());
+    g->gp.assign(a.points.size(), Eigen::Vector3d::Zero());
+    g->W.resize(a.obs.size());
+    for (size_t k = 0; k < a.obs.size(); ++k) {
+      const Obs& o = a.obs[k];
+      const Eigen::Isometry3d& Tc = a.T[static_cast<size_t>(o.cam)];
+      const Eigen::Vector3d c = Tc * a.points[static_cast<size_t>(o.point)];
+      Eigen::Matrix<double, 2, 3> Jpi;
+      Jpi << 1.0 / c.z(), 0.0, -c.x() / (c.z() * c.z()), 0.0, 1.0 / c.z(), -c.y() / (c.z() * c.z());
+      const Eigen::Vector2d r = c.head<2>() / c.z() - o.x;
+      Eigen::Matrix<double, 3, 6> dc;  // left perturbation Exp([w; v]) T
+      dc.leftCols<3>() = -core::Hat(c);
+      dc.rightCols<3>().setIdentity();
+      const Eigen::Matrix<double, 2, 6> Jc = Jpi * dc;
+      const Eigen::Matrix<double, 2, 3> Jp = Jpi * Tc.linear();
+      g->V[static_cast<size_t>(o.point)] += Jp.transpose() * Jp;
+      g->gp[static_cast<size_t>(o.point)] += Jp.transpose() * r;
+      if (o.cam >= a.free_from) {
+        g->U[static_cast<size_t>(o.cam)] += Jc.transpose() * Jc;
+        g->gc[static_cast<size_t>(o.cam)] += Jc.transpose() * r;
+        g->W[k] = Jc.transpose() * Jp;
       }
-      return cost;
-    };
-    double cost = cost_of(T, points);
-    double lambda = 1e-3;
-    const int unknown_cams = cams - free_from;
-    using Mat6 = Eigen::Matrix<double, 6, 6>;
-    using Mat63 = Eigen::Matrix<double, 6, 3>;
-    for (int it = 0; it < iterations; ++it) {
-      std::vector<Mat6> U(static_cast<size_t>(cams), Mat6::Zero());
-      std::vector<Eigen::Matrix<double, 6, 1>> gc(static_cast<size_t>(cams), Eigen::Matrix<double, 6, 1>::Zero());
-      std::vector<Eigen::Matrix3d> V(points.size(), Eigen::Matrix3d::Zero());
-      std::vector<Eigen::Vector3d> gp(points.size(), Eigen::Vector3d::Zero());
-      std::vector<Mat63> W(obs.size());
-      for (size_t k = 0; k < obs.size(); ++k) {
-        const Obs& o = obs[k];
-        const Eigen::Isometry3d& Tc = T[static_cast<size_t>(o.cam)];
-        const Eigen::Vector3d c = Tc * points[static_cast<size_t>(o.point)];
-        Eigen::Matrix<double, 2, 3> Jpi;
-        Jpi << 1.0 / c.z(), 0.0, -c.x() / (c.z() * c.z()), 0.0, 1.0 / c.z(), -c.y() / (c.z() * c.z());
-        const Eigen::Vector2d r = c.head<2>() / c.z() - o.x;
-        Eigen::Matrix<double, 3, 6> dc;  // left perturbation Exp([w; v]) T
-        dc.leftCols<3>() = -core::Hat(c);
-        dc.rightCols<3>().setIdentity();
-        const Eigen::Matrix<double, 2, 6> Jc = Jpi * dc;
-        const Eigen::Matrix<double, 2, 3> Jp = Jpi * Tc.linear();
-        V[static_cast<size_t>(o.point)] += Jp.transpose() * Jp;
-        gp[static_cast<size_t>(o.point)] += Jp.transpose() * r;
-        if (o.cam >= free_from) {
-          U[static_cast<size_t>(o.cam)] += Jc.transpose() * Jc;
-          gc[static_cast<size_t>(o.cam)] += Jc.transpose() * r;
-          W[k] = Jc.transpose() * Jp;
+    }
+  }
+
+  // The reduced camera system S dc = b over the moving keyframes (the points eliminated: the
+  // Schur complement), with the diagonals damped by 1 + lambda; Vinv the damped point blocks'
+  // inverses.
+  static Eigen::MatrixXd Reduce(const Adjustment& a, const Blocks& g, double lambda, Eigen::VectorXd* b,
+                                std::vector<Eigen::Matrix3d>* Vinv) {
+    const int unknown = a.cams - a.free_from;
+    Eigen::MatrixXd S = Eigen::MatrixXd::Zero(6 * unknown, 6 * unknown);
+    *b = Eigen::VectorXd::Zero(6 * unknown);
+    for (int c = a.free_from; c < a.cams; ++c) {
+      Mat6 Uc = g.U[static_cast<size_t>(c)];
+      Uc.diagonal() *= 1.0 + lambda;
+      S.block<6, 6>(6 * (c - a.free_from), 6 * (c - a.free_from)) += Uc;
+      b->segment<6>(6 * (c - a.free_from)) -= g.gc[static_cast<size_t>(c)];
+    }
+    Vinv->resize(a.points.size());
+    for (size_t i = 0; i < a.points.size(); ++i) {
+      Eigen::Matrix3d Vi = g.V[i];
+      Vi.diagonal() *= 1.0 + lambda;
+      (*Vinv)[i] = Vi.inverse();
+    }
+    for (size_t s = 0; s < a.obs.size();) {
+      size_t e = s;
+      while (e < a.obs.size() && a.obs[e].point == a.obs[s].point) ++e;
+      const size_t i = static_cast<size_t>(a.obs[s].point);
+      for (size_t k = s; k < e; ++k) {
+        if (a.obs[k].cam < a.free_from) continue;
+        const Mat63 WV = g.W[k] * (*Vinv)[i];
+        b->segment<6>(6 * (a.obs[k].cam - a.free_from)) += WV * g.gp[i];
+        for (size_t l = s; l < e; ++l) {
+          if (a.obs[l].cam < a.free_from) continue;
+          S.block<6, 6>(6 * (a.obs[k].cam - a.free_from), 6 * (a.obs[l].cam - a.free_from)) -= WV * g.W[l].transpose();
         }
       }
+      s = e;
+    }
+    return S;
+  }
+
+  // Bundle adjustment of the segment: Levenberg-Marquardt on the normalised reprojection
+  // errors of the observations Collect picks, with the points eliminated (Reduce: the reduced
+  // system has one 6x6 block per moving keyframe). Then, when every pose but the first moved,
+  // the gauge is restored (the first keyframe's camera is the world, the first two a unit
+  // apart); otherwise the held poses keep it. Points with fewer than two inlier observations
+  // are left as they are.
+  void Refine(Segment* seg, int iterations, int window) {
+    if (iterations <= 0 || seg->keyframes.size() < 2) return;
+    Adjustment a = Collect(*seg, window);
+    double cost = Cost(a, a.T, a.points);
+    double lambda = 1e-3;
+    Blocks g;
+    Eigen::VectorXd b;
+    std::vector<Eigen::Matrix3d> Vinv;
+    for (int it = 0; it < iterations; ++it) {
+      Linearise(a, &g);
       bool accepted = false;
       for (int attempt = 0; attempt < 10 && !accepted; ++attempt) {
-        // Reduced camera system S dc = b over the moving cameras.
-        Eigen::MatrixXd S = Eigen::MatrixXd::Zero(6 * unknown_cams, 6 * unknown_cams);
-        Eigen::VectorXd b = Eigen::VectorXd::Zero(6 * unknown_cams);
-        for (int c = free_from; c < cams; ++c) {
-          Mat6 Uc = U[static_cast<size_t>(c)];
-          Uc.diagonal() *= 1.0 + lambda;
-          S.block<6, 6>(6 * (c - free_from), 6 * (c - free_from)) += Uc;
-          b.segment<6>(6 * (c - free_from)) -= gc[static_cast<size_t>(c)];
-        }
-        std::vector<Eigen::Matrix3d> Vinv(points.size());
-        for (size_t i = 0; i < points.size(); ++i) {
-          Eigen::Matrix3d Vi = V[i];
-          Vi.diagonal() *= 1.0 + lambda;
-          Vinv[i] = Vi.inverse();
-        }
-        // Observations are grouped by point (they were appended point by point).
-        for (size_t a = 0; a < obs.size();) {
-          size_t e = a;
-          while (e < obs.size() && obs[e].point == obs[a].point) ++e;
-          const size_t i = static_cast<size_t>(obs[a].point);
-          for (size_t k = a; k < e; ++k) {
-            if (obs[k].cam < free_from) continue;
-            const Mat63 WV = W[k] * Vinv[i];
-            b.segment<6>(6 * (obs[k].cam - free_from)) += WV * gp[i];
-            for (size_t l = a; l < e; ++l) {
-              if (obs[l].cam < free_from) continue;
-              S.block<6, 6>(6 * (obs[k].cam - free_from), 6 * (obs[l].cam - free_from)) -= WV * W[l].transpose();
-            }
-          }
-          a = e;
-        }
+        const Eigen::MatrixXd S = Reduce(a, g, lambda, &b, &Vinv);
         const Eigen::VectorXd dc = S.ldlt().solve(b);
         if (!dc.allFinite()) {
           lambda *= 10.0;
           continue;
         }
-        std::vector<Eigen::Isometry3d> T_new = T;
-        for (int c = free_from; c < cams; ++c) {
-          const Eigen::Matrix<double, 6, 1> d = dc.segment<6>(6 * (c - free_from));
+        std::vector<Eigen::Isometry3d> T_new = a.T;
+        for (int c = a.free_from; c < a.cams; ++c) {
+          const Vec6 d = dc.segment<6>(6 * (c - a.free_from));
           Eigen::Isometry3d step = Eigen::Isometry3d::Identity();
           step.linear() = core::ExpSO3(d.head<3>());
           step.translation() = d.tail<3>();
-          T_new[static_cast<size_t>(c)] = step * T[static_cast<size_t>(c)];
+          T_new[static_cast<size_t>(c)] = step * a.T[static_cast<size_t>(c)];
         }
-        std::vector<Eigen::Vector3d> points_new = points;
-        std::vector<Eigen::Vector3d> rhs = gp;
+        std::vector<Eigen::Vector3d> points_new = a.points;
+        std::vector<Eigen::Vector3d> rhs = g.gp;
         for (Eigen::Vector3d& v : rhs) v = -v;
-        for (size_t k = 0; k < obs.size(); ++k) {
-          if (obs[k].cam >= free_from) rhs[static_cast<size_t>(obs[k].point)] -= W[k].transpose() * dc.segment<6>(6 * (obs[k].cam - free_from));
+        for (size_t k = 0; k < a.obs.size(); ++k) {
+          if (a.obs[k].cam >= a.free_from) {
+            rhs[static_cast<size_t>(a.obs[k].point)] -= g.W[k].transpose() * dc.segment<6>(6 * (a.obs[k].cam - a.free_from));
+          }
         }
-        for (size_t i = 0; i < points.size(); ++i) points_new[i] += Vinv[i] * rhs[i];
-        const double new_cost = cost_of(T_new, points_new);
+        for (size_t i = 0; i < a.points.size(); ++i) points_new[i] += Vinv[i] * rhs[i];
+        const double new_cost = Cost(a, T_new, points_new);
         if (new_cost < cost) {
           accepted = true;
           const bool converged = cost - new_cost < 1e-10 * cost;
-          T.swap(T_new);
-          points.swap(points_new);
+          a.T.swap(T_new);
+          a.points.swap(points_new);
           cost = new_cost;
           lambda = std::max(1e-9, lambda * 0.3);
           if (converged) it = iterations;
@@ -576,9 +634,85 @@ struct IncrementalReconstruction::Impl {
       }
       if (!accepted) break;
     }
-    for (int c = free_from; c < cams; ++c) poses_[seg->keyframes[static_cast<size_t>(c)]] = T[static_cast<size_t>(c)];
-    for (size_t i = 0; i < points.size(); ++i) seg->points[point_ids[i]] = points[i];
-    if (free_from == 1) Gauge(seg);
+    for (int c = a.free_from; c < a.cams; ++c) poses_[seg->keyframes[static_cast<size_t>(c)]] = a.T[static_cast<size_t>(c)];
+    for (size_t i = 0; i < a.points.size(); ++i) seg->points[a.point_ids[i]] = a.points[i];
+    if (a.free_from == 1) Gauge(seg);
+  }
+
+  // The segment's PoseCovariance (see the header) at its current poses: sigma^2 S^+ with S the
+  // undamped reduced camera system of the whole-segment adjustment (the first keyframe held),
+  // sigma^2 the residuals' variance per normalised coordinate, and S^+ its pseudo-inverse
+  // without the scale direction (S is exactly singular along it); then from the adjustment's
+  // left perturbation Exp([w; v]) T to (R Exp(R^T w), t + v - [t]x w).
+  PoseCovariance Covariance(const Segment& seg) const {
+    PoseCovariance out;
+    out.segment = seg.id;
+    out.keyframes = seg.keyframes;
+    const int cams = static_cast<int>(seg.keyframes.size());
+    if (cams < 2) return out;
+    const Adjustment a = Collect(seg, 0);
+    const int unknowns = 6 * (cams - 1) - 1 + 3 * static_cast<int>(a.points.size());
+    const int dof = 2 * static_cast<int>(a.obs.size()) - unknowns;
+    if (dof <= 0) return out;
+    const double variance = Cost(a, a.T, a.points) / dof;
+    Blocks g;
+    Linearise(a, &g);
+    Eigen::VectorXd b;
+    std::vector<Eigen::Matrix3d> Vinv;
+    const Eigen::MatrixXd S = Reduce(a, g, 0.0, &b, &Vinv);
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(S);
+    if (es.info() != Eigen::Success || !(es.eigenvalues().maxCoeff() > 0.0)) return out;
+    const Eigen::VectorXd& lambda = es.eigenvalues();
+    const double tol = kPseudoInverseTolerance * lambda.maxCoeff();
+    Eigen::VectorXd inv = Eigen::VectorXd::Zero(lambda.size());
+    for (int k = 0; k < lambda.size(); ++k) inv(k) = lambda(k) > tol ? 1.0 / lambda(k) : 0.0;
+    const Eigen::MatrixXd left = variance * (es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose());
+    Eigen::MatrixXd L = Eigen::MatrixXd::Zero(6 * cams, 6 * (cams - 1));
+    for (int c = 1; c < cams; ++c) {
+      const Eigen::Isometry3d& T = a.T[static_cast<size_t>(c)];
+      L.block<3, 3>(6 * c, 6 * (c - 1)) = T.linear().transpose();
+      L.block<3, 3>(6 * c + 3, 6 * (c - 1)) = -core::Hat(T.translation());
+      L.block<3, 3>(6 * c + 3, 6 * (c - 1) + 3).setIdentity();
+    }
+    out.covariance = L * left * L.transpose();
+    out.pixel_sigma = f_ * std::sqrt(variance);
+    return out;
+  }
+
+  void StoreCovariance(const Segment& seg) {
+    PoseCovariance c = Covariance(seg);
+    if (c.covariance.size() == 0) return;
+    std::vector<PoseCovariance>& all = out_.covariances;
+    auto it = std::find_if(all.begin(), all.end(), [&](const PoseCovariance& p) { return p.segment == seg.id; });
+    if (it != all.end()) {
+      *it = std::move(c);
+    } else {
+      all.push_back(std::move(c));
+    }
+  }
+
+  // Keyframe k leaves the covariance that covers it: its rows and columns go (the others'
+  // marginal covariance is what remains).
+  void ForgetCovariance(int k) {
+    std::vector<PoseCovariance>& all = out_.covariances;
+    for (PoseCovariance& p : all) {
+      const auto it = std::find(p.keyframes.begin(), p.keyframes.end(), k);
+      if (it == p.keyframes.end()) continue;
+      const int at = static_cast<int>(it - p.keyframes.begin());
+      const int n = 6 * static_cast<int>(p.keyframes.size());
+      std::vector<int> keep;
+      for (int r = 0; r < n; ++r) {
+        if (r / 6 != at) keep.push_back(r);
+      }
+      Eigen::MatrixXd reduced(keep.size(), keep.size());
+      for (size_t r = 0; r < keep.size(); ++r) {
+        for (size_t c = 0; c < keep.size(); ++c) reduced(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = p.covariance(keep[r], keep[c]);
+      }
+      p.covariance = std::move(reduced);
+      p.keyframes.erase(it);
+    }
+    all.erase(std::remove_if(all.begin(), all.end(), [](const PoseCovariance& p) { return p.keyframes.empty(); }),
+              all.end());
   }
 
   void Gauge(Segment* seg) {
@@ -654,6 +788,8 @@ IncrementalReconstruction& IncrementalReconstruction::operator=(IncrementalRecon
 int IncrementalReconstruction::Add(const std::vector<Track>& tracks) { return impl_->Add(tracks); }
 
 void IncrementalReconstruction::Finish() { impl_->Finish(); }
+
+void IncrementalReconstruction::UpdateCovariance() { impl_->UpdateCovariance(); }
 
 const Reconstruction& IncrementalReconstruction::result() const { return impl_->out_; }
 

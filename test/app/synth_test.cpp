@@ -360,6 +360,18 @@ struct TruthError {
   double rotation_deg = 0.0;
   double translation_m = 0.0;
 };
+// The predicted 1-sigma of a result (square roots of the traces of its covariance's rotation
+// and translation blocks, as the status test takes them) against its error to the truth:
+// the prediction holds when the error is within three of them.
+void CheckPredictedSigma(const TruthError& e) {
+  const double rotation_deg = std::sqrt(e.cal.covariance.topLeftCorner<3, 3>().trace()) * 180.0 / M_PI;
+  const double translation_m = std::sqrt(e.cal.covariance.bottomRightCorner<3, 3>().trace());
+  INFO("error " << e.rotation_deg << " deg, " << e.translation_m << " m; predicted 1-sigma " << rotation_deg
+                << " deg, " << translation_m << " m");
+  CHECK(e.rotation_deg < 3.0 * rotation_deg);
+  CHECK(e.translation_m < 3.0 * translation_m);
+}
+
 TruthError ErrorToTruth(const TempDir& dir, const std::string& file) {
   TruthError e;
   e.truth = io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
@@ -412,8 +424,10 @@ TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]
 // The seed paper's targetless mode on its textured, target-free scenario: points tracked
 // through every frame of a routine that never stops, keyframes on the moving arm, the
 // reconstruction up to scale and X solved with the scale. The bounds are 0.3 deg and
-// 3 mm; measured (2026-12-17, seed 21 and six other seeds): 0.015 to 0.084 deg, 0.2 to 1.5 mm.
-// The predicted sigma ignores the reconstruction's correlated errors, so the status says partial.
+// 3 mm; measured (2026-12-17, seeds 21 to 24): 0.002 to 0.013 deg, 0.04 to 0.21 mm, within
+// 2.1 predicted sigma (the sandwich over the reconstruction's joint pose covariance), so the
+// status is full. With the focal length 2 % wrong the reconstruction no longer fits the
+// robot's motions, the status test sees it in the residuals and says partial.
 TEST_CASE("calibrate --log without a target tracks points, reconstructs up to scale and recovers X",
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_targetless");
@@ -424,14 +438,14 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
               " --output " + dir.Path("cal.json") + " --truth " + dir.Path("out/truth.json") +
               " --save-stations " + dir.Path("stations"));
   INFO(r.output);
-  REQUIRE(r.exit_code == 3);  // partial
+  REQUIRE(r.exit_code == 0);  // full
   CHECK_THAT(r.output, Contains("targetless: 1 segment(s) of unknown scale: segment 0 from first keyframes"));
-  CHECK_THAT(r.output, Contains("status:      partial (method refined)"));
-  CHECK_THAT(r.output, Contains("camera poses from one reconstruction"));
+  CHECK_THAT(r.output, Contains("status:      full (method refined)"));
   const TruthError e = ErrorToTruth(dir, "cal.json");
   const io::CalibrationReport& cal = e.cal;
-  CHECK(e.rotation_deg < 0.3);
-  CHECK(e.translation_m < 0.003);
+  CHECK(e.rotation_deg < 0.05);
+  CHECK(e.translation_m < 0.0005);
+  CheckPredictedSigma(e);
   REQUIRE(cal.scale.has_value());
   // The scale against the truth: the keyframes' camera centres in the base frame
   // (T_base_ee X, the true X) against those of the reconstruction, their distances from the
@@ -458,7 +472,9 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   CHECK(e2.rotation_deg < 0.3);
   CHECK(e2.translation_m < 0.003);
   // Intrinsics 2 % wrong in focal length (the paper claims tolerance to rough intrinsics):
-  // measured 0.12 deg and 7.8 mm (0.08 deg and 1.5 mm with the right ones).
+  // measured 0.13 deg and 9.8 mm (0.013 deg and 0.04 mm with the right ones), 16 times the
+  // predicted sigma: the residuals are 10 times what the reconstruction's covariance says,
+  // and the status says partial, naming that.
   std::string rough = test::Slurp(scenario);
   for (const std::string key : {"fx: 610.0", "fy: 610.0"}) {
     REQUIRE(rough.find(key) != std::string::npos);
@@ -468,6 +484,7 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
                                     dir.Write("rough.yaml", rough) + " --output " + dir.Path("rough.json"));
   INFO(f.output);
   REQUIRE(f.exit_code == 3);
+  CHECK_THAT(f.output, Contains("the reconstruction does not fit the robot's motions"));
   const TruthError off = ErrorToTruth(dir, "rough.json");
   CHECK(off.rotation_deg < 0.3);
   CHECK(off.translation_m < 0.015);
@@ -493,7 +510,7 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
 
 // The seed's Experiment 2 setting: few stations (five moves with the arm still at each end),
 // points tracked through the moves between them; keyframes at the stations and on the moving
-// arm. Measured (2026-12-17): 6 still periods, 24 keyframes, 0.052 deg and 1.4 mm.
+// arm. Measured (2026-12-17): 6 still periods, 24 keyframes, full, within 3 predicted sigma.
 TEST_CASE("calibrate --log targetless from five stations with the points tracked through the moves",
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_targetless_few");
@@ -508,12 +525,13 @@ TEST_CASE("calibrate --log targetless from five stations with the points tracked
   const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
                                     " --output " + dir.Path("cal.json"));
   INFO(r.output);
-  REQUIRE(r.exit_code == 3);
+  REQUIRE(r.exit_code == 0);
   CHECK_THAT(r.output, Contains("6 still periods"));
   CHECK_THAT(r.output, Contains("targetless: 1 segment(s)"));
   const TruthError e = ErrorToTruth(dir, "cal.json");
   CHECK(e.rotation_deg < 0.3);
   CHECK(e.translation_m < 0.003);
+  CheckPredictedSigma(e);
 }
 
 // Tracking lost halfway: two seconds of black frames in the middle of the targetless routine
@@ -563,7 +581,7 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
   const test::RunResult r = Handeye("calibrate --log " + dir.Path("dark.lcm") + " --config " + scenario +
                                     " --output " + dir.Path("cal.json"));
   INFO(r.output);
-  REQUIRE(r.exit_code == 3);
+  REQUIRE(r.exit_code == 0);
   CHECK_THAT(r.output, Contains("targetless: 2 segment(s) of unknown scale"));
   CHECK_THAT(r.output, Contains("could not be posed: 0 structure points seen"));
   CHECK_THAT(r.output, !Contains("not used"));
@@ -572,6 +590,7 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
   CHECK(e.cal.scales.size() == 2);
   CHECK(e.rotation_deg < 0.3);
   CHECK(e.translation_m < 0.003);
+  CheckPredictedSigma(e);
 }
 
 // Table 1 with the scale: pure translations determine R_X and the scale only, and the

@@ -364,6 +364,67 @@ TEST_CASE("Noisy protocol: the covariance of X is consistent with its error", "[
   CHECK(Mean(variance_factor) == Approx(1.0).margin(kVarianceFactorTol));
 }
 
+// Camera errors correlated across stations (a reconstruction's: every pose rests on the same
+// points): drawn from a joint covariance, correlation 0.7 between any two stations, over 300
+// trials on one set of exact stations. The sandwich over that covariance predicts the spread
+// of X (measured 2026-12-17: 1.06 times the observed variance in rotation and translation).
+TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its spread", "[refinement]") {
+  ProtocolOptions po;
+  po.noise_scale = 0.0;
+  po.stations = 12;
+  const SyntheticDataset data = MakeProtocolDataset(po, 4242);
+  const int n = static_cast<int>(data.stations.size());
+  const double rot = 0.002, trans = 0.005, rho = 0.7;
+  CameraPoseCovariance joint;
+  joint.covariance = Eigen::MatrixXd::Zero(6 * n, 6 * n);
+  for (int i = 0; i < n; ++i) {
+    joint.utimes.push_back(i);
+    for (int j = 0; j < n; ++j) {
+      const double c = i == j ? 1.0 : rho;
+      for (int k = 0; k < 6; ++k) joint.covariance(6 * i + k, 6 * j + k) = c * (k < 3 ? rot * rot : trans * trans);
+    }
+  }
+  const Eigen::MatrixXd L = joint.covariance.llt().matrixL();
+  RefinementOptions ro;
+  ro.estimate_noise = false;
+  ro.loss = RefinementOptions::Loss::kNone;
+  ro.noise = {1e-7, 1e-7, rot, trans, 0.0};
+  uint64_t state = 99;
+  Matrix6d spread = Matrix6d::Zero(), sandwich = Matrix6d::Zero(), independent = Matrix6d::Zero();
+  constexpr int kTrials = 300;
+  for (int t = 0; t < kTrials; ++t) {
+    Eigen::VectorXd z(6 * n);
+    for (int k = 0; k < 6 * n; ++k) z(k) = StandardNormal(&state);
+    const Eigen::VectorXd e = L * z;
+    std::vector<Station> stations = data.truth;
+    for (int i = 0; i < n; ++i) {
+      stations[static_cast<size_t>(i)].utime = i;
+      stations[static_cast<size_t>(i)].T_cam_ref = RetractMeasured(stations[static_cast<size_t>(i)].T_cam_ref, e.segment<6>(6 * i));
+    }
+    const RefinementResult with = RefineHandEye(stations, po.setup, data.X, {}, ro, {joint});
+    const RefinementResult without = RefineHandEye(stations, po.setup, data.X, {}, ro);
+    REQUIRE(with.usable());
+    REQUIRE(with.correlated_stations == n);
+    const Vector6d d = RightError(with.X, data.X);
+    spread += d * d.transpose() / kTrials;
+    sandwich += with.covariance / kTrials;
+    // Without the variance factor (the residuals see only the uncorrelated part).
+    independent += without.covariance / (without.final_cost / (6.0 * n - 12.0)) / kTrials;
+  }
+  const double rot_ratio = sandwich.topLeftCorner<3, 3>().trace() / spread.topLeftCorner<3, 3>().trace();
+  const double trans_ratio = sandwich.bottomRightCorner<3, 3>().trace() / spread.bottomRightCorner<3, 3>().trace();
+  const double independent_ratio = independent.bottomRightCorner<3, 3>().trace() / spread.bottomRightCorner<3, 3>().trace();
+  INFO("predicted / observed variance of X: sandwich rotation " << rot_ratio << ", translation " << trans_ratio
+                                                                 << "; independent translation " << independent_ratio);
+  // 300 trials: the observed variance is within about 10 % (2 standard errors).
+  CHECK(rot_ratio == Approx(1.0).margin(0.2));
+  CHECK(trans_ratio == Approx(1.0).margin(0.2));
+  // A joint covariance of the wrong size is refused.
+  CameraPoseCovariance bad = joint;
+  bad.utimes.pop_back();
+  CHECK_THROWS_AS(RefineHandEye(data.truth, po.setup, data.X, {}, ro, {bad}), std::invalid_argument);
+}
+
 // Unknown scale: 12 stations in two segments with their own camera units, seeded 3 deg and
 // 5 cm off. dof = 72 - 12 - 2 = 58, so the mean is 6 * 58 / 56 = 6.21 with the same
 // standard error (~0.23 over 300 seeds) and tolerance as above.

@@ -1,9 +1,11 @@
 #include "handeye/vision/point_tracker.h"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <catch2/catch.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -31,6 +33,65 @@ GrayImage View(const cv::Mat& texture, double dx, double dy) {
   cv::warpAffine(texture, view, warp, cv::Size(640, 480), cv::INTER_LINEAR, cv::BORDER_REFLECT);
   GrayImage g{640, 480, std::vector<uint8_t>(view.datastart, view.dataend)};
   return g;
+}
+
+// The texture turned by `angle` and scaled by `scale` about the view's centre: texture point q
+// (view coordinates at angle 0, scale 1) appears at Map(q).
+struct Similarity {
+  double angle = 0.0, scale = 1.0;
+  Eigen::Vector2d Map(const Eigen::Vector2d& q) const {
+    const Eigen::Vector2d c(319.5, 239.5);
+    return c + scale * (Eigen::Rotation2Dd(angle) * (q - c));
+  }
+};
+
+GrayImage Turned(const cv::Mat& texture, const Similarity& s) {
+  // Forward map of view-at-rest pixels (texture offset by 100) to the turned view.
+  const double a = s.scale * std::cos(s.angle), b = s.scale * std::sin(s.angle);
+  const double cx = 319.5, cy = 239.5;
+  cv::Mat warp = (cv::Mat_<double>(2, 3) << a, -b, cx - a * (cx + 100.0) + b * (cy + 100.0) , b, a,
+                  cy - b * (cx + 100.0) - a * (cy + 100.0));
+  cv::Mat view;
+  cv::warpAffine(texture, view, warp, cv::Size(640, 480), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+  return GrayImage{640, 480, std::vector<uint8_t>(view.datastart, view.dataend)};
+}
+
+TEST_CASE("Anchor takes the tracks back to where their first view's patch lies: no drift as the view turns and zooms",
+          "[point_tracker]") {
+  const cv::Mat texture = Texture(5);
+  // 40 frames turning 0.5 deg and zooming 0.5 % a frame (a translation-only window drifts as
+  // its patch turns and grows); a keyframe every 5 frames.
+  PointTracker plain, anchored;
+  std::map<int64_t, Eigen::Vector2d> start;
+  for (const Track& t : plain.Process(Turned(texture, {}))) start[t.id] = t.pixel;
+  anchored.Process(Turned(texture, {}));
+  anchored.Anchor();
+  std::vector<double> plain_error, anchored_error;
+  for (int k = 1; k <= 40; ++k) {
+    const Similarity s{k * 0.5 * M_PI / 180.0, std::pow(1.005, k)};
+    const GrayImage view = Turned(texture, s);
+    const std::vector<Track>& p = plain.Process(view);
+    anchored.Process(view);
+    if (k % 5 != 0) continue;
+    const std::vector<Track>& a = anchored.Anchor();
+    // Both trackers detect the same features in the first view: the same ids.
+    for (const auto& [tracks, errors] : {std::make_pair(&p, &plain_error), std::make_pair(&a, &anchored_error)}) {
+      for (const Track& t : *tracks) {
+        const auto it = start.find(t.id);
+        if (it != start.end()) errors->push_back((t.pixel - s.Map(it->second)).norm());
+      }
+    }
+  }
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? 1e9 : v[v.size() / 2];
+  };
+  INFO("frame to frame: " << plain_error.size() << " positions, median " << median(plain_error)
+                          << " px; anchored: " << anchored_error.size() << ", median " << median(anchored_error) << " px");
+  REQUIRE(anchored_error.size() > 1000);
+  // Measured (2026-12-17): 0.41 px from frame to frame, 0.044 px anchored.
+  CHECK(median(anchored_error) < 0.08);
+  CHECK(median(anchored_error) < 0.25 * median(plain_error));
 }
 
 TEST_CASE("tracked points follow the image's motion with their ids, within a tenth of a pixel",

@@ -4,6 +4,7 @@
 #include <random>
 #include <vector>
 
+#include <Eigen/Eigenvalues>
 #include <catch2/catch.hpp>
 
 #include "handeye/core/lie.h"
@@ -121,6 +122,38 @@ TEST_CASE("noisy tracks with gross outliers give the motions to the noise's orde
   INFO("rotation " << rot * 180 / M_PI << " deg, translation " << trans << " of the first baseline");
   CHECK(rot * 180.0 / M_PI < 0.1);
   CHECK(trans < 0.07);
+}
+
+// The joint covariance of the keyframe poses against their spread over noisy trials: the
+// rotations of the keyframes (the first is the gauge: held, zero rows) and the image noise.
+TEST_CASE("the bundle adjustment's joint pose covariance predicts the poses' spread", "[reconstruction]") {
+  const CameraModel camera = Camera();
+  const World w = MakeWorld(10, 300, 3);
+  constexpr int kTrials = 40;
+  double predicted = 0.0, observed = 0.0, sigma_px = 0.0;
+  for (int t = 0; t < kTrials; ++t) {
+    const Reconstruction r = ReconstructKeyframes(Observe(w, camera, 0.3, 100 + static_cast<uint32_t>(t)), camera);
+    REQUIRE(r.segments == 1);
+    REQUIRE(r.covariances.size() == 1);
+    const PoseCovariance& c = r.covariances[0];
+    REQUIRE(c.keyframes.size() == w.T_cam_world.size());
+    REQUIRE(c.covariance.rows() == 6 * static_cast<Eigen::Index>(c.keyframes.size()));
+    CHECK(c.covariance.isApprox(c.covariance.transpose(), 1e-9));
+    CHECK(c.covariance.topRows<6>().isZero(0.0));
+    CHECK(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(c.covariance).eigenvalues().minCoeff() > -1e-12);
+    sigma_px += c.pixel_sigma / kTrials;
+    for (size_t k = 1; k < w.T_cam_world.size(); ++k) {
+      // Rotation error of keyframe k relative to the first, in the perturbation R Exp(n).
+      const Eigen::Matrix3d truth = (w.T_cam_world[k] * w.T_cam_world[0].inverse()).linear();
+      const Eigen::Matrix3d got = r.keyframes[k].T_cam_world.linear();
+      observed += core::LogSO3(truth.transpose() * got).squaredNorm() / kTrials;
+      predicted += c.covariance.block<3, 3>(6 * static_cast<Eigen::Index>(k), 6 * static_cast<Eigen::Index>(k)).trace() / kTrials;
+    }
+  }
+  INFO("rotation variance over the keyframes: predicted " << predicted << ", observed " << observed
+                                                           << "; image noise " << sigma_px << " px (true 0.3)");
+  CHECK(sigma_px == Approx(0.3).epsilon(0.15));
+  CHECK(predicted / observed == Approx(1.0).margin(0.35));
 }
 
 TEST_CASE("two keyframes from one place do not start a segment", "[reconstruction]") {
@@ -251,6 +284,19 @@ TEST_CASE("keyframe by keyframe: every keyframe posed as it arrives, the motions
       CHECK(core::RotationAngle(truth.linear().transpose() * got.linear()) * 180.0 / M_PI < 0.3);
       CHECK((truth.translation() - got.translation()).norm() < 0.1 * truth01.translation().norm() + 0.01);
     }
+    // The open segment's joint covariance covers the kept keyframes; forgetting the oldest
+    // takes its rows and columns out.
+    inc.UpdateCovariance();
+    REQUIRE(inc.result().covariances.size() == 1);
+    PoseCovariance c = inc.result().covariances[0];
+    CHECK(c.keyframes.size() == 8);
+    CHECK(c.keyframes.front() == f);
+    inc.Add(kfs.back());
+    REQUIRE(inc.result().covariances.size() == 1);
+    const PoseCovariance& after = inc.result().covariances[0];
+    REQUIRE(after.keyframes.size() == 7);
+    CHECK(after.keyframes.front() == f + 1);
+    CHECK(after.covariance.isApprox(c.covariance.bottomRightCorner(42, 42), 1e-12));
     options.max_keyframes = 5;  // below window_keyframes + 2
     CHECK_THROWS_WITH(IncrementalReconstruction(camera, options), Catch::Contains("max_keyframes"));
   }

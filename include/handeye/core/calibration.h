@@ -49,10 +49,12 @@ struct CalibrationOptions {
   ScreeningOptions screening;
   StatusBounds bounds;
   /// The camera poses come from one reconstruction (the targetless mode, vision's
-  /// ReconstructKeyframes): their errors are correlated through the shared structure, which the
-  /// predicted standard deviations do not model (on the synthetic targetless scenario the true
-  /// error was 1 to 7 times the predicted sigma). A full status is then reported as partial
-  /// (the observability stays full) with a note saying so, however small the predicted sigma.
+  /// ReconstructKeyframes): their errors are correlated through the shared structure, which
+  /// per-station noise does not model (on the synthetic targetless scenario the true error was
+  /// 1 to 7 times that predicted sigma). Unless CalibrateStations is given the reconstruction's
+  /// joint covariances for every station it uses (the predicted sigma is then the sandwich
+  /// over them, RefinementResult::covariance), a full status is reported as partial (the
+  /// observability stays full) with a note saying so, however small the predicted sigma.
   bool reconstructed_camera_poses = false;
   /// Throws std::invalid_argument naming the offending field.
   void Validate() const;
@@ -91,8 +93,11 @@ struct Calibration {
 ///    partial, or nothing (insufficient).
 /// Never throws on numerical outcomes. Throws std::invalid_argument when the options are
 /// invalid.
+/// `correlated`: joint covariances of the stations' camera poses (RefineHandEye's), for the
+/// refinement's covariance.
 Calibration CalibrateStations(const std::vector<Station>& stations, Setup setup,
-                              const CalibrationOptions& options);
+                              const CalibrationOptions& options,
+                              const std::vector<CameraPoseCovariance>& correlated = {});
 
 /// The linear (joint) solution on all the given stations, without screening or refinement:
 /// the estimate of the moment while a full CalibrateStations runs elsewhere. Its status is

@@ -27,6 +27,16 @@ struct Station {
   Eigen::Matrix<double, 6, 6> camera_covariance = Eigen::Matrix<double, 6, 6>::Zero();
 };
 
+/// The joint covariance of the camera poses of several stations whose errors are correlated:
+/// poses from one reconstruction (a segment's bundle adjustment), which all rest on the same
+/// structure points. Per station [rotation (rad); translation (camera units)] of the
+/// perturbation (R Exp(n), t + n_t) of T_cam_ref, as Station::camera_covariance, but
+/// absolute (the image noise included), rows and columns 6 per station in `utimes` order.
+struct CameraPoseCovariance {
+  std::vector<int64_t> utimes;  ///< the stations it covers, by Station::utime
+  Eigen::MatrixXd covariance;   ///< 6 utimes.size() square
+};
+
 /// A pair of motions for A X = X B.
 ///
 /// Eye-in-hand: A = T_base_ee(i)^-1 T_base_ee(j), B = T_cam_ref(i) T_cam_ref(j)^-1, X = T_ee_cam.

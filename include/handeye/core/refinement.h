@@ -93,8 +93,22 @@ struct RefinementResult {
   std::vector<double> scale_stddevs;
   /// Covariance of X's right perturbation X Exp(d), d = [omega; v] (rad, m): the X block of
   /// the inverse normal matrix over (X, the Zs, scales), times the variance factor
-  /// sum(w_i |r_w,i|^2) / (6 n - RefinementParameters(n_scales)).
+  /// sum(w_i |r_w,i|^2) / (6 n - RefinementParameters(n_scales)). With joint camera-pose
+  /// covariances (RefineHandEye's `correlated`), the sandwich N^-1 M N^-1 instead: N the
+  /// normal matrix, M the covariance of the gradient that the measurement errors cause (the
+  /// robot noise per station as fitted, the camera errors as the joint covariances say for
+  /// the stations they cover, scaled by correlated_variance_factor, the fitted camera noise
+  /// for the others).
   Matrix6d covariance = Matrix6d::Zero();
+  /// Stations whose camera error came from a joint covariance (0 without them).
+  int correlated_stations = 0;
+  /// With joint covariances: the stations' residuals against the covariance each gets alone
+  /// (the robot noise as fitted plus its joint covariance's block), squared and whitened, per
+  /// degree of freedom. About 1 or below when the joint covariances explain the residuals
+  /// (the robot noise is fitted to them too); above, the camera errors are larger than the
+  /// reconstruction's noise model says, and the joint covariances are scaled by it. 1
+  /// without joint covariances.
+  double correlated_variance_factor = 1.0;
   double rotation_deg_rms = 0.0;    ///< camera-pose rotation residual over stations
   double translation_m_rms = 0.0;   ///< camera-pose translation residual over stations, metres
   /// The noise model of the final weighting: estimated (RefinementOptions::estimate_noise) or
@@ -120,12 +134,16 @@ inline int RefinementParameters(int num_scales) { return num_scales == 0 ? 12 : 
 
 /// Refines X from `stations`, starting at X0 (and scales0 per segment in unknown-scale mode;
 /// pass an empty vector in metric mode). Z starts at the chordal mean of H_i X0 C_i. Needs at
-/// least 3 stations. Never throws on numerical outcomes; a failure (too few stations,
-/// non-finite input, scales0 not matching the segments, singular normal matrix) is reported
-/// in the result. Throws std::invalid_argument when options.Validate() does.
+/// least 3 stations. `correlated`: joint covariances of camera poses (matched to the stations
+/// by utime; stations not among them, and covered stations not given, are left out of them),
+/// which only the covariance uses. Never throws on numerical outcomes; a failure (too few
+/// stations, non-finite input, scales0 not matching the segments, singular normal matrix) is
+/// reported in the result. Throws std::invalid_argument when options.Validate() does, or when
+/// a joint covariance is not 6 utimes square.
 RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup,
                                const Eigen::Isometry3d& X0, const std::vector<double>& scales0,
-                               const RefinementOptions& options);
+                               const RefinementOptions& options,
+                               const std::vector<CameraPoseCovariance>& correlated = {});
 
 /// One station's residual with its Jacobians and covariance exactly as RefineHandEye uses
 /// them; for tests and per-station diagnostics. Perturbations: X and Z on the right,

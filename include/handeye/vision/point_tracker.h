@@ -29,6 +29,9 @@ struct PointTrackerOptions {
   /// absolute grey difference (an occlusion, a patch that happened to track both ways).
   double max_patch_error = 12.0;
   int border_px = 8;              ///< tracks this close to the image border are dropped
+  /// Anchor: a track whose position re-tracked from the last keyframe differs from the
+  /// frame-to-frame chain's by more than this is dropped, pixels.
+  double max_anchor_shift_px = 3.0;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
 };
@@ -46,6 +49,8 @@ struct TrackerFrameStats {
   int forward_backward = 0;    ///< dropped by the forward-backward or the patch check
   int border = 0;              ///< dropped at the border
   int detected = 0;            ///< new tracks
+  int anchor_dropped = 0;      ///< dropped by Anchor (the chain and the patch disagree)
+  int anchor_retaken = 0;      ///< Anchor could not align the patch: taken afresh
 };
 
 /// Image-to-image point tracking for the targetless mode: ViSP's pyramidal KLT (vpKltOpencv)
@@ -66,6 +71,18 @@ class PointTracker {
   /// Tracks into `image` (the first image, or one of another size than the last, starts
   /// afresh with detection only). Returns the tracks in it.
   const std::vector<Track>& Process(const GrayImage& image);
+  /// The image of the last Process is a keyframe: each track's patch, as it was where the
+  /// track was found, is aligned with this image by an affine warp (inverse-compositional
+  /// Lucas-Kanade, brightness and contrast normalised), starting where the frame-to-frame
+  /// chain put the track and from the warp of the last alignment, and the track takes the
+  /// position the patch's centre lands on. Frame-to-frame tracking drifts: its
+  /// translation-only window follows a patch whose view changes (on the tracking benchmark
+  /// 0.4 px median from the truth after 20 to 50 frames, 0.04 px with this every 5 frames).
+  /// A track whose aligned position is more than max_anchor_shift_px from the chain's is
+  /// dropped (the two disagree: an occlusion, a point sliding along an edge); one whose patch
+  /// cannot be aligned (the view changed too much since) goes on from the chain with its
+  /// patch taken afresh. Returns the tracks.
+  const std::vector<Track>& Anchor();
   /// Forgets every track (a dark frame, a cut in the stream); the next image starts afresh.
   void Reset();
 

@@ -56,6 +56,22 @@ struct KeyframePose {
   std::string message;               ///< why not posed
 };
 
+/// The joint covariance of one segment's keyframe poses, from its bundle adjustment: every pose
+/// rests on the same structure points, so their errors are correlated, which a per-keyframe
+/// figure cannot say. The image noise is the adjustment's own, estimated from its residuals.
+/// Gauge: the segment's first keyframe is held (its rows are zero) and the scale direction,
+/// which the images cannot see, is projected out; a hand-eye fit that solves for the segment's
+/// world frame and scale is blind to both.
+struct PoseCovariance {
+  int segment = -1;
+  std::vector<int> keyframes;  ///< the keyframes it covers (indices as in Reconstruction), ascending
+  /// 6 keyframes.size() square; per keyframe [rotation (rad); translation (the segment's
+  /// unit)] of the perturbation (R Exp(n), t + n_t) of T_cam_world, as core::Station's
+  /// camera_covariance (but absolute, not per px^2).
+  Eigen::MatrixXd covariance;
+  double pixel_sigma = 0.0;  ///< the image noise it assumes (1 sigma), pixels
+};
+
 /// What the keyframes gave.
 struct Reconstruction {
   /// One per keyframe kept, in order: keyframes[i] is keyframe first_keyframe + i.
@@ -65,6 +81,9 @@ struct Reconstruction {
   /// Why each segment started: "first keyframes", or why the previous one could not go on.
   std::vector<std::string> segment_reasons;
   int points = 0;  ///< structure points triangulated, over all segments
+  /// One per segment whose bundle adjustment has run whole (a closed segment, the open one
+  /// after Finish or UpdateCovariance), in segment order; forgotten keyframes leave theirs.
+  std::vector<PoseCovariance> covariances;
 };
 
 /// Euclidean reconstruction up to scale from point tracks, one keyframe at a time (the seed
@@ -96,6 +115,10 @@ class IncrementalReconstruction {
   /// would; the keyframes still waiting for a segment are said not to start one. Adding more
   /// keyframes afterwards goes on from there.
   void Finish();
+  /// The open segment's PoseCovariance into result().covariances, at its current poses (the
+  /// windowed adjustment's, in the daemon): one pass over its observations and the
+  /// eigen-decomposition of its reduced camera system, O(keyframes^3).
+  void UpdateCovariance();
   const Reconstruction& result() const;
   /// Keyframes added so far (kept or forgotten).
   int keyframes() const;
