@@ -19,9 +19,9 @@ constexpr int kMaxScreeningRounds = 6;
 // Reconstructed camera poses: the largest RefinementResult::correlated_variance_factor (the
 // residuals against the reconstruction's covariance, squared, per degree of freedom) under
 // which the predicted sigma is trusted. The statistic's spread at a few dozen stations is
-// about 0.1; measured 0.35 on the textured targetless scenario, 2.1 on the chessboard's
-// repeated pattern (whose true error was 2 to 4 times the predicted sigma) and 10 with the
-// focal length 2 % wrong (16 times).
+// about 0.1; measured (2026-12-17) about 0.35 on the textured targetless scenario (the error
+// within 2.1 sigma), 1.9 to 3.0 on the chessboard's repeated pattern (up to 1.6 sigma, and 2
+// to 4 sigma with an earlier tracker) and 15.7 with the focal length 2 % wrong (16 sigma).
 constexpr double kMaxReconstructionMisfit = 1.5;
 
 std::string Number(double v, int digits = 3) {

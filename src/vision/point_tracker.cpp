@@ -122,10 +122,12 @@ class Patch {
     }
     sigma_ = std::sqrt(var / (kSide * kSide));
     A_.setIdentity();
-    // The linear part damped (its diagonal doubled, as a Levenberg-Marquardt step would): on a
-    // patch with little structure the warp's scale and shear are hardly constrained, and an
-    // undamped step lets them wander, dragging the centre along.
-    for (int k = 0; k < 4; ++k) H(k, k) *= 2.0;
+    // The linear part damped (its diagonal a quarter up, as a Levenberg-Marquardt step would):
+    // on a patch with little structure the warp's scale and shear are hardly constrained, and
+    // an undamped step lets them wander, dragging the centre along (most alignments on the
+    // pure-translation scenario did not converge); more damping keeps the warp from following
+    // the view (doubled: 0.37 deg off on the chessboard routine's seed 8 instead of 0.09).
+    for (int k = 0; k < 4; ++k) H(k, k) *= 1.25;
     Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(H);
     if (ldlt.info() != Eigen::Success || !(sigma_ > 1.0)) return false;
     H_inv_ = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
@@ -345,8 +347,11 @@ const std::vector<Track>& PointTracker::Anchor() {
         }
         // The view has changed too much since the patch was last aligned (a long move
         // between keyframes): the track goes on from the chain, its patch taken afresh here.
-        if (!it->second.Capture(image, t.pixel)) m.patches.erase(it);
-        it->second.aligned_frame = m.frames_seen;
+        if (!it->second.Capture(image, t.pixel)) {
+          m.patches.erase(it);
+        } else {
+          it->second.aligned_frame = m.frames_seen;
+        }
         ++m.stats.anchor_retaken;
       } else if (!((at - t.pixel).norm() <= m.options.max_anchor_shift_px)) {
         m.patches.erase(it);

@@ -473,7 +473,7 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   CHECK(e2.translation_m < 0.003);
   // Intrinsics 2 % wrong in focal length (the paper claims tolerance to rough intrinsics):
   // measured 0.13 deg and 9.8 mm (0.013 deg and 0.04 mm with the right ones), 16 times the
-  // predicted sigma: the residuals are 10 times what the reconstruction's covariance says,
+  // predicted sigma: the residuals are 16 times what the reconstruction's covariance says,
   // and the status says partial, naming that.
   std::string rough = test::Slurp(scenario);
   for (const std::string key : {"fx: 610.0", "fy: 610.0"}) {
