@@ -19,9 +19,9 @@ constexpr int kMaxScreeningRounds = 6;
 // Reconstructed camera poses: the largest RefinementResult::correlated_variance_factor (the
 // residuals against the reconstruction's covariance, squared, per degree of freedom) under
 // which the predicted sigma is trusted. The statistic's spread at a few dozen stations is
-// about 0.1; measured (2026-12-17) about 0.35 on the textured targetless scenario (the error
-// within 2.1 sigma), 1.9 to 3.0 on the chessboard's repeated pattern (up to 1.6 sigma, and 2
-// to 4 sigma with an earlier tracker) and 15.7 with the focal length 2 % wrong (16 sigma).
+// about 0.1; measured (2026-12-17) below 1 on the textured targetless scenario (the error
+// within 2.4 sigma), 1.9 to 3.5 on the chessboard's repeated pattern (up to 1.8 sigma, and 2
+// to 4 sigma with an earlier tracker) and 12.3 with the focal length 2 % wrong (24 sigma).
 constexpr double kMaxReconstructionMisfit = 1.5;
 
 std::string Number(double v, int digits = 3) {

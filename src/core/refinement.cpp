@@ -979,9 +979,14 @@ int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vec
   std::vector<Eigen::MatrixXd> B(correlated.size());  // per block: A_i J_cam,i side by side
   for (size_t b = 0; b < correlated.size(); ++b) {
     for (size_t k = 0; k < correlated[b].utimes.size(); ++k) {
-      where[correlated[b].utimes[k]] = {b, static_cast<Eigen::Index>(6 * k)};
+      // A stamp in two places cannot say which pose it is: nothing is covered.
+      if (!where.emplace(correlated[b].utimes[k], std::make_pair(b, static_cast<Eigen::Index>(6 * k))).second) return 0;
     }
     B[b] = Eigen::MatrixXd::Zero(dim, correlated[b].covariance.rows());
+  }
+  std::unordered_map<int64_t, int> stamps;
+  for (const Station& st : stations) {
+    if (++stamps[st.utime] > 1 && where.count(st.utime)) return 0;  // two stations, one pose
   }
   const NoiseVariances& var = problem.noise();
   Eigen::MatrixXd M = Eigen::MatrixXd::Zero(dim, dim);
@@ -996,6 +1001,7 @@ int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vec
   // how much they understate them (a reconstruction's noise model misses errors that are not
   // white image noise: tracks sliding along an edge, wrong intrinsics).
   double chi2 = 0.0;
+  int tested_stations = 0;
   for (size_t i = 0; i < problem.data().size(); ++i) {
     const StationData& d = problem.data()[i];
     LinearizeStation(d, e.X, Problem::ZOf(e.Z, d), problem.Scale(e.scales, d), &var, &sr);
@@ -1005,15 +1011,19 @@ int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vec
         problem.weight(i) * StationJacobian(sr, d.scale_index >= 0).transpose() * problem.information(i);
     A.setZero();
     for (int r = 0; r < cols; ++r) A.row(idx[static_cast<size_t>(r)]) += a.row(r);
-    M += A * (var[0] * parts[0] + var[1] * parts[1]) * A.transpose();
     const Matrix6d robot = var[0] * parts[0] + var[1] * parts[1];
     M += A * robot * A.transpose();
     const auto it = where.find(stations[i].utime);
     Matrix6d alone = robot;
+    bool tested = true;
     if (it != where.end()) {
       const Eigen::Index at = it->second.second;
       B[it->second.first].middleCols<6>(at) = A * sr.J_camera;
-      alone += sr.J_camera * correlated[it->second.first].covariance.block<6, 6>(at, at) * sr.J_camera.transpose();
+      const Eigen::Matrix<double, 6, 6> block = correlated[it->second.first].covariance.block<6, 6>(at, at);
+      alone += sr.J_camera * block * sr.J_camera.transpose();
+      // The segment's gauge keyframe (held by its adjustment: a zero block) has no camera
+      // error of its own to test its residual against.
+      tested = !block.isZero(0.0);
       ++covered;
     } else {
       const Matrix6d camera = var[2] * parts[2] + var[3] * parts[3];
@@ -1021,9 +1031,12 @@ int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vec
       alone += camera;
     }
     Matrix6d information;
-    if (InvertSpd(alone, &information)) chi2 += sr.residual.dot(information * sr.residual);
+    if (tested && InvertSpd(alone, &information)) {
+      chi2 += sr.residual.dot(information * sr.residual);
+      ++tested_stations;
+    }
   }
-  const int dof = 6 * static_cast<int>(problem.data().size()) - dim;
+  const int dof = 6 * tested_stations - dim;
   *variance_factor = dof > 0 ? chi2 / dof : 1.0;
   for (size_t b = 0; b < correlated.size(); ++b) {
     M += std::max(1.0, *variance_factor) * (B[b] * correlated[b].covariance * B[b].transpose());
@@ -1051,8 +1064,9 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   options.Validate();
   for (size_t b = 0; b < correlated.size(); ++b) {
     const Eigen::Index n = 6 * static_cast<Eigen::Index>(correlated[b].utimes.size());
-    if (correlated[b].covariance.rows() != n || correlated[b].covariance.cols() != n) {
-      throw std::invalid_argument("RefineHandEye: joint camera covariance " + std::to_string(b) + " is " +
+    if (correlated[b].covariance.rows() != n || correlated[b].covariance.cols() != n ||
+        !correlated[b].covariance.allFinite()) {
+      throw std::invalid_argument("RefineHandEye: joint camera covariance " + std::to_string(b) + " is not finite or is " +
                                   std::to_string(correlated[b].covariance.rows()) + "x" +
                                   std::to_string(correlated[b].covariance.cols()) + " for " +
                                   std::to_string(correlated[b].utimes.size()) + " stations");

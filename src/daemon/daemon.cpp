@@ -106,6 +106,9 @@ Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, 
     options.window_keyframes = config.daemon.reconstruction_window;
     // The estimator keeps max_stations; the reconstruction no more than that and its window.
     options.max_keyframes = config.daemon.max_stations + config.daemon.reconstruction_window;
+    // Its status stays partial without the joint covariance, which costs an
+    // eigen-decomposition cubic in the keyframes kept: not computed here yet.
+    options.pose_covariance = false;
     reconstruction_ = std::make_unique<ReconstructionWorker>(
         config.camera.model, options, config.daemon.max_stations,
         mode == RefinementMode::kWorker ? ReconstructionWorker::Threading::kThreaded

@@ -134,16 +134,17 @@ class Patch {
     return H_inv_.allFinite();
   }
 
+  enum class Outcome { kAligned, kFailed, kOutside };
   // Aligns the patch with `image` starting at *at (the warp's linear part from the last
-  // alignment); on success *at is where the patch's centre lies. False when it does not
+  // alignment); when aligned *at is where the patch's centre lies. Failed when it does not
   // converge, the warp degenerates, or the aligned patch's mean absolute difference (on the
-  // patch's contrast) exceeds max_error.
-  bool Align(const cv::Mat& image, double max_error, Eigen::Vector2d* at) {
+  // patch's contrast) exceeds max_error; outside when the warped patch leaves the image.
+  Outcome Align(const cv::Mat& image, double max_error, Eigen::Vector2d* at) {
     Eigen::Matrix2d A = A_;
     Eigen::Vector2d d = *at;
     std::array<float, kSide * kSide> w{};
     for (int it = 0; it < kIterations; ++it) {
-      if (!Sample(image, A, d, &w)) return false;
+      if (!Sample(image, A, d, &w)) return Outcome::kOutside;
       double mean = 0.0, var = 0.0;
       for (float v : w) mean += v;
       mean /= kSide * kSide;
@@ -152,7 +153,7 @@ class Patch {
         var += v * v;
       }
       const double gain = std::sqrt(var / (kSide * kSide));
-      if (!(gain > 0.5)) return false;
+      if (!(gain > 0.5)) return Outcome::kFailed;
       const double g = sigma_ / gain;
       Eigen::Matrix<double, 6, 1> b = Eigen::Matrix<double, 6, 1>::Zero();
       double error = 0.0;
@@ -170,15 +171,15 @@ class Patch {
       d += A * shift;
       A = A * Ad_inv;
       const double det = A.determinant();
-      if (!A.allFinite() || !(det > 0.25 && det < 4.0)) return false;
+      if (!A.allFinite() || !(det > 0.25 && det < 4.0)) return Outcome::kFailed;
       if ((A * shift).norm() < kConvergedPx) {
-        if (!(error / (kSide * kSide) <= max_error)) return false;
+        if (!(error / (kSide * kSide) <= max_error)) return Outcome::kFailed;
         A_ = A;
         *at = d;
-        return true;
+        return Outcome::kAligned;
       }
     }
-    return false;
+    return Outcome::kFailed;
   }
 
  private:
@@ -339,7 +340,10 @@ const std::vector<Track>& PointTracker::Anchor() {
     if (it != m.patches.end()) {
       Eigen::Vector2d at = t.pixel;
       const bool recent = m.frames_seen - it->second.aligned_frame <= kRecentAlignmentFrames;
-      if (!it->second.Align(image, m.options.max_patch_error, &at)) {
+      const Patch::Outcome outcome = it->second.Align(image, m.options.max_patch_error, &at);
+      if (outcome == Patch::Outcome::kOutside) {
+        // Near the border the warped patch leaves the image: the chain's position stands.
+      } else if (outcome == Patch::Outcome::kFailed) {
         if (recent) {  // aligned a few frames ago and lost now: an occlusion, a slide
           m.patches.erase(it);
           ++dropped;

@@ -660,12 +660,23 @@ struct IncrementalReconstruction::Impl {
     Eigen::VectorXd b;
     std::vector<Eigen::Matrix3d> Vinv;
     const Eigen::MatrixXd S = Reduce(a, g, 0.0, &b, &Vinv);
+    if (!S.allFinite()) return out;
     const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(S);
     if (es.info() != Eigen::Success || !(es.eigenvalues().maxCoeff() > 0.0)) return out;
     const Eigen::VectorXd& lambda = es.eigenvalues();
     const double tol = kPseudoInverseTolerance * lambda.maxCoeff();
     Eigen::VectorXd inv = Eigen::VectorXd::Zero(lambda.size());
-    for (int k = 0; k < lambda.size(); ++k) inv(k) = lambda(k) > tol ? 1.0 / lambda(k) : 0.0;
+    int null = 0;
+    for (int k = 0; k < lambda.size(); ++k) {
+      if (lambda(k) > tol) {
+        inv(k) = 1.0 / lambda(k);
+      } else {
+        ++null;
+      }
+    }
+    // Only the scale may be undetermined: a keyframe the points hardly hold leaves more null
+    // directions, whose zeroed variance would claim precision; no covariance then.
+    if (null > 1) return out;
     const Eigen::MatrixXd left = variance * (es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose());
     Eigen::MatrixXd L = Eigen::MatrixXd::Zero(6 * cams, 6 * (cams - 1));
     for (int c = 1; c < cams; ++c) {
@@ -674,12 +685,15 @@ struct IncrementalReconstruction::Impl {
       L.block<3, 3>(6 * c + 3, 6 * (c - 1)) = -core::Hat(T.translation());
       L.block<3, 3>(6 * c + 3, 6 * (c - 1) + 3).setIdentity();
     }
-    out.covariance = L * left * L.transpose();
+    const Eigen::MatrixXd covariance = L * left * L.transpose();
+    if (!covariance.allFinite()) return out;
+    out.covariance = covariance;
     out.pixel_sigma = f_ * std::sqrt(variance);
     return out;
   }
 
   void StoreCovariance(const Segment& seg) {
+    if (!options_.pose_covariance) return;
     PoseCovariance c = Covariance(seg);
     if (c.covariance.size() == 0) return;
     std::vector<PoseCovariance>& all = out_.covariances;

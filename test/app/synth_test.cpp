@@ -424,8 +424,8 @@ TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]
 // The seed paper's targetless mode on its textured, target-free scenario: points tracked
 // through every frame of a routine that never stops, keyframes on the moving arm, the
 // reconstruction up to scale and X solved with the scale. The bounds are 0.3 deg and
-// 3 mm; measured (2026-12-17, seeds 21 to 24): 0.002 to 0.013 deg, 0.04 to 0.21 mm, within
-// 2.1 predicted sigma (the sandwich over the reconstruction's joint pose covariance), so the
+// 3 mm; measured (2026-12-17, seeds 21 to 24): 0.003 to 0.009 deg, 0.04 to 0.11 mm, within
+// 2.4 predicted sigma (the sandwich over the reconstruction's joint pose covariance), so the
 // status is full. With the focal length 2 % wrong the reconstruction no longer fits the
 // robot's motions, the status test sees it in the residuals and says partial.
 TEST_CASE("calibrate --log without a target tracks points, reconstructs up to scale and recovers X",
@@ -472,8 +472,8 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   CHECK(e2.rotation_deg < 0.3);
   CHECK(e2.translation_m < 0.003);
   // Intrinsics 2 % wrong in focal length (the paper claims tolerance to rough intrinsics):
-  // measured 0.13 deg and 9.8 mm (0.013 deg and 0.04 mm with the right ones), 16 times the
-  // predicted sigma: the residuals are 16 times what the reconstruction's covariance says,
+  // measured 0.20 deg and 11 mm (0.009 deg and 0.08 mm with the right ones), 24 times the
+  // predicted sigma: the residuals are 12 times what the reconstruction's covariance says,
   // and the status says partial, naming that.
   std::string rough = test::Slurp(scenario);
   for (const std::string key : {"fx: 610.0", "fy: 610.0"}) {

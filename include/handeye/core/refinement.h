@@ -89,7 +89,9 @@ struct RefinementResult {
   /// The reference frames: one in metric mode, one per segment (segment-id order) otherwise.
   std::vector<Eigen::Isometry3d> Zs;
   std::vector<double> scales;  ///< per segment (segment-id order); empty in metric mode
-  /// 1-sigma of each scale, from the same inverse normal matrix as covariance.
+  /// 1-sigma of each scale, from the same inverse normal matrix as covariance (with joint
+  /// covariances, the sandwich's: in their gauge, whose scale direction is projected out,
+  /// not in the reconstruction's unit baseline, so only a rough figure).
   std::vector<double> scale_stddevs;
   /// Covariance of X's right perturbation X Exp(d), d = [omega; v] (rad, m): the X block of
   /// the inverse normal matrix over (X, the Zs, scales), times the variance factor
@@ -139,7 +141,9 @@ inline int RefinementParameters(int num_scales) { return num_scales == 0 ? 12 : 
 /// which only the covariance uses. Never throws on numerical outcomes; a failure (too few
 /// stations, non-finite input, scales0 not matching the segments, singular normal matrix) is
 /// reported in the result. Throws std::invalid_argument when options.Validate() does, or when
-/// a joint covariance is not 6 utimes square.
+/// a joint covariance is not finite or not 6 utimes square. A stamp in two joint covariances,
+/// or two covered stations with one stamp, leave the covariance as without them (and
+/// correlated_stations 0).
 RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup,
                                const Eigen::Isometry3d& X0, const std::vector<double>& scales0,
                                const RefinementOptions& options,

@@ -81,7 +81,8 @@ class PointTracker {
   /// A track whose aligned position is more than max_anchor_shift_px from the chain's is
   /// dropped (the two disagree: an occlusion, a point sliding along an edge); one whose patch
   /// cannot be aligned (the view changed too much since) goes on from the chain with its
-  /// patch taken afresh. Returns the tracks.
+  /// patch taken afresh; near the border, where the warped patch leaves the image, the
+  /// chain's position stands. Returns the tracks.
   const std::vector<Track>& Anchor();
   /// Forgets every track (a dark frame, a cut in the stream); the next image starts afresh.
   void Reset();

@@ -40,6 +40,10 @@ struct ReconstructionOptions {
   /// that runs for weeks holds a bounded amount; 0: all (the offline default). At least 4 and
   /// window_keyframes + 2.
   int max_keyframes = 0;
+  /// Compute each segment's PoseCovariance when its whole bundle adjustment has run (its end,
+  /// Finish, UpdateCovariance): an eigen-decomposition cubic in the segment's keyframes
+  /// (offline, once per segment; the daemon does not use it yet and turns it off).
+  bool pose_covariance = true;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
 };
@@ -115,9 +119,10 @@ class IncrementalReconstruction {
   /// would; the keyframes still waiting for a segment are said not to start one. Adding more
   /// keyframes afterwards goes on from there.
   void Finish();
-  /// The open segment's PoseCovariance into result().covariances, at its current poses (the
-  /// windowed adjustment's, in the daemon): one pass over its observations and the
-  /// eigen-decomposition of its reduced camera system, O(keyframes^3).
+  /// The open segment's PoseCovariance into result().covariances, at its current poses (with
+  /// window_keyframes, the windowed adjustment's), when options.pose_covariance: one pass
+  /// over its observations and the eigen-decomposition of its reduced camera system,
+  /// O(keyframes^3). A segment whose poses the points do not all hold gets none.
   void UpdateCovariance();
   const Reconstruction& result() const;
   /// Keyframes added so far (kept or forgotten).
