@@ -33,15 +33,12 @@ class KeyframeReconstruction {
   void Add(const Keyframe& keyframe);
   /// Bundle-adjusts the open segment whole (the end of a log).
   void Finish();
-  /// Computes the open segment's joint pose covariance at its current poses (the closed
-  /// segments' were computed at their end); see vision::IncrementalReconstruction.
-  void UpdateCovariance() { rec_.UpdateCovariance(); }
 
   /// The stations of the segments used (see the class comment), oldest first, at most
   /// max_stations newest.
   std::vector<core::Station> Stations() const;
   /// The joint covariances of the keyframe poses (vision::PoseCovariance) as the solvers take
-  /// them, by the stations' utimes: one per segment that has one (Finish, UpdateCovariance).
+  /// them, by the stations' utimes: one per segment that has one (its end, or Finish).
   std::vector<core::CameraPoseCovariance> Covariances() const;
   /// The segments the stations come from, ascending.
   std::vector<int> UsedSegments() const;
