@@ -390,7 +390,7 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
   ro.loss = RefinementOptions::Loss::kNone;
   ro.noise = {1e-7, 1e-7, rot, trans, 0.0};
   uint64_t state = 99;
-  Matrix6d spread = Matrix6d::Zero(), sandwich = Matrix6d::Zero(), independent = Matrix6d::Zero();
+  Matrix6d spread = Matrix6d::Zero(), sandwich = Matrix6d::Zero();
   constexpr int kTrials = 300;
   for (int t = 0; t < kTrials; ++t) {
     Eigen::VectorXd z(6 * n);
@@ -402,20 +402,15 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
       stations[static_cast<size_t>(i)].T_cam_ref = RetractMeasured(stations[static_cast<size_t>(i)].T_cam_ref, e.segment<6>(6 * i));
     }
     const RefinementResult with = RefineHandEye(stations, po.setup, data.X, {}, ro, {joint});
-    const RefinementResult without = RefineHandEye(stations, po.setup, data.X, {}, ro);
     REQUIRE(with.usable());
     REQUIRE(with.correlated_stations == n);
     const Vector6d d = RightError(with.X, data.X);
     spread += d * d.transpose() / kTrials;
     sandwich += with.covariance / kTrials;
-    // Without the variance factor (the residuals see only the uncorrelated part).
-    independent += without.covariance / (without.final_cost / (6.0 * n - 12.0)) / kTrials;
   }
   const double rot_ratio = sandwich.topLeftCorner<3, 3>().trace() / spread.topLeftCorner<3, 3>().trace();
   const double trans_ratio = sandwich.bottomRightCorner<3, 3>().trace() / spread.bottomRightCorner<3, 3>().trace();
-  const double independent_ratio = independent.bottomRightCorner<3, 3>().trace() / spread.bottomRightCorner<3, 3>().trace();
-  INFO("predicted / observed variance of X: sandwich rotation " << rot_ratio << ", translation " << trans_ratio
-                                                                 << "; independent translation " << independent_ratio);
+  INFO("predicted / observed variance of X: rotation " << rot_ratio << ", translation " << trans_ratio);
   // 300 trials: the observed variance is within about 10 % (2 standard errors).
   CHECK(rot_ratio == Approx(1.0).margin(0.2));
   CHECK(trans_ratio == Approx(1.0).margin(0.2));
