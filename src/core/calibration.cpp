@@ -17,12 +17,16 @@ namespace {
 // Rounds of refit and re-test before the station set is taken as it stands.
 constexpr int kMaxScreeningRounds = 6;
 // Reconstructed camera poses: the largest RefinementResult::correlated_variance_factor (the
-// residuals against the reconstruction's covariance, squared, per degree of freedom) under
-// which the predicted sigma is trusted. The statistic's spread at a few dozen stations is
-// about 0.1; measured (2026-12-17) below 1 on the textured targetless scenario (the error
-// within 2.4 sigma), 1.9 to 3.5 on the chessboard's repeated pattern (up to 1.8 sigma, and 2
-// to 4 sigma with an earlier tracker) and 12.3 with the focal length 2 % wrong (24 sigma).
+// generalised residuals against the reconstruction's covariance, chi-square per degree of
+// freedom) under which the predicted sigma is trusted. The statistic's spread at a few dozen
+// stations is about 0.1; measured (2026-12-17) 0.3 to 1.0 on the textured targetless
+// scenario, 1.8 to 2.3 on three of four seeds of the chessboard's repeated pattern (up to 2
+// sigma) and 6.2 with the focal length 2 % wrong (32 sigma).
 constexpr double kMaxReconstructionMisfit = 1.5;
+// Reconstructed camera poses: the largest fraction of the stations used that may lack a joint
+// covariance (modelled per station instead) in a full result. The daemon updates the
+// covariance when a twentieth lack it (a Cholesky factorisation cubic in the stations).
+constexpr double kMaxUncoveredFraction = 0.1;
 
 std::string Number(double v, int digits = 3) {
   std::ostringstream os;
@@ -372,13 +376,20 @@ void JudgeStatus(const std::vector<Station>& stations, const Calibration& cal,
     Downgrade(sol, HandEyeSolution::Status::kPartial,
               "not verified against the station noise model (see above)", notes);
   }
-  const bool modelled = cal.refined && fit.fit.correlated_stations == static_cast<int>(fit.fit_used.size());
+  const int used = static_cast<int>(fit.fit_used.size());
+  const int uncovered = used - fit.fit.correlated_stations;
+  const bool modelled = cal.refined && uncovered <= static_cast<int>(kMaxUncoveredFraction * used);
   if (options.reconstructed_camera_poses && sol->status == HandEyeSolution::Status::kFull) {
     // Everything stays determined; what is not known is how far to trust it.
     if (!modelled) {
       sol->status = HandEyeSolution::Status::kPartial;
-      notes->push_back("camera poses from one reconstruction: their correlated errors are not in "
-                       "the predicted sigma, which may be several times too small");
+      notes->push_back("camera poses from one reconstruction: the correlated errors of " +
+                       std::to_string(cal.refined ? uncovered : used) + " of the " + std::to_string(used) +
+                       " stations used are not in the predicted sigma, which may be several times too small");
+    } else if (!std::isfinite(fit.fit.correlated_variance_factor)) {
+      sol->status = HandEyeSolution::Status::kPartial;
+      notes->push_back("the reconstruction's covariance could not be tested against the residuals "
+                       "(their joint covariance is singular), so the predicted sigma cannot be trusted");
     } else if (!(fit.fit.correlated_variance_factor <= kMaxReconstructionMisfit)) {
       sol->status = HandEyeSolution::Status::kPartial;
       notes->push_back("the reconstruction does not fit the robot's motions: the residuals are " +

@@ -964,13 +964,31 @@ bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance, std::vec
   return true;
 }
 
+// The residuals' misfit against their joint covariance C (6n square, positive definite): the
+// generalised least-squares residual of the linearised model r + J d, whitened by C, squared,
+// per degree of freedom (6n - rank J). Whatever the fit's own weights, this is chi-square over
+// its degrees of freedom when C is right: the parameters (X, each segment's world frame and
+// scale) take up exactly the errors that they can explain, so neither the reconstruction's
+// gauge nor the errors common to many stations inflate or deflate it. NaN when C is not
+// positive definite or no degree of freedom is left.
+double GeneralisedMisfit(const Eigen::MatrixXd& C, const Eigen::MatrixXd& J, const Eigen::VectorXd& r) {
+  const Eigen::LLT<Eigen::MatrixXd> llt(C);
+  if (llt.info() != Eigen::Success) return std::nan("");
+  const Eigen::MatrixXd Jw = llt.matrixL().solve(J);
+  const Eigen::VectorXd rw = llt.matrixL().solve(r);
+  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(Jw);
+  const Eigen::Index dof = r.size() - qr.rank();
+  if (dof <= 0) return std::nan("");
+  return (rw - Jw * qr.solve(rw)).squaredNorm() / static_cast<double>(dof);
+}
+
 // The sandwich covariance (RefinementResult::covariance) at `e`, at the last linearisation's
 // weights: N^-1 M N^-1 with M = sum_ij A_i Cov(r_i, r_j) A_j^T, A_i = w_i J_i^T W_i the
 // station's share of the gradient per unit residual. Cov(r_i, r_j) = J_cam,i C_ij J_cam,j^T for
 // stations of one joint covariance, plus each station's robot part, and its camera part from
 // the fitted noise when no joint covariance covers it; the joint covariances scaled by
-// *variance_factor (below) when it is above 1. Returns the number of stations covered, or -1
-// when N is not positive definite.
+// *variance_factor (GeneralisedMisfit over that Cov) when it is above 1. Returns the number of
+// stations covered, or -1 when N is not positive definite.
 int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vector<Station>& stations,
                        const std::vector<CameraPoseCovariance>& correlated, Matrix6d* covariance,
                        std::vector<double>* scale_stddevs, double* variance_factor) {
@@ -995,49 +1013,57 @@ int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vec
   CovarianceParts parts;
   std::array<int, kStationParams> idx{};
   int covered = 0;
-  // The residuals against the covariance this model gives each station alone: their squared
-  // whitened norm per degree of freedom, about 1 or below (the robot noise is fitted to the
-  // same residuals) when the joint covariances explain the errors the fit sees; above, by
-  // how much they understate them (a reconstruction's noise model misses errors that are not
-  // white image noise: tracks sliding along an edge, wrong intrinsics).
-  double chi2 = 0.0;
-  int tested_stations = 0;
+  // For the misfit: the residuals, their Jacobian and their joint covariance, and where each
+  // covered station's camera part sits (block, row, J_cam).
+  const Eigen::Index rows = 6 * static_cast<Eigen::Index>(problem.data().size());
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(rows, rows);
+  Eigen::MatrixXd J = Eigen::MatrixXd::Zero(rows, dim);
+  Eigen::VectorXd r(rows);
+  struct Covered {
+    size_t block;
+    Eigen::Index at;
+    Eigen::Index row;
+    Matrix6d J_camera;
+  };
+  std::vector<Covered> covered_at;
   for (size_t i = 0; i < problem.data().size(); ++i) {
     const StationData& d = problem.data()[i];
     LinearizeStation(d, e.X, Problem::ZOf(e.Z, d), problem.Scale(e.scales, d), &var, &sr);
     StationCovarianceParts(sr, d.shaped ? &d.camera_shape : nullptr, &parts);
     const int cols = StationColumns(problem.layout(), d.z_index, d.scale_index, &idx);
+    const Eigen::Matrix<double, 6, kStationParams> jacobian = StationJacobian(sr, d.scale_index >= 0);
     const Eigen::Matrix<double, kStationParams, 6> a =
-        problem.weight(i) * StationJacobian(sr, d.scale_index >= 0).transpose() * problem.information(i);
+        problem.weight(i) * jacobian.transpose() * problem.information(i);
+    const Eigen::Index row = 6 * static_cast<Eigen::Index>(i);
     A.setZero();
-    for (int r = 0; r < cols; ++r) A.row(idx[static_cast<size_t>(r)]) += a.row(r);
+    for (int c = 0; c < cols; ++c) {
+      A.row(idx[static_cast<size_t>(c)]) += a.row(c);
+      J.block<6, 1>(row, idx[static_cast<size_t>(c)]) += jacobian.col(c);
+    }
+    r.segment<6>(row) = sr.residual;
     const Matrix6d robot = var[0] * parts[0] + var[1] * parts[1];
     M += A * robot * A.transpose();
+    C.block<6, 6>(row, row) += robot;
     const auto it = where.find(stations[i].utime);
-    Matrix6d alone = robot;
-    bool tested = true;
     if (it != where.end()) {
       const Eigen::Index at = it->second.second;
       B[it->second.first].middleCols<6>(at) = A * sr.J_camera;
-      const Eigen::Matrix<double, 6, 6> block = correlated[it->second.first].covariance.block<6, 6>(at, at);
-      alone += sr.J_camera * block * sr.J_camera.transpose();
-      // The segment's gauge keyframe (held by its adjustment: a zero block) has no camera
-      // error of its own to test its residual against.
-      tested = !block.isZero(0.0);
+      covered_at.push_back(Covered{it->second.first, at, row, sr.J_camera});
       ++covered;
     } else {
       const Matrix6d camera = var[2] * parts[2] + var[3] * parts[3];
       M += A * camera * A.transpose();
-      alone += camera;
-    }
-    Matrix6d information;
-    if (tested && InvertSpd(alone, &information)) {
-      chi2 += sr.residual.dot(information * sr.residual);
-      ++tested_stations;
+      C.block<6, 6>(row, row) += camera;
     }
   }
-  const int dof = 6 * tested_stations - dim;
-  *variance_factor = dof > 0 ? chi2 / dof : 1.0;
+  for (const Covered& p : covered_at) {
+    for (const Covered& q : covered_at) {
+      if (q.block != p.block) continue;
+      C.block<6, 6>(p.row, q.row) +=
+          p.J_camera * correlated[p.block].covariance.block<6, 6>(p.at, q.at) * q.J_camera.transpose();
+    }
+  }
+  *variance_factor = GeneralisedMisfit(C, J, r);  // NaN: untested (the status test says so)
   for (size_t b = 0; b < correlated.size(); ++b) {
     M += std::max(1.0, *variance_factor) * (B[b] * correlated[b].covariance * B[b].transpose());
   }

@@ -106,9 +106,6 @@ Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, 
     options.window_keyframes = config.daemon.reconstruction_window;
     // The estimator keeps max_stations; the reconstruction no more than that and its window.
     options.max_keyframes = config.daemon.max_stations + config.daemon.reconstruction_window;
-    // Its status stays partial without the joint covariance, which costs an
-    // eigen-decomposition cubic in the keyframes kept: not computed here yet.
-    options.pose_covariance = false;
     reconstruction_ = std::make_unique<ReconstructionWorker>(
         config.camera.model, options, config.daemon.max_stations,
         mode == RefinementMode::kWorker ? ReconstructionWorker::Threading::kThreaded
@@ -289,7 +286,7 @@ void Daemon::TakeReconstruction() {
     return;
   }
   ++stations_since_save_;
-  estimator_.Revise(reconstructed_.stations);
+  estimator_.Revise(reconstructed_.stations, reconstructed_.covariances);
   if (!worker_) {
     const pipeline::RefinementJob job = estimator_.Job();
     const pipeline::EstimatorUpdate& u = estimator_.Accept(job, pipeline::StationEstimator::Refine(job, config_.setup, estimator_.policy()));
@@ -343,6 +340,12 @@ void Daemon::OnRefined(const pipeline::EstimatorUpdate& u) {
   line << "station " << u.stations << " at utime " << u.utime << ": " << io::ToString(u.status)
        << " (" << u.calibration.method << ", " << u.calibration.used.size() << " used, "
        << u.calibration.rejected.size() << " rejected)";
+  if (reconstruction_ && u.calibration.refined) {
+    // What the targetless status test judges (core::CalibrateStations).
+    const core::RefinementResult& f = u.calibration.refinement;
+    line << "; reconstruction misfit " << f.correlated_variance_factor << " over "
+         << f.correlated_stations << " covered";
+  }
   if (!u.note.empty()) line << "; " << u.note;
   log_->Info(line.str());
   if (u.status != last_estimate_status_) {

@@ -1,6 +1,7 @@
 #include "reconstruction_worker.h"
 
 #include <algorithm>
+#include <unordered_set>
 #include <utility>
 
 namespace handeye::daemon {
@@ -67,6 +68,7 @@ void ReconstructionWorker::Reset() {
     reset_ = true;  // the thread starts afresh once its keyframe is done
   } else {
     rec_ = pipeline::KeyframeReconstruction(camera_, options_, max_stations_);
+    covariance_keyframes_ = -1;
   }
 }
 
@@ -75,12 +77,33 @@ int64_t ReconstructionWorker::dropped() const {
   return dropped_;
 }
 
+namespace {
+
+// Stations whose utime no covariance covers.
+int Uncovered(const std::vector<core::Station>& stations, const std::vector<core::CameraPoseCovariance>& covariances) {
+  std::unordered_set<int64_t> covered;
+  for (const core::CameraPoseCovariance& c : covariances) covered.insert(c.utimes.begin(), c.utimes.end());
+  return static_cast<int>(std::count_if(stations.begin(), stations.end(),
+                                        [&](const core::Station& s) { return covered.count(s.utime) == 0; }));
+}
+
+}  // namespace
+
 void ReconstructionWorker::Reconstruct(const pipeline::Keyframe& keyframe) {
   rec_.Add(keyframe);
   ReconstructionSnapshot s;
   s.stations = rec_.Stations();
   s.keyframes = rec_.reconstruction().first_keyframe +
                 static_cast<int64_t>(rec_.reconstruction().keyframes.size());
+  std::vector<core::CameraPoseCovariance> covariances = rec_.Covariances();
+  const int64_t n = static_cast<int64_t>(s.stations.size());
+  if (options_.pose_covariance && 20 * Uncovered(s.stations, covariances) > n &&
+      (covariance_keyframes_ < 0 || 20 * (s.keyframes - covariance_keyframes_) >= n)) {
+    rec_.UpdateCovariance();
+    covariance_keyframes_ = s.keyframes;
+    covariances = rec_.Covariances();
+  }
+  s.covariances = std::make_shared<const std::vector<core::CameraPoseCovariance>>(std::move(covariances));
   s.segments = rec_.reconstruction().segments;
   s.segments_used = static_cast<int>(rec_.UsedSegments().size());
   // The newest that status_t carries: a daemon that loses tracking often for weeks would
@@ -107,6 +130,7 @@ void ReconstructionWorker::Run() {
     running_ = false;
     if (reset_) {
       rec_ = pipeline::KeyframeReconstruction(camera_, options_, max_stations_);
+      covariance_keyframes_ = -1;
       reset_ = false;
     }
     changed_.notify_all();

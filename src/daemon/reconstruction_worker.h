@@ -3,6 +3,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -20,6 +21,9 @@ namespace handeye::daemon {
 /// use and the segments' story, for the estimator and status_t.
 struct ReconstructionSnapshot {
   std::vector<core::Station> stations;
+  /// The joint covariances of their camera poses (StationEstimator::Revise's), shared with
+  /// the refinement jobs; at most a twentieth of the stations lack one.
+  std::shared_ptr<const std::vector<core::CameraPoseCovariance>> covariances;
   int64_t keyframes = 0;  ///< keyframes reconstructed so far
   int segments = 0;
   int segments_used = 0;
@@ -31,7 +35,10 @@ struct ReconstructionSnapshot {
 /// snapshots out. With a thread (Threaded) the pose of each keyframe, its triangulation and
 /// bundle adjustment run off the frame path and keyframes queue while one is reconstructed
 /// (bounded: the oldest waiting is dropped and counted); inline (replays, tests) Submit does
-/// the work. Either way the result is the same: keyframes are taken in order.
+/// the work. Either way the result is the same: keyframes are taken in order. With
+/// options.pose_covariance the open segment's joint covariance is updated when more than a
+/// twentieth of the stations lack one, and at most once per twentieth added (a Cholesky
+/// factorisation cubic in the keyframes: 0.3 s at 200, so about every tenth station then).
 class ReconstructionWorker {
  public:
   enum class Threading { kInline, kThreaded };
@@ -71,6 +78,7 @@ class ReconstructionWorker {
   bool reset_ = false;  // Reset() asked while running
   bool stop_ = false;
   int64_t dropped_ = 0;
+  int64_t covariance_keyframes_ = -1;  // keyframes added at the last covariance update (the worker's)
   std::thread thread_;  // last: started once the members above exist; empty inline
 };
 

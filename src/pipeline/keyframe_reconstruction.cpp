@@ -30,6 +30,8 @@ void KeyframeReconstruction::Add(const Keyframe& keyframe) {
 
 void KeyframeReconstruction::Finish() { rec_.Finish(); }
 
+void KeyframeReconstruction::UpdateCovariance() { rec_.UpdateCovariance(); }
+
 std::vector<int> KeyframeReconstruction::PosedPerSegment() const {
   const vision::Reconstruction& r = rec_.result();
   std::vector<int> posed(static_cast<size_t>(r.segments), 0);

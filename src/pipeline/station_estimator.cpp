@@ -124,13 +124,15 @@ bool StationEstimator::RefinementPending() const {
 }
 
 RefinementJob StationEstimator::Job() const {
-  return RefinementJob{stations_, first_serial_, generation_};
+  return RefinementJob{stations_, correlated_, first_serial_, generation_};
 }
 
 RefinementOutcome StationEstimator::Refine(const RefinementJob& job, core::Setup setup,
                                            const EstimatorPolicy& policy) {
   RefinementOutcome out;
-  out.calibration = core::CalibrateStations(job.stations, setup, policy.calibration);
+  static const std::vector<core::CameraPoseCovariance> kNone;
+  out.calibration = core::CalibrateStations(job.stations, setup, policy.calibration,
+                                            job.correlated ? *job.correlated : kNone);
   // The advice needs a rotation to predict camera poses from; the noise is the estimated one
   // when the calibration was refined, the prior otherwise.
   const core::Calibration& cal = out.calibration;
@@ -202,9 +204,11 @@ void StationEstimator::DropBefore(int64_t serial) {
   first_serial_ += drop;
 }
 
-void StationEstimator::Revise(std::vector<core::Station> stations) {
+void StationEstimator::Revise(std::vector<core::Station> stations,
+                              std::shared_ptr<const std::vector<core::CameraPoseCovariance>> correlated) {
   first_serial_ += static_cast<int64_t>(stations_.size());
   stations_ = std::move(stations);
+  correlated_ = std::move(correlated);
   const int64_t excess = static_cast<int64_t>(stations_.size()) - policy_.max_stations;
   if (excess > 0) DropBefore(first_serial_ + excess);
 }
@@ -212,6 +216,7 @@ void StationEstimator::Revise(std::vector<core::Station> stations) {
 const EstimatorUpdate& StationEstimator::Restore(std::vector<core::Station> stations) {
   first_serial_ += static_cast<int64_t>(stations_.size());
   stations_ = std::move(stations);
+  correlated_.reset();
   stations_.reserve(static_cast<size_t>(policy_.max_stations) + 1);
   const int64_t excess = static_cast<int64_t>(stations_.size()) - policy_.max_stations;
   if (excess > 0) DropBefore(first_serial_ + excess);
@@ -226,6 +231,7 @@ const EstimatorUpdate& StationEstimator::Restore(std::vector<core::Station> stat
 void StationEstimator::Reset() {
   first_serial_ += static_cast<int64_t>(stations_.size());
   stations_.clear();
+  correlated_.reset();
   ever_converged_ = false;
   ++generation_;
   accepted_.reset();

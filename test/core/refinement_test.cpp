@@ -367,7 +367,9 @@ TEST_CASE("Noisy protocol: the covariance of X is consistent with its error", "[
 // Camera errors correlated across stations (a reconstruction's: every pose rests on the same
 // points): drawn from a joint covariance, correlation 0.7 between any two stations, over 300
 // trials on one set of exact stations. The sandwich over that covariance predicts the spread
-// of X (measured 2026-12-17: 1.06 times the observed variance in rotation and translation).
+// of X (measured 2026-12-17: 1.06 times the observed variance in rotation and translation),
+// and the misfit of the residuals against it is chi-square per degree of freedom: about 1,
+// and about 4 when the errors are twice what the covariance says.
 TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its spread", "[refinement]") {
   ProtocolOptions po;
   po.noise_scale = 0.0;
@@ -391,6 +393,7 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
   ro.noise = {1e-7, 1e-7, rot, trans, 0.0};
   uint64_t state = 99;
   Matrix6d spread = Matrix6d::Zero(), sandwich = Matrix6d::Zero();
+  double misfit = 0.0, misfit_doubled = 0.0;
   constexpr int kTrials = 300;
   for (int t = 0; t < kTrials; ++t) {
     Eigen::VectorXd z(6 * n);
@@ -407,7 +410,18 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
     const Vector6d d = RightError(with.X, data.X);
     spread += d * d.transpose() / kTrials;
     sandwich += with.covariance / kTrials;
+    misfit += with.correlated_variance_factor / kTrials;
+    std::vector<Station> doubled = data.truth;
+    for (int i = 0; i < n; ++i) {
+      doubled[static_cast<size_t>(i)].utime = i;
+      doubled[static_cast<size_t>(i)].T_cam_ref = RetractMeasured(doubled[static_cast<size_t>(i)].T_cam_ref, 2.0 * e.segment<6>(6 * i));
+    }
+    misfit_doubled += RefineHandEye(doubled, po.setup, data.X, {}, ro, {joint}).correlated_variance_factor / kTrials;
   }
+  // 60 degrees of freedom a trial: the mean of 300 has a standard error of 0.01.
+  INFO("misfit " << misfit << ", with the errors doubled " << misfit_doubled);
+  CHECK(misfit == Approx(1.0).margin(0.05));
+  CHECK(misfit_doubled == Approx(4.0).margin(0.2));
   const double rot_ratio = sandwich.topLeftCorner<3, 3>().trace() / spread.topLeftCorner<3, 3>().trace();
   const double trans_ratio = sandwich.bottomRightCorner<3, 3>().trace() / spread.bottomRightCorner<3, 3>().trace();
   INFO("predicted / observed variance of X: rotation " << rot_ratio << ", translation " << trans_ratio);

@@ -24,6 +24,7 @@
 
 #include "daemon_log.h"
 #include "frame_capture.h"
+#include "handeye/core/lie.h"
 #include "handeye/io/calibration_json.h"
 #include "handeye/io/daemon_state.h"
 #include "handeye/io/lcm_bus.h"
@@ -1008,7 +1009,8 @@ namespace {
 constexpr double kTargetlessRotationTolRad = 0.3 * M_PI / 180.0;
 constexpr double kTargetlessTranslationTolM = 3e-3;
 
-// Measured (2026-12-17, inline): 0.053 deg and 1.1 mm from the truth with 41 of 42 stations.
+// Measured (2026-12-17, inline): 0.010 deg and 0.10 mm from the truth with 40 of 42 stations,
+// the predicted 1-sigma (root of the trace) 0.004 deg and 0.05 mm.
 TEST_CASE("targetless: a replayed log without a target converges to the truth with its scale, "
           "segments and tracks in status_t",
           "[daemon][targetless]") {
@@ -1021,9 +1023,17 @@ TEST_CASE("targetless: a replayed log without a target converges to the truth wi
   CHECK(last.scale_stddev > 0.0);
   CHECK(last.scale_stddev < 0.01 * last.scale);
   CHECK_THAT(last.X, test::IsometryNear(synth->X, kTargetlessRotationTolRad, kTargetlessTranslationTolM));
-  // Every determined part, but the sigma does not model the reconstruction: partial, said why.
-  CHECK(last.status == io::EstimateStatus::kPartial);
-  CHECK_THAT(r.status.note, Catch::Contains("camera poses from one reconstruction"));
+  // The reconstruction's joint covariance is in the sigma, and the residuals fit it.
+  CHECK(last.status == io::EstimateStatus::kConverged);
+  CHECK_THAT(r.log_text, Catch::Contains("reconstruction misfit"));
+  // The covariance is updated once a twentieth of the stations lack it (a tenth may, core says).
+  const core::RefinementResult& fit = r.latest.calibration.refinement;
+  CHECK(10 * fit.correlated_stations >= 9 * static_cast<int>(r.latest.calibration.used.size()));
+  CHECK(fit.correlated_variance_factor < 1.5);
+  const Eigen::Vector3d rotation_error = core::LogSO3(synth->X.linear().transpose() * last.X.linear());
+  const Eigen::Vector3d translation_error = last.X.translation() - synth->X.translation();
+  CHECK(rotation_error.norm() < 3.0 * std::sqrt(last.covariance.topLeftCorner<3, 3>().trace()));
+  CHECK(translation_error.norm() < 3.0 * std::sqrt(last.covariance.bottomRightCorner<3, 3>().trace()));
   // Each keyframe revises the reconstruction and the refinement follows: once the motions
   // determine X, every estimate published is refined (no quick linear one in between).
   bool refined = false;

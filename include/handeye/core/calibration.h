@@ -52,9 +52,11 @@ struct CalibrationOptions {
   /// ReconstructKeyframes): their errors are correlated through the shared structure, which
   /// per-station noise does not model (on the synthetic targetless scenario the true error was
   /// 1 to 7 times that predicted sigma). Unless CalibrateStations is given the reconstruction's
-  /// joint covariances for every station it uses (the predicted sigma is then the sandwich
-  /// over them, RefinementResult::covariance), a full status is reported as partial (the
-  /// observability stays full) with a note saying so, however small the predicted sigma.
+  /// joint covariances for the stations it uses (the predicted sigma is then the sandwich over
+  /// them, RefinementResult::covariance), a full status is reported as partial (the
+  /// observability stays full) with a note saying so, however small the predicted sigma. Up to
+  /// a tenth of them may lack one (the daemon's newest, between its covariance updates): their
+  /// camera errors are modelled per station.
   bool reconstructed_camera_poses = false;
   /// Throws std::invalid_argument naming the offending field.
   void Validate() const;

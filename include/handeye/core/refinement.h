@@ -104,12 +104,14 @@ struct RefinementResult {
   Matrix6d covariance = Matrix6d::Zero();
   /// Stations whose camera error came from a joint covariance (0 without them).
   int correlated_stations = 0;
-  /// With joint covariances: the stations' residuals against the covariance each gets alone
-  /// (the robot noise as fitted plus its joint covariance's block), squared and whitened, per
-  /// degree of freedom. About 1 or below when the joint covariances explain the residuals
-  /// (the robot noise is fitted to them too); above, the camera errors are larger than the
-  /// reconstruction's noise model says, and the joint covariances are scaled by it. 1
-  /// without joint covariances.
+  /// With joint covariances: the residuals' misfit against their joint covariance (the robot
+  /// noise as fitted, the joint covariances, the fitted camera noise for stations none
+  /// covers): the generalised least-squares residual of the linearised fit, whitened, squared,
+  /// per degree of freedom (6 n minus the parameters). Chi-square over its degrees of freedom
+  /// when that covariance is right, whatever the reconstruction's gauge (about 1; the robot
+  /// noise is fitted to the same residuals); above, the camera errors are larger than the
+  /// reconstruction's noise model says, and the joint covariances are scaled by it. NaN when
+  /// the joint covariance is singular; 1 without joint covariances.
   double correlated_variance_factor = 1.0;
   double rotation_deg_rms = 0.0;    ///< camera-pose rotation residual over stations
   double translation_m_rms = 0.0;   ///< camera-pose translation residual over stations, metres

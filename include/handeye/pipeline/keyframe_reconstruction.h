@@ -33,12 +33,16 @@ class KeyframeReconstruction {
   void Add(const Keyframe& keyframe);
   /// Bundle-adjusts the open segment whole (the end of a log).
   void Finish();
+  /// The open segment's joint covariance at its poses now
+  /// (vision::IncrementalReconstruction::UpdateCovariance; cubic in its keyframes).
+  void UpdateCovariance();
 
   /// The stations of the segments used (see the class comment), oldest first, at most
   /// max_stations newest.
   std::vector<core::Station> Stations() const;
   /// The joint covariances of the keyframe poses (vision::PoseCovariance) as the solvers take
-  /// them, by the stations' utimes: one per segment that has one (its end, or Finish).
+  /// them, by the stations' utimes: one per segment that has one (its end, Finish or
+  /// UpdateCovariance).
   std::vector<core::CameraPoseCovariance> Covariances() const;
   /// The segments the stations come from, ascending.
   std::vector<int> UsedSegments() const;

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -52,6 +53,10 @@ struct EstimatorUpdate {
 /// arriving. Stations are numbered in the order they were added (serials).
 struct RefinementJob {
   std::vector<core::Station> stations;
+  /// The joint covariances of the stations' camera poses (the targetless mode's, by utime;
+  /// core::CalibrateStations' `correlated`), shared: at 200 stations they are 12 MB. May be
+  /// null.
+  std::shared_ptr<const std::vector<core::CameraPoseCovariance>> correlated;
   int64_t first_serial = 0;  ///< serial of stations.front()
   uint64_t generation = 0;   ///< Reset, Restore and restarts start a new one
 };
@@ -100,8 +105,10 @@ class StationEstimator {
   /// keyframe moves the reconstruction's earlier camera poses, so its stations come as a
   /// whole): they get new serials, the next refinement judges them afresh, and one still
   /// running on the previous set is taken in when it ends. The status history is kept; with
-  /// more than max_stations the oldest are dropped.
-  void Revise(std::vector<core::Station> stations);
+  /// more than max_stations the oldest are dropped. `correlated`: the joint covariances of
+  /// their camera poses, kept with them for the refinements (Job).
+  void Revise(std::vector<core::Station> stations,
+              std::shared_ptr<const std::vector<core::CameraPoseCovariance>> correlated = nullptr);
   /// Replaces the stations (a reloaded state) and refines at once.
   const EstimatorUpdate& Restore(std::vector<core::Station> stations);
   /// Forgets every station.
@@ -135,6 +142,7 @@ class StationEstimator {
   core::Setup setup_;
   EstimatorPolicy policy_;
   std::vector<core::Station> stations_;
+  std::shared_ptr<const std::vector<core::CameraPoseCovariance>> correlated_;  // of stations_ (Revise)
   int64_t first_serial_ = 0;  // serial of stations_.front()
   uint64_t generation_ = 1;
   std::optional<Accepted> accepted_;

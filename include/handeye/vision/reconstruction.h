@@ -41,8 +41,8 @@ struct ReconstructionOptions {
   /// window_keyframes + 2.
   int max_keyframes = 0;
   /// Compute each segment's PoseCovariance when its whole bundle adjustment has run (its end,
-  /// Finish, UpdateCovariance): an eigen-decomposition cubic in the segment's keyframes
-  /// (offline, once per segment; the daemon does not use it yet and turns it off).
+  /// Finish, UpdateCovariance): a Cholesky factorisation cubic in the segment's keyframes
+  /// (about 0.3 s at 200).
   bool pose_covariance = true;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
@@ -121,8 +121,8 @@ class IncrementalReconstruction {
   void Finish();
   /// The open segment's PoseCovariance into result().covariances, at its current poses (with
   /// window_keyframes, the windowed adjustment's), when options.pose_covariance: one pass
-  /// over its observations and the eigen-decomposition of its reduced camera system,
-  /// O(keyframes^3). A segment whose poses the points do not all hold gets none.
+  /// over its observations and the inverse of its reduced camera system, O(keyframes^3). A
+  /// segment whose poses the points do not all hold gets none.
   void UpdateCovariance();
   const Reconstruction& result() const;
   /// Keyframes added so far (kept or forgotten).
