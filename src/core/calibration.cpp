@@ -236,7 +236,11 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
     } else if (screen) {
       ro.loss = RefinementOptions::Loss::kNone;
     }
-    const RefinementResult fit = RefineHandEye(Subset(stations, out.used), setup, X0, scales0, ro, correlated);
+    // The robust round's covariance is never reported (a plain refit always follows): the
+    // sandwich over the joint covariances, cubic in the stations, is left to the plain ones.
+    static const std::vector<CameraPoseCovariance> kNone;
+    const RefinementResult fit = RefineHandEye(Subset(stations, out.used), setup, X0, scales0, ro,
+                                               screen && round == 0 ? kNone : correlated);
     if (!fit.usable()) {
       notes->push_back("refinement failed: " + fit.message);
       if (out.refined) {

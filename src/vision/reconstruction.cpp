@@ -567,10 +567,16 @@ struct IncrementalReconstruction::Impl {
       for (size_t k = s; k < e; ++k) {
         if (a.obs[k].cam < a.free_from) continue;
         const Mat63 WV = g.W[k] * (*Vinv)[i];
-        b->segment<6>(6 * (a.obs[k].cam - a.free_from)) += WV * g.gp[i];
-        for (size_t l = s; l < e; ++l) {
+        const int ck = 6 * (a.obs[k].cam - a.free_from);
+        b->segment<6>(ck) += WV * g.gp[i];
+        // S is symmetric: each pair of the point's cameras once.
+        S.block<6, 6>(ck, ck).noalias() -= WV * g.W[k].transpose();
+        for (size_t l = k + 1; l < e; ++l) {
           if (a.obs[l].cam < a.free_from) continue;
-          S.block<6, 6>(6 * (a.obs[k].cam - a.free_from), 6 * (a.obs[l].cam - a.free_from)) -= WV * g.W[l].transpose();
+          const int cl = 6 * (a.obs[l].cam - a.free_from);
+          const Mat6 block = WV * g.W[l].transpose();
+          S.block<6, 6>(ck, cl) -= block;
+          S.block<6, 6>(cl, ck) -= block.transpose();
         }
       }
       s = e;
