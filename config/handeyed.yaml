@@ -126,6 +126,11 @@ daemon:
   # the stations taken meanwhile join the next one. In the targetless mode every keyframe
   # revises the stations, and a refinement over 200 of them costs tens of milliseconds.
   refinement_interval_s: 1.0
+  # Live, the most of one core the refinement may take over time, and in the targetless mode
+  # the update of the reconstruction's joint covariance too (each): after a run that took c
+  # seconds of CPU the next waits until c / this has passed. Over 200 stations each is a
+  # factorisation cubic in them (a few tenths of a second); 1: no limit.
+  background_cpu_fraction: 0.1
   # Next-motion advice in conditioning_t: the rotation of the end effector about the target
   # centre (axis in the end-effector frame, angle up to this) that would shrink the largest
   # predicted sigma, relative to its bound, most. Robot reach and joint limits are not checked.

@@ -6,6 +6,7 @@ add_library(handeye_daemon STATIC
   handeyed.cpp
   daemon.cpp
   daemon_log.cpp
+  cpu_budget.cpp
   refinement_worker.cpp
   reconstruction_worker.cpp
   frame_capture.cpp

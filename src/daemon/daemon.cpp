@@ -91,6 +91,7 @@ Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, 
       estimator_(config.setup, MakeEstimatorPolicy(config)) {
   if (mode == RefinementMode::kWorker) {
     worker_ = std::make_unique<RefinementWorker>(config.setup, estimator_.policy());
+    refinement_budget_ = CpuBudget(config.daemon.background_cpu_fraction);
   }
   if (Targetless(config)) {
     if (config.setup == core::Setup::kEyeToHand) {
@@ -109,7 +110,8 @@ Daemon::Daemon(const io::Scenario& config, io::Bus* bus, std::string state_dir, 
     reconstruction_ = std::make_unique<ReconstructionWorker>(
         config.camera.model, options, config.daemon.max_stations,
         mode == RefinementMode::kWorker ? ReconstructionWorker::Threading::kThreaded
-                                        : ReconstructionWorker::Threading::kInline);
+                                        : ReconstructionWorker::Threading::kInline,
+        config.daemon.background_cpu_fraction);
   }
 }
 
@@ -323,6 +325,11 @@ void Daemon::StartRefinement() {
       now - last_refinement_utime_ < Micros(config_.daemon.refinement_interval_s)) {
     return;
   }
+  // Nor more of the worker's core than background_cpu_fraction over time (steady clock: the
+  // machine's time, whatever the bus's).
+  const CpuBudget::Clock::time_point began = CpuBudget::Clock::now();
+  if (!stopping_ && !refinement_budget_.Allows(began)) return;
+  refinement_began_ = began;
   last_refinement_utime_ = now;
   worker_->Submit(estimator_.Job());
 }
@@ -471,6 +478,7 @@ void Daemon::Tick() {
     if (std::optional<RefinementWorker::Result> r = worker_->TakeResult()) {
       // A refinement begun before a reset or restart is of no use any more.
       const bool current = r->job.generation == estimator_.generation();
+      refinement_budget_.Spent(refinement_began_, r->cpu_seconds);
       const pipeline::EstimatorUpdate& u = estimator_.Accept(r->job, std::move(r->outcome));
       if (current) OnRefined(u);
     }
@@ -507,7 +515,7 @@ void Daemon::Save() {
 void Daemon::Stop() {
   stopping_ = true;
   while (RefinementPending()) {
-    if (reconstruction_) reconstruction_->Wait();
+    if (reconstruction_) reconstruction_->Settle();
     worker_->Wait();
     Tick();
   }

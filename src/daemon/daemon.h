@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "cpu_budget.h"
 #include "daemon_log.h"
 #include "reconstruction_worker.h"
 #include "refinement_worker.h"
@@ -119,6 +120,8 @@ class Daemon {
   bool paused_ = false;
   bool stopping_ = false;               // Stop() runs: refinements no longer wait their interval
   int64_t last_refinement_utime_ = -1;  // bus clock when the last worker refinement started
+  CpuBudget refinement_budget_;          // daemon.background_cpu_fraction of the worker's core
+  CpuBudget::Clock::time_point refinement_began_;
   int64_t last_request_id_ = -1;
   int64_t last_status_utime_ = 0;
   io::JointStateDecoder joint_decoder_;  // reused: joint states decode without allocating

@@ -1,19 +1,20 @@
 #include "reconstruction_worker.h"
 
 #include <algorithm>
-#include <unordered_set>
 #include <utility>
 
 namespace handeye::daemon {
 
 ReconstructionWorker::ReconstructionWorker(const vision::CameraModel& camera,
                                            const vision::ReconstructionOptions& options,
-                                           int max_stations, Threading threading, int max_waiting)
+                                           int max_stations, Threading threading, double cpu_fraction,
+                                           int max_waiting)
     : camera_(camera),
       options_(options),
       max_stations_(max_stations),
       max_waiting_(max_waiting),
-      rec_(camera, options, max_stations) {
+      rec_(camera, options, max_stations),
+      covariance_budget_(threading == Threading::kThreaded ? cpu_fraction : 1.0) {
   if (threading == Threading::kThreaded) thread_ = std::thread([this] { Run(); });
 }
 
@@ -29,7 +30,7 @@ ReconstructionWorker::~ReconstructionWorker() {
 
 void ReconstructionWorker::Submit(pipeline::Keyframe keyframe) {
   if (!thread_.joinable()) {
-    Reconstruct(keyframe);
+    Reconstruct(keyframe, false);
     return;
   }
   {
@@ -60,6 +61,13 @@ void ReconstructionWorker::Wait() {
   changed_.wait(lock, [this] { return !running_ && waiting_.empty(); });
 }
 
+void ReconstructionWorker::Settle() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  settle_ = true;
+  changed_.notify_all();
+  changed_.wait(lock, [this] { return !running_ && waiting_.empty() && !covariance_due_; });
+}
+
 void ReconstructionWorker::Reset() {
   std::lock_guard<std::mutex> lock(mutex_);
   waiting_.clear();
@@ -67,8 +75,7 @@ void ReconstructionWorker::Reset() {
   if (running_) {
     reset_ = true;  // the thread starts afresh once its keyframe is done
   } else {
-    rec_ = pipeline::KeyframeReconstruction(camera_, options_, max_stations_);
-    covariance_keyframes_ = -1;
+    Forget();
   }
 }
 
@@ -77,33 +84,42 @@ int64_t ReconstructionWorker::dropped() const {
   return dropped_;
 }
 
-namespace {
-
-// Stations whose utime no covariance covers.
-int Uncovered(const std::vector<core::Station>& stations, const std::vector<core::CameraPoseCovariance>& covariances) {
-  std::unordered_set<int64_t> covered;
-  for (const core::CameraPoseCovariance& c : covariances) covered.insert(c.utimes.begin(), c.utimes.end());
-  return static_cast<int>(std::count_if(stations.begin(), stations.end(),
-                                        [&](const core::Station& s) { return covered.count(s.utime) == 0; }));
+void ReconstructionWorker::Reconstruct(const pipeline::Keyframe& keyframe, bool budgeted) {
+  rec_.Add(keyframe);
+  if (options_.pose_covariance) {
+    const std::vector<core::Station> stations = rec_.Stations();
+    const std::vector<int64_t> covered = rec_.CoveredUtimes();
+    const int64_t uncovered = std::count_if(stations.begin(), stations.end(), [&](const core::Station& st) {
+      return !std::binary_search(covered.begin(), covered.end(), st.utime);
+    });
+    const int64_t n = static_cast<int64_t>(stations.size());
+    if (20 * uncovered > n && (covariance_keyframes_ < 0 || 20 * (KeyframesAdded() - covariance_keyframes_) >= n)) {
+      covariance_due_ = true;
+    }
+  }
+  if (covariance_due_) UpdateCovariance(budgeted);
+  Publish();
 }
 
-}  // namespace
+int64_t ReconstructionWorker::KeyframesAdded() const {
+  return rec_.reconstruction().first_keyframe + static_cast<int64_t>(rec_.reconstruction().keyframes.size());
+}
 
-void ReconstructionWorker::Reconstruct(const pipeline::Keyframe& keyframe) {
-  rec_.Add(keyframe);
+void ReconstructionWorker::UpdateCovariance(bool budgeted) {
+  const CpuBudget::Clock::time_point now = CpuBudget::Clock::now();
+  if (budgeted && !covariance_budget_.Allows(now)) return;  // still due: Run waits for the budget
+  const double cpu0 = CpuBudget::ThreadCpuSeconds();
+  rec_.UpdateCovariance();
+  covariance_budget_.Spent(now, CpuBudget::ThreadCpuSeconds() - cpu0);
+  covariance_keyframes_ = KeyframesAdded();
+  covariance_due_ = false;
+}
+
+void ReconstructionWorker::Publish() {
   ReconstructionSnapshot s;
   s.stations = rec_.Stations();
-  s.keyframes = rec_.reconstruction().first_keyframe +
-                static_cast<int64_t>(rec_.reconstruction().keyframes.size());
-  std::vector<core::CameraPoseCovariance> covariances = rec_.Covariances();
-  const int64_t n = static_cast<int64_t>(s.stations.size());
-  if (options_.pose_covariance && 20 * Uncovered(s.stations, covariances) > n &&
-      (covariance_keyframes_ < 0 || 20 * (s.keyframes - covariance_keyframes_) >= n)) {
-    rec_.UpdateCovariance();
-    covariance_keyframes_ = s.keyframes;
-    covariances = rec_.Covariances();
-  }
-  s.covariances = std::make_shared<const std::vector<core::CameraPoseCovariance>>(std::move(covariances));
+  s.keyframes = KeyframesAdded();
+  s.covariances = std::make_shared<const std::vector<core::CameraPoseCovariance>>(rec_.Covariances());
   s.segments = rec_.reconstruction().segments;
   s.segments_used = static_cast<int>(rec_.UsedSegments().size());
   // The newest that status_t carries: a daemon that loses tracking often for weeks would
@@ -116,21 +132,44 @@ void ReconstructionWorker::Reconstruct(const pipeline::Keyframe& keyframe) {
   if (!reset_) snapshot_ = std::move(s);
 }
 
+void ReconstructionWorker::Forget() {
+  rec_ = pipeline::KeyframeReconstruction(camera_, options_, max_stations_);
+  covariance_keyframes_ = -1;
+  covariance_due_ = false;
+  covariance_budget_.Reset();
+}
+
 void ReconstructionWorker::Run() {
   std::unique_lock<std::mutex> lock(mutex_);
+  const auto has_work = [this] { return stop_ || !waiting_.empty() || (covariance_due_ && settle_); };
   while (true) {
-    changed_.wait(lock, [this] { return stop_ || !waiting_.empty(); });
+    if (covariance_due_) {
+      changed_.wait_until(lock, covariance_budget_.next(), has_work);
+    } else {
+      changed_.wait(lock, has_work);
+    }
     if (stop_) return;
-    pipeline::Keyframe keyframe = std::move(waiting_.front());
-    waiting_.pop_front();
+    std::optional<pipeline::Keyframe> keyframe;
+    if (!waiting_.empty()) {
+      keyframe = std::move(waiting_.front());
+      waiting_.pop_front();
+    } else if (!covariance_due_) {
+      continue;
+    }
     running_ = true;
+    const bool budgeted = !settle_;
     lock.unlock();
-    Reconstruct(keyframe);
+    if (keyframe) {
+      Reconstruct(*keyframe, budgeted);
+    } else {
+      // The update the budget held back, keyframes or not.
+      UpdateCovariance(budgeted);
+      Publish();
+    }
     lock.lock();
     running_ = false;
     if (reset_) {
-      rec_ = pipeline::KeyframeReconstruction(camera_, options_, max_stations_);
-      covariance_keyframes_ = -1;
+      Forget();
       reset_ = false;
     }
     changed_.notify_all();

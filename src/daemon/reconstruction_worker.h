@@ -10,6 +10,7 @@
 #include <thread>
 #include <vector>
 
+#include "cpu_budget.h"
 #include "handeye/core/motion.h"
 #include "handeye/io/lcm_outputs.h"
 #include "handeye/pipeline/keyframe_reconstruction.h"
@@ -38,13 +39,15 @@ struct ReconstructionSnapshot {
 /// the work. Either way the result is the same: keyframes are taken in order. With
 /// options.pose_covariance the open segment's joint covariance is updated when more than a
 /// twentieth of the stations lack one, and at most once per twentieth added (a Cholesky
-/// factorisation cubic in the keyframes: 0.3 s at 200, so about every tenth station then).
+/// factorisation cubic in the keyframes); with the thread, also no more of its core than
+/// cpu_fraction over time (CpuBudget): an update that has to wait runs when the budget allows,
+/// keyframes or not, and a snapshot follows it.
 class ReconstructionWorker {
  public:
   enum class Threading { kInline, kThreaded };
   /// Throws std::invalid_argument for invalid options or camera.
   ReconstructionWorker(const vision::CameraModel& camera, const vision::ReconstructionOptions& options,
-                       int max_stations, Threading threading, int max_waiting = 64);
+                       int max_stations, Threading threading, double cpu_fraction = 1.0, int max_waiting = 64);
   /// Finishes the keyframe in hand, then stops the thread (waiting keyframes are not done).
   ~ReconstructionWorker();
   ReconstructionWorker(const ReconstructionWorker&) = delete;
@@ -57,13 +60,22 @@ class ReconstructionWorker {
   bool Busy() const;
   /// Blocks until every submitted keyframe is reconstructed.
   void Wait();
+  /// Blocks until every submitted keyframe is reconstructed and a covariance update that is
+  /// due has run, the budget waived from now on (a stop: the last estimate should rest on it).
+  void Settle();
   /// Forgets the reconstruction (a reset): the next keyframe starts a new one.
   void Reset();
   int64_t dropped() const;
 
  private:
   void Run();
-  void Reconstruct(const pipeline::Keyframe& keyframe);  // with the lock not held
+  // With the lock not held (the worker's, or inline the caller's).
+  void Reconstruct(const pipeline::Keyframe& keyframe, bool budgeted);
+  // The covariance update when due and the budget allows (`budgeted`: the thread's).
+  void UpdateCovariance(bool budgeted);
+  void Publish();
+  void Forget();  // a fresh reconstruction (Reset)
+  int64_t KeyframesAdded() const;
 
   const vision::CameraModel camera_;
   const vision::ReconstructionOptions options_;
@@ -77,8 +89,12 @@ class ReconstructionWorker {
   bool running_ = false;
   bool reset_ = false;  // Reset() asked while running
   bool stop_ = false;
+  bool settle_ = false;  // Settle() asked: covariance updates no longer wait for the budget
   int64_t dropped_ = 0;
-  int64_t covariance_keyframes_ = -1;  // keyframes added at the last covariance update (the worker's)
+  // The worker's (inline: the caller's); Reset clears them.
+  int64_t covariance_keyframes_ = -1;  // keyframes added at the last covariance update
+  bool covariance_due_ = false;        // an update is due and waits for the budget
+  CpuBudget covariance_budget_;
   std::thread thread_;  // last: started once the members above exist; empty inline
 };
 

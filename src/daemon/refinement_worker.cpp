@@ -4,6 +4,8 @@
 #include <cstdlib>
 #include <utility>
 
+#include "cpu_budget.h"
+
 namespace handeye::daemon {
 
 RefinementWorker::RefinementWorker(core::Setup setup, const pipeline::EstimatorPolicy& policy)
@@ -56,10 +58,12 @@ void RefinementWorker::Run() {
     job_.reset();
     running_ = true;
     lock.unlock();
+    const double cpu0 = CpuBudget::ThreadCpuSeconds();
     pipeline::RefinementOutcome outcome = pipeline::StationEstimator::Refine(job, setup_, policy_);
+    const double cpu = CpuBudget::ThreadCpuSeconds() - cpu0;
     lock.lock();
     running_ = false;
-    result_ = Result{std::move(job), std::move(outcome)};
+    result_ = Result{std::move(job), std::move(outcome), cpu};
     changed_.notify_all();
     if (stop_) return;
   }

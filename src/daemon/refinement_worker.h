@@ -20,6 +20,7 @@ class RefinementWorker {
   struct Result {
     pipeline::RefinementJob job;
     pipeline::RefinementOutcome outcome;
+    double cpu_seconds = 0.0;  ///< the refinement's, on the worker thread (CpuBudget)
   };
 
   RefinementWorker(core::Setup setup, const pipeline::EstimatorPolicy& policy);

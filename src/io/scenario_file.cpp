@@ -552,7 +552,8 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
                         "max_rotation_sigma_deg", "max_translation_sigma_rel", "degraded_after",
                         "auto_restart", "max_stations", "advice_max_angle_deg", "mode",
                         "points_max", "points_min", "points_window_px", "points_coarse_window_px", "keyframe_rotation_deg",
-                        "keyframe_translation_m", "reconstruction_window", "refinement_interval_s"});
+                        "keyframe_translation_m", "reconstruction_window", "refinement_interval_s",
+                        "background_cpu_fraction"});
   for (const auto& [key, out] : {std::pair<const char*, std::string*>{"estimate_channel", &d->estimate_channel},
                                  {"conditioning_channel", &d->conditioning_channel},
                                  {"status_channel", &d->status_channel},
@@ -631,6 +632,7 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
   y.ReadNumber(node, "keyframe_translation_m", w, &d->keyframe_translation_m, 0.0, 100.0);
   if (y.ReadInt(node, "reconstruction_window", w, &v, 2, 1000)) d->reconstruction_window = static_cast<int>(v);
   y.ReadNumber(node, "refinement_interval_s", w, &d->refinement_interval_s, 0.0, 3600.0);
+  y.ReadNumber(node, "background_cpu_fraction", w, &d->background_cpu_fraction, 0.01, 1.0);
 }
 
 void ReadTrajectory(YamlReader& y, const YAML::Node& root, bool required, TrajectoryConfig* traj) {

@@ -85,6 +85,16 @@ std::vector<core::CameraPoseCovariance> KeyframeReconstruction::Covariances() co
   return out;
 }
 
+std::vector<int64_t> KeyframeReconstruction::CoveredUtimes() const {
+  const vision::Reconstruction& r = rec_.result();
+  std::vector<int64_t> out;
+  for (const vision::PoseCovariance& p : r.covariances) {
+    for (const int kf : p.keyframes) out.push_back(utimes_[static_cast<size_t>(kf - r.first_keyframe)]);
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
 std::vector<int> KeyframeReconstruction::UsedSegments() const {
   std::vector<int> used;
   for (const core::Station& s : Stations()) {

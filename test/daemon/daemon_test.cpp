@@ -1072,6 +1072,48 @@ TEST_CASE("targetless with the reconstruction on its own thread ends where the i
   CHECK(threaded.status.station_queue_depth == 0);
 }
 
+// A tiny CPU share holds the covariance updates and refinements back while the log plays as
+// fast as it can; the stop waives it, so the last estimate still rests on a covariance of
+// (almost) every station, and converges.
+TEST_CASE("targetless on threads with a tiny CPU share still ends converged on the covariance",
+          "[daemon][targetless]") {
+  const test::SynthLog& synth = test::ScenarioLog("ur5e_targetless");
+  TempDir dir("handeyed_targetless_budget");
+  const std::string config =
+      dir.Write("budget.yaml", Slurp(synth.scenario) + "daemon:\n  background_cpu_fraction: 0.01\n");
+  const ReplayRun r = Replay(config, synth.log, dir.Path("state"), dir.Path("out.lcm"), RefinementMode::kWorker);
+  INFO(r.log_text);
+  REQUIRE(!r.published.estimates.empty());
+  CHECK(r.published.estimates.back().status == io::EstimateStatus::kConverged);
+  const core::RefinementResult& fit = r.latest.calibration.refinement;
+  CHECK(20 * fit.correlated_stations >= 19 * static_cast<int>(r.latest.calibration.used.size()));
+  CHECK_THAT(r.published.estimates.back().X, test::IsometryNear(synth.X, kTargetlessRotationTolRad, kTargetlessTranslationTolM));
+}
+
+TEST_CASE("CpuBudget spaces runs by their CPU time over the share", "[daemon]") {
+  using Clock = CpuBudget::Clock;
+  const Clock::time_point t0 = Clock::now();
+  CpuBudget budget(0.1);
+  CHECK(budget.Allows(t0));
+  budget.Spent(t0, 0.05);  // 50 ms of CPU at a tenth of a core: the next after 0.5 s
+  CHECK_FALSE(budget.Allows(t0 + std::chrono::milliseconds(499)));
+  CHECK(budget.Allows(t0 + std::chrono::milliseconds(500)));
+  budget.Reset();
+  CHECK(budget.Allows(t0));
+  CpuBudget unlimited(1.0);
+  unlimited.Spent(t0, 10.0);
+  CHECK(unlimited.Allows(t0));
+  // The thread's own CPU time moves with work done, not with sleep.
+  const double before = CpuBudget::ThreadCpuSeconds();
+  volatile double sink = 0.0;
+  for (int k = 0; k < 20000000; ++k) sink = sink + 1e-9 * k;
+  const double worked = CpuBudget::ThreadCpuSeconds() - before;
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  const double slept = CpuBudget::ThreadCpuSeconds() - before - worked;
+  CHECK(worked > 0.0);
+  CHECK(slept < 0.05);
+}
+
 TEST_CASE("targetless: two seconds of dark frames start a second segment, named with its reason in "
           "status_t, and both segments calibrate together",
           "[daemon][targetless]") {
@@ -1126,11 +1168,11 @@ TEST_CASE("targetless refuses auto_restart and eye-to-hand, and mode target refu
     CHECK_THROWS_WITH(Daemon(c, &bus, dir.Path("s2"), &log), Catch::Contains("target mode needs"));
   }
   {
-    std::string text = Slurp(synth.scenario);
-    const size_t at = text.find("setup: eye-in-hand");
+    std::string yaml = Slurp(synth.scenario);
+    const size_t at = yaml.find("setup: eye-in-hand");
     REQUIRE(at != std::string::npos);
-    text.replace(at, 18, "setup: eye-to-hand");
-    const io::Scenario c = io::ReadScenarioFile(dir.Write("eth.yaml", text), io::ScenarioUse::kConfiguration);
+    yaml.replace(at, 18, "setup: eye-to-hand");
+    const io::Scenario c = io::ReadScenarioFile(dir.Write("eth.yaml", yaml), io::ScenarioUse::kConfiguration);
     CHECK_THROWS_WITH(Daemon(c, &bus, dir.Path("s3"), &log), Catch::Contains("eye-in-hand only"));
   }
   CHECK_THROWS_WITH(io::ReadScenarioFile(dir.Write("bad.yaml", Slurp(synth.scenario) + "daemon:\n  mode: sfm\n"),

@@ -189,6 +189,9 @@ struct DaemonSettings {
   int max_stations = 200;           ///< beyond this the oldest station is forgotten
   /// Live (the refinement on its worker thread): a refinement starts at most this often, s.
   double refinement_interval_s = 1.0;
+  /// Live: the most of one core the refinement, and the targetless covariance update, may
+  /// each take over time (daemon::CpuBudget); 1: no limit.
+  double background_cpu_fraction = 0.1;
   double advice_max_angle_deg = 30.0;  ///< largest rotation the next-motion advice proposes
 };
 

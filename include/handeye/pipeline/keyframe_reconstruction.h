@@ -44,6 +44,9 @@ class KeyframeReconstruction {
   /// them, by the stations' utimes: one per segment that has one (its end, Finish or
   /// UpdateCovariance).
   std::vector<core::CameraPoseCovariance> Covariances() const;
+  /// The utimes of the keyframes some covariance of Covariances() covers, ascending (without
+  /// copying the covariances).
+  std::vector<int64_t> CoveredUtimes() const;
   /// The segments the stations come from, ascending.
   std::vector<int> UsedSegments() const;
   /// Posed keyframes of each segment, in segment order.
