@@ -65,6 +65,7 @@ pipeline::EstimatorPolicy MakeEstimatorPolicy(const io::Scenario& config) {
   if (Targetless(config)) {
     p.calibration.solver.known_scale = false;
     p.calibration.reconstructed_camera_poses = true;
+    p.min_converged_stations = d.targetless_min_stations;
   }
   p.calibration.screening.enabled = d.screening;
   p.calibration.refinement.estimate_noise = d.estimate_noise;

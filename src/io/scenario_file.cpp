@@ -553,7 +553,7 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
                         "auto_restart", "max_stations", "advice_max_angle_deg", "mode",
                         "points_max", "points_min", "points_window_px", "points_coarse_window_px", "keyframe_rotation_deg",
                         "keyframe_translation_m", "reconstruction_window", "refinement_interval_s",
-                        "background_cpu_fraction"});
+                        "background_cpu_fraction", "targetless_min_stations"});
   for (const auto& [key, out] : {std::pair<const char*, std::string*>{"estimate_channel", &d->estimate_channel},
                                  {"conditioning_channel", &d->conditioning_channel},
                                  {"status_channel", &d->status_channel},
@@ -608,6 +608,7 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
   if (y.ReadInt(node, "degraded_after", w, &v, 1, 1000)) d->degraded_after = static_cast<int>(v);
   y.Read(node, "auto_restart", w, &d->auto_restart);
   if (y.ReadInt(node, "max_stations", w, &v, 3, 100000)) d->max_stations = static_cast<int>(v);
+  if (y.ReadInt(node, "targetless_min_stations", w, &v, 0, 100000)) d->targetless_min_stations = static_cast<int>(v);
   y.ReadNumber(node, "advice_max_angle_deg", w, &d->advice_max_angle_deg, 1.0, 90.0);
   const std::vector<std::string> modes = {"auto", "target", "targetless"};
   int mode = 0;

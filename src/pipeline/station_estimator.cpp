@@ -14,6 +14,7 @@ void EstimatorPolicy::Validate() const {
   advice.Validate();
   if (degraded_after < 1) throw std::invalid_argument("degraded_after must be >= 1");
   if (max_stations < 3) throw std::invalid_argument("max_stations must be >= 3");
+  if (min_converged_stations < 0) throw std::invalid_argument("min_converged_stations must be >= 0");
 }
 
 StationEstimator::StationEstimator(core::Setup setup, const EstimatorPolicy& policy)
@@ -153,6 +154,12 @@ const EstimatorUpdate& StationEstimator::Accept(const RefinementJob& job, Refine
   u.advice = outcome.advice;
   const core::HandEyeSolution& sol = u.calibration.solution;
   u.status = StatusOf(sol.status);
+  const int used = static_cast<int>(u.calibration.used.size());
+  if (u.status == io::EstimateStatus::kConverged && used < policy_.min_converged_stations) {
+    u.status = io::EstimateStatus::kPartial;
+    u.note = "everything determined on " + std::to_string(used) + " stations, but converged needs " +
+             std::to_string(policy_.min_converged_stations);
+  }
   if (ever_converged_ && u.status != io::EstimateStatus::kConverged) {
     // Determined once, no longer: not a fresh start but an estimate that lost its support.
     u.status = io::EstimateStatus::kDegraded;

@@ -1035,9 +1035,11 @@ TEST_CASE("targetless: a replayed log without a target converges to the truth wi
   CHECK(rotation_error.norm() < 3.0 * std::sqrt(last.covariance.topLeftCorner<3, 3>().trace()));
   CHECK(translation_error.norm() < 3.0 * std::sqrt(last.covariance.bottomRightCorner<3, 3>().trace()));
   // Each keyframe revises the reconstruction and the refinement follows: once the motions
-  // determine X, every estimate published is refined (no quick linear one in between).
+  // determine X, every estimate published is refined (no quick linear one in between). None
+  // is converged on fewer than daemon.targetless_min_stations (30).
   bool refined = false;
   for (const io::EstimateMessage& e : r.published.estimates) {
+    if (e.status == io::EstimateStatus::kConverged) CHECK(e.stations_used >= 30);
     if (refined) CHECK(e.solver == io::EstimateSolver::kRefined);
     refined = refined || e.solver == io::EstimateSolver::kRefined;
   }

@@ -52,6 +52,31 @@ TEST_CASE("the quick update is the linear solution, never above the last refined
   CHECK_THAT(e.latest().calibration.solution.X, test::IsometryNear(d.X, 1.0 * M_PI / 180.0, 0.05));
 }
 
+TEST_CASE("converged waits for min_converged_stations, and says so meanwhile", "[estimator]") {
+  const core::SyntheticDataset d = Protocol(16, 7);
+  StationEstimator plain(d.setup, EstimatorPolicy{});
+  EstimatorPolicy policy;
+  policy.min_converged_stations = 12;
+  StationEstimator e(d.setup, policy);
+  for (int i = 0; i < 16; ++i) {
+    const io::EstimateStatus free_status = plain.Add(d.stations[static_cast<size_t>(i)]).status;
+    const EstimatorUpdate& u = e.Add(d.stations[static_cast<size_t>(i)]);
+    INFO("station " << i << ": " << u.note);
+    if (static_cast<int>(u.calibration.used.size()) < 12) {
+      CHECK(u.status != io::EstimateStatus::kConverged);
+      if (free_status == io::EstimateStatus::kConverged) {
+        CHECK(u.status == io::EstimateStatus::kPartial);
+        CHECK_THAT(u.note, Contains("converged needs 12"));
+      }
+    } else {
+      CHECK(u.status == free_status);
+    }
+  }
+  CHECK(e.latest().status == io::EstimateStatus::kConverged);
+  policy.min_converged_stations = -1;
+  CHECK_THROWS_WITH(policy.Validate(), Contains("min_converged_stations"));
+}
+
 TEST_CASE("a new station that disagrees with the last refinement is kept out of the quick "
           "update and judged by the next refinement",
           "[estimator]") {

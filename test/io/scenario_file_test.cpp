@@ -297,8 +297,14 @@ TEST_CASE("the daemon's tracking keys are read, and their problems named", "[sce
   CHECK_THAT(p, Contains("/cfg/s.yaml:25: 'daemon.track_min_points_fraction' = 1.5 is outside"));
 }
 
-TEST_CASE("the daemon's background CPU share is read and bounded", "[scenario]") {
+TEST_CASE("the daemon's background CPU share and targetless station minimum are read and bounded",
+          "[scenario]") {
   CHECK(ParseScenario(kMinimal, "/cfg/s.yaml").daemon.background_cpu_fraction == 0.1);
+  CHECK(ParseScenario(kMinimal, "/cfg/s.yaml").daemon.targetless_min_stations == 30);
+  CHECK(ParseScenario(std::string(kMinimal) + "daemon:\n  targetless_min_stations: 0\n", "/cfg/s.yaml")
+            .daemon.targetless_min_stations == 0);
+  CHECK_THAT(Problems(std::string(kMinimal) + "daemon:\n  targetless_min_stations: -2\n"),
+             Contains("/cfg/s.yaml:20: 'daemon.targetless_min_stations' = -2 is outside"));
   CHECK(ParseScenario(std::string(kMinimal) + "daemon:\n  background_cpu_fraction: 0.25\n", "/cfg/s.yaml")
             .daemon.background_cpu_fraction == 0.25);
   CHECK_THAT(Problems(std::string(kMinimal) + "daemon:\n  background_cpu_fraction: 0\n"),

@@ -25,6 +25,11 @@ struct EstimatorPolicy {
   bool auto_restart = false;
   /// Stations kept; beyond this the oldest is forgotten (a daemon that runs for weeks).
   int max_stations = 200;
+  /// Converged needs at least this many stations used, else partial with a note saying so
+  /// (0: no minimum). The targetless mode's: its reconstruction's covariance is tested only
+  /// through the residuals (core's misfit test), which with a young reconstruction can miss
+  /// an error several sigma large.
+  int min_converged_stations = 0;
   /// The candidate motions of the next-motion advice (core::AdviseNextMotion).
   core::MotionAdviceOptions advice;
   /// Throws std::invalid_argument naming the field (and CalibrationOptions::Validate(),
