@@ -126,7 +126,7 @@ daemon:
   # sigma rests on the reconstruction's covariance, which only the residuals test, and a young
   # reconstruction can be off by more than it says without the residuals showing it: on the
   # synthetic chessboard routine the daemon was 0.55-0.66 deg off at 24-27 stations with a
-  # sigma of 0.19 deg, until the residual test caught it at 28.
+  # sigma of 0.19 deg, until the residual test caught it at 28. At most max_stations.
   targetless_min_stations: 30
   # Live, the refinement runs on a thread of its own and starts at most this often (seconds);
   # the stations taken meanwhile join the next one. In the targetless mode every keyframe

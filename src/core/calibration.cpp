@@ -393,7 +393,8 @@ void JudgeStatus(const std::vector<Station>& stations, const Calibration& cal,
     } else if (!std::isfinite(fit.fit.correlated_variance_factor)) {
       sol->status = HandEyeSolution::Status::kPartial;
       notes->push_back("the reconstruction's covariance could not be tested against the residuals "
-                       "(their joint covariance is singular), so the predicted sigma cannot be trusted");
+                       "(their joint covariance is singular: a robot noise of zero? or no degree of "
+                       "freedom is left), so the predicted sigma cannot be trusted");
     } else if (!(fit.fit.correlated_variance_factor <= kMaxReconstructionMisfit)) {
       sol->status = HandEyeSolution::Status::kPartial;
       notes->push_back("the reconstruction does not fit the robot's motions: the residuals are " +

@@ -970,7 +970,8 @@ bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance, std::vec
 // its degrees of freedom when C is right: the parameters (X, each segment's world frame and
 // scale) take up exactly the errors that they can explain, so neither the reconstruction's
 // gauge nor the errors common to many stations inflate or deflate it. NaN when C is not
-// positive definite or no degree of freedom is left.
+// positive definite (a zero robot noise: the held keyframe's block is then zero) or no
+// degree of freedom is left.
 double GeneralisedMisfit(const Eigen::MatrixXd& C, const Eigen::MatrixXd& J, const Eigen::VectorXd& r) {
   const Eigen::LLT<Eigen::MatrixXd> llt(C);
   if (llt.info() != Eigen::Success) return std::nan("");

@@ -515,6 +515,12 @@ void Daemon::Save() {
 
 void Daemon::Stop() {
   stopping_ = true;
+  if (reconstruction_ && worker_) {
+    // A covariance update the budget holds back runs now, and its snapshot is taken in
+    // (and refined below) even when no refinement is pending any more.
+    reconstruction_->Settle();
+    Tick();
+  }
   while (RefinementPending()) {
     if (reconstruction_) reconstruction_->Settle();
     worker_->Wait();

@@ -118,7 +118,7 @@ class Daemon {
   ReconstructionSnapshot reconstructed_;  // the newest snapshot taken in (targetless)
   DaemonCounters counters_;
   bool paused_ = false;
-  bool stopping_ = false;               // Stop() runs: refinements no longer wait their interval
+  bool stopping_ = false;               // Stop() runs: refinements wait neither interval nor budget
   int64_t last_refinement_utime_ = -1;  // bus clock when the last worker refinement started
   CpuBudget refinement_budget_;          // daemon.background_cpu_fraction of the worker's core
   CpuBudget::Clock::time_point refinement_began_;

@@ -96,6 +96,9 @@ void ReconstructionWorker::Reconstruct(const pipeline::Keyframe& keyframe, bool 
     if (20 * uncovered > n && (covariance_keyframes_ < 0 || 20 * (KeyframesAdded() - covariance_keyframes_) >= n)) {
       covariance_due_ = true;
     }
+    // Near the tenth a full status allows (core::CalibrateStations), the budget gives way:
+    // the status should not drop for want of CPU.
+    if (covariance_due_ && 100 * uncovered >= 8 * n) budgeted = false;
   }
   if (covariance_due_) UpdateCovariance(budgeted);
   Publish();

@@ -23,7 +23,8 @@ namespace handeye::daemon {
 struct ReconstructionSnapshot {
   std::vector<core::Station> stations;
   /// The joint covariances of their camera poses (StationEstimator::Revise's), shared with
-  /// the refinement jobs; at most a twentieth of the stations lack one.
+  /// the refinement jobs; usually fewer than a twentieth of the stations lack one, and an
+  /// update is made regardless of the budget once 8 % do (one the points do not hold fails).
   std::shared_ptr<const std::vector<core::CameraPoseCovariance>> covariances;
   int64_t keyframes = 0;  ///< keyframes reconstructed so far
   int segments = 0;
@@ -36,12 +37,15 @@ struct ReconstructionSnapshot {
 /// snapshots out. With a thread (Threaded) the pose of each keyframe, its triangulation and
 /// bundle adjustment run off the frame path and keyframes queue while one is reconstructed
 /// (bounded: the oldest waiting is dropped and counted); inline (replays, tests) Submit does
-/// the work. Either way the result is the same: keyframes are taken in order. With
+/// the work. Either way the stations are the same: keyframes are taken in order. With
 /// options.pose_covariance the open segment's joint covariance is updated when more than a
 /// twentieth of the stations lack one, and at most once per twentieth added (a Cholesky
 /// factorisation cubic in the keyframes); with the thread, also no more of its core than
-/// cpu_fraction over time (CpuBudget): an update that has to wait runs when the budget allows,
-/// keyframes or not, and a snapshot follows it.
+/// cpu_fraction over time (CpuBudget), unless 8 % of the stations lack one: an update that
+/// has to wait runs when the budget allows, keyframes or not, and a snapshot follows it. So
+/// on the thread which stations a covariance covers, and so the sigma, depend on timing;
+/// inline they do not. Members the worker changes while it runs (rec_, covariance_*) are
+/// touched by Reset only while it does not.
 class ReconstructionWorker {
  public:
   enum class Threading { kInline, kThreaded };

@@ -13,7 +13,8 @@ namespace handeye::daemon {
 /// One thread that runs pipeline::StationEstimator::Refine on the jobs it is given, one at a
 /// time, so that the daemon's main loop keeps publishing while a refinement over hundreds of
 /// stations takes its tens of milliseconds. The job is a copy: the thread shares nothing with
-/// the estimator. The main thread submits a job when the worker is idle and takes the result
+/// the estimator but the job's const covariances (shared, never written). The main thread
+/// submits a job when the worker is idle and takes the result
 /// when it is done (polling: it runs its loop anyway).
 class RefinementWorker {
  public:

@@ -608,7 +608,15 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
   if (y.ReadInt(node, "degraded_after", w, &v, 1, 1000)) d->degraded_after = static_cast<int>(v);
   y.Read(node, "auto_restart", w, &d->auto_restart);
   if (y.ReadInt(node, "max_stations", w, &v, 3, 100000)) d->max_stations = static_cast<int>(v);
-  if (y.ReadInt(node, "targetless_min_stations", w, &v, 0, 100000)) d->targetless_min_stations = static_cast<int>(v);
+  // Given, it must be reachable; by default it follows a smaller max_stations down.
+  if (!y.ReadInt(node, "targetless_min_stations", w, &v, 0, 100000)) {
+    d->targetless_min_stations = std::min(d->targetless_min_stations, d->max_stations);
+  } else if ((d->targetless_min_stations = static_cast<int>(v)) > d->max_stations) {
+    y.Problem(node["targetless_min_stations"], "'daemon.targetless_min_stations' (" +
+                                                   std::to_string(d->targetless_min_stations) +
+                                                   ") must not exceed 'daemon.max_stations' (" +
+                                                   std::to_string(d->max_stations) + ")");
+  }
   y.ReadNumber(node, "advice_max_angle_deg", w, &d->advice_max_angle_deg, 1.0, 90.0);
   const std::vector<std::string> modes = {"auto", "target", "targetless"};
   int mode = 0;

@@ -305,6 +305,10 @@ TEST_CASE("the daemon's background CPU share and targetless station minimum are 
             .daemon.targetless_min_stations == 0);
   CHECK_THAT(Problems(std::string(kMinimal) + "daemon:\n  targetless_min_stations: -2\n"),
              Contains("/cfg/s.yaml:20: 'daemon.targetless_min_stations' = -2 is outside"));
+  CHECK(ParseScenario(std::string(kMinimal) + "daemon:\n  max_stations: 12\n", "/cfg/s.yaml")
+            .daemon.targetless_min_stations == 12);
+  CHECK_THAT(Problems(std::string(kMinimal) + "daemon:\n  max_stations: 12\n  targetless_min_stations: 20\n"),
+             Contains("/cfg/s.yaml:21: 'daemon.targetless_min_stations' (20) must not exceed 'daemon.max_stations' (12)"));
   CHECK(ParseScenario(std::string(kMinimal) + "daemon:\n  background_cpu_fraction: 0.25\n", "/cfg/s.yaml")
             .daemon.background_cpu_fraction == 0.25);
   CHECK_THAT(Problems(std::string(kMinimal) + "daemon:\n  background_cpu_fraction: 0\n"),

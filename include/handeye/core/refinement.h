@@ -111,7 +111,9 @@ struct RefinementResult {
   /// when that covariance is right, whatever the reconstruction's gauge (about 1; the robot
   /// noise is fitted to the same residuals); above, the camera errors are larger than the
   /// reconstruction's noise model says, and the joint covariances are scaled by it. NaN when
-  /// the joint covariance is singular; 1 without joint covariances.
+  /// the residuals' joint covariance is singular or no degree of freedom is left (the sigma
+  /// is then not scaled, and core::CalibrateStations reports partial); 1 without joint
+  /// covariances.
   double correlated_variance_factor = 1.0;
   double rotation_deg_rms = 0.0;    ///< camera-pose rotation residual over stations
   double translation_m_rms = 0.0;   ///< camera-pose translation residual over stations, metres

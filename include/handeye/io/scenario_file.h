@@ -187,7 +187,8 @@ struct DaemonSettings {
   int degraded_after = 3;           ///< newest stations disagreeing in a row: degraded
   bool auto_restart = false;        ///< on degraded, restart from the disagreeing stations
   int max_stations = 200;           ///< beyond this the oldest station is forgotten
-  /// Targetless: converged needs this many stations used (pipeline::EstimatorPolicy).
+  /// Targetless: converged needs this many stations used (pipeline::EstimatorPolicy); at most
+  /// max_stations (by default it follows a smaller one down).
   int targetless_min_stations = 30;
   /// Live (the refinement on its worker thread): a refinement starts at most this often, s.
   double refinement_interval_s = 1.0;
