@@ -535,6 +535,19 @@ void ReadScene(YamlReader& y, const YAML::Node& root, SceneConfig* scene) {
   }
 }
 
+// daemon.KEY, an int that may not exceed daemon.CAP_KEY (read before it, `cap`): given, a
+// larger one is a problem; by default it follows a smaller cap down.
+void ReadIntAtMost(YamlReader& y, const YAML::Node& node, const char* key, const std::string& where, int64_t lo,
+                   int64_t hi, const char* cap_key, int cap, int* out) {
+  int64_t v = 0;
+  if (!y.ReadInt(node, key, where, &v, lo, hi)) {
+    *out = std::min(*out, cap);
+  } else if ((*out = static_cast<int>(v)) > cap) {
+    y.Problem(node[key], std::string("'daemon.") + key + "' (" + std::to_string(*out) + ") must not exceed 'daemon." +
+                             cap_key + "' (" + std::to_string(cap) + ")");
+  }
+}
+
 void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::path& folder,
                 DaemonSettings* d) {
   const YAML::Node node = y.Section(root, "daemon", "", false);
@@ -608,15 +621,8 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
   if (y.ReadInt(node, "degraded_after", w, &v, 1, 1000)) d->degraded_after = static_cast<int>(v);
   y.Read(node, "auto_restart", w, &d->auto_restart);
   if (y.ReadInt(node, "max_stations", w, &v, 3, 100000)) d->max_stations = static_cast<int>(v);
-  // Given, it must be reachable; by default it follows a smaller max_stations down.
-  if (!y.ReadInt(node, "targetless_min_stations", w, &v, 0, 100000)) {
-    d->targetless_min_stations = std::min(d->targetless_min_stations, d->max_stations);
-  } else if ((d->targetless_min_stations = static_cast<int>(v)) > d->max_stations) {
-    y.Problem(node["targetless_min_stations"], "'daemon.targetless_min_stations' (" +
-                                                   std::to_string(d->targetless_min_stations) +
-                                                   ") must not exceed 'daemon.max_stations' (" +
-                                                   std::to_string(d->max_stations) + ")");
-  }
+  ReadIntAtMost(y, node, "targetless_min_stations", w, 0, 100000, "max_stations", d->max_stations,
+                &d->targetless_min_stations);
   y.ReadNumber(node, "advice_max_angle_deg", w, &d->advice_max_angle_deg, 1.0, 90.0);
   const std::vector<std::string> modes = {"auto", "target", "targetless"};
   int mode = 0;
@@ -629,14 +635,8 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
                                       std::to_string(d->points_max) + ")");
   }
   if (y.ReadInt(node, "points_window_px", w, &v, 3, 101)) d->points_window_px = static_cast<int>(v);
-  if (!y.ReadInt(node, "points_coarse_window_px", w, &v, 3, 101)) {
-    d->points_coarse_window_px = std::min(d->points_coarse_window_px, d->points_window_px);
-  } else if ((d->points_coarse_window_px = static_cast<int>(v)) > d->points_window_px) {
-    y.Problem(node["points_coarse_window_px"], "'daemon.points_coarse_window_px' (" +
-                                                   std::to_string(d->points_coarse_window_px) +
-                                                   ") must not exceed 'daemon.points_window_px' (" +
-                                                   std::to_string(d->points_window_px) + ")");
-  }
+  ReadIntAtMost(y, node, "points_coarse_window_px", w, 3, 101, "points_window_px", d->points_window_px,
+                &d->points_coarse_window_px);
   y.ReadNumber(node, "keyframe_rotation_deg", w, &d->keyframe_rotation_deg, 0.0, 180.0);
   y.ReadNumber(node, "keyframe_translation_m", w, &d->keyframe_translation_m, 0.0, 100.0);
   if (y.ReadInt(node, "reconstruction_window", w, &v, 2, 1000)) d->reconstruction_window = static_cast<int>(v);
