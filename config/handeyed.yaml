@@ -104,7 +104,7 @@ daemon:
   mode: auto
   points_max: 300           # point tracks kept at most
   points_min: 200           # below this many, new features are detected in the empty regions
-  points_window_px: 15      # side of the point tracker's Lucas-Kanade window, pixels
+  points_window_px: 11      # side of the point tracker's Lucas-Kanade window, pixels
   points_coarse_window_px: 9 # ... on the pyramid levels above the full image (at most the above)
   keyframe_rotation_deg: 4.0
   keyframe_translation_m: 0.03

@@ -20,8 +20,8 @@ constexpr int kMaxScreeningRounds = 6;
 // generalised residuals against the reconstruction's covariance, chi-square per degree of
 // freedom) under which the predicted sigma is trusted. The statistic's spread at a few dozen
 // stations is about 0.1; measured (2026-12-17) 0.3 to 1.0 on the textured targetless
-// scenario, 1.8 to 2.3 on three of four seeds of the chessboard's repeated pattern (up to 2
-// sigma) and 6.2 with the focal length 2 % wrong (32 sigma).
+// scenario (the daemon's), 1.5 to 2.4 on four seeds of the chessboard's repeated pattern (up
+// to 2.1 sigma) and 6.1 with the focal length 2 % wrong (33 sigma).
 constexpr double kMaxReconstructionMisfit = 1.5;
 // Reconstructed camera poses: the largest fraction of the stations used that may lack a joint
 // covariance (modelled per station instead) in a full result. The daemon updates the

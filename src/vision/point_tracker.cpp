@@ -19,6 +19,10 @@ namespace {
 
 // Pyramid levels of the backward pass (see Process).
 constexpr int kBackwardLevels = 0;
+// The patch check's side, pixels: fixed, whatever the Lucas-Kanade window, so that a small
+// window's chance matches (a track that jumped onto an occluding object's texture and came
+// back) still differ over the larger patch.
+constexpr int kCheckSide = 15;
 // Anchor: a patch aligned this few frames ago that cannot be aligned now marks a bad track
 // (dropped); after longer, the view may just have changed too much (the patch is retaken).
 constexpr int64_t kRecentAlignmentFrames = 15;
@@ -250,6 +254,7 @@ struct PointTracker::Impl {
   std::vector<cv::Point2f> forward, backward, fresh;
   std::vector<uchar> status;
   std::vector<float> error;
+  cv::Mat check_before, check_after;
   // Each track's patch where it was found, for Anchor; by id.
   std::unordered_map<int64_t, Patch> patches;
 
@@ -444,8 +449,16 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
       continue;
     }
     const double dx = m.backward[k].x - before[k].x, dy = m.backward[k].y - before[k].y;
-    if (!m.status[k] || std::sqrt(dx * dx + dy * dy) > m.options.max_forward_backward_px ||
-        !(m.error[k] <= m.options.max_patch_error)) {
+    if (!m.status[k] || std::sqrt(dx * dx + dy * dy) > m.options.max_forward_backward_px) {
+      keep[k] = false;
+      ++m.stats.forward_backward;
+      continue;
+    }
+    // The patch check: the mean absolute grey difference between the patch the track left
+    // and the one it arrived at.
+    cv::getRectSubPix(m.previous[0], cv::Size(kCheckSide, kCheckSide), before[k], m.check_before, CV_32F);
+    cv::getRectSubPix(m.current[0], cv::Size(kCheckSide, kCheckSide), p, m.check_after, CV_32F);
+    if (!(cv::norm(m.check_before, m.check_after, cv::NORM_L1) / (kCheckSide * kCheckSide) <= m.options.max_patch_error)) {
       keep[k] = false;
       ++m.stats.forward_backward;
     }

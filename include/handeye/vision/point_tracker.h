@@ -14,7 +14,7 @@ namespace handeye::vision {
 struct PointTrackerOptions {
   int max_tracks = 300;           ///< tracks kept at most
   int min_tracks = 200;           ///< below this, new features are detected in the empty regions
-  int window_px = 15;             ///< side of the Lucas-Kanade window (OpenCV's winSize), pixels
+  int window_px = 11;             ///< side of the Lucas-Kanade window (OpenCV's winSize), pixels
   /// ... on the pyramid's levels above the full image, which only bring each point within
   /// reach of the full image's window_px pass (at most window_px: the pyramids are padded
   /// for window_px).
@@ -25,8 +25,8 @@ struct PointTrackerOptions {
   /// A track is dropped when tracking it back from the new frame lands farther than this from
   /// where it was (the forward-backward check), pixels.
   double max_forward_backward_px = 0.5;
-  /// ... or when the patch it arrived at differs from the one it left by more than this mean
-  /// absolute grey difference (an occlusion, a patch that happened to track both ways).
+  /// ... or when the 15x15 patch it arrived at differs from the one it left by more than this
+  /// mean absolute grey difference (an occlusion, a patch that happened to track both ways).
   double max_patch_error = 12.0;
   int border_px = 8;              ///< tracks this close to the image border are dropped
   /// Anchor: a track whose position re-tracked from the last keyframe differs from the
