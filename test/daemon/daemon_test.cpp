@@ -1009,8 +1009,8 @@ namespace {
 constexpr double kTargetlessRotationTolRad = 0.3 * M_PI / 180.0;
 constexpr double kTargetlessTranslationTolM = 3e-3;
 
-// Measured (2026-12-17, inline): 0.010 deg and 0.10 mm from the truth with 40 of 42 stations,
-// the predicted 1-sigma (root of the trace) 0.004 deg and 0.05 mm.
+// Measured (2026-12-17, inline): 0.005 deg and 0.07 mm from the truth with 41 of 42 stations,
+// the predicted 1-sigma (root of the trace) 0.004 deg and 0.06 mm.
 TEST_CASE("targetless: a replayed log without a target converges to the truth with its scale, "
           "segments and tracks in status_t",
           "[daemon][targetless]") {
