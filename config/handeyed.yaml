@@ -106,6 +106,10 @@ daemon:
   points_min: 200           # below this many, new features are detected in the empty regions
   points_window_px: 11      # side of the point tracker's Lucas-Kanade window, pixels
   points_coarse_window_px: 9 # ... on the pyramid levels above the full image (at most the above)
+  # A new feature's corner strength must reach this: the smaller eigenvalue of its 15x15
+  # patch's structure tensor, (grey levels / px)^2. Image noise of standard deviation s gives
+  # about s^2 / 2, texture hundreds; below it a plain wall's noise would be tracked.
+  points_min_corner_strength: 3.0
   keyframe_rotation_deg: 4.0
   keyframe_translation_m: 0.03
   reconstruction_window: 10 # newest keyframes the bundle adjustment after each keyframe moves

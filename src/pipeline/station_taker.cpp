@@ -120,6 +120,7 @@ vision::PointTrackerOptions MakePointTrackerOptions(const io::Scenario& config) 
   tracking.min_tracks = d.points_min;
   tracking.window_px = d.points_window_px;
   tracking.coarse_window_px = d.points_coarse_window_px;
+  tracking.min_corner_strength = d.points_min_corner_strength;
   tracking.Validate();
   return tracking;
 }

@@ -27,6 +27,28 @@ constexpr int kCheckSide = 15;
 // (dropped); after longer, the view may just have changed too much (the patch is retaken).
 constexpr int64_t kRecentAlignmentFrames = 15;
 
+// The smaller eigenvalue of the structure tensor (the mean of g g^T, g the central-difference
+// gradient) over the kCheckSide x kCheckSide patch of `image` centred on `at`, (grey / px)^2.
+double CornerStrength(const cv::Mat& image, const cv::Point2f& at) {
+  cv::Mat p;
+  cv::getRectSubPix(image, cv::Size(kCheckSide + 2, kCheckSide + 2), at, p, CV_32F);
+  double xx = 0.0, xy = 0.0, yy = 0.0;
+  for (int y = 1; y <= kCheckSide; ++y) {
+    for (int x = 1; x <= kCheckSide; ++x) {
+      const double gx = 0.5 * (p.at<float>(y, x + 1) - p.at<float>(y, x - 1));
+      const double gy = 0.5 * (p.at<float>(y + 1, x) - p.at<float>(y - 1, x));
+      xx += gx * gx;
+      xy += gx * gy;
+      yy += gy * gy;
+    }
+  }
+  const double n = kCheckSide * kCheckSide;
+  xx /= n;
+  xy /= n;
+  yy /= n;
+  return 0.5 * (xx + yy - std::sqrt((xx - yy) * (xx - yy) + 4.0 * xy * xy));
+}
+
 cv::Mat Wrap(const GrayImage& image) {
   return cv::Mat(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.pixels.data()));
 }
@@ -227,6 +249,7 @@ void PointTrackerOptions::Validate() const {
   if (pyramid_levels < 0 || pyramid_levels > 8) fail("pyramid_levels must be within 0..8");
   if (!(quality > 0.0 && quality < 1.0)) fail("quality must be in (0, 1)");
   if (!(min_distance_px >= 1.0 && min_distance_px <= 1000.0)) fail("min_distance_px must be within 1..1000");
+  if (!(min_corner_strength >= 0.0 && min_corner_strength <= 1e6)) fail("min_corner_strength must be within 0..1e6");
   if (!(max_forward_backward_px > 0.0) || !std::isfinite(max_forward_backward_px)) {
     fail("max_forward_backward_px must be a positive number");
   }
@@ -258,7 +281,8 @@ struct PointTracker::Impl {
   // Each track's patch where it was found, for Anchor; by id.
   std::unordered_map<int64_t, Patch> patches;
 
-  // New features away from the current tracks, up to max_tracks; their ids are fresh. They are
+  // New features away from the current tracks and strong enough (min_corner_strength, on the
+  // full image), up to max_tracks; their ids are fresh. They are
   // found on the pyramid's first level above the full image when there is one (a quarter of
   // the pixels: the full image's good-features search is most of a detecting frame's cost,
   // and a track starts at any textured point, not only at a corner's sub-pixel peak), their
@@ -285,7 +309,10 @@ struct PointTracker::Impl {
     fresh.clear();
     cv::goodFeaturesToTrack(image, fresh, room, options.quality, scale * options.min_distance_px, mask, 3, false);
     for (cv::Point2f& p : fresh) p *= static_cast<float>(1.0 / scale);
+    int added = 0;
     for (const cv::Point2f& p : fresh) {
+      if (!(CornerStrength(current[0], p) >= options.min_corner_strength)) continue;
+      ++added;
       const int64_t id = next_id++;
       klt.addFeature(static_cast<long>(id), p.x, p.y);
       tracks.push_back({id, Eigen::Vector2d(p.x, p.y)});
@@ -293,7 +320,7 @@ struct PointTracker::Impl {
       patch.aligned_frame = frames_seen;
       if (patch.Capture(current[0], tracks.back().pixel)) patches.emplace(id, std::move(patch));
     }
-    stats.detected = static_cast<int>(fresh.size());
+    stats.detected = added;
   }
 
   void Remember() {

@@ -163,6 +163,48 @@ TEST_CASE("a point whose patch changes is dropped by the forward-backward check,
   }
 }
 
+TEST_CASE("no features are detected on a plain region's noise, however few the textured ones",
+          "[point_tracker]") {
+  // A small chessboard in the middle of a plain grey image, with noise of 2 grey levels
+  // everywhere: good features' quality is relative to the strongest corner left outside the
+  // tracks, so once the board's corners are tracked only the floor keeps the plain region's
+  // noise out.
+  cv::Mat image(480, 640, CV_32FC1, cv::Scalar(160));
+  for (int row = 0; row < 4; ++row) {
+    for (int col = 0; col < 5; ++col) {
+      if ((row + col) % 2 == 0) image(cv::Rect(245 + 30 * col, 180 + 30 * row, 30, 30)).setTo(40);
+    }
+  }
+  cv::GaussianBlur(image, image, cv::Size(0, 0), 0.8);
+  cv::Mat noise(480, 640, CV_32FC1);
+  cv::RNG rng(11);
+  rng.fill(noise, cv::RNG::NORMAL, 0.0, 2.0);
+  image += noise;
+  cv::Mat bytes;
+  image.convertTo(bytes, CV_8UC1);
+  const GrayImage frame{640, 480, std::vector<uint8_t>(bytes.datastart, bytes.dataend)};
+  auto outside = [](const std::vector<Track>& tracks) {
+    int n = 0;
+    for (const Track& t : tracks) {
+      n += t.pixel.x() < 240 || t.pixel.x() > 400 || t.pixel.y() < 175 || t.pixel.y() > 305;
+    }
+    return n;
+  };
+  // The second frame detects again (fewer than min_tracks), with the board's corners covered.
+  PointTracker tracker;
+  tracker.Process(frame);
+  const std::vector<Track> tracks = tracker.Process(frame);
+  INFO(tracks.size() << " tracks");
+  CHECK(tracks.size() >= 12);
+  CHECK(outside(tracks) == 0);
+  // Without the floor the noise is tracked: the test can tell.
+  PointTrackerOptions no_floor;
+  no_floor.min_corner_strength = 0.0;
+  PointTracker plain(no_floor);
+  plain.Process(frame);
+  CHECK(outside(plain.Process(frame)) > 20);
+}
+
 TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracker]") {
   PointTrackerOptions o;
   o.min_tracks = o.max_tracks + 1;
@@ -170,6 +212,9 @@ TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracke
   o = {};
   o.max_forward_backward_px = std::nan("");
   CHECK_THROWS_WITH(PointTracker(o), Catch::Contains("max_forward_backward_px"));
+  o = {};
+  o.min_corner_strength = -1.0;
+  CHECK_THROWS_WITH(PointTracker(o), Catch::Contains("min_corner_strength"));
   PointTracker tracker;
   GrayImage bad{640, 480, std::vector<uint8_t>(100)};
   CHECK_THROWS_WITH(tracker.Process(bad), Catch::Contains("image 640x480 with 100 pixels"));

@@ -22,6 +22,13 @@ struct PointTrackerOptions {
   int pyramid_levels = 3;         ///< levels above the full image
   double quality = 0.01;          ///< good-features quality, relative to the best corner
   double min_distance_px = 12.0;  ///< between features, and from a new feature to any track
+  /// A new feature's corner strength must reach this: the smaller eigenvalue of its 15x15
+  /// patch's structure tensor, the mean of (gradient gradient^T) per pixel, (grey levels /
+  /// pixel)^2. Image noise of standard deviation s gives about s^2 / 2 (central differences);
+  /// texture gives hundreds. quality is relative to the strongest corner outside the tracks,
+  /// so without this floor a scene with one textured object (a chessboard on a plain
+  /// background) fills the plain regions with features on the noise, which wander.
+  double min_corner_strength = 3.0;
   /// A track is dropped when tracking it back from the new frame lands farther than this from
   /// where it was (the forward-backward check), pixels.
   double max_forward_backward_px = 0.5;
@@ -57,8 +64,8 @@ struct TrackerFrameStats {
 /// from frame to frame, a forward-backward check (each point tracked back into the previous
 /// frame with OpenCV's pyramidal Lucas-Kanade must land within max_forward_backward_px of
 /// where it started, and its patch match within max_patch_error), and when fewer than min_tracks survive, good features detected away from
-/// the surviving tracks (min_distance_px), so that the tracks cover the image and their number
-/// stays up. Track ids survive across frames. Pixels stay distorted: the reconstruction
+/// the surviving tracks (min_distance_px) and strong enough to be texture, not noise
+/// (min_corner_strength), so that the tracks cover the textured image and their number stays up. Track ids survive across frames. Pixels stay distorted: the reconstruction
 /// undistorts through the camera model.
 class PointTracker {
  public:
