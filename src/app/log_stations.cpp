@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -68,8 +69,14 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
   // keyframes on the moving arm too, each time the flange has turned or moved enough since the
   // last keyframe: they carry the structure across the moves.
   {
-    // The daemon section's thresholds, as the daemon takes them.
-    const double moving_rotation_rad = config.daemon.keyframe_rotation_deg * M_PI / 180.0;
+    // The daemon section's thresholds, as the daemon takes them (a threshold of 0 is off; both
+    // off, no keyframes on the moving arm).
+    const double moving_rotation_rad = config.daemon.keyframe_rotation_deg > 0.0
+                                           ? config.daemon.keyframe_rotation_deg * M_PI / 180.0
+                                           : std::numeric_limits<double>::infinity();
+    const double moving_translation_m = config.daemon.keyframe_translation_m > 0.0
+                                            ? config.daemon.keyframe_translation_m
+                                            : std::numeric_limits<double>::infinity();
     std::vector<size_t> all;
     std::optional<Eigen::Isometry3d> last;
     size_t next_still = 0;
@@ -85,7 +92,7 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
         // A station where the last keyframe was adds no view (and two views from one place
         // would let the reconstruction start from a baseline of noise).
         if (angle < kSamePlaceRotationRad && moved < kSamePlaceTranslationM) continue;
-        if (!station && angle < moving_rotation_rad && moved < config.daemon.keyframe_translation_m) continue;
+        if (!station && angle < moving_rotation_rad && moved < moving_translation_m) continue;
       }
       all.push_back(e.index);
       last = pose.T_base_ee;

@@ -532,6 +532,14 @@ TEST_CASE("calibrate --log targetless from five stations with the points tracked
   CHECK(e.rotation_deg < 0.3);
   CHECK(e.translation_m < 0.003);
   CheckPredictedSigma(e);
+  // Both moving-keyframe thresholds 0: keyframes at the still periods only, as the daemon
+  // takes them (a station where the last keyframe was is skipped).
+  const test::RunResult still = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+                                        dir.Write("still.yaml", text + "daemon:\n  keyframe_rotation_deg: 0\n"
+                                                                       "  keyframe_translation_m: 0\n") +
+                                        " --output " + dir.Path("still.json"));
+  INFO(still.output);
+  CHECK_THAT(still.output, Contains("6 still periods (6 images without joint states around them), 6 stations"));
 }
 
 // Tracking lost halfway: two seconds of black frames in the middle of the targetless routine
