@@ -49,66 +49,6 @@ double CornerStrength(const cv::Mat& image, const cv::Point2f& at) {
   return 0.5 * (xx + yy - std::sqrt((xx - yy) * (xx - yy) + 4.0 * xy * xy));
 }
 
-// Shi-Tomasi features as cv::goodFeaturesToTrack finds them (the smaller eigenvalue of the
-// structure tensor over 3x3 blocks, its local maxima above quality times the strongest,
-// strongest first, min_distance apart, inside the mask), up to max_count, except that the
-// strongest is that of the whole image, not of the part the mask leaves: with the strongest
-// of the unmasked part, an image whose corners are all tracked (a chessboard) gets its new
-// features from what is left, its squares' edges, which wander along the edge and die within
-// a few frames (a quarter of a million of them on the chessboard routine).
-void GoodFeatures(const cv::Mat& image, const cv::Mat& mask, int max_count, double quality, double min_distance,
-                  cv::Mat* eig, cv::Mat* peaks, std::vector<cv::Point2f>* out) {
-  out->clear();
-  cv::cornerMinEigenVal(image, *eig, 3, 3);
-  double strongest = 0.0;
-  cv::minMaxLoc(*eig, nullptr, &strongest);
-  if (!(strongest > 0.0) || max_count <= 0) return;
-  const float threshold = static_cast<float>(quality * strongest);
-  cv::dilate(*eig, *peaks, cv::Mat());
-  struct Candidate {
-    float strength;
-    int x, y;
-  };
-  std::vector<Candidate> candidates;
-  for (int y = 1; y < eig->rows - 1; ++y) {
-    const float* e = eig->ptr<float>(y);
-    const float* d = peaks->ptr<float>(y);
-    const uchar* m = mask.ptr<uchar>(y);
-    for (int x = 1; x < eig->cols - 1; ++x) {
-      if (m[x] != 0 && e[x] > threshold && e[x] == d[x]) candidates.push_back({e[x], x, y});
-    }
-  }
-  std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
-    return a.strength != b.strength ? a.strength > b.strength : (a.y != b.y ? a.y < b.y : a.x < b.x);
-  });
-  // Minimum distance on a grid of cells min_distance wide: only the neighbouring cells can
-  // hold a feature that close.
-  const int cell = std::max(1, static_cast<int>(min_distance));
-  const int columns = (image.cols + cell - 1) / cell, rows = (image.rows + cell - 1) / cell;
-  std::vector<std::vector<cv::Point2f>> grid(static_cast<size_t>(columns * rows));
-  const float d2 = static_cast<float>(min_distance * min_distance);
-  for (const Candidate& c : candidates) {
-    const int cx = c.x / cell, cy = c.y / cell;
-    bool free = true;
-    for (int gy = std::max(0, cy - 1); free && gy <= std::min(rows - 1, cy + 1); ++gy) {
-      for (int gx = std::max(0, cx - 1); free && gx <= std::min(columns - 1, cx + 1); ++gx) {
-        for (const cv::Point2f& p : grid[static_cast<size_t>(gy * columns + gx)]) {
-          const float dx = p.x - static_cast<float>(c.x), dy = p.y - static_cast<float>(c.y);
-          if (dx * dx + dy * dy < d2) {
-            free = false;
-            break;
-          }
-        }
-      }
-    }
-    if (!free) continue;
-    const cv::Point2f p(static_cast<float>(c.x), static_cast<float>(c.y));
-    grid[static_cast<size_t>(cy * columns + cx)].push_back(p);
-    out->push_back(p);
-    if (static_cast<int>(out->size()) == max_count) return;
-  }
-}
-
 cv::Mat Wrap(const GrayImage& image) {
   return cv::Mat(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.pixels.data()));
 }
@@ -337,7 +277,7 @@ struct PointTracker::Impl {
   std::vector<cv::Point2f> forward, backward, fresh;
   std::vector<uchar> status;
   std::vector<float> error;
-  cv::Mat check_before, check_after, eig, peaks;
+  cv::Mat check_before, check_after;
   // Each track's patch where it was found, for Anchor; by id.
   std::unordered_map<int64_t, Patch> patches;
 
@@ -367,7 +307,7 @@ struct PointTracker::Impl {
       mask.colRange(std::max(0, mask.cols - b), mask.cols).setTo(0);
     }
     fresh.clear();
-    GoodFeatures(image, mask, room, options.quality, scale * options.min_distance_px, &eig, &peaks, &fresh);
+    cv::goodFeaturesToTrack(image, fresh, room, options.quality, scale * options.min_distance_px, mask, 3, false);
     for (cv::Point2f& p : fresh) p *= static_cast<float>(1.0 / scale);
     int added = 0;
     for (const cv::Point2f& p : fresh) {

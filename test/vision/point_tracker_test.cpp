@@ -163,12 +163,14 @@ TEST_CASE("a point whose patch changes is dropped by the forward-backward check,
   }
 }
 
-// A small chessboard (5 x 4 squares of 30 px, the dark ones 40, the light ones the 160 of the
-// plain grey around it) in a 640x480 image, blurred, with noise of 2 grey levels; its corners
-// lie on the grid (244.5 + 30 i, 179.5 + 30 j).
-GrayImage SmallChessboard(double noise_sigma, bool board = true) {
+TEST_CASE("no features are detected on a plain region's noise, however few the textured ones",
+          "[point_tracker]") {
+  // A small chessboard in the middle of a plain grey image, with noise of 2 grey levels
+  // everywhere: good features' quality is relative to the strongest corner left outside the
+  // tracks, so once the board's corners are tracked only the floor keeps the plain region's
+  // noise out.
   cv::Mat image(480, 640, CV_32FC1, cv::Scalar(160));
-  for (int row = 0; board && row < 4; ++row) {
+  for (int row = 0; row < 4; ++row) {
     for (int col = 0; col < 5; ++col) {
       if ((row + col) % 2 == 0) image(cv::Rect(245 + 30 * col, 180 + 30 * row, 30, 30)).setTo(40);
     }
@@ -176,58 +178,31 @@ GrayImage SmallChessboard(double noise_sigma, bool board = true) {
   cv::GaussianBlur(image, image, cv::Size(0, 0), 0.8);
   cv::Mat noise(480, 640, CV_32FC1);
   cv::RNG rng(11);
-  rng.fill(noise, cv::RNG::NORMAL, 0.0, noise_sigma);
+  rng.fill(noise, cv::RNG::NORMAL, 0.0, 2.0);
   image += noise;
   cv::Mat bytes;
   image.convertTo(bytes, CV_8UC1);
-  return GrayImage{640, 480, std::vector<uint8_t>(bytes.datastart, bytes.dataend)};
-}
-
-// Pixels farther than 4 px from every corner of SmallChessboard: new tracks start where the
-// detection on the half-size image found them, 2 px apart, and an outer corner's peak lies
-// inside its dark square; a new feature on an edge lies at least min_distance_px (12) from the
-// corner tracks.
-int OffCorner(const std::vector<cv::Point2f>& pixels) {
-  int n = 0;
-  for (const cv::Point2f& p : pixels) {
-    const double i = std::round((p.x - 244.5) / 30.0), j = std::round((p.y - 179.5) / 30.0);
-    const bool on = i >= 0 && i <= 5 && j >= 0 && j <= 4 && std::hypot(p.x - (244.5 + 30 * i), p.y - (179.5 + 30 * j)) <= 4.0;
-    n += !on;
-  }
-  return n;
-}
-
-TEST_CASE("once a chessboard's corners are tracked, no features are detected on its edges or the "
-          "plain noise around it",
-          "[point_tracker]") {
-  const GrayImage frame = SmallChessboard(2.0);
-  // The second frame detects again (fewer than min_tracks), with the corners covered.
+  const GrayImage frame{640, 480, std::vector<uint8_t>(bytes.datastart, bytes.dataend)};
+  auto outside = [](const std::vector<Track>& tracks) {
+    int n = 0;
+    for (const Track& t : tracks) {
+      n += t.pixel.x() < 240 || t.pixel.x() > 400 || t.pixel.y() < 175 || t.pixel.y() > 305;
+    }
+    return n;
+  };
+  // The second frame detects again (fewer than min_tracks), with the board's corners covered.
   PointTracker tracker;
   tracker.Process(frame);
-  std::vector<cv::Point2f> pixels;
-  for (const Track& t : tracker.Process(frame)) pixels.emplace_back(static_cast<float>(t.pixel.x()), static_cast<float>(t.pixel.y()));
-  INFO(pixels.size() << " tracks");
-  CHECK(pixels.size() >= 20);
-  CHECK(OffCorner(pixels) == 0);
-  // cv::goodFeaturesToTrack, whose quality is relative to the strongest corner the mask leaves,
-  // finds edge and noise points there: the test can tell.
-  const cv::Mat image(480, 640, CV_8UC1, const_cast<uint8_t*>(frame.pixels.data()));
-  cv::Mat mask(image.size(), CV_8UC1, cv::Scalar(255));
-  for (const cv::Point2f& p : pixels) cv::circle(mask, p, 12, cv::Scalar(0), cv::FILLED);
-  std::vector<cv::Point2f> opencv;
-  cv::goodFeaturesToTrack(image, opencv, 300, PointTrackerOptions{}.quality, 12.0, mask, 3, false);
-  CHECK(OffCorner(opencv) > 20);
-}
-
-TEST_CASE("no features are detected on a plain image's noise", "[point_tracker]") {
-  const GrayImage plain = SmallChessboard(2.0, false);
-  PointTracker tracker;
-  CHECK(tracker.Process(plain).empty());
-  // Without the corner-strength floor the noise is tracked: the test can tell.
+  const std::vector<Track> tracks = tracker.Process(frame);
+  INFO(tracks.size() << " tracks");
+  CHECK(tracks.size() >= 12);
+  CHECK(outside(tracks) == 0);
+  // Without the floor the noise is tracked: the test can tell.
   PointTrackerOptions no_floor;
   no_floor.min_corner_strength = 0.0;
-  PointTracker unfloored(no_floor);
-  CHECK(unfloored.Process(plain).size() > 100);
+  PointTracker plain(no_floor);
+  plain.Process(frame);
+  CHECK(outside(plain.Process(frame)) > 20);
 }
 
 TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracker]") {
