@@ -108,7 +108,8 @@ daemon:
   points_coarse_window_px: 9 # ... on the pyramid levels above the full image (at most the above)
   # A new feature's corner strength must reach this: the smaller eigenvalue of its 15x15
   # patch's structure tensor, (grey levels / px)^2. Image noise of standard deviation s gives
-  # about s^2 / 2, texture hundreds; without it a plain wall's noise would be tracked.
+  # about s^2 / 2, texture hundreds; without it the noise of a plain wall around a
+  # chessboard would be tracked.
   points_min_corner_strength: 3.0
   keyframe_rotation_deg: 4.0
   keyframe_translation_m: 0.03

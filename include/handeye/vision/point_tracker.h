@@ -25,9 +25,10 @@ struct PointTrackerOptions {
   /// A new feature's corner strength must reach this: the smaller eigenvalue of its 15x15
   /// patch's structure tensor, the mean of (gradient gradient^T) per pixel, (grey levels /
   /// pixel)^2. Image noise of standard deviation s gives about s^2 / 2 (central differences);
-  /// texture gives hundreds. quality is relative to the image's strongest corner, so without
-  /// this floor an image with no texture (a plain wall, a lens cap) gets features on its
-  /// noise, which wander.
+  /// texture gives hundreds. quality is relative to the strongest corner outside the tracks
+  /// (cv::goodFeaturesToTrack's mask), so without this floor a scene with one textured object
+  /// (a chessboard on a plain wall) or none gets features on the plain regions' noise, which
+  /// wander.
   double min_corner_strength = 3.0;
   /// A track is dropped when tracking it back from the new frame lands farther than this from
   /// where it was (the forward-backward check), pixels.
@@ -65,7 +66,7 @@ struct TrackerFrameStats {
 /// frame with OpenCV's pyramidal Lucas-Kanade must land within max_forward_backward_px of
 /// where it started, and its patch match within max_patch_error), and when fewer than
 /// min_tracks survive, good features detected away from the surviving tracks
-/// (min_distance_px), their quality relative to the image's strongest corner and their
+/// (min_distance_px), their quality relative to the strongest corner there and their
 /// strength above min_corner_strength, so that the tracks cover the textured image and their
 /// number stays up. Track ids survive across frames. Pixels stay distorted: the
 /// reconstruction undistorts through the camera model.
