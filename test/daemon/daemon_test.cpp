@@ -1057,6 +1057,33 @@ TEST_CASE("targetless: a replayed log without a target converges to the truth wi
   CHECK(r.latest.calibration.solution.scales.size() == 1);
 }
 
+// The chessboard routine's images without the target model (the seed's Experiment 1 in the
+// daemon): the board's corners are the only structure, and the reconstruction's errors are
+// larger than its covariance says (the residuals 1.5 to 2.5 times what it predicts, offline).
+// Whatever the daemon says along the way, a converged estimate must hold the truth within 3
+// sigma. Measured (2026-12-17, here and with handeyed --replay on its threads): never
+// converged, 0.070 deg and 2.25 mm off at the end; good features relative to the whole image's
+// strongest corner (tried that day) made handeyed --replay say converged 2 mm off at 3.4 sigma.
+TEST_CASE("targetless on the chessboard routine never says converged with the truth outside 3 sigma",
+          "[daemon][targetless]") {
+  const test::SynthLog& synth = test::ScenarioLog("ur5e_chessboard");
+  TempDir dir("handeyed_chessboard_targetless");
+  const std::string config = dir.Write("targetless.yaml", Slurp(synth.scenario) + "daemon:\n  mode: targetless\n");
+  const ReplayRun r = Replay(config, synth.log, dir.Path("state"), dir.Path("o.lcm"));
+  INFO(r.log_text);
+  REQUIRE(r.published.estimates.size() >= 30);
+  for (const io::EstimateMessage& e : r.published.estimates) {
+    if (e.status != io::EstimateStatus::kConverged) continue;
+    const Eigen::Vector3d rotation_error = core::LogSO3(synth.X.linear().transpose() * e.X.linear());
+    const Eigen::Vector3d translation_error = e.X.translation() - synth.X.translation();
+    INFO("estimate " << e.sequence);
+    CHECK(rotation_error.norm() < 3.0 * std::sqrt(e.covariance.topLeftCorner<3, 3>().trace()));
+    CHECK(translation_error.norm() < 3.0 * std::sqrt(e.covariance.bottomRightCorner<3, 3>().trace()));
+  }
+  // Whatever the status, the bounds of the targetless mode hold at the end.
+  CHECK_THAT(r.published.estimates.back().X, test::IsometryNear(synth.X, kTargetlessRotationTolRad, kTargetlessTranslationTolM));
+}
+
 TEST_CASE("targetless with the reconstruction on its own thread ends where the inline replay ends",
           "[daemon][targetless]") {
   const test::SynthLog& synth = test::ScenarioLog("ur5e_targetless");
