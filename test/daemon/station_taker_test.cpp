@@ -276,5 +276,23 @@ TEST_CASE("tracking needs a front end with points to track, and a valid tracker"
                     Catch::Contains("tracker.min_points_fraction"));
 }
 
+TEST_CASE("the targetless point tracker takes its options from the daemon section", "[pipeline][targetless]") {
+  io::Scenario config = io::ReadScenarioFile(
+      std::string(HANDEYE_SOURCE_DIR) + "/config/handeyed.yaml", io::ScenarioUse::kConfiguration);
+  config.daemon.points_max = 250;
+  config.daemon.points_min = 120;
+  config.daemon.points_window_px = 13;
+  config.daemon.points_coarse_window_px = 7;
+  config.daemon.points_min_corner_strength = 8.5;
+  const vision::PointTrackerOptions o = MakePointTrackerOptions(config);
+  CHECK(o.max_tracks == 250);
+  CHECK(o.min_tracks == 120);
+  CHECK(o.window_px == 13);
+  CHECK(o.coarse_window_px == 7);
+  CHECK(o.min_corner_strength == 8.5);
+  config.daemon.points_min_corner_strength = -1.0;  // the scenario reader refuses it; so do the options
+  CHECK_THROWS_WITH(MakePointTrackerOptions(config), Catch::Contains("min_corner_strength"));
+}
+
 }  // namespace
 }  // namespace handeye::pipeline
