@@ -54,6 +54,7 @@ struct CalibrateArgs {
   std::string setup;  // empty: from --config with --log, else eye-in-hand
   std::string scale = "known";
   std::string mode = "auto";  // with --log: target, targetless, or auto (targetless without a target)
+  std::string points = "tracked";  // targetless: tracked or target-corners
   std::string pairs = "all";
   double max_dt_s = 0.02;
   std::string time_offset = "0";  // seconds, or "auto"
@@ -193,6 +194,7 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args, const 
                                                std::vector<core::CameraPoseCovariance>* correlated) {
   LogStationOptions lo;
   lo.targetless = targetless;
+  if (args.points == "target-corners") lo.points = LogStationOptions::Points::kTargetCorners;
   lo.time_offset_us = std::llround(args.time_offset_s * 1e6);
   lo.max_gap_us = std::max<int64_t>(1, std::llround(args.max_dt_s * 1e6));
   lo.still_window_us = std::llround(args.still_window_s * 1e6);
@@ -483,12 +485,18 @@ CalibratePlan PlanCalibration(CalibrateArgs* args) {
     throw Error(ErrorKind::kBadOption, "--mode must be auto, target or targetless, got '" + args->mode + "'");
   }
   if (args->mode != "auto" && !plan.from_log) throw Error(ErrorKind::kBadOption, "--mode needs --log");
+  if (args->points != "tracked" && args->points != "target-corners") {
+    throw Error(ErrorKind::kBadOption, "--points must be tracked or target-corners, got '" + args->points + "'");
+  }
   if (plan.from_log) {
     const bool has_target =
         !plan.config->scene.chessboards.empty() || !plan.config->scene.apriltag_boards.empty();
     plan.targetless = args->mode == "targetless" || (args->mode == "auto" && !has_target);
     // The reconstruction knows camera translations up to one scale per segment.
     if (plan.targetless) plan.known_scale = false;
+    if (args->points != "tracked" && !plan.targetless) {
+      throw Error(ErrorKind::kBadOption, "--points " + args->points + " needs the targetless mode (--mode targetless)");
+    }
     if (plan.targetless && plan.setup == core::Setup::kEyeToHand) {
       throw Error(ErrorKind::kBadOption,
                   "the targetless mode reconstructs the scene a moving camera sees: eye-in-hand "
@@ -699,6 +707,11 @@ void AddCalibrateCommand(CLI::App& app, int* exit_code) {
                   "with --log: target (detect the configuration's target), targetless (track points "
                   "and reconstruct up to scale; implies --scale unknown) or auto: targetless when the "
                   "configuration's scene has no target")
+      ->capture_default_str();
+  cmd->add_option("--points", args->points,
+                  "targetless: tracked (points tracked through every image) or target-corners (the "
+                  "configuration's target detected in the still periods, its corners reconstructed "
+                  "without its model, as the seed paper's Experiment 1)")
       ->capture_default_str();
   cmd->add_option("--images", args->images,
                   "instead of camera pose files: a folder (its image files) or a glob pattern of "

@@ -44,15 +44,64 @@ void Warn(LogStations* out, const std::string& text) {
   if (out->warnings.size() < kMaxWarnings) out->warnings.push_back(text);
 }
 
-// The targetless stations: points tracked through every image of `stream` (time order);
+// The targetless stations from keyframes (time order, each its points sorted by id, at the
+// robot times `utimes`, judged still or moving so that the joints are around them): the
+// keyframes reconstructed up to scale, one station per posed keyframe of the segments used
+// (pipeline::KeyframeReconstruction), each segment its own scale and frame.
+void ReconstructKeyframes(const io::Scenario& config, const std::vector<std::vector<vision::Track>>& keyframes,
+                          const std::vector<int64_t>& utimes, const robot::JointPoseBuffer& buffer,
+                          const std::string& log_path, LogStations* out) {
+  for (const std::vector<vision::Track>& tracks : keyframes) out->keyframe_tracks.push_back(static_cast<int>(tracks.size()));
+  // How many of a keyframe's tracks reach the next one: the tracks that survive a move.
+  std::vector<double> survival;
+  for (size_t k = 0; k + 1 < keyframes.size(); ++k) {
+    if (keyframes[k].empty()) continue;
+    size_t shared = 0;
+    size_t j = 0;
+    for (const vision::Track& t : keyframes[k]) {  // both sorted by id
+      while (j < keyframes[k + 1].size() && keyframes[k + 1][j].id < t.id) ++j;
+      shared += j < keyframes[k + 1].size() && keyframes[k + 1][j].id == t.id;
+    }
+    survival.push_back(100.0 * static_cast<double>(shared) / static_cast<double>(keyframes[k].size()));
+  }
+  if (!survival.empty()) {
+    std::nth_element(survival.begin(), survival.begin() + static_cast<long>(survival.size() / 2), survival.end());
+    out->median_track_survival_percent = survival[survival.size() / 2];
+  }
+  pipeline::KeyframeReconstruction rec(config.camera.model, {}, std::max(3, static_cast<int>(keyframes.size())));
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    // Judged still or moving, so the joints are around it.
+    rec.Add({utimes[k], buffer.PoseAt(utimes[k]).T_base_ee, keyframes[k], false});
+  }
+  rec.Finish();
+  const vision::Reconstruction& r = rec.reconstruction();
+  out->segments = r.segments;
+  out->segment_reasons = r.segment_reasons;
+  const std::vector<int> posed = rec.PosedPerSegment();
+  const std::vector<int> used = rec.UsedSegments();
+  for (int seg = 0; seg < r.segments; ++seg) {
+    if (!std::binary_search(used.begin(), used.end(), seg)) out->target_not_found += posed[static_cast<size_t>(seg)];
+  }
+  for (const std::string& note : rec.Notes()) Warn(out, log_path + ": " + note);
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    const vision::KeyframePose& kp = r.keyframes[k];
+    if (!kp.posed) {
+      ++out->target_not_found;
+      Warn(out, log_path + ": keyframe at utime " + std::to_string(utimes[k]) + " not posed: " + kp.message);
+    }
+  }
+  out->stations = rec.Stations();
+  out->covariances = rec.Covariances();
+}
+
+// The targetless stations from points tracked through every image of `stream` (time order):
 // keyframes at the middle image of each run of still images in `judged` and on the moving arm
-// between them; the keyframes reconstructed up to scale; one station per posed keyframe of
-// the segments used (pipeline::KeyframeReconstruction), each segment its own scale and frame.
-void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
-                        const std::vector<StampedImageEvent>& stream,
-                        const std::vector<StampedImageEvent>& judged,
-                        const robot::JointPoseBuffer& buffer, const std::string& log_path,
-                        LogStations* out) {
+// between them, then ReconstructKeyframes.
+void TrackedStations(io::LogReader& reader, const io::Scenario& config,
+                     const std::vector<StampedImageEvent>& stream,
+                     const std::vector<StampedImageEvent>& judged,
+                     const robot::JointPoseBuffer& buffer, const std::string& log_path,
+                     LogStations* out) {
   std::vector<size_t> keyframe_events;  // reader indices of the keyframes, ascending
   for (size_t begin = 0; begin < judged.size();) {
     if (judged[begin].stillness != Stillness::kStill) {
@@ -125,52 +174,79 @@ void TargetlessStations(io::LogReader& reader, const io::Scenario& config,
     tracker.Process(gray);
     if (e.index == keyframe_events[next]) {
       keyframes.push_back(tracker.Anchor());
-      const std::vector<vision::Track>& tracks = keyframes.back();
       keyframe_utimes.push_back(e.robot_utime);
-      out->keyframe_tracks.push_back(static_cast<int>(tracks.size()));
       ++next;
     }
   }
-  // How many of a keyframe's tracks reach the next one: the tracks that survive a move.
-  std::vector<double> survival;
-  for (size_t k = 0; k + 1 < keyframes.size(); ++k) {
-    if (keyframes[k].empty()) continue;
-    size_t shared = 0;
-    size_t j = 0;
-    for (const vision::Track& t : keyframes[k]) {  // both sorted by id
-      while (j < keyframes[k + 1].size() && keyframes[k + 1][j].id < t.id) ++j;
-      shared += j < keyframes[k + 1].size() && keyframes[k + 1][j].id == t.id;
+  ReconstructKeyframes(config, keyframes, keyframe_utimes, buffer, log_path, out);
+}
+
+// A still period's detection: the target found in one of its images.
+struct StillDetection {
+  int64_t utime = 0;  // robot clock
+  Eigen::Isometry3d T_base_ee = Eigen::Isometry3d::Identity();
+  pipeline::FrontEndObservation observation;
+};
+
+// Pass 3: one detection per run of consecutive still images in `images` (judged, time order),
+// in the middle one or, failing that, the next ones outwards; the periods without one are
+// counted and named in `out`.
+std::vector<StillDetection> DetectInStillPeriods(io::LogReader& reader, const std::vector<StampedImageEvent>& images,
+                                                 pipeline::FrontEnd& front_end, const robot::JointPoseBuffer& buffer,
+                                                 const std::string& log_path, LogStations* out) {
+  std::vector<StillDetection> detections;
+  std::vector<uint8_t> data;
+  for (size_t begin = 0; begin < images.size();) {
+    if (images[begin].stillness != Stillness::kStill) {
+      ++begin;
+      continue;
     }
-    survival.push_back(100.0 * static_cast<double>(shared) / static_cast<double>(keyframes[k].size()));
-  }
-  if (!survival.empty()) {
-    std::nth_element(survival.begin(), survival.begin() + static_cast<long>(survival.size() / 2), survival.end());
-    out->median_track_survival_percent = survival[survival.size() / 2];
-  }
-  pipeline::KeyframeReconstruction rec(config.camera.model, {}, std::max(3, static_cast<int>(keyframes.size())));
-  for (size_t k = 0; k < keyframes.size(); ++k) {
-    // Judged still or moving, so the joints are around it.
-    rec.Add({keyframe_utimes[k], buffer.PoseAt(keyframe_utimes[k]).T_base_ee, keyframes[k], false});
-  }
-  rec.Finish();
-  const vision::Reconstruction& r = rec.reconstruction();
-  out->segments = r.segments;
-  out->segment_reasons = r.segment_reasons;
-  const std::vector<int> posed = rec.PosedPerSegment();
-  const std::vector<int> used = rec.UsedSegments();
-  for (int seg = 0; seg < r.segments; ++seg) {
-    if (!std::binary_search(used.begin(), used.end(), seg)) out->target_not_found += posed[static_cast<size_t>(seg)];
-  }
-  for (const std::string& note : rec.Notes()) Warn(out, log_path + ": " + note);
-  for (size_t k = 0; k < keyframes.size(); ++k) {
-    const vision::KeyframePose& kp = r.keyframes[k];
-    if (!kp.posed) {
+    size_t end = begin;
+    while (end < images.size() && images[end].stillness == Stillness::kStill) ++end;
+    ++out->still_periods;
+    const size_t middle = (begin + end) / 2;
+    bool found = false;
+    std::string why;
+    for (int k = 0; k < kDetectionTries && !found; ++k) {
+      // middle, middle + 1, middle - 1, middle + 2, ...
+      const long offset = (k + 1) / 2 * (k % 2 == 1 ? 1 : -1);
+      const long j = static_cast<long>(middle) + offset;
+      if (j < static_cast<long>(begin) || j >= static_cast<long>(end)) continue;
+      const StampedImageEvent& e = images[static_cast<size_t>(j)];
+      reader.ReadData(e.index, &data);
+      const io::DecodeResult<vision::EncodedImage> encoded = io::DecodeImage(data.data(), data.size());
+      if (!encoded.ok()) {  // decoded in pass 1: only a file changing under us gets here
+        why = encoded.message;
+        continue;
+      }
+      vision::GrayImage gray;
+      try {
+        gray = vision::Decode(encoded.value);
+      } catch (const vision::ImageDecodeError& error) {
+        why = error.what();
+        continue;
+      }
+      pipeline::FrontEndObservation obs = front_end.Observe(gray);
+      if (!obs.found) {
+        why = obs.message;
+        continue;
+      }
+      const robot::PoseAtResult pose = buffer.PoseAt(e.robot_utime);
+      if (pose.status != robot::PoseStatus::kOk) {  // judged still, so joints are around it
+        why = robot::ToString(pose.status);
+        continue;
+      }
+      detections.push_back({e.robot_utime, pose.T_base_ee, std::move(obs)});
+      found = true;
+    }
+    if (!found) {
       ++out->target_not_found;
-      Warn(out, log_path + ": keyframe at utime " + std::to_string(keyframe_utimes[k]) + " not posed: " + kp.message);
+      Warn(out, log_path + ": still period at utime " + std::to_string(images[middle].robot_utime) +
+                    ": target not found (" + why + ")");
     }
+    begin = end;
   }
-  out->stations = rec.Stations();
-  out->covariances = rec.Covariances();
+  return detections;
 }
 
 }  // namespace
@@ -181,7 +257,9 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
   // The daemon's front end for the configuration's target (gate included).
   std::unique_ptr<pipeline::FrontEnd> front_end;
   try {
-    if (!options.targetless) front_end = pipeline::MakeTargetFrontEnd(config);
+    if (!options.targetless || options.points == LogStationOptions::Points::kTargetCorners) {
+      front_end = pipeline::MakeTargetFrontEnd(config);
+    }
   } catch (const std::invalid_argument& e) {
     std::string why = e.what();
     const std::string prefix = config.path + ": ";
@@ -270,66 +348,34 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
   }
   images.swap(judged);
 
-  if (options.targetless) {
-    TargetlessStations(reader, config, stream, images, buffer, log_path, &out);
+  if (options.targetless && options.points == LogStationOptions::Points::kTracked) {
+    TrackedStations(reader, config, stream, images, buffer, log_path, &out);
     return out;
   }
 
-  // Pass 3: one station per run of consecutive still images, detected in the middle one.
-  for (size_t begin = 0; begin < images.size();) {
-    if (images[begin].stillness != Stillness::kStill) {
-      ++begin;
-      continue;
+  const std::vector<StillDetection> detections = DetectInStillPeriods(reader, images, *front_end, buffer, log_path, &out);
+  if (options.targetless) {  // the target's corners without its model
+    std::vector<std::vector<vision::Track>> keyframes;
+    std::vector<int64_t> utimes;
+    for (const StillDetection& d : detections) {
+      std::vector<vision::Track> corners;
+      corners.reserve(d.observation.image_points.size());
+      for (size_t k = 0; k < d.observation.image_points.size(); ++k) {
+        corners.push_back({static_cast<int64_t>(k), d.observation.image_points[k]});
+      }
+      keyframes.push_back(std::move(corners));
+      utimes.push_back(d.utime);
     }
-    size_t end = begin;
-    while (end < images.size() && images[end].stillness == Stillness::kStill) ++end;
-    ++out.still_periods;
-    const size_t middle = (begin + end) / 2;
-    bool found = false;
-    std::string why;
-    for (int k = 0; k < kDetectionTries && !found; ++k) {
-      // middle, middle + 1, middle - 1, middle + 2, ...
-      const long offset = (k + 1) / 2 * (k % 2 == 1 ? 1 : -1);
-      const long j = static_cast<long>(middle) + offset;
-      if (j < static_cast<long>(begin) || j >= static_cast<long>(end)) continue;
-      const StampedImageEvent& e = images[static_cast<size_t>(j)];
-      reader.ReadData(e.index, &data);
-      const io::DecodeResult<vision::EncodedImage> encoded = io::DecodeImage(data.data(), data.size());
-      if (!encoded.ok()) {  // decoded in pass 1: only a file changing under us gets here
-        why = encoded.message;
-        continue;
-      }
-      vision::GrayImage gray;
-      try {
-        gray = vision::Decode(encoded.value);
-      } catch (const vision::ImageDecodeError& error) {
-        why = error.what();
-        continue;
-      }
-      const pipeline::FrontEndObservation obs = front_end->Observe(gray);
-      if (!obs.found) {
-        why = obs.message;
-        continue;
-      }
-      const robot::PoseAtResult pose = buffer.PoseAt(e.robot_utime);
-      if (pose.status != robot::PoseStatus::kOk) {  // judged still, so joints are around it
-        why = robot::ToString(pose.status);
-        continue;
-      }
-      core::Station station;
-      station.utime = e.robot_utime;
-      station.T_base_ee = pose.T_base_ee;
-      station.T_cam_ref = obs.T_cam_ref;
-      station.camera_covariance = obs.camera_covariance;
-      out.stations.push_back(station);
-      found = true;
-    }
-    if (!found) {
-      ++out.target_not_found;
-      warn(log_path + ": still period at utime " + std::to_string(images[middle].robot_utime) +
-           ": target not found (" + why + ")");
-    }
-    begin = end;
+    ReconstructKeyframes(config, keyframes, utimes, buffer, log_path, &out);
+    return out;
+  }
+  for (const StillDetection& d : detections) {
+    core::Station station;
+    station.utime = d.utime;
+    station.T_base_ee = d.T_base_ee;
+    station.T_cam_ref = d.observation.T_cam_ref;
+    station.camera_covariance = d.observation.camera_covariance;
+    out.stations.push_back(station);
   }
   return out;
 }

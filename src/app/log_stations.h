@@ -27,6 +27,14 @@ struct LogStationOptions {
   /// from the reconstruction up to one scale per segment (Station::segment). Otherwise the
   /// target of config.scene is detected.
   bool targetless = false;
+  /// Targetless: where the points come from. kTracked: tracked through every image (above).
+  /// kTargetCorners: the target detector's corners in the still periods' middle images, as
+  /// the seed's Experiment 1 did ("the same points, extracted from the calibration grid, but
+  /// not its 3D model"): each corner's index is its track id, the target's geometry is not
+  /// used, and the camera poses still come from the reconstruction up to scale. Needs a
+  /// target in config.scene.
+  enum class Points { kTracked, kTargetCorners };
+  Points points = Points::kTracked;
   /// Throws std::invalid_argument naming the field. Inline: `handeye` checks the options
   /// before it loads the vision module that reads the log.
   void Validate() const {

@@ -508,6 +508,76 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   CHECK_THAT(eth.output, Contains("eye-in-hand only"));
 }
 
+// The seed's Experiment 1: one routine of 16 well-spread stations over a chessboard,
+// calibrated (a) in target mode and (b) from the same images without the board's model:
+// --points target-corners reconstructs the detector's corners up to scale, as the paper did
+// ("the same points, extracted from the calibration grid, but not its 3D model"). Measured
+// (2026-12-17, chessboard seeds 7 to 10; this log is seed 7): targetless 0.0072 to 0.0229 deg
+// and 0.06 to 0.25 mm, 1-sigma 0.019 deg and 0.22 mm, all within 1.3 sigma; target mode 0.0052
+// to 0.0144 deg and 0.009 to 0.059 mm, 1-sigma 0.0072 to 0.0084 deg and 0.031 to 0.036 mm. So
+// the rotation's sigma is 2.3 to 2.8 times the target mode's and the translation's 6 to 7
+// times: the scale, fitted to the robot's translations, is known to 0.03 %, which alone is
+// 0.14 mm at the board's 0.45 m.
+TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate close to the target mode",
+          "[synth][calibrate][targetless]") {
+  TempDir dir("synth_calibrate_experiment1");
+  const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_chessboard.yaml";
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const std::string log = " --log " + dir.Path("out/synth.lcm") + " --config " + scenario;
+  const test::RunResult target = Handeye("calibrate" + log + " --mode target --output " + dir.Path("target.json"));
+  INFO(target.output);
+  REQUIRE(target.exit_code == 0);
+  const test::RunResult corners =
+      Handeye("calibrate" + log + " --mode targetless --points target-corners --output " + dir.Path("corners.json") +
+              " --save-stations " + dir.Path("stations"));
+  INFO(corners.output);
+  REQUIRE(corners.exit_code == 0);  // full
+  CHECK_THAT(corners.output, Contains("16 stations (keyframes not posed: 0)"));
+  CHECK_THAT(corners.output, Contains("targetless: 1 segment(s) of unknown scale"));
+  CHECK_THAT(corners.output, Contains("tracks at the keyframes: 54 54 54"));
+  const TruthError t = ErrorToTruth(dir, "target.json");
+  const TruthError c = ErrorToTruth(dir, "corners.json");
+  CheckPredictedSigma(t);
+  CheckPredictedSigma(c);
+  CHECK(c.rotation_deg < 0.3);
+  CHECK(c.translation_m < 0.003);
+  const double target_rotation = std::sqrt(t.cal.covariance.topLeftCorner<3, 3>().trace());
+  const double corners_rotation = std::sqrt(c.cal.covariance.topLeftCorner<3, 3>().trace());
+  const double target_translation = std::sqrt(t.cal.covariance.bottomRightCorner<3, 3>().trace());
+  const double corners_translation = std::sqrt(c.cal.covariance.bottomRightCorner<3, 3>().trace());
+  INFO("sigma ratios: rotation " << corners_rotation / target_rotation << ", translation "
+                                 << corners_translation / target_translation);
+  CHECK(corners_rotation < 3.0 * target_rotation);
+  CHECK(c.rotation_deg < 3.0 * target_rotation * 180.0 / M_PI);
+  CHECK(corners_translation < 10.0 * target_translation);
+  // The scale against the truth: the camera centres' distances from the first station in the
+  // base frame (the true X) against the reconstruction's.
+  REQUIRE(c.cal.scale.has_value());
+  const std::vector<io::StampedPose> robot = io::ReadPoseFile(dir.Path("stations/base_T_ee.tum"));
+  const std::vector<io::StampedPose> sfm = io::ReadPoseFile(dir.Path("stations/cam_T_target.tum"));
+  REQUIRE(robot.size() == sfm.size());
+  double metres = 0.0, units = 0.0;
+  for (size_t k = 1; k < robot.size(); ++k) {
+    metres += ((robot[k].T * c.truth.X).translation() - (robot[0].T * c.truth.X).translation()).norm();
+    units += (sfm[k].T.inverse().translation() - sfm[0].T.inverse().translation()).norm();
+  }
+  INFO("scale " << *c.cal.scale << " m per unit, true " << metres / units);
+  CHECK(std::abs(*c.cal.scale / (metres / units) - 1.0) < 0.001);
+  // The corners need the target mode's detector, the target in the configuration and the
+  // targetless mode.
+  const test::RunResult without = Handeye("calibrate" + log + " --mode target --points target-corners");
+  CHECK(without.exit_code == 2);
+  CHECK_THAT(without.output, Contains("--points target-corners needs the targetless mode"));
+  const test::RunResult bad = Handeye("calibrate" + log + " --mode targetless --points sift");
+  CHECK(bad.exit_code == 2);
+  CHECK_THAT(bad.output, Contains("--points must be tracked or target-corners, got 'sift'"));
+  const std::string textured = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml";
+  const test::RunResult no_target = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + textured +
+                                            " --mode targetless --points target-corners");
+  CHECK(no_target.exit_code == 2);
+  CHECK_THAT(no_target.output, Contains(textured));
+}
+
 // The seed's Experiment 2 setting: few stations (five moves with the arm still at each end),
 // points tracked through the moves between them; keyframes at the stations and on the moving
 // arm. Measured (2026-12-17): 6 still periods, 24 keyframes, full, within 3 predicted sigma.
