@@ -516,8 +516,8 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
 // and 0.06 to 0.25 mm, 1-sigma 0.019 deg and 0.22 mm, all within 1.3 sigma; target mode 0.0052
 // to 0.0144 deg and 0.009 to 0.059 mm, 1-sigma 0.0072 to 0.0084 deg and 0.031 to 0.036 mm. So
 // the rotation's sigma is 2.3 to 2.8 times the target mode's and the translation's 6 to 7
-// times: the scale, fitted to the robot's translations, is known to 0.03 %, which alone is
-// 0.14 mm at the board's 0.45 m.
+// times. Half of that is the scale, which only the robot's translations fix: seed 7's saved
+// stations with the true scale applied give 0.14 mm instead of 0.27 (pose files).
 TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate close to the target mode",
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_experiment1");
