@@ -49,8 +49,8 @@ void Warn(LogStations* out, const std::string& text) {
 // keyframes reconstructed up to scale, one station per posed keyframe of the segments used
 // (pipeline::KeyframeReconstruction), each segment its own scale and frame.
 void ReconstructKeyframes(const io::Scenario& config, const std::vector<std::vector<vision::Track>>& keyframes,
-                          const std::vector<int64_t>& utimes, const robot::JointPoseBuffer& buffer,
-                          const std::string& log_path, LogStations* out) {
+                          const std::vector<int64_t>& utimes, const vision::ReconstructionOptions& options,
+                          const robot::JointPoseBuffer& buffer, const std::string& log_path, LogStations* out) {
   for (const std::vector<vision::Track>& tracks : keyframes) out->keyframe_tracks.push_back(static_cast<int>(tracks.size()));
   // How many of a keyframe's tracks reach the next one: the tracks that survive a move.
   std::vector<double> survival;
@@ -68,7 +68,7 @@ void ReconstructKeyframes(const io::Scenario& config, const std::vector<std::vec
     std::nth_element(survival.begin(), survival.begin() + static_cast<long>(survival.size() / 2), survival.end());
     out->median_track_survival_percent = survival[survival.size() / 2];
   }
-  pipeline::KeyframeReconstruction rec(config.camera.model, {}, std::max(3, static_cast<int>(keyframes.size())));
+  pipeline::KeyframeReconstruction rec(config.camera.model, options, std::max(3, static_cast<int>(keyframes.size())));
   for (size_t k = 0; k < keyframes.size(); ++k) {
     // Judged still or moving, so the joints are around it.
     rec.Add({utimes[k], buffer.PoseAt(utimes[k]).T_base_ee, keyframes[k], false});
@@ -178,7 +178,7 @@ void TrackedStations(io::LogReader& reader, const io::Scenario& config,
       ++next;
     }
   }
-  ReconstructKeyframes(config, keyframes, keyframe_utimes, buffer, log_path, out);
+  ReconstructKeyframes(config, keyframes, keyframe_utimes, {}, buffer, log_path, out);
 }
 
 // A still period's detection: the target found in one of its images.
@@ -366,7 +366,10 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
       keyframes.push_back(std::move(corners));
       utimes.push_back(d.utime);
     }
-    ReconstructKeyframes(config, keyframes, utimes, buffer, log_path, &out);
+    // Detected afresh in each image: their errors do not drift from keyframe to keyframe.
+    vision::ReconstructionOptions ro;
+    ro.independent_errors = true;
+    ReconstructKeyframes(config, keyframes, utimes, ro, buffer, log_path, &out);
     return out;
   }
   for (const StillDetection& d : detections) {

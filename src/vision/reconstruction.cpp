@@ -512,6 +512,24 @@ struct IncrementalReconstruction::Impl {
     return cost;
   }
 
+  // One observation's residual (normalised coordinates) and its Jacobians in the pose (left
+  // perturbation Exp([w; v]) T) and the point.
+  struct ObservationJacobian {
+    Eigen::Vector2d r;
+    Eigen::Matrix<double, 2, 6> Jc;
+    Eigen::Matrix<double, 2, 3> Jp;
+  };
+  static ObservationJacobian Jacobian(const Adjustment& a, const Obs& o) {
+    const Eigen::Isometry3d& Tc = a.T[static_cast<size_t>(o.cam)];
+    const Eigen::Vector3d c = Tc * a.points[static_cast<size_t>(o.point)];
+    Eigen::Matrix<double, 2, 3> Jpi;
+    Jpi << 1.0 / c.z(), 0.0, -c.x() / (c.z() * c.z()), 0.0, 1.0 / c.z(), -c.y() / (c.z() * c.z());
+    Eigen::Matrix<double, 3, 6> dc;
+    dc.leftCols<3>() = -core::Hat(c);
+    dc.rightCols<3>().setIdentity();
+    return {c.head<2>() / c.z() - o.x, Jpi * dc, Jpi * Tc.linear()};
+  }
+
   static void Linearise(const Adjustment& a, Blocks* g) {
     g->U.assign(static_cast<size_t>(a.cams), Mat6::Zero());
     g->gc.assign(static_cast<size_t>(a.cams), Vec6::Zero());
@@ -520,24 +538,42 @@ struct IncrementalReconstruction::Impl {
     g->W.resize(a.obs.size());
     for (size_t k = 0; k < a.obs.size(); ++k) {
       const Obs& o = a.obs[k];
-      const Eigen::Isometry3d& Tc = a.T[static_cast<size_t>(o.cam)];
-      const Eigen::Vector3d c = Tc * a.points[static_cast<size_t>(o.point)];
-      Eigen::Matrix<double, 2, 3> Jpi;
-      Jpi << 1.0 / c.z(), 0.0, -c.x() / (c.z() * c.z()), 0.0, 1.0 / c.z(), -c.y() / (c.z() * c.z());
-      const Eigen::Vector2d r = c.head<2>() / c.z() - o.x;
-      Eigen::Matrix<double, 3, 6> dc;  // left perturbation Exp([w; v]) T
-      dc.leftCols<3>() = -core::Hat(c);
-      dc.rightCols<3>().setIdentity();
-      const Eigen::Matrix<double, 2, 6> Jc = Jpi * dc;
-      const Eigen::Matrix<double, 2, 3> Jp = Jpi * Tc.linear();
-      g->V[static_cast<size_t>(o.point)] += Jp.transpose() * Jp;
-      g->gp[static_cast<size_t>(o.point)] += Jp.transpose() * r;
+      const ObservationJacobian j = Jacobian(a, o);
+      g->V[static_cast<size_t>(o.point)] += j.Jp.transpose() * j.Jp;
+      g->gp[static_cast<size_t>(o.point)] += j.Jp.transpose() * j.r;
       if (o.cam >= a.free_from) {
-        g->U[static_cast<size_t>(o.cam)] += Jc.transpose() * Jc;
-        g->gc[static_cast<size_t>(o.cam)] += Jc.transpose() * r;
-        g->W[k] = Jc.transpose() * Jp;
+        g->U[static_cast<size_t>(o.cam)] += j.Jc.transpose() * j.Jc;
+        g->gc[static_cast<size_t>(o.cam)] += j.Jc.transpose() * j.r;
+        g->W[k] = j.Jc.transpose() * j.Jp;
       }
     }
+  }
+
+  // The "meat" of the track-clustered sandwich: the sum over the points of g g^T, g the
+  // point's reduced gradient over the moving keyframes (each observation's Jc^T r, less its
+  // share W V^-1 gp of the point's own gradient, which vanishes at the optimum), so that the
+  // errors of one track may be correlated across its keyframes. Undamped blocks g and Vinv.
+  static Eigen::MatrixXd TrackMeat(const Adjustment& a, const Blocks& g, const std::vector<Eigen::Matrix3d>& Vinv) {
+    const int unknown = a.cams - a.free_from;
+    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(6 * unknown, 6 * unknown);
+    std::vector<std::pair<int, Vec6>> track;  // (moving keyframe, gradient): one per observation
+    for (size_t s = 0; s < a.obs.size();) {
+      size_t e = s;
+      while (e < a.obs.size() && a.obs[e].point == a.obs[s].point) ++e;
+      const size_t i = static_cast<size_t>(a.obs[s].point);
+      track.clear();
+      for (size_t k = s; k < e; ++k) {
+        const Obs& o = a.obs[k];
+        if (o.cam < a.free_from) continue;
+        const ObservationJacobian j = Jacobian(a, o);
+        track.emplace_back(o.cam - a.free_from, j.Jc.transpose() * j.r - g.W[k] * (Vinv[i] * g.gp[i]));
+      }
+      for (const auto& [c, gc] : track) {
+        for (const auto& [d, gd] : track) M.block<6, 6>(6 * c, 6 * d).noalias() += gc * gd.transpose();
+      }
+      s = e;
+    }
+    return M;
   }
 
   // The reduced camera system S dc = b over the moving keyframes (the points eliminated: the
@@ -645,10 +681,10 @@ struct IncrementalReconstruction::Impl {
     if (a.free_from == 1) Gauge(seg);
   }
 
-  // The segment's PoseCovariance (see the header) at its current poses: sigma^2 S^+ with S the
-  // undamped reduced camera system of the whole-segment adjustment (the first keyframe held),
-  // sigma^2 the residuals' variance per normalised coordinate, and S^+ its pseudo-inverse
-  // without the scale direction; then from the adjustment's left perturbation Exp([w; v]) T to
+  // The segment's PoseCovariance (see the header) at its current poses, from S, the undamped
+  // reduced camera system of the whole-segment adjustment (the first keyframe held), and S^+
+  // its pseudo-inverse without the scale direction: the track-clustered sandwich plus a floor
+  // of sigma^2 S^+ (below), sigma^2 the residuals' variance per normalised coordinate; then from the adjustment's left perturbation Exp([w; v]) T to
   // (R Exp(R^T w), t + v - [t]x w). S is exactly singular along the scale direction n (the
   // world scaled about the held camera: w = 0, v_c the translation of T_c T_0^-1, the points
   // with it), so S^+ = (S + a n n^T)^-1 - n n^T / a for unit n and any a > 0: one Cholesky
@@ -685,7 +721,24 @@ struct IncrementalReconstruction::Impl {
     if (llt.info() != Eigen::Success || !(llt.rcond() > kMinReciprocalCondition)) return out;
     Eigen::MatrixXd left = llt.solve(Eigen::MatrixXd::Identity(S.rows(), S.cols()));
     left.noalias() -= (1.0 / scale_weight) * n * n.transpose();
-    left *= variance;
+    // The track-clustered sandwich S^+ M S^+ (TrackMeat; scaled by 2 N / dof for the residuals'
+    // lost degrees of freedom) plus the independent-error model sigma^2 S^+ weighted by
+    // alpha below, as a floor: with fewer tracks than pose unknowns M is singular, and until
+    // they outnumber them well its estimate is noisy. With independent errors the sum
+    // overstates the variance by 1 + alpha at most; with errors that drift along the tracks
+    // the model alone understates it (the chessboard routine: 4 times, in the trace).
+    if (options_.independent_errors) {
+      left *= variance;
+    } else {
+      const double unknown_poses = static_cast<double>(S.rows());
+      const double alpha = unknown_poses / (unknown_poses + static_cast<double>(a.points.size()));
+      const double small_sample = 2.0 * static_cast<double>(a.obs.size()) / static_cast<double>(dof);
+      const Eigen::MatrixXd meat_left = TrackMeat(a, g, Vinv) * left;
+      Eigen::MatrixXd sandwich = left * meat_left;
+      sandwich *= small_sample;
+      sandwich.noalias() += alpha * variance * left;
+      left = 0.5 * (sandwich + sandwich.transpose());
+    }
     // L_c left L_d^T block by block (L is block diagonal), the held keyframe's rows zero.
     std::vector<Mat6> L(static_cast<size_t>(cams), Mat6::Zero());
     for (int c = 1; c < cams; ++c) {

@@ -156,6 +156,52 @@ TEST_CASE("the bundle adjustment's joint pose covariance predicts the poses' spr
   CHECK(predicted / observed == Approx(1.0).margin(0.35));
 }
 
+// Each track's error a random walk from keyframe to keyframe (0.3 px a step on each axis, as
+// a frame-to-frame tracker drifts between its anchors) plus a little independent noise: the
+// residuals of one track are correlated across keyframes, which the model sigma^2 S^+
+// (independent errors) does not see. Measured (2026-12-17): the model alone predicted 0.55 of
+// the rotation variance observed; the track-clustered sandwich with its floor 1.08 (and 1.18
+// in the test above, where the errors are independent: the floor overstates by 1 + alpha).
+TEST_CASE("the joint pose covariance holds when each track drifts on its own", "[reconstruction]") {
+  const CameraModel camera = Camera();
+  const World w = MakeWorld(10, 300, 3);
+  constexpr int kTrials = 40;
+  double predicted = 0.0, observed = 0.0, model = 0.0;
+  for (int t = 0; t < kTrials; ++t) {
+    std::vector<std::vector<Track>> kfs = Observe(w, camera, 0.05, 200 + static_cast<uint32_t>(t));
+    std::mt19937 rng(300 + static_cast<uint32_t>(t));
+    std::normal_distribution<double> n(0.0, 0.3);
+    std::vector<Eigen::Vector2d> offset(w.points.size());
+    for (Eigen::Vector2d& o : offset) o.setZero();
+    for (std::vector<Track>& tracks : kfs) {
+      for (Track& track : tracks) {
+        offset[static_cast<size_t>(track.id)] += Eigen::Vector2d(n(rng), n(rng));
+        track.pixel += offset[static_cast<size_t>(track.id)];
+      }
+    }
+    const Reconstruction r = ReconstructKeyframes(kfs, camera);
+    ReconstructionOptions independent;
+    independent.independent_errors = true;
+    const Reconstruction m = ReconstructKeyframes(kfs, camera, independent);
+    REQUIRE(r.segments == 1);
+    REQUIRE(r.covariances.size() == 1);
+    REQUIRE(m.covariances.size() == 1);
+    const PoseCovariance& c = r.covariances[0];
+    for (size_t k = 1; k < w.T_cam_world.size(); ++k) {
+      const Eigen::Matrix3d truth = (w.T_cam_world[k] * w.T_cam_world[0].inverse()).linear();
+      const Eigen::Matrix3d got = r.keyframes[k].T_cam_world.linear();
+      observed += core::LogSO3(truth.transpose() * got).squaredNorm() / kTrials;
+      const auto K = 6 * static_cast<Eigen::Index>(k);
+      predicted += c.covariance.block<3, 3>(K, K).trace() / kTrials;
+      model += m.covariances[0].covariance.block<3, 3>(K, K).trace() / kTrials;
+    }
+  }
+  INFO("rotation variance over the keyframes: predicted " << predicted << ", observed " << observed
+                                                           << "; the independent-error model " << model);
+  CHECK(predicted / observed == Approx(1.0).margin(0.35));
+  CHECK(model / observed < 0.65);
+}
+
 TEST_CASE("two keyframes from one place do not start a segment", "[reconstruction]") {
   const CameraModel camera = Camera();
   World w = MakeWorld(8, 300, 7);
