@@ -1058,12 +1058,13 @@ TEST_CASE("targetless: a replayed log without a target converges to the truth wi
 }
 
 // The chessboard routine's images without the target model (the seed's Experiment 1 in the
-// daemon): the board's corners are the only structure, and the reconstruction's errors are
-// larger than its covariance says (the residuals 1.5 to 2.5 times what it predicts, offline).
-// Whatever the daemon says along the way, a converged estimate must hold the truth within 3
-// sigma. Measured (2026-12-17, here and with handeyed --replay on its threads): never
-// converged, 0.070 deg and 2.25 mm off at the end; good features relative to the whole image's
-// strongest corner (tried that day) made handeyed --replay say converged 2 mm off at 3.4 sigma.
+// daemon): the board's corners are the only structure, tracked, and their errors drift along
+// the tracks. Whatever the daemon says along the way, a converged estimate must hold the truth
+// within 3 sigma. Measured (2026-12-17, with handeyed --replay on its threads): with the
+// independent-error pose covariance never converged, 0.070 deg and 2.25 mm off at the end (good
+// features relative to the whole image's strongest corner, tried that day, made it say
+// converged 2 mm off at 3.4 sigma); with the track-clustered one converged from 30 stations
+// on, within 1.2 sigma in rotation and 2.0 in translation, ending 0.070 deg and 2.25 mm off.
 TEST_CASE("targetless on the chessboard routine never says converged with the truth outside 3 sigma",
           "[daemon][targetless]") {
   const test::SynthLog& synth = test::ScenarioLog("ur5e_chessboard");
