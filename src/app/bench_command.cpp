@@ -49,6 +49,7 @@ struct BenchArgs {
   bool render = false;
   /// `--tracking`: time and check the targetless point tracking instead (bench_tracking.h).
   bool tracking = false;
+  int pace_ms = 0;  ///< with --tracking (TrackingBenchOptions::pace_ms)
   RenderBenchOptions render_options;
   /// Internal: `--visp-worker IN OUT` runs one ViSP worker process (see VispWorkers).
   std::vector<std::string> visp_worker;
@@ -176,6 +177,7 @@ int RunTrackingBenchCommand(const BenchArgs& args) {
   TrackingBenchOptions options;
   options.seed = args.seed;
   options.frames = args.quick ? 60 : args.render_options.frames;
+  options.pace_ms = args.pace_ms;
   try {
     options.Validate();
   } catch (const std::invalid_argument& e) {
@@ -302,6 +304,10 @@ int RunHandeyeBench(int argc, char** argv) {
                   "endpoint errors against the truth");
   bench->add_option("--frames", args->render_options.frames, "With --render or --tracking: frames")
       ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  bench->add_option("--pace-ms", args->pace_ms,
+                    "With --tracking: sleep this long before each timed call (33: a 30 fps camera's "
+                    "period), so that each starts on an idle core as it does live")
       ->capture_default_str();
   bench->add_option("--supersampling", args->render_options.supersampling,
                     "With --render: sub-samples per pixel and axis")

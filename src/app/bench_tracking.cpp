@@ -11,6 +11,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -143,6 +144,7 @@ std::string DriftRow(const std::string& what, const Drift& d) {
 
 void TrackingBenchOptions::Validate() const {
   if (frames < 2) throw std::invalid_argument("--frames " + std::to_string(frames) + " < 2");
+  if (pace_ms < 0 || pace_ms > 1000) throw std::invalid_argument("--pace-ms " + std::to_string(pace_ms) + " outside 0..1000");
 }
 
 std::string RunTrackingBench(const TrackingBenchOptions& options) {
@@ -189,9 +191,13 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
   vision::PointTracker anchored(ours);
   Drift plain_drift, anchored_drift;
   std::vector<double> anchor_ms;
+  auto idle = [&options] {
+    if (options.pace_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(options.pace_ms));
+  };
   for (int k = 0; k < options.frames; ++k) {
     const cv::Mat frame = wrap(frames[static_cast<size_t>(k)]);
     if (k > 0 && !points.empty()) {
+      idle();
       const double start = ThreadCpuMs();
       cv::calcOpticalFlowPyrLK(wrap(frames[static_cast<size_t>(k - 1)]), frame, points, next, status, error);
       cv_track_ms.push_back(ThreadCpuMs() - start);
@@ -218,6 +224,7 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
       points.insert(points.end(), fresh.begin(), fresh.end());
     }
 
+    idle();
     const double start = ThreadCpuMs();
     const std::vector<vision::Track>& tracks = tracker.Process(frames[static_cast<size_t>(k)]);
     const double ms = ThreadCpuMs() - start;
@@ -254,7 +261,9 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
      << options.frames << " rendered frames, " << camera.width << "x" << camera.height
      << " with lens distortion, the camera swinging up to about 1 degree a frame (seed " << options.seed
      << "); " << ours.max_tracks << " tracks at most, new features below " << ours.min_tracks
-     << "; one thread (OpenCV's own threads off), CPU time of the thread.\n\n"
+     << "; one thread (OpenCV's own threads off), CPU time of the thread"
+     << (options.pace_ms > 0 ? ", each timed call after " + std::to_string(options.pace_ms) + " ms asleep" : std::string())
+     << ".\n\n"
      << "| per frame | frames | median ms | p99 ms | max ms |\n|---|---|---|---|---|\n"
      << Row("OpenCV calcOpticalFlowPyrLK at its defaults (21x21, 3 levels, 30 iterations), forward only", cv_track_ms)
      << Row("ours (ViSP vpKltOpencv on one pyramid a frame, " + std::to_string(ours.pyramid_levels) + " levels at " +

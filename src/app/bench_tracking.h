@@ -13,6 +13,9 @@ namespace handeye::app {
 struct TrackingBenchOptions {
   int frames = 300;  ///< rendered and tracked frames
   uint64_t seed = 1;
+  /// Milliseconds the thread sleeps before each timed call (a live camera's frame period: 33
+  /// at 30 fps), so that each starts on an idle core, as it does live; 0: back to back.
+  int pace_ms = 0;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
 };

@@ -549,31 +549,30 @@ struct IncrementalReconstruction::Impl {
     }
   }
 
-  // The "meat" of the track-clustered sandwich: the sum over the points of g g^T, g the
-  // point's reduced gradient over the moving keyframes (each observation's Jc^T r, less its
-  // share W V^-1 gp of the point's own gradient, which vanishes at the optimum), so that the
-  // errors of one track may be correlated across its keyframes. Undamped blocks g and Vinv.
-  static Eigen::MatrixXd TrackMeat(const Adjustment& a, const Blocks& g, const std::vector<Eigen::Matrix3d>& Vinv) {
-    const int unknown = a.cams - a.free_from;
-    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(6 * unknown, 6 * unknown);
-    std::vector<std::pair<int, Vec6>> track;  // (moving keyframe, gradient): one per observation
+  // The track-clustered sandwich's factor: one column per point, P g, with g the point's
+  // reduced gradient over the moving keyframes (each observation's Jc^T r, less its share
+  // W V^-1 gp of the point's own gradient, which vanishes at the optimum) and P the bread
+  // (here S^+), so that the sandwich P (sum of g g^T) P is U U^T and the errors of one track
+  // may be correlated across its keyframes. Undamped blocks g and Vinv. U U^T costs
+  // rows^2 points, against twice rows^3 for P M P with M formed.
+  static Eigen::MatrixXd TrackSpread(const Adjustment& a, const Blocks& g, const std::vector<Eigen::Matrix3d>& Vinv,
+                                     const Eigen::MatrixXd& P) {
+    Eigen::MatrixXd U = Eigen::MatrixXd::Zero(P.rows(), static_cast<Eigen::Index>(a.points.size()));
     for (size_t s = 0; s < a.obs.size();) {
       size_t e = s;
       while (e < a.obs.size() && a.obs[e].point == a.obs[s].point) ++e;
       const size_t i = static_cast<size_t>(a.obs[s].point);
-      track.clear();
+      const Eigen::Vector3d shared = Vinv[i] * g.gp[i];
       for (size_t k = s; k < e; ++k) {
         const Obs& o = a.obs[k];
         if (o.cam < a.free_from) continue;
         const ObservationJacobian j = Jacobian(a, o);
-        track.emplace_back(o.cam - a.free_from, j.Jc.transpose() * j.r - g.W[k] * (Vinv[i] * g.gp[i]));
-      }
-      for (const auto& [c, gc] : track) {
-        for (const auto& [d, gd] : track) M.block<6, 6>(6 * c, 6 * d).noalias() += gc * gd.transpose();
+        const Vec6 gk = j.Jc.transpose() * j.r - g.W[k] * shared;
+        U.col(static_cast<Eigen::Index>(i)).noalias() += P.middleCols<6>(6 * (o.cam - a.free_from)) * gk;
       }
       s = e;
     }
-    return M;
+    return U;
   }
 
   // The reduced camera system S dc = b over the moving keyframes (the points eliminated: the
@@ -721,7 +720,7 @@ struct IncrementalReconstruction::Impl {
     if (llt.info() != Eigen::Success || !(llt.rcond() > kMinReciprocalCondition)) return out;
     Eigen::MatrixXd left = llt.solve(Eigen::MatrixXd::Identity(S.rows(), S.cols()));
     left.noalias() -= (1.0 / scale_weight) * n * n.transpose();
-    // The track-clustered sandwich S^+ M S^+ (TrackMeat; scaled by 2 N / dof for the residuals'
+    // The track-clustered sandwich S^+ M S^+ (TrackSpread; scaled by 2 N / dof for the residuals'
     // lost degrees of freedom) plus the independent-error model sigma^2 S^+ weighted by
     // alpha below, as a floor: with fewer tracks than pose unknowns M is singular, and until
     // they outnumber them well its estimate is noisy. With independent errors the sum
@@ -733,11 +732,10 @@ struct IncrementalReconstruction::Impl {
       const double unknown_poses = static_cast<double>(S.rows());
       const double alpha = unknown_poses / (unknown_poses + static_cast<double>(a.points.size()));
       const double small_sample = 2.0 * static_cast<double>(a.obs.size()) / static_cast<double>(dof);
-      const Eigen::MatrixXd meat_left = TrackMeat(a, g, Vinv) * left;
-      Eigen::MatrixXd sandwich = left * meat_left;
-      sandwich *= small_sample;
-      sandwich.noalias() += alpha * variance * left;
-      left = 0.5 * (sandwich + sandwich.transpose());
+      const Eigen::MatrixXd U = TrackSpread(a, g, Vinv, left);
+      Eigen::MatrixXd sandwich = alpha * variance * left;
+      sandwich.selfadjointView<Eigen::Lower>().rankUpdate(U, small_sample);
+      left = sandwich.selfadjointView<Eigen::Lower>();
     }
     // L_c left L_d^T block by block (L is block diagonal), the held keyframe's rows zero.
     std::vector<Mat6> L(static_cast<size_t>(cams), Mat6::Zero());
