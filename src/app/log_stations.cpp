@@ -366,9 +366,18 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
       keyframes.push_back(std::move(corners));
       utimes.push_back(d.utime);
     }
-    // Detected afresh in each image: their errors do not drift from keyframe to keyframe.
+    // Detected afresh in each image: their errors do not drift from keyframe to keyframe. And
+    // matched by index, without outliers: a small target (an AprilTag board of 4 tags has 16
+    // corners) may start and pose the reconstruction with all its corners, down to the
+    // reconstruction's floors.
     vision::ReconstructionOptions ro;
     ro.independent_errors = true;
+    int corners = std::numeric_limits<int>::max();
+    for (const std::vector<vision::Track>& k : keyframes) corners = std::min(corners, static_cast<int>(k.size()));
+    if (!keyframes.empty()) {
+      ro.min_init_points = std::clamp(corners, 8, ro.min_init_points);
+      ro.min_pose_inliers = std::clamp(corners, 6, ro.min_pose_inliers);
+    }
     ReconstructKeyframes(config, keyframes, utimes, ro, buffer, log_path, &out);
     return out;
   }

@@ -578,6 +578,26 @@ TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate cl
   CHECK_THAT(no_target.output, Contains(textured));
 }
 
+// A small target's corners: the AprilTag board's 4 tags give 16, fewer than the
+// reconstruction's usual 40 to start and 20 to pose a keyframe; matched by index, all of them
+// start and pose it. Measured (2026-12-17): full, 0.035 deg and 0.50 mm off (1-sigma 0.093 deg
+// and 0.94 mm); target mode 0.016 deg and 0.34 mm.
+TEST_CASE("targetless from an AprilTag board's 16 corners", "[synth][calibrate][targetless]") {
+  TempDir dir("synth_calibrate_apriltag_corners");
+  const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_apriltag.yaml";
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+                                    " --mode targetless --points target-corners --output " + dir.Path("cal.json"));
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  CHECK_THAT(r.output, Contains("tracks at the keyframes: 16 16 16"));
+  CHECK_THAT(r.output, Contains("(keyframes not posed: 0)"));
+  const TruthError e = ErrorToTruth(dir, "cal.json");
+  CheckPredictedSigma(e);
+  CHECK(e.rotation_deg < 0.3);
+  CHECK(e.translation_m < 0.003);
+}
+
 // The seed's Experiment 2 setting: few stations (five moves with the arm still at each end),
 // points tracked through the moves between them; keyframes at the stations and on the moving
 // arm. Measured (2026-12-17): 6 still periods, 24 keyframes, full, within 3 predicted sigma.
