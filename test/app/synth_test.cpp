@@ -781,6 +781,9 @@ TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[s
   CHECK(r.exit_code == 0);
   CHECK_THAT(r.output, Contains("log defects"));
   CHECK_THAT(r.output, !Contains(" 0 log defects"));
+  // Each defect named once, with the log and where: "LOG: truncated event at byte N (...)".
+  CHECK_THAT(r.output, Contains("warning: " + damaged + ": truncated event at byte "));
+  CHECK_THAT(r.output, Contains("warning: " + damaged + ": garbage at byte "));
   CHECK_THAT(r.output, Contains("status:      full"));
   SECTION("a log that is not a log") {
     const test::RunResult g = Handeye("calibrate --log " + dir.Write("junk.lcm", std::string(5000, 'x')) +
