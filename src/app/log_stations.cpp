@@ -272,7 +272,7 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
   out.log_defects = static_cast<int64_t>(reader.defects().size());
   auto warn = [&out](const std::string& text) { Warn(&out, text); };
   for (const io::LogDefect& d : reader.defects()) warn(d.message);  // names the log already
-  if (!options.targetless && config.scene.chessboards.size() > 1) {
+  if (front_end && config.scene.chessboards.size() > 1) {
     warn(config.path + ": several chessboards; the first defines the target frame");
   }
 
