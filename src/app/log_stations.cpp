@@ -8,6 +8,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "handeye/io/lcm_log.h"
@@ -42,6 +43,31 @@ struct StampedImageEvent {
 // Keeps `text` for the user when there is room.
 void Warn(LogStations* out, const std::string& text) {
   if (out->warnings.size() < kMaxWarnings) out->warnings.push_back(text);
+}
+
+// The runs [begin, end) of consecutive still images in `judged` (time order): the still periods.
+std::vector<std::pair<size_t, size_t>> StillPeriods(const std::vector<StampedImageEvent>& judged) {
+  std::vector<std::pair<size_t, size_t>> periods;
+  for (size_t begin = 0; begin < judged.size();) {
+    if (judged[begin].stillness != Stillness::kStill) {
+      ++begin;
+      continue;
+    }
+    size_t end = begin;
+    while (end < judged.size() && judged[end].stillness == Stillness::kStill) ++end;
+    periods.emplace_back(begin, end);
+    begin = end;
+  }
+  return periods;
+}
+
+// The image of the reader's event `index`, decoded to grey (`data` the scratch for its
+// bytes). Throws vision::ImageDecodeError naming what is wrong with it.
+vision::GrayImage ReadImage(io::LogReader& reader, size_t index, std::vector<uint8_t>* data) {
+  reader.ReadData(index, data);
+  const io::DecodeResult<vision::EncodedImage> encoded = io::DecodeImage(data->data(), data->size());
+  if (!encoded.ok()) throw vision::ImageDecodeError(encoded.message);
+  return vision::Decode(encoded.value);
 }
 
 // The targetless stations from keyframes (time order, each its points sorted by id, at the
@@ -103,16 +129,9 @@ void TrackedStations(io::LogReader& reader, const io::Scenario& config,
                      const robot::JointPoseBuffer& buffer, const std::string& log_path,
                      LogStations* out) {
   std::vector<size_t> keyframe_events;  // reader indices of the keyframes, ascending
-  for (size_t begin = 0; begin < judged.size();) {
-    if (judged[begin].stillness != Stillness::kStill) {
-      ++begin;
-      continue;
-    }
-    size_t end = begin;
-    while (end < judged.size() && judged[end].stillness == Stillness::kStill) ++end;
+  for (const auto& [begin, end] : StillPeriods(judged)) {
     ++out->still_periods;
     keyframe_events.push_back(judged[(begin + end) / 2].index);
-    begin = end;
   }
   // Between stations (and through a routine that never stops, as in the seed's Experiment 2),
   // keyframes on the moving arm too, each time the flange has turned or moved enough since the
@@ -155,12 +174,9 @@ void TrackedStations(io::LogReader& reader, const io::Scenario& config,
   size_t next = 0;
   for (const StampedImageEvent& e : stream) {
     if (next == keyframe_events.size()) break;
-    reader.ReadData(e.index, &data);
-    const io::DecodeResult<vision::EncodedImage> encoded = io::DecodeImage(data.data(), data.size());
     vision::GrayImage gray;
     try {
-      if (!encoded.ok()) throw vision::ImageDecodeError(encoded.message);
-      gray = vision::Decode(encoded.value);
+      gray = ReadImage(reader, e.index, &data);
     } catch (const vision::ImageDecodeError& error) {
       // A frame lost in the middle of the stream: the tracks jump it (KLT's pyramid reaches
       // over one frame's motion at a station's pace).
@@ -196,13 +212,7 @@ std::vector<StillDetection> DetectInStillPeriods(io::LogReader& reader, const st
                                                  const std::string& log_path, LogStations* out) {
   std::vector<StillDetection> detections;
   std::vector<uint8_t> data;
-  for (size_t begin = 0; begin < images.size();) {
-    if (images[begin].stillness != Stillness::kStill) {
-      ++begin;
-      continue;
-    }
-    size_t end = begin;
-    while (end < images.size() && images[end].stillness == Stillness::kStill) ++end;
+  for (const auto& [begin, end] : StillPeriods(images)) {
     ++out->still_periods;
     const size_t middle = (begin + end) / 2;
     bool found = false;
@@ -213,15 +223,9 @@ std::vector<StillDetection> DetectInStillPeriods(io::LogReader& reader, const st
       const long j = static_cast<long>(middle) + offset;
       if (j < static_cast<long>(begin) || j >= static_cast<long>(end)) continue;
       const StampedImageEvent& e = images[static_cast<size_t>(j)];
-      reader.ReadData(e.index, &data);
-      const io::DecodeResult<vision::EncodedImage> encoded = io::DecodeImage(data.data(), data.size());
-      if (!encoded.ok()) {  // decoded in pass 1: only a file changing under us gets here
-        why = encoded.message;
-        continue;
-      }
       vision::GrayImage gray;
-      try {
-        gray = vision::Decode(encoded.value);
+      try {  // its message decoded in pass 1: only a file changing under us fails that here
+        gray = ReadImage(reader, e.index, &data);
       } catch (const vision::ImageDecodeError& error) {
         why = error.what();
         continue;
@@ -244,7 +248,6 @@ std::vector<StillDetection> DetectInStillPeriods(io::LogReader& reader, const st
       Warn(out, log_path + ": still period at utime " + std::to_string(images[middle].robot_utime) +
                     ": target not found (" + why + ")");
     }
-    begin = end;
   }
   return detections;
 }

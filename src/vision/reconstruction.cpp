@@ -683,8 +683,8 @@ struct IncrementalReconstruction::Impl {
   // The segment's PoseCovariance (see the header) at its current poses, from S, the undamped
   // reduced camera system of the whole-segment adjustment (the first keyframe held), and S^+
   // its pseudo-inverse without the scale direction: the track-clustered sandwich plus a floor
-  // of sigma^2 S^+ (below), sigma^2 the residuals' variance per normalised coordinate; then from the adjustment's left perturbation Exp([w; v]) T to
-  // (R Exp(R^T w), t + v - [t]x w). S is exactly singular along the scale direction n (the
+  // of sigma^2 S^+ (below), sigma^2 the residuals' variance per normalised coordinate; then
+  // from the adjustment's left perturbation Exp([w; v]) T to (R Exp(R^T w), t + v - [t]x w). S is exactly singular along the scale direction n (the
   // world scaled about the held camera: w = 0, v_c the translation of T_c T_0^-1, the points
   // with it), so S^+ = (S + a n n^T)^-1 - n n^T / a for unit n and any a > 0: one Cholesky
   // factorisation, not an eigen-decomposition (ten times faster at the daemon's 200

@@ -124,6 +124,19 @@ TEST_CASE("noisy tracks with gross outliers give the motions to the noise's orde
   CHECK(trans < 0.07);
 }
 
+// Over the keyframes after the first (the gauge): the squared rotation error of each relative to
+// the first, in the perturbation R Exp(n), and the variance the covariance predicts for it.
+void AddRotationSpread(const World& w, const Reconstruction& r, const PoseCovariance& c, double weight,
+                       double* observed, double* predicted) {
+  for (size_t k = 1; k < w.T_cam_world.size(); ++k) {
+    const Eigen::Matrix3d truth = (w.T_cam_world[k] * w.T_cam_world[0].inverse()).linear();
+    const Eigen::Matrix3d got = r.keyframes[k].T_cam_world.linear();
+    *observed += weight * core::LogSO3(truth.transpose() * got).squaredNorm();
+    const auto K = 6 * static_cast<Eigen::Index>(k);
+    *predicted += weight * c.covariance.block<3, 3>(K, K).trace();
+  }
+}
+
 // The joint covariance of the keyframe poses against their spread over noisy trials: the
 // rotations of the keyframes (the first is the gauge: held, zero rows) and the image noise.
 TEST_CASE("the bundle adjustment's joint pose covariance predicts the poses' spread", "[reconstruction]") {
@@ -142,13 +155,7 @@ TEST_CASE("the bundle adjustment's joint pose covariance predicts the poses' spr
     CHECK(c.covariance.topRows<6>().isZero(0.0));
     CHECK(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(c.covariance).eigenvalues().minCoeff() > -1e-12);
     sigma_px += c.pixel_sigma / kTrials;
-    for (size_t k = 1; k < w.T_cam_world.size(); ++k) {
-      // Rotation error of keyframe k relative to the first, in the perturbation R Exp(n).
-      const Eigen::Matrix3d truth = (w.T_cam_world[k] * w.T_cam_world[0].inverse()).linear();
-      const Eigen::Matrix3d got = r.keyframes[k].T_cam_world.linear();
-      observed += core::LogSO3(truth.transpose() * got).squaredNorm() / kTrials;
-      predicted += c.covariance.block<3, 3>(6 * static_cast<Eigen::Index>(k), 6 * static_cast<Eigen::Index>(k)).trace() / kTrials;
-    }
+    AddRotationSpread(w, r, c, 1.0 / kTrials, &observed, &predicted);
   }
   INFO("rotation variance over the keyframes: predicted " << predicted << ", observed " << observed
                                                            << "; image noise " << sigma_px << " px (true 0.3)");
@@ -186,15 +193,9 @@ TEST_CASE("the joint pose covariance holds when each track drifts on its own", "
     REQUIRE(r.segments == 1);
     REQUIRE(r.covariances.size() == 1);
     REQUIRE(m.covariances.size() == 1);
-    const PoseCovariance& c = r.covariances[0];
-    for (size_t k = 1; k < w.T_cam_world.size(); ++k) {
-      const Eigen::Matrix3d truth = (w.T_cam_world[k] * w.T_cam_world[0].inverse()).linear();
-      const Eigen::Matrix3d got = r.keyframes[k].T_cam_world.linear();
-      observed += core::LogSO3(truth.transpose() * got).squaredNorm() / kTrials;
-      const auto K = 6 * static_cast<Eigen::Index>(k);
-      predicted += c.covariance.block<3, 3>(K, K).trace() / kTrials;
-      model += m.covariances[0].covariance.block<3, 3>(K, K).trace() / kTrials;
-    }
+    AddRotationSpread(w, r, r.covariances[0], 1.0 / kTrials, &observed, &predicted);
+    double unused = 0.0;  // the same poses' errors as above
+    AddRotationSpread(w, r, m.covariances[0], 1.0 / kTrials, &unused, &model);
   }
   INFO("rotation variance over the keyframes: predicted " << predicted << ", observed " << observed
                                                            << "; the independent-error model " << model);

@@ -42,7 +42,8 @@ struct ReconstructionOptions {
   int max_keyframes = 0;
   /// Compute each segment's PoseCovariance when its whole bundle adjustment has run (its end,
   /// Finish, UpdateCovariance): a Cholesky factorisation cubic in the segment's keyframes
-  /// (about 0.3 s at 200).
+  /// (about 0.3 s at 200), and the track-clustered sandwich, quadratic in them and linear in
+  /// the tracks.
   bool pose_covariance = true;
   /// The points are found afresh in every keyframe (a target's detected corners, matched by
   /// index), so their errors are independent from keyframe to keyframe: the PoseCovariance is
@@ -70,12 +71,11 @@ struct KeyframePose {
 /// figure cannot say. It does not assume the image errors independent either: a track's errors
 /// drift from keyframe to keyframe (the tracker carries them from frame to frame), so the
 /// covariance is (unless ReconstructionOptions::independent_errors) the sandwich clustered by
-/// track (each track's gradient over the poses, its
-/// outer products summed) plus, as a floor, the independent-error model sigma^2 S^+ (S the
-/// reduced camera system) weighted by unknowns / (unknowns + tracks): with few tracks the
-/// sandwich alone is noisy, or singular. So it may overstate the variance by that weight
-/// (at most twice) when the errors are independent. sigma is the adjustment's own, estimated
-/// from its residuals.
+/// track (each track's gradient over the poses, its outer products summed) plus, as a floor,
+/// the independent-error model sigma^2 S^+ (S the reduced camera system) weighted by
+/// unknowns / (unknowns + tracks): with few tracks the sandwich alone is noisy, or singular.
+/// So it may overstate the variance by that weight (at most twice) when the errors are
+/// independent. sigma is the adjustment's own, estimated from its residuals.
 /// Gauge: the segment's first keyframe is held (its rows are zero) and the scale direction,
 /// which the images cannot see, is projected out; a hand-eye fit that solves for the segment's
 /// world frame and scale is blind to both.
