@@ -190,6 +190,20 @@ void DropThinSegments(const std::vector<Station>& stations, bool known_scale, st
               used->end());
 }
 
+// A settled fit as reported: with joint camera-pose covariances that weight the fit, refitted
+// from the per-station fit that the station test judged, this time weighted by them
+// (RefinementOptions::generalised). A refit that fails leaves the tested one.
+void Generalise(const std::vector<Station>& stations, Setup setup, RefinementOptions ro,
+                const std::vector<CameraPoseCovariance>& correlated, FitOutcome* out) {
+  if (!std::any_of(correlated.begin(), correlated.end(), [](const CameraPoseCovariance& c) { return c.weights_fit; })) {
+    return;
+  }
+  ro.generalised = true;
+  if (ro.estimate_noise) ro.initial_noise = out->fit.noise;
+  const RefinementResult fit = RefineHandEye(Subset(stations, out->used), setup, out->fit.X, out->fit.scales, ro, correlated);
+  if (fit.usable()) out->fit = fit;
+}
+
 FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
                       const CalibrationOptions& options, std::vector<int> used,
                       LinearMethod linear_method, const std::vector<CameraPoseCovariance>& correlated,
@@ -212,6 +226,7 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
     // The first fit is seeded by the joint solution, whatever is reported; a refit on the
     // tested set starts where the previous fit ended, with its noise estimate.
     RefinementOptions ro = options.refinement;
+    ro.generalised = false;  // the test judges the per-station fit (Generalise)
     Eigen::Isometry3d X0;
     std::vector<double> scales0;
     if (out.refined && (options.solver.known_scale ||
@@ -266,6 +281,7 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
                            Number(out.threshold) + "), and it is not screened");
         }
       }
+      Generalise(stations, setup, ro, correlated, &out);
       return out;
     }
     std::vector<int> next;
@@ -274,7 +290,10 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
     }
     DropThinSegments(stations, options.solver.known_scale, &next);
     const bool plain = ro.loss == RefinementOptions::Loss::kNone;
-    if (next == out.used && plain) return out;
+    if (next == out.used && plain) {
+      Generalise(stations, setup, ro, correlated, &out);
+      return out;
+    }
     if (next.size() < 3) {
       out.verified = false;
       out.no_fit = true;

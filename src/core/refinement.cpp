@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -983,43 +984,48 @@ double GeneralisedMisfit(const Eigen::MatrixXd& C, const Eigen::MatrixXd& J, con
   return (rw - Jw * qr.solve(rw)).squaredNorm() / static_cast<double>(dof);
 }
 
-// The sandwich covariance (RefinementResult::covariance) at `e`, at the last linearisation's
-// weights: N^-1 M N^-1 with M = sum_ij A_i Cov(r_i, r_j) A_j^T, A_i = w_i J_i^T W_i the
-// station's share of the gradient per unit residual. Cov(r_i, r_j) = J_cam,i C_ij J_cam,j^T for
-// stations of one joint covariance, plus each station's robot part, and its camera part from
-// the fitted noise when no joint covariance covers it; the joint covariances scaled by
-// *variance_factor (GeneralisedMisfit over that Cov) when it is above 1. Returns the number of
-// stations covered, or -1 when N is not positive definite.
-int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vector<Station>& stations,
-                       const std::vector<CameraPoseCovariance>& correlated, Matrix6d* covariance,
-                       std::vector<double>* scale_stddevs, double* variance_factor) {
+// The stations' residuals at `e` stacked (6 per station, in order), with their Jacobian over
+// the parameters and their joint covariance C: each station's robot part, plus its camera
+// part from the joint covariance that covers it (J_cam,i C_ij J_cam,j^T within one joint
+// covariance) or from the fitted noise when none does. For the sandwich also M0, the gradient
+// covariance sum A_i Cov(r_i) A_i^T of the parts outside the joint covariances, and per joint
+// covariance B, its stations' A_i J_cam,i side by side (A_i = w_i J_i^T W_i, the station's
+// share of the gradient per unit residual), so that the joint part is B C_b B^T.
+struct StackedStations {
+  Eigen::MatrixXd C, J, M0;
+  Eigen::VectorXd r;
+  std::vector<Eigen::MatrixXd> B;
+  int covered = 0;  // stations a joint covariance covers
+};
+
+// Fills *out at `e`. False when a stamp is in two joint covariances, or two stations share a
+// covered stamp: which pose a covariance entry belongs to is then unknown (nothing is used).
+bool StackStations(const Problem& problem, const Estimate& e, const std::vector<Station>& stations,
+                   const std::vector<CameraPoseCovariance>& correlated, StackedStations* out) {
   const int dim = problem.Dim();
   std::unordered_map<int64_t, std::pair<size_t, Eigen::Index>> where;  // utime -> (block, row)
-  std::vector<Eigen::MatrixXd> B(correlated.size());  // per block: A_i J_cam,i side by side
+  out->B.assign(correlated.size(), Eigen::MatrixXd());
   for (size_t b = 0; b < correlated.size(); ++b) {
     for (size_t k = 0; k < correlated[b].utimes.size(); ++k) {
-      // A stamp in two places cannot say which pose it is: nothing is covered.
-      if (!where.emplace(correlated[b].utimes[k], std::make_pair(b, static_cast<Eigen::Index>(6 * k))).second) return 0;
+      if (!where.emplace(correlated[b].utimes[k], std::make_pair(b, static_cast<Eigen::Index>(6 * k))).second) return false;
     }
-    B[b] = Eigen::MatrixXd::Zero(dim, correlated[b].covariance.rows());
+    out->B[b] = Eigen::MatrixXd::Zero(dim, correlated[b].covariance.rows());
   }
   std::unordered_map<int64_t, int> stamps;
   for (const Station& st : stations) {
-    if (++stamps[st.utime] > 1 && where.count(st.utime)) return 0;  // two stations, one pose
+    if (++stamps[st.utime] > 1 && where.count(st.utime)) return false;
   }
   const NoiseVariances& var = problem.noise();
-  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(dim, dim);
+  const Eigen::Index rows = 6 * static_cast<Eigen::Index>(problem.data().size());
+  out->C = Eigen::MatrixXd::Zero(rows, rows);
+  out->J = Eigen::MatrixXd::Zero(rows, dim);
+  out->r.resize(rows);
+  out->M0 = Eigen::MatrixXd::Zero(dim, dim);
+  out->covered = 0;
   Eigen::MatrixXd A(dim, 6);
   StationResidual sr;
   CovarianceParts parts;
   std::array<int, kStationParams> idx{};
-  int covered = 0;
-  // For the misfit: the residuals, their Jacobian and their joint covariance, and where each
-  // covered station's camera part sits (block, row, J_cam).
-  const Eigen::Index rows = 6 * static_cast<Eigen::Index>(problem.data().size());
-  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(rows, rows);
-  Eigen::MatrixXd J = Eigen::MatrixXd::Zero(rows, dim);
-  Eigen::VectorXd r(rows);
   struct Covered {
     size_t block;
     Eigen::Index at;
@@ -1039,35 +1045,50 @@ int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vec
     A.setZero();
     for (int c = 0; c < cols; ++c) {
       A.row(idx[static_cast<size_t>(c)]) += a.row(c);
-      J.block<6, 1>(row, idx[static_cast<size_t>(c)]) += jacobian.col(c);
+      out->J.block<6, 1>(row, idx[static_cast<size_t>(c)]) += jacobian.col(c);
     }
-    r.segment<6>(row) = sr.residual;
+    out->r.segment<6>(row) = sr.residual;
     const Matrix6d robot = var[0] * parts[0] + var[1] * parts[1];
-    M += A * robot * A.transpose();
-    C.block<6, 6>(row, row) += robot;
+    out->M0 += A * robot * A.transpose();
+    out->C.block<6, 6>(row, row) += robot;
     const auto it = where.find(stations[i].utime);
     if (it != where.end()) {
       const Eigen::Index at = it->second.second;
-      B[it->second.first].middleCols<6>(at) = A * sr.J_camera;
+      out->B[it->second.first].middleCols<6>(at) = A * sr.J_camera;
       covered_at.push_back(Covered{it->second.first, at, row, sr.J_camera});
-      ++covered;
+      ++out->covered;
     } else {
       const Matrix6d camera = var[2] * parts[2] + var[3] * parts[3];
-      M += A * camera * A.transpose();
-      C.block<6, 6>(row, row) += camera;
+      out->M0 += A * camera * A.transpose();
+      out->C.block<6, 6>(row, row) += camera;
     }
   }
   for (const Covered& p : covered_at) {
     for (const Covered& q : covered_at) {
       if (q.block != p.block) continue;
-      C.block<6, 6>(p.row, q.row) +=
+      out->C.block<6, 6>(p.row, q.row) +=
           p.J_camera * correlated[p.block].covariance.block<6, 6>(p.at, q.at) * q.J_camera.transpose();
     }
   }
-  *variance_factor = GeneralisedMisfit(C, J, r);  // NaN: untested (the status test says so)
+  return true;
+}
+
+// The sandwich covariance (RefinementResult::covariance) from StackStations at the last
+// linearisation's weights: N^-1 M N^-1 with M = M0 + sum_b B_b C_b B_b^T, the joint
+// covariances scaled by *variance_factor (GeneralisedMisfit over the stacked C) when it is
+// above 1. Returns the number of stations covered (0 when StackStations refused), or -1 when
+// N is not positive definite.
+int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vector<Station>& stations,
+                       const std::vector<CameraPoseCovariance>& correlated, Matrix6d* covariance,
+                       std::vector<double>* scale_stddevs, double* variance_factor) {
+  StackedStations st;
+  if (!StackStations(problem, e, stations, correlated, &st)) return 0;
+  *variance_factor = GeneralisedMisfit(st.C, st.J, st.r);  // NaN: untested (the status test says so)
+  Eigen::MatrixXd M = st.M0;
   for (size_t b = 0; b < correlated.size(); ++b) {
-    M += std::max(1.0, *variance_factor) * (B[b] * correlated[b].covariance * B[b].transpose());
+    M += std::max(1.0, *variance_factor) * (st.B[b] * correlated[b].covariance * st.B[b].transpose());
   }
+  const int dim = problem.Dim();
   const Eigen::LLT<Eigen::MatrixXd> llt(problem.normal());
   if (llt.info() != Eigen::Success) return -1;
   const Eigen::MatrixXd inverse = llt.solve(Eigen::MatrixXd::Identity(dim, dim));
@@ -1079,7 +1100,89 @@ int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vec
     const int j = problem.layout().ScaleOffset(k);
     scale_stddevs->push_back(std::sqrt(sandwich(j, j)));
   }
-  return covered;
+  return st.covered;
+}
+
+// The stacked stations' covariance with each station's rows and columns scaled by
+// 1 / sqrt(w_i), its robust weight at the last linearisation (a down-weighted station counts
+// as a noisier one), and its Cholesky factor; false when it is not positive definite.
+bool WeightedJointCovariance(const Problem& problem, StackedStations* st, Eigen::LLT<Eigen::MatrixXd>* llt) {
+  Eigen::VectorXd s(st->r.size());
+  for (size_t i = 0; i < problem.data().size(); ++i) {
+    s.segment<6>(6 * static_cast<Eigen::Index>(i)).setConstant(1.0 / std::sqrt(problem.weight(i)));
+  }
+  st->C = s.asDiagonal() * st->C * s.asDiagonal();
+  llt->compute(st->C);
+  return llt->info() == Eigen::Success;
+}
+
+// Gauss-Newton steps on the generalised least-squares cost r^T C^-1 r of StackStations (the
+// stations' joint covariance, robust weights as in WeightedJointCovariance), from *e, the
+// minimum of the per-station cost: the camera poses of one reconstruction rest on the same
+// structure, so their errors are correlated, and weighting each station on its own takes a
+// pose error common to the stations for the hand-eye transform's (on a chessboard's
+// corners without its model, 1.4 to 4.4 times the translation error). A step is kept only when it
+// lowers the cost; the steps stop when the decrease falls below kGeneralisedTolerance of the
+// cost, or after kGeneralisedSteps. Returns whether *e moved: not when no joint covariance
+// covers a station or theirs is not positive definite.
+constexpr int kGeneralisedSteps = 5;
+constexpr double kGeneralisedTolerance = 1e-6;
+bool GeneralisedFit(const Problem& problem, const std::vector<Station>& stations,
+                    const std::vector<CameraPoseCovariance>& correlated, Estimate* e) {
+  Estimate best = *e;
+  double best_cost = std::numeric_limits<double>::infinity();
+  bool moved = false;
+  for (int step = 0; step <= kGeneralisedSteps; ++step) {
+    StackedStations st;
+    Eigen::LLT<Eigen::MatrixXd> llt;
+    if (!StackStations(problem, *e, stations, correlated, &st) || st.covered == 0 ||
+        !WeightedJointCovariance(problem, &st, &llt)) {
+      break;
+    }
+    const Eigen::MatrixXd Jw = llt.matrixL().solve(st.J);
+    const Eigen::VectorXd rw = llt.matrixL().solve(st.r);
+    const double cost = rw.squaredNorm();
+    if (!(cost < best_cost)) break;  // the last step did not help
+    const bool settled = best_cost - cost <= kGeneralisedTolerance * cost;
+    best = *e;
+    best_cost = cost;
+    moved = step > 0;
+    if (settled) break;
+    const Eigen::VectorXd d = -Jw.colPivHouseholderQr().solve(rw);
+    if (!d.allFinite()) break;
+    ApplyStep(problem.layout(), d, &e->X, &e->Z, &e->scales);
+  }
+  *e = best;
+  return moved;
+}
+
+// After GeneralisedFit: the covariance of its estimate, the X block of (J^T C^-1 J)^-1 times
+// max(1, the misfit), the misfit (GeneralisedMisfit over the weighted C) in *variance_factor,
+// and the scales' standard deviations. Returns the stations covered, or -1 when nothing is
+// covered or C is not positive definite (the sandwich then stands in).
+int GeneralisedCovariance(const Problem& problem, const Estimate& e, const std::vector<Station>& stations,
+                          const std::vector<CameraPoseCovariance>& correlated, Matrix6d* covariance,
+                          std::vector<double>* scale_stddevs, double* variance_factor) {
+  StackedStations st;
+  Eigen::LLT<Eigen::MatrixXd> llt;
+  if (!StackStations(problem, e, stations, correlated, &st) || st.covered == 0 ||
+      !WeightedJointCovariance(problem, &st, &llt)) {
+    return -1;
+  }
+  const Eigen::MatrixXd Jw = llt.matrixL().solve(st.J);
+  const Eigen::LLT<Eigen::MatrixXd> normal(Jw.transpose() * Jw);
+  if (normal.info() != Eigen::Success) return -1;
+  *variance_factor = GeneralisedMisfit(st.C, st.J, st.r);
+  const double factor = std::isfinite(*variance_factor) ? std::max(1.0, *variance_factor) : 1.0;
+  const Eigen::MatrixXd inverse = factor * normal.solve(Eigen::MatrixXd::Identity(problem.Dim(), problem.Dim()));
+  *covariance = inverse.topLeftCorner<6, 6>();
+  *covariance = 0.5 * (*covariance + covariance->transpose()).eval();
+  scale_stddevs->clear();
+  for (int k = 0; k < problem.layout().num_scales; ++k) {
+    const int j = problem.layout().ScaleOffset(k);
+    scale_stddevs->push_back(std::sqrt(inverse(j, j)));
+  }
+  return st.covered;
 }
 
 }  // namespace
@@ -1165,6 +1268,14 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   }
   // Linearised at the final noise, for the covariance and the statistics.
   outcome.cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
+  // Joint covariances that are the measurement model weight the fit; estimated ones only
+  // the covariance (CameraPoseCovariance::weights_fit).
+  const bool generalised =
+      options.generalised && !correlated.empty() && std::all_of(correlated.begin(), correlated.end(),
+                                         [](const CameraPoseCovariance& c) { return c.weights_fit; });
+  if (generalised && GeneralisedFit(problem, stations, correlated, &estimate)) {
+    outcome.cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
+  }
 
   result.X = estimate.X;
   result.Z = estimate.Z.front();
@@ -1199,8 +1310,14 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   }
   if (!correlated.empty()) {
     result.correlated_stations =
-        SandwichCovariance(problem, estimate, stations, correlated, &result.covariance, &result.scale_stddevs,
-                           &result.correlated_variance_factor);
+        generalised ? GeneralisedCovariance(problem, estimate, stations, correlated, &result.covariance,
+                                            &result.scale_stddevs, &result.correlated_variance_factor)
+                    : -1;
+    if (result.correlated_stations < 0) {
+      result.correlated_stations =
+          SandwichCovariance(problem, estimate, stations, correlated, &result.covariance, &result.scale_stddevs,
+                             &result.correlated_variance_factor);
+    }
     if (result.correlated_stations < 0) return Fail(result, "the normal matrix is not positive definite at the solution");
   }
 

@@ -80,6 +80,7 @@ std::vector<core::CameraPoseCovariance> KeyframeReconstruction::Covariances() co
     core::CameraPoseCovariance c;
     for (const int kf : p.keyframes) c.utimes.push_back(utimes_[static_cast<size_t>(kf - r.first_keyframe)]);
     c.covariance = p.covariance;
+    c.weights_fit = p.independent_errors;
     out.push_back(std::move(c));
   }
   return out;

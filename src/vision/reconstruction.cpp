@@ -758,6 +758,7 @@ struct IncrementalReconstruction::Impl {
     if (!covariance.allFinite()) return out;
     out.covariance = std::move(covariance);
     out.pixel_sigma = f_ * std::sqrt(variance);
+    out.independent_errors = options_.independent_errors;
     return out;
   }
 

@@ -364,6 +364,23 @@ TEST_CASE("Noisy protocol: the covariance of X is consistent with its error", "[
   CHECK(Mean(variance_factor) == Approx(1.0).margin(kVarianceFactorTol));
 }
 
+// A draw from N(0, L L^T).
+Eigen::VectorXd DrawCorrelated(const Eigen::MatrixXd& L, uint64_t* state) {
+  Eigen::VectorXd z(L.cols());
+  for (Eigen::Index k = 0; k < z.size(); ++k) z(k) = StandardNormal(state);
+  return L * z;
+}
+
+// `truth` with station i's camera pose perturbed by e's i-th 6-vector and its utime i (the
+// joint covariances below name the stations by index).
+std::vector<Station> WithCameraErrors(std::vector<Station> truth, const Eigen::VectorXd& e) {
+  for (size_t i = 0; i < truth.size(); ++i) {
+    truth[i].utime = static_cast<int64_t>(i);
+    truth[i].T_cam_ref = RetractMeasured(truth[i].T_cam_ref, e.segment<6>(6 * static_cast<Eigen::Index>(i)));
+  }
+  return truth;
+}
+
 // Camera errors correlated across stations (a reconstruction's: every pose rests on the same
 // points): drawn from a joint covariance, correlation 0.7 between any two stations, over 300
 // trials on one set of exact stations. The sandwich over that covariance predicts the spread
@@ -396,14 +413,8 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
   double misfit = 0.0, misfit_doubled = 0.0;
   constexpr int kTrials = 300;
   for (int t = 0; t < kTrials; ++t) {
-    Eigen::VectorXd z(6 * n);
-    for (int k = 0; k < 6 * n; ++k) z(k) = StandardNormal(&state);
-    const Eigen::VectorXd e = L * z;
-    std::vector<Station> stations = data.truth;
-    for (int i = 0; i < n; ++i) {
-      stations[static_cast<size_t>(i)].utime = i;
-      stations[static_cast<size_t>(i)].T_cam_ref = RetractMeasured(stations[static_cast<size_t>(i)].T_cam_ref, e.segment<6>(6 * i));
-    }
+    const Eigen::VectorXd e = DrawCorrelated(L, &state);
+    const std::vector<Station> stations = WithCameraErrors(data.truth, e);
     const RefinementResult with = RefineHandEye(stations, po.setup, data.X, {}, ro, {joint});
     REQUIRE(with.usable());
     REQUIRE(with.correlated_stations == n);
@@ -411,11 +422,7 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
     spread += d * d.transpose() / kTrials;
     sandwich += with.covariance / kTrials;
     misfit += with.correlated_variance_factor / kTrials;
-    std::vector<Station> doubled = data.truth;
-    for (int i = 0; i < n; ++i) {
-      doubled[static_cast<size_t>(i)].utime = i;
-      doubled[static_cast<size_t>(i)].T_cam_ref = RetractMeasured(doubled[static_cast<size_t>(i)].T_cam_ref, 2.0 * e.segment<6>(6 * i));
-    }
+    const std::vector<Station> doubled = WithCameraErrors(data.truth, 2.0 * e);
     misfit_doubled += RefineHandEye(doubled, po.setup, data.X, {}, ro, {joint}).correlated_variance_factor / kTrials;
   }
   // 60 degrees of freedom a trial: the mean of 300 has a standard error of 0.01.
@@ -432,6 +439,76 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
   CameraPoseCovariance bad = joint;
   bad.utimes.pop_back();
   CHECK_THROWS_AS(RefineHandEye(data.truth, po.setup, data.X, {}, ro, {bad}), std::invalid_argument);
+}
+
+// Camera errors that the stations share as a reconstruction's do (a structure error moves
+// every pose, each its own way): per station a small independent part plus G_i c, c one
+// standard normal 6-vector per trial and G_i fixed random 6x6 matrices, over 300 trials on one
+// set of exact stations. Fitted station by station (the joint covariance used for the
+// covariance only) X takes much of c for its own error; weighted by the joint covariance
+// (CameraPoseCovariance::weights_fit: generalised least squares) it spreads less (measured
+// 2026-12-17: 0.085 of the variance in rotation, 0.11 in translation), and its covariance
+// predicts that spread (1.07 and 1.03 times the observed variance; the station-by-station
+// sandwich, 1.12 and 1.20).
+TEST_CASE("Shared camera errors: weighting by their joint covariance narrows X, and its covariance holds",
+          "[refinement]") {
+  ProtocolOptions po;
+  po.noise_scale = 0.0;
+  po.stations = 12;
+  const SyntheticDataset data = MakeProtocolDataset(po, 4243);
+  const int n = static_cast<int>(data.stations.size());
+  const double rot = 0.002, trans = 0.005, own = 0.3;
+  uint64_t state = 7;
+  Eigen::MatrixXd G(6 * n, 6);
+  for (int r = 0; r < 6 * n; ++r) {
+    for (int c = 0; c < 6; ++c) G(r, c) = (r % 6 < 3 ? rot : trans) * StandardNormal(&state) / std::sqrt(6.0);
+  }
+  CameraPoseCovariance joint;
+  joint.covariance = G * G.transpose();
+  for (int r = 0; r < 6 * n; ++r) joint.covariance(r, r) += std::pow(own * (r % 6 < 3 ? rot : trans), 2);
+  for (int i = 0; i < n; ++i) joint.utimes.push_back(i);
+  CameraPoseCovariance model = joint;
+  model.weights_fit = true;
+  const Eigen::MatrixXd L = joint.covariance.llt().matrixL();
+  RefinementOptions ro;
+  ro.estimate_noise = false;
+  ro.loss = RefinementOptions::Loss::kNone;
+  ro.noise = {1e-7, 1e-7, rot, trans, 0.0};
+  Matrix6d spread = Matrix6d::Zero(), predicted = Matrix6d::Zero();
+  Matrix6d weighted_spread = Matrix6d::Zero(), weighted_predicted = Matrix6d::Zero();
+  double weighted_misfit = 0.0;
+  constexpr int kTrials = 300;
+  for (int t = 0; t < kTrials; ++t) {
+    const Eigen::VectorXd e = DrawCorrelated(L, &state);
+    const std::vector<Station> stations = WithCameraErrors(data.truth, e);
+    const RefinementResult plain = RefineHandEye(stations, po.setup, data.X, {}, ro, {joint});
+    const RefinementResult weighted = RefineHandEye(stations, po.setup, data.X, {}, ro, {model});
+    REQUIRE(plain.usable());
+    REQUIRE(weighted.usable());
+    REQUIRE(weighted.correlated_stations == n);
+    const Vector6d d = RightError(plain.X, data.X);
+    const Vector6d dw = RightError(weighted.X, data.X);
+    spread += d * d.transpose() / kTrials;
+    predicted += plain.covariance / kTrials;
+    weighted_spread += dw * dw.transpose() / kTrials;
+    weighted_predicted += weighted.covariance / kTrials;
+    weighted_misfit += weighted.correlated_variance_factor / kTrials;
+  }
+  auto rotation = [](const Matrix6d& m) { return m.topLeftCorner<3, 3>().trace(); };
+  auto translation = [](const Matrix6d& m) { return m.bottomRightCorner<3, 3>().trace(); };
+  INFO("weighted / station by station, variance of X: rotation " << rotation(weighted_spread) / rotation(spread)
+                                                                  << ", translation "
+                                                                  << translation(weighted_spread) / translation(spread));
+  INFO("predicted / observed: station by station " << rotation(predicted) / rotation(spread) << ", "
+                                                   << translation(predicted) / translation(spread) << "; weighted "
+                                                   << rotation(weighted_predicted) / rotation(weighted_spread) << ", "
+                                                   << translation(weighted_predicted) / translation(weighted_spread)
+                                                   << "; weighted misfit " << weighted_misfit);
+  CHECK(rotation(weighted_spread) < 0.7 * rotation(spread));
+  CHECK(translation(weighted_spread) < 0.7 * translation(spread));
+  CHECK(rotation(weighted_predicted) / rotation(weighted_spread) == Approx(1.0).margin(0.2));
+  CHECK(translation(weighted_predicted) / translation(weighted_spread) == Approx(1.0).margin(0.2));
+  CHECK(weighted_misfit == Approx(1.0).margin(0.05));
 }
 
 // Unknown scale: 12 stations in two segments with their own camera units, seeded 3 deg and

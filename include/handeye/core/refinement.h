@@ -59,6 +59,12 @@ struct RefinementOptions {
   /// residuals at the seed; a previous fit's estimate on nearly the same stations saves
   /// rounds. The robot/camera ratios the prior holds stay those of `noise`.
   std::optional<PoseNoise> initial_noise;
+  /// With joint camera-pose covariances that weight the fit (CameraPoseCovariance::
+  /// weights_fit): follow the per-station minimum with the generalised least-squares steps
+  /// (RefineHandEye). The station screening's fits do not: its test whitens each station on
+  /// its own, and a fit weighted by the joint covariance moves the reference frames along the
+  /// errors the stations share, which that test would take for a bad station.
+  bool generalised = true;
   /// Throws std::invalid_argument naming the offending field.
   void Validate() const;
 };
@@ -96,7 +102,10 @@ struct RefinementResult {
   /// Covariance of X's right perturbation X Exp(d), d = [omega; v] (rad, m): the X block of
   /// the inverse normal matrix over (X, the Zs, scales), times the variance factor
   /// sum(w_i |r_w,i|^2) / (6 n - RefinementParameters(n_scales)). With joint camera-pose
-  /// covariances (RefineHandEye's `correlated`), the sandwich N^-1 M N^-1 instead: N the
+  /// covariances that weight the fit (CameraPoseCovariance::weights_fit), the X block of
+  /// (J^T C^-1 J)^-1 times max(1, correlated_variance_factor) instead, C the residuals' joint
+  /// covariance (see RefineHandEye). With other joint camera-pose covariances (RefineHandEye's
+  /// `correlated`), the sandwich N^-1 M N^-1 instead: N the
   /// normal matrix, M the covariance of the gradient that the measurement errors cause (the
   /// robot noise per station as fitted, the camera errors as the joint covariances say for
   /// the stations they cover, scaled by correlated_variance_factor, the fitted camera noise
@@ -141,8 +150,15 @@ inline int RefinementParameters(int num_scales) { return num_scales == 0 ? 12 : 
 /// Refines X from `stations`, starting at X0 (and scales0 per segment in unknown-scale mode;
 /// pass an empty vector in metric mode). Z starts at the chordal mean of H_i X0 C_i. Needs at
 /// least 3 stations. `correlated`: joint covariances of camera poses (matched to the stations
-/// by utime; stations not among them, and covered stations not given, are left out of them),
-/// which only the covariance uses. Never throws on numerical outcomes; a failure (too few
+/// by utime; stations not among them, and covered stations not given, are left out of them).
+/// When every one of them weights the fit (CameraPoseCovariance::weights_fit), the minimum of
+/// the per-station cost is followed by Gauss-Newton steps on the generalised least-squares
+/// cost r^T C^-1 r, r the stacked residuals and C their joint covariance (each station's robot
+/// part, the joint camera covariances, the fitted camera noise for stations none covers, each
+/// station's rows scaled by 1 / sqrt of its robust weight): errors common to the stations are
+/// then not taken for X's (on a chessboard's corners reconstructed without its model, the
+/// translation error falls 1.4 to 4.4 times over four trajectories). Otherwise only the
+/// covariance uses them. Never throws on numerical outcomes; a failure (too few
 /// stations, non-finite input, scales0 not matching the segments, singular normal matrix) is
 /// reported in the result. Throws std::invalid_argument when options.Validate() does, or when
 /// a joint covariance is not finite or not 6 utimes square. A stamp in two joint covariances,

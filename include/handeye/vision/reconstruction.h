@@ -87,6 +87,9 @@ struct PoseCovariance {
   /// camera_covariance (but absolute, not per px^2).
   Eigen::MatrixXd covariance;
   double pixel_sigma = 0.0;  ///< the image noise it assumes (1 sigma), pixels
+  /// The independent-error model alone (ReconstructionOptions::independent_errors), not the
+  /// track-clustered estimate.
+  bool independent_errors = false;
 };
 
 /// What the keyframes gave.
