@@ -511,13 +511,15 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
 // The seed's Experiment 1: one routine of 16 well-spread stations over a chessboard,
 // calibrated (a) in target mode and (b) from the same images without the board's model:
 // --points target-corners reconstructs the detector's corners up to scale, as the paper did
-// ("the same points, extracted from the calibration grid, but not its 3D model"). Measured
-// (2026-12-17, chessboard seeds 7 to 10; this log is seed 7): targetless 0.0072 to 0.0229 deg
-// and 0.06 to 0.25 mm, 1-sigma 0.019 deg and 0.22 mm, all within 1.3 sigma; target mode 0.0052
-// to 0.0144 deg and 0.009 to 0.059 mm, 1-sigma 0.0072 to 0.0084 deg and 0.031 to 0.036 mm. So
-// the rotation's sigma is 2.3 to 2.8 times the target mode's and the translation's 6 to 7
-// times. Half of that is the scale, which only the robot's translations fix: seed 7's saved
-// stations with the true scale applied give 0.14 mm instead of 0.27 (pose files).
+// ("the same points, extracted from the calibration grid, but not its 3D model"). The corners'
+// errors are independent from view to view, so the reconstruction's joint pose covariance
+// weights the hand-eye fit (generalised least squares). Measured (2026-12-17, chessboard
+// seeds 7 to 10; this log is seed 7): targetless 0.0079 / 0.0146 / 0.0099 / 0.0064 deg and
+// 0.056 / 0.055 / 0.082 / 0.018 mm, 1-sigma 0.013 deg and 0.12 mm; target mode 0.0052 /
+// 0.0144 / 0.0098 / 0.0065 deg and 0.025 / 0.059 / 0.043 / 0.009 mm, 1-sigma 0.0072 to 0.0084
+// deg and 0.031 to 0.036 mm. So the errors are 0.9 to 2.2 times the target mode's (RMS over
+// the seeds: 1.06 in rotation, 1.48 in translation); the sigmas 1.5 to 1.8 and 3.5 to 3.8
+// times. Fitted station by station, the translation errors were 0.25 / 0.18 / 0.11 / 0.06 mm.
 TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate close to the target mode",
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_experiment1");
@@ -548,8 +550,11 @@ TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate cl
   INFO("sigma ratios: rotation " << corners_rotation / target_rotation << ", translation "
                                  << corners_translation / target_translation);
   CHECK(corners_rotation < 3.0 * target_rotation);
-  CHECK(c.rotation_deg < 3.0 * target_rotation * 180.0 / M_PI);
-  CHECK(corners_translation < 10.0 * target_translation);
+  CHECK(corners_translation < 5.0 * target_translation);
+  INFO("error ratios: rotation " << c.rotation_deg / t.rotation_deg << ", translation "
+                                 << c.translation_m / t.translation_m);
+  CHECK(c.rotation_deg < 3.0 * t.rotation_deg);
+  CHECK(c.translation_m < 3.0 * t.translation_m);
   // The scale against the truth: the camera centres' distances from the first station in the
   // base frame (the true X) against the reconstruction's.
   REQUIRE(c.cal.scale.has_value());
@@ -580,8 +585,8 @@ TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate cl
 
 // A small target's corners: the AprilTag board's 4 tags give 16, fewer than the
 // reconstruction's usual 40 to start and 20 to pose a keyframe; matched by index, all of them
-// start and pose it. Measured (2026-12-17): full, 0.035 deg and 0.50 mm off (1-sigma 0.093 deg
-// and 0.94 mm); target mode 0.016 deg and 0.34 mm.
+// start and pose it. Measured (2026-12-17): full, 0.018 deg and 0.17 mm off (1-sigma 0.053 deg
+// and 0.43 mm); target mode 0.016 deg and 0.34 mm (1-sigma 0.031 deg and 0.21 mm).
 TEST_CASE("targetless from an AprilTag board's 16 corners", "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_apriltag_corners");
   const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_apriltag.yaml";
