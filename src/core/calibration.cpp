@@ -195,7 +195,8 @@ void DropThinSegments(const std::vector<Station>& stations, bool known_scale, st
 // (RefinementOptions::generalised). A refit that fails leaves the tested one.
 void Generalise(const std::vector<Station>& stations, Setup setup, RefinementOptions ro,
                 const std::vector<CameraPoseCovariance>& correlated, FitOutcome* out) {
-  if (!std::any_of(correlated.begin(), correlated.end(), [](const CameraPoseCovariance& c) { return c.weights_fit; })) {
+  if (correlated.empty() ||
+      !std::all_of(correlated.begin(), correlated.end(), [](const CameraPoseCovariance& c) { return c.weights_fit; })) {
     return;
   }
   ro.generalised = true;

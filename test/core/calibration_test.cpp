@@ -13,6 +13,7 @@
 #include "handeye/core/synthetic.h"
 #include "support/matchers.h"
 #include "support/nees.h"
+#include "support/shared_errors.h"
 
 namespace handeye::core {
 namespace {
@@ -492,6 +493,60 @@ TEST_CASE("with the detector's camera covariance per station the published covar
   CHECK(shaped_mean >= 4.5);
   CHECK(shaped_mean <= 8.0);
   CHECK(shaped_inside >= 0.95 * kTrials);
+}
+
+// Camera errors the stations share, as a reconstruction's poses share its structure's: per
+// station G_i c plus its own, c one standard normal 6-vector per trial and the G_i random,
+// handed in as a joint covariance that weights the fit (detected corners'). The screening
+// judges the station-by-station fit, whose test whitens each station on its own: it rejects
+// the same stations as without the weighting, as rarely (a test of the weighted fit would
+// reject many, since that fit moves the reference frame along the shared error), and the
+// published covariance, the weighted fit's, holds. Measured (2026-12-17): 2 stations of 900
+// rejected; mean NEES 4.5 (6 when exact; the robot noise, fitted station by station, comes
+// out larger), the weighted fit's mean squared translation error 0.15 of the unweighted's.
+TEST_CASE("with a joint camera covariance that weights the fit every station is kept and the "
+          "covariance is calibrated",
+          "[calibration][covariance]") {
+  ProtocolOptions po;
+  po.stations = 15;
+  po.camera_rot_noise_rad = 0.0;
+  po.camera_trans_noise_m = 0.0;
+  constexpr int kTrials = 60;
+  const double rot = 0.002, trans = 0.005, own = 0.3;
+  double nees_sum = 0.0, weighted_sq = 0.0, plain_sq = 0.0;
+  size_t rejected = 0;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    const SyntheticDataset data = MakeProtocolDataset(po, 3000 + static_cast<uint64_t>(trial));
+    const int n = static_cast<int>(data.stations.size());
+    uint64_t state = 11 + static_cast<uint64_t>(trial);
+    CameraPoseCovariance joint = test::SharedCameraCovariance(n, rot, trans, own, &state);
+    Eigen::VectorXd z(6 * n);
+    for (int k = 0; k < 6 * n; ++k) z(k) = StandardNormal(&state);
+    const Eigen::VectorXd e = joint.covariance.llt().matrixL() * z;
+    std::vector<Station> stations = data.stations;
+    for (int i = 0; i < n; ++i) {
+      Station& s = stations[static_cast<size_t>(i)];
+      s.utime = i;
+      s.T_cam_ref.linear() = s.T_cam_ref.linear() * ExpSO3(e.segment<3>(6 * i));
+      s.T_cam_ref.translation() += e.segment<3>(6 * i + 3);
+    }
+    const Calibration plain = CalibrateStations(stations, data.setup, CalibrationOptions{}, {joint});
+    joint.weights_fit = true;
+    const Calibration weighted = CalibrateStations(stations, data.setup, CalibrationOptions{}, {joint});
+    INFO("trial " << trial << ": " << weighted.solution.message);
+    REQUIRE(weighted.solution.status == HandEyeSolution::Status::kFull);
+    CHECK(RejectedIndices(weighted) == RejectedIndices(plain));
+    rejected += RejectedIndices(weighted).size();
+    nees_sum += test::Nees(weighted.solution.X, data.X, weighted.solution.covariance);
+    weighted_sq += std::pow(TranslationError(weighted.solution.X, data.X), 2);
+    plain_sq += std::pow(TranslationError(plain.solution.X, data.X), 2);
+  }
+  INFO("mean NEES " << nees_sum / kTrials << "; weighted / plain mean squared translation error "
+                    << weighted_sq / plain_sq << "; " << rejected << " stations rejected");
+  CHECK(rejected <= kTrials * 15 / 100);
+  CHECK(nees_sum / kTrials >= 3.5);
+  CHECK(nees_sum / kTrials <= 8.0);
+  CHECK(weighted_sq < 0.7 * plain_sq);
 }
 
 TEST_CASE("with camera covariances the same data in millimetres give the same rotation and "

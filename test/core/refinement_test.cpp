@@ -13,6 +13,7 @@
 #include "handeye/core/motion.h"
 #include "handeye/core/synthetic.h"
 #include "support/matchers.h"
+#include "support/shared_errors.h"
 
 namespace handeye::core {
 namespace {
@@ -459,14 +460,7 @@ TEST_CASE("Shared camera errors: weighting by their joint covariance narrows X, 
   const int n = static_cast<int>(data.stations.size());
   const double rot = 0.002, trans = 0.005, own = 0.3;
   uint64_t state = 7;
-  Eigen::MatrixXd G(6 * n, 6);
-  for (int r = 0; r < 6 * n; ++r) {
-    for (int c = 0; c < 6; ++c) G(r, c) = (r % 6 < 3 ? rot : trans) * StandardNormal(&state) / std::sqrt(6.0);
-  }
-  CameraPoseCovariance joint;
-  joint.covariance = G * G.transpose();
-  for (int r = 0; r < 6 * n; ++r) joint.covariance(r, r) += std::pow(own * (r % 6 < 3 ? rot : trans), 2);
-  for (int i = 0; i < n; ++i) joint.utimes.push_back(i);
+  const CameraPoseCovariance joint = test::SharedCameraCovariance(n, rot, trans, own, &state);
   CameraPoseCovariance model = joint;
   model.weights_fit = true;
   const Eigen::MatrixXd L = joint.covariance.llt().matrixL();
