@@ -191,11 +191,13 @@ void DropThinSegments(const std::vector<Station>& stations, bool known_scale, st
 }
 
 // A settled fit as reported: with joint camera-pose covariances that weight the fit, refitted
-// from the per-station fit that the station test judged, this time weighted by them
-// (RefinementOptions::generalised). A refit that fails leaves the tested one.
-void Generalise(const std::vector<Station>& stations, Setup setup, RefinementOptions ro,
-                const std::vector<CameraPoseCovariance>& correlated, FitOutcome* out) {
-  if (correlated.empty() ||
+// from the per-station fit that the station test judged, this time weighted by them, unless
+// the caller's options say not to (RefinementOptions::generalised; `ro` is the screening's,
+// with it off). A refit that fails leaves the tested one. The exits that report a fit the
+// screening did not settle (partial) keep the per-station fit.
+void Generalise(const std::vector<Station>& stations, Setup setup, const CalibrationOptions& options,
+                RefinementOptions ro, const std::vector<CameraPoseCovariance>& correlated, FitOutcome* out) {
+  if (!options.refinement.generalised || correlated.empty() ||
       !std::all_of(correlated.begin(), correlated.end(), [](const CameraPoseCovariance& c) { return c.weights_fit; })) {
     return;
   }
@@ -282,7 +284,7 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
                            Number(out.threshold) + "), and it is not screened");
         }
       }
-      Generalise(stations, setup, ro, correlated, &out);
+      Generalise(stations, setup, options, ro, correlated, &out);
       return out;
     }
     std::vector<int> next;
@@ -292,7 +294,7 @@ FitOutcome FitAndTest(const std::vector<Station>& stations, Setup setup,
     DropThinSegments(stations, options.solver.known_scale, &next);
     const bool plain = ro.loss == RefinementOptions::Loss::kNone;
     if (next == out.used && plain) {
-      Generalise(stations, setup, ro, correlated, &out);
+      Generalise(stations, setup, options, ro, correlated, &out);
       return out;
     }
     if (next.size() < 3) {

@@ -1109,72 +1109,109 @@ int SandwichCovariance(const Problem& problem, const Estimate& e, const std::vec
 bool WeightedJointCovariance(const Problem& problem, StackedStations* st, Eigen::LLT<Eigen::MatrixXd>* llt) {
   Eigen::VectorXd s(st->r.size());
   for (size_t i = 0; i < problem.data().size(); ++i) {
-    s.segment<6>(6 * static_cast<Eigen::Index>(i)).setConstant(1.0 / std::sqrt(problem.weight(i)));
+    const double w = problem.weight(i);
+    if (!(w > 0.0) || !std::isfinite(w)) return false;
+    s.segment<6>(6 * static_cast<Eigen::Index>(i)).setConstant(1.0 / std::sqrt(w));
   }
   st->C = s.asDiagonal() * st->C * s.asDiagonal();
+  if (!st->C.allFinite() || !st->J.allFinite() || !st->r.allFinite()) return false;
   llt->compute(st->C);
   return llt->info() == Eigen::Success;
 }
 
-// Gauss-Newton steps on the generalised least-squares cost r^T C^-1 r of StackStations (the
+// The generalised least-squares problem whitened by a Cholesky factor L of a weighted joint
+// covariance: Jw = L^-1 J, rw = L^-1 r, the cost |rw|^2.
+struct Whitened {
+  Eigen::MatrixXd Jw;
+  Eigen::VectorXd rw;
+  double cost = 0.0;
+  int covered = 0;  // stations a joint covariance covers
+};
+bool WhitenBy(const Eigen::LLT<Eigen::MatrixXd>& llt, const StackedStations& st, Whitened* out) {
+  out->Jw = llt.matrixL().solve(st.J);
+  out->rw = llt.matrixL().solve(st.r);
+  out->cost = out->rw.squaredNorm();
+  out->covered = st.covered;
+  return std::isfinite(out->cost) && out->Jw.allFinite();
+}
+
+// StackStations at `e` whitened by its own weighted joint covariance (*llt its factor). False
+// when StackStations refuses, no station is covered, or the covariance is not positive
+// definite.
+bool Whiten(const Problem& problem, const Estimate& e, const std::vector<Station>& stations,
+            const std::vector<CameraPoseCovariance>& correlated, Whitened* out, Eigen::LLT<Eigen::MatrixXd>* llt) {
+  StackedStations st;
+  return StackStations(problem, e, stations, correlated, &st) && st.covered > 0 &&
+         WeightedJointCovariance(problem, &st, llt) && WhitenBy(*llt, st, out);
+}
+
+// Gauss-Newton on the generalised least-squares cost r^T C^-1 r of StackStations (the
 // stations' joint covariance, robust weights as in WeightedJointCovariance), from *e, the
 // minimum of the per-station cost: the camera poses of one reconstruction rest on the same
 // structure, so their errors are correlated, and weighting each station on its own takes a
 // pose error common to the stations for the hand-eye transform's (on a chessboard's
-// corners without its model, 1.4 to 4.4 times the translation error). A step is kept only when it
-// lowers the cost; the steps stop when the decrease falls below kGeneralisedTolerance of the
-// cost, or after kGeneralisedSteps. Returns whether *e moved: not when no joint covariance
-// covers a station or theirs is not positive definite.
-constexpr int kGeneralisedSteps = 5;
-constexpr double kGeneralisedTolerance = 1e-6;
+// corners without its model, 1.4 to 4.4 times the translation error). C is evaluated at *e
+// and held (its dependence on the point, through the lever arms, is neglected as in the
+// per-station rounds). A step that does not lower the cost is halved, up to
+// kGeneralisedHalvings times. Settled when the decrease the linearisation predicts, |Jw d|^2,
+// falls below kGeneralisedTolerance of the cost within kGeneralisedSteps steps; *e is then
+// the settled point. Otherwise (no joint covariance covers a station, theirs is not positive
+// definite, no step helps, or the steps run out) *e is left as it was and false returned:
+// the per-station fit and its sandwich stand.
+constexpr int kGeneralisedSteps = 10;
+constexpr int kGeneralisedHalvings = 5;
+constexpr double kGeneralisedTolerance = 1e-10;
 bool GeneralisedFit(const Problem& problem, const std::vector<Station>& stations,
                     const std::vector<CameraPoseCovariance>& correlated, Estimate* e) {
-  Estimate best = *e;
-  double best_cost = std::numeric_limits<double>::infinity();
-  bool moved = false;
-  for (int step = 0; step <= kGeneralisedSteps; ++step) {
-    StackedStations st;
-    Eigen::LLT<Eigen::MatrixXd> llt;
-    if (!StackStations(problem, *e, stations, correlated, &st) || st.covered == 0 ||
-        !WeightedJointCovariance(problem, &st, &llt)) {
-      break;
+  Eigen::LLT<Eigen::MatrixXd> llt;  // C at *e, held
+  Whitened now;
+  if (!Whiten(problem, *e, stations, correlated, &now, &llt)) return false;
+  Estimate at = *e;
+  for (int step = 0; step < kGeneralisedSteps; ++step) {
+    const Eigen::VectorXd d = -now.Jw.colPivHouseholderQr().solve(now.rw);
+    if (!d.allFinite()) return false;
+    if ((now.Jw * d).squaredNorm() <= kGeneralisedTolerance * now.cost) {
+      *e = at;
+      return true;
     }
-    const Eigen::MatrixXd Jw = llt.matrixL().solve(st.J);
-    const Eigen::VectorXd rw = llt.matrixL().solve(st.r);
-    const double cost = rw.squaredNorm();
-    if (!(cost < best_cost)) break;  // the last step did not help
-    const bool settled = best_cost - cost <= kGeneralisedTolerance * cost;
-    best = *e;
-    best_cost = cost;
-    moved = step > 0;
-    if (settled) break;
-    const Eigen::VectorXd d = -Jw.colPivHouseholderQr().solve(rw);
-    if (!d.allFinite()) break;
-    ApplyStep(problem.layout(), d, &e->X, &e->Z, &e->scales);
+    bool lowered = false;
+    double t = 1.0;
+    for (int halving = 0; halving <= kGeneralisedHalvings && !lowered; ++halving, t *= 0.5) {
+      Estimate trial = at;
+      ApplyStep(problem.layout(), t * d, &trial.X, &trial.Z, &trial.scales);
+      StackedStations next_st;
+      Whitened next;
+      if (StackStations(problem, trial, stations, correlated, &next_st) && WhitenBy(llt, next_st, &next) &&
+          next.cost < now.cost) {
+        at = trial;
+        now = std::move(next);
+        lowered = true;
+      }
+    }
+    if (!lowered) return false;
   }
-  *e = best;
-  return moved;
+  return false;
 }
 
-// After GeneralisedFit: the covariance of its estimate, the X block of (J^T C^-1 J)^-1 times
-// max(1, the misfit), the misfit (GeneralisedMisfit over the weighted C) in *variance_factor,
-// and the scales' standard deviations. Returns the stations covered, or -1 when nothing is
-// covered or C is not positive definite (the sandwich then stands in).
+// At GeneralisedFit's settled point: the X block of (J^T C^-1 J)^-1 times max(1, the misfit),
+// the misfit (the whitened residual per degree of freedom, as GeneralisedMisfit, over the
+// weighted C) in *variance_factor, and the scales' standard deviations. Returns the stations
+// covered, or -1 when Whiten fails or the normal matrix is not positive definite (the
+// sandwich then stands in).
 int GeneralisedCovariance(const Problem& problem, const Estimate& e, const std::vector<Station>& stations,
                           const std::vector<CameraPoseCovariance>& correlated, Matrix6d* covariance,
                           std::vector<double>* scale_stddevs, double* variance_factor) {
-  StackedStations st;
+  Whitened w;
   Eigen::LLT<Eigen::MatrixXd> llt;
-  if (!StackStations(problem, e, stations, correlated, &st) || st.covered == 0 ||
-      !WeightedJointCovariance(problem, &st, &llt)) {
-    return -1;
-  }
-  const Eigen::MatrixXd Jw = llt.matrixL().solve(st.J);
-  const Eigen::LLT<Eigen::MatrixXd> normal(Jw.transpose() * Jw);
+  if (!Whiten(problem, e, stations, correlated, &w, &llt)) return -1;
+  const Eigen::LLT<Eigen::MatrixXd> normal(w.Jw.transpose() * w.Jw);
   if (normal.info() != Eigen::Success) return -1;
-  *variance_factor = GeneralisedMisfit(st.C, st.J, st.r);
+  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(w.Jw);
+  const Eigen::Index dof = w.rw.size() - qr.rank();
+  *variance_factor = dof > 0 ? (w.rw - w.Jw * qr.solve(w.rw)).squaredNorm() / static_cast<double>(dof) : std::nan("");
   const double factor = std::isfinite(*variance_factor) ? std::max(1.0, *variance_factor) : 1.0;
   const Eigen::MatrixXd inverse = factor * normal.solve(Eigen::MatrixXd::Identity(problem.Dim(), problem.Dim()));
+  if (!inverse.allFinite()) return -1;
   *covariance = inverse.topLeftCorner<6, 6>();
   *covariance = 0.5 * (*covariance + covariance->transpose()).eval();
   scale_stddevs->clear();
@@ -1182,7 +1219,7 @@ int GeneralisedCovariance(const Problem& problem, const Estimate& e, const std::
     const int j = problem.layout().ScaleOffset(k);
     scale_stddevs->push_back(std::sqrt(inverse(j, j)));
   }
-  return st.covered;
+  return w.covered;
 }
 
 }  // namespace
@@ -1273,7 +1310,10 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   const bool generalised =
       options.generalised && !correlated.empty() && std::all_of(correlated.begin(), correlated.end(),
                                          [](const CameraPoseCovariance& c) { return c.weights_fit; });
-  if (generalised && GeneralisedFit(problem, stations, correlated, &estimate)) {
+  // The weighted covariance only for the weighted fit's settled point; otherwise the
+  // per-station fit stands with its sandwich.
+  const bool settled = generalised && GeneralisedFit(problem, stations, correlated, &estimate);
+  if (settled) {
     outcome.cost = problem.Linearize(estimate.X, estimate.Z, estimate.scales, Problem::Weights::kRefresh);
   }
 
@@ -1310,7 +1350,7 @@ RefinementResult RefineHandEye(const std::vector<Station>& stations, Setup setup
   }
   if (!correlated.empty()) {
     result.correlated_stations =
-        generalised ? GeneralisedCovariance(problem, estimate, stations, correlated, &result.covariance,
+        settled ? GeneralisedCovariance(problem, estimate, stations, correlated, &result.covariance,
                                             &result.scale_stddevs, &result.correlated_variance_factor)
                     : -1;
     if (result.correlated_stations < 0) {

@@ -537,6 +537,14 @@ TEST_CASE("with a joint camera covariance that weights the fit every station is 
     REQUIRE(weighted.solution.status == HandEyeSolution::Status::kFull);
     CHECK(RejectedIndices(weighted) == RejectedIndices(plain));
     rejected += RejectedIndices(weighted).size();
+    if (trial == 0) {  // the weighting can be turned off
+      CalibrationOptions off;
+      off.refinement.generalised = false;
+      const Calibration unweighted = CalibrateStations(stations, data.setup, off, {joint});
+      CHECK(RotationError(unweighted.solution.X, plain.solution.X) < 1e-9);
+      CHECK(TranslationError(unweighted.solution.X, plain.solution.X) < 1e-12);
+      CHECK(RotationError(weighted.solution.X, plain.solution.X) > 1e-6);
+    }
     nees_sum += test::Nees(weighted.solution.X, data.X, weighted.solution.covariance);
     weighted_sq += std::pow(TranslationError(weighted.solution.X, data.X), 2);
     plain_sq += std::pow(TranslationError(plain.solution.X, data.X), 2);

@@ -36,8 +36,9 @@ struct CameraPoseCovariance {
   std::vector<int64_t> utimes;  ///< the stations it covers, by Station::utime
   Eigen::MatrixXd covariance;   ///< 6 utimes.size() square
   /// The covariance is the measurement model's, right to first order (image errors
-  /// independent from view to view, as a target's corners detected afresh in each): the
-  /// refinement then weights the stations by it (generalised least squares). Otherwise (a
+  /// independent from view to view, as a target's corners detected afresh in each): when
+  /// every joint covariance given says so, the refinement weights the stations by them
+  /// (generalised least squares; RefineHandEye). Otherwise (a
   /// covariance estimated from the data, as the track-clustered one of tracked points, too
   /// noisy to weight by) only the refinement's covariance uses it.
   bool weights_fit = false;

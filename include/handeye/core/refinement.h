@@ -96,17 +96,18 @@ struct RefinementResult {
   std::vector<Eigen::Isometry3d> Zs;
   std::vector<double> scales;  ///< per segment (segment-id order); empty in metric mode
   /// 1-sigma of each scale, from the same inverse normal matrix as covariance (with joint
-  /// covariances, the sandwich's: in their gauge, whose scale direction is projected out,
-  /// not in the reconstruction's unit baseline, so only a rough figure).
+  /// covariances, the sandwich's or the weighted fit's: in their gauge, whose scale direction
+  /// is projected out, not in the reconstruction's unit baseline, so only a rough figure; the
+  /// weighted fit's is the smaller, since along that direction its C holds robot noise only).
   std::vector<double> scale_stddevs;
   /// Covariance of X's right perturbation X Exp(d), d = [omega; v] (rad, m): the X block of
   /// the inverse normal matrix over (X, the Zs, scales), times the variance factor
   /// sum(w_i |r_w,i|^2) / (6 n - RefinementParameters(n_scales)). With joint camera-pose
-  /// covariances that weight the fit (CameraPoseCovariance::weights_fit), the X block of
-  /// (J^T C^-1 J)^-1 times max(1, correlated_variance_factor) instead, C the residuals' joint
-  /// covariance (see RefineHandEye). With other joint camera-pose covariances (RefineHandEye's
-  /// `correlated`), the sandwich N^-1 M N^-1 instead: N the
-  /// normal matrix, M the covariance of the gradient that the measurement errors cause (the
+  /// covariances that weight the fit (CameraPoseCovariance::weights_fit) and a weighted fit
+  /// that settled, the X block of (J^T C^-1 J)^-1 times max(1, correlated_variance_factor)
+  /// instead, C the residuals' joint covariance (see RefineHandEye). With other joint
+  /// camera-pose covariances (RefineHandEye's `correlated`), or a weighted fit that did not
+  /// settle, the sandwich N^-1 M N^-1 instead: N the normal matrix, M the covariance of the gradient that the measurement errors cause (the
   /// robot noise per station as fitted, the camera errors as the joint covariances say for
   /// the stations they cover, scaled by correlated_variance_factor, the fitted camera noise
   /// for the others).
@@ -119,7 +120,8 @@ struct RefinementResult {
   /// per degree of freedom (6 n minus the parameters). Chi-square over its degrees of freedom
   /// when that covariance is right, whatever the reconstruction's gauge (about 1; the robot
   /// noise is fitted to the same residuals); above, the camera errors are larger than the
-  /// reconstruction's noise model says, and the joint covariances are scaled by it. NaN when
+  /// reconstruction's noise model says, and the joint covariances (in the sandwich) or the
+  /// whole inverse (of the weighted fit) are scaled by it. NaN when
   /// the residuals' joint covariance is singular or no degree of freedom is left (the sigma
   /// is then not scaled, and core::CalibrateStations reports partial); 1 without joint
   /// covariances.
@@ -133,7 +135,9 @@ struct RefinementResult {
   int iterations = 0;
   int outliers = 0;  ///< stations whose robust weight fell below 0.5
   /// sum_i rho(|r_w,i|^2) at the seed and at the solution (rho: the robust loss, identity for
-  /// kNone); about 6 n - RefinementParameters(n_scales) when the stated noise is right.
+  /// kNone); about 6 n - RefinementParameters(n_scales) when the stated noise is right. After
+  /// a weighted fit (RefineHandEye) the per-station cost at its point, so somewhat above the
+  /// per-station minimum.
   double initial_cost = 0.0;
   double final_cost = 0.0;
   bool usable() const { return status != Status::kFailed; }
@@ -157,8 +161,13 @@ inline int RefinementParameters(int num_scales) { return num_scales == 0 ? 12 : 
 /// part, the joint camera covariances, the fitted camera noise for stations none covers, each
 /// station's rows scaled by 1 / sqrt of its robust weight): errors common to the stations are
 /// then not taken for X's (on a chessboard's corners reconstructed without its model, the
-/// translation error falls 1.4 to 4.4 times over four trajectories). Otherwise only the
-/// covariance uses them. Never throws on numerical outcomes; a failure (too few
+/// translation error falls 1.4 to 4.4 times over four trajectories). C is held at the
+/// per-station minimum during the steps; a step that does not lower the cost is halved; when
+/// the steps do not settle (the decrease they predict below 1e-10 of the cost within 10
+/// steps) the per-station fit and its sandwich are reported instead. The noise is estimated
+/// in the per-station rounds, so part of the shared camera error goes into the robot noise,
+/// which C then holds besides the joint covariance: conservative (on the calibration test's
+/// shared errors the NEES averages 4.5, against 6). Otherwise only the covariance uses them. Never throws on numerical outcomes; a failure (too few
 /// stations, non-finite input, scales0 not matching the segments, singular normal matrix) is
 /// reported in the result. Throws std::invalid_argument when options.Validate() does, or when
 /// a joint covariance is not finite or not 6 utimes square. A stamp in two joint covariances,
