@@ -965,6 +965,15 @@ bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance, std::vec
   return true;
 }
 
+// The misfit of GeneralisedMisfit from residuals and Jacobian already whitened by C
+// (L^-1 r and L^-1 J, C = L L^T).
+double WhitenedMisfit(const Eigen::MatrixXd& Jw, const Eigen::VectorXd& rw) {
+  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(Jw);
+  const Eigen::Index dof = rw.size() - qr.rank();
+  if (dof <= 0) return std::nan("");
+  return (rw - Jw * qr.solve(rw)).squaredNorm() / static_cast<double>(dof);
+}
+
 // The residuals' misfit against their joint covariance C (6n square, positive definite): the
 // generalised least-squares residual of the linearised model r + J d, whitened by C, squared,
 // per degree of freedom (6n - rank J). Whatever the fit's own weights, this is chi-square over
@@ -976,12 +985,7 @@ bool XCovariance(const Problem& problem, int dof, Matrix6d* covariance, std::vec
 double GeneralisedMisfit(const Eigen::MatrixXd& C, const Eigen::MatrixXd& J, const Eigen::VectorXd& r) {
   const Eigen::LLT<Eigen::MatrixXd> llt(C);
   if (llt.info() != Eigen::Success) return std::nan("");
-  const Eigen::MatrixXd Jw = llt.matrixL().solve(J);
-  const Eigen::VectorXd rw = llt.matrixL().solve(r);
-  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(Jw);
-  const Eigen::Index dof = r.size() - qr.rank();
-  if (dof <= 0) return std::nan("");
-  return (rw - Jw * qr.solve(rw)).squaredNorm() / static_cast<double>(dof);
+  return WhitenedMisfit(llt.matrixL().solve(J), llt.matrixL().solve(r));
 }
 
 // The stations' residuals at `e` stacked (6 per station, in order), with their Jacobian over
@@ -1206,9 +1210,7 @@ int GeneralisedCovariance(const Problem& problem, const Estimate& e, const std::
   if (!Whiten(problem, e, stations, correlated, &w, &llt)) return -1;
   const Eigen::LLT<Eigen::MatrixXd> normal(w.Jw.transpose() * w.Jw);
   if (normal.info() != Eigen::Success) return -1;
-  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(w.Jw);
-  const Eigen::Index dof = w.rw.size() - qr.rank();
-  *variance_factor = dof > 0 ? (w.rw - w.Jw * qr.solve(w.rw)).squaredNorm() / static_cast<double>(dof) : std::nan("");
+  *variance_factor = WhitenedMisfit(w.Jw, w.rw);
   const double factor = std::isfinite(*variance_factor) ? std::max(1.0, *variance_factor) : 1.0;
   const Eigen::MatrixXd inverse = factor * normal.solve(Eigen::MatrixXd::Identity(problem.Dim(), problem.Dim()));
   if (!inverse.allFinite()) return -1;
