@@ -46,6 +46,13 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// CPU time of the calling thread, microseconds.
+double ThreadCpuUs() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return 1e6 * static_cast<double>(t.tv_sec) + 1e-3 * static_cast<double>(t.tv_nsec);
+}
+
 struct Event {
   std::string channel;
   std::vector<uint8_t> data;
@@ -136,14 +143,19 @@ class LoopBus final : public io::Bus {
     const int64_t estimates_before = estimates_;
     const int64_t judged_before = frames_judged ? frames_judged() : 0;
     const Clock::time_point start = Clock::now();
+    const double cpu_start = ThreadCpuUs();
     for (const auto& [regex, handler] : subscriptions_) {
       if (regex == e.channel) Dispatch(handler, io::BusMessage{e.channel, buffer_.data(), buffer_.size(), now_});
     }
     const double us = std::chrono::duration<double, std::micro>(Clock::now() - start).count();
+    const double cpu_us = ThreadCpuUs() - cpu_start;
     if (frames_judged) {
       // The frames the message let the taker judge (and so track): its time shared among them.
       const int64_t judged = frames_judged() - judged_before;
-      for (int64_t k = 0; k < judged; ++k) frame_us.Add(us / static_cast<double>(judged));
+      for (int64_t k = 0; k < judged; ++k) {
+        frame_us.Add(us / static_cast<double>(judged));
+        frame_cpu_us.Add(cpu_us / static_cast<double>(judged));
+      }
     }
     if (estimates_ > estimates_before) {
       station_us.Add(us);
@@ -163,7 +175,7 @@ class LoopBus final : public io::Bus {
   Histogram joint_us, image_us, station_us;
   // Targetless: how many frames the taker has judged so far, and the time per judged frame.
   std::function<int64_t()> frames_judged;
-  Histogram frame_us;
+  Histogram frame_us, frame_cpu_us;
   int64_t estimates() const { return estimates_; }
 
  private:
@@ -333,6 +345,8 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
     const pipeline::StationTakerCounters& t = daemon.taker().counters();
     Row("targetless: a frame decoded, its points tracked, its keyframe handed on (inside the message that judged it)",
         bus.frame_us);
+    Row("targetless: the same, CPU time of the thread that handled it (the rest of its wall time it waited for a core)",
+        bus.frame_cpu_us);
     std::printf("targetless: %lld keyframes (%lld with the arm still), %lld frames tracked, %lld lost, "
                 "%lld tracks detected\n",
                 static_cast<long long>(t.keyframes), static_cast<long long>(t.stations),
