@@ -111,6 +111,12 @@ daemon:
   # about s^2 / 2, texture hundreds; without it the noise of a plain wall around a
   # chessboard would be tracked.
   points_min_corner_strength: 3.0
+  # The parallax check: each frame's tracked steps, undistorted, are fitted with a plane's
+  # homography and the epipole; a step that leaves the line from the epipole by more than
+  # this (a point sliding along an occluding edge) is dropped, pixels. 0: off. A frame the
+  # plane and epipole do not explain (fewer than 80 % of the tracks off the plane agree) is
+  # not judged.
+  points_max_parallax_px: 0.3
   keyframe_rotation_deg: 4.0
   keyframe_translation_m: 0.03
   reconstruction_window: 10 # newest keyframes the bundle adjustment after each keyframe moves

@@ -168,7 +168,8 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
   auto wrap = [](const vision::GrayImage& g) {
     return cv::Mat(g.height, g.width, CV_8UC1, const_cast<uint8_t*>(g.pixels.data()));
   };
-  const vision::PointTrackerOptions ours;
+  vision::PointTrackerOptions ours;
+  ours.camera = camera;  // the parallax check, as the daemon runs it
 
   // Frame by frame, both on the same frame one after the other, so that both see the same
   // phase of the machine. OpenCV's pyramidal Lucas-Kanade at its defaults (21 x 21, 3 levels,
@@ -182,7 +183,7 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
   std::vector<float> error;
   std::vector<double> ours_ms, ours_detect_ms;
   Accuracy ours_accuracy;
-  int64_t dropped_checks = 0, carried = 0;
+  int64_t dropped_checks = 0, dropped_parallax = 0, carried = 0;
   vision::PointTracker tracker(ours);
   std::map<int64_t, Eigen::Vector2d> before;
   // Drift: the same tracker again, with every kKeyframeEvery-th frame a keyframe (Anchor);
@@ -230,6 +231,7 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
     const double ms = ThreadCpuMs() - start;
     if (k > 0) (tracker.last_frame().detected > 0 ? ours_detect_ms : ours_ms).push_back(ms);
     dropped_checks += tracker.last_frame().forward_backward;
+    dropped_parallax += tracker.last_frame().parallax;
     anchored.Process(frames[static_cast<size_t>(k)]);
     if (k % kKeyframeEvery == 0) {
       const double anchor_start = ThreadCpuMs();
@@ -269,7 +271,7 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
      << Row("ours (ViSP vpKltOpencv on one pyramid a frame, " + std::to_string(ours.pyramid_levels) + " levels at " +
                 std::to_string(ours.coarse_window_px) + "x" + std::to_string(ours.coarse_window_px) + ", the full image at " +
                 std::to_string(ours.window_px) + "x" + std::to_string(ours.window_px) +
-                "; forward-backward and patch check), frames without detection",
+                "; forward-backward, patch and parallax checks), frames without detection",
             ours_ms)
      << Row("ours, frames with new features detected", ours_detect_ms) << Row("ours, every frame", ours_all);
   const double ratio = Quantile(ours_ms, 0.5) / Quantile(cv_track_ms, 0.5);
@@ -277,7 +279,8 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
      << "| endpoint error of carried tracks vs the truth | tracks | median px | p99 px | off by > 1 px |\n|---|---|---|---|---|\n"
      << AccuracyRow("OpenCV defaults, forward only", cv_accuracy) << AccuracyRow("ours, kept tracks", ours_accuracy)
      << "\nours: " << carried << " tracks carried from frame to frame, " << dropped_checks
-     << " dropped by the forward-backward or patch check (target: < 0.01 % of kept tracks off by > 1 px)\n\n"
+     << " dropped by the forward-backward or patch check, " << dropped_parallax
+     << " by the parallax check (target: < 0.01 % of kept tracks off by > 1 px)\n\n"
      << "Drift, a keyframe every " << kKeyframeEvery << " frames: each track's distance from where the point it was "
      << "first seen on projects (tracks, median / p90 px, by age in frames):\n\n"
      << "| tracker | 1-19 | 20-49 | 50 and more |\n|---|---|---|---|\n"

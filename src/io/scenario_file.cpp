@@ -565,7 +565,7 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
                         "max_rotation_sigma_deg", "max_translation_sigma_rel", "degraded_after",
                         "auto_restart", "max_stations", "advice_max_angle_deg", "mode",
                         "points_max", "points_min", "points_window_px", "points_coarse_window_px",
-                        "points_min_corner_strength", "keyframe_rotation_deg",
+                        "points_min_corner_strength", "points_max_parallax_px", "keyframe_rotation_deg",
                         "keyframe_translation_m", "reconstruction_window", "refinement_interval_s",
                         "background_cpu_fraction", "targetless_min_stations"});
   for (const auto& [key, out] : {std::pair<const char*, std::string*>{"estimate_channel", &d->estimate_channel},
@@ -639,6 +639,7 @@ void ReadDaemon(YamlReader& y, const YAML::Node& root, const std::filesystem::pa
   ReadIntAtMost(y, node, "points_coarse_window_px", w, 3, 101, "points_window_px", d->points_window_px,
                 &d->points_coarse_window_px);
   y.ReadNumber(node, "points_min_corner_strength", w, &d->points_min_corner_strength, 0.0, 1e6);
+  y.ReadNumber(node, "points_max_parallax_px", w, &d->points_max_parallax_px, 0.0, 100.0);
   y.ReadNumber(node, "keyframe_rotation_deg", w, &d->keyframe_rotation_deg, 0.0, 180.0);
   y.ReadNumber(node, "keyframe_translation_m", w, &d->keyframe_translation_m, 0.0, 100.0);
   if (y.ReadInt(node, "reconstruction_window", w, &v, 2, 1000)) d->reconstruction_window = static_cast<int>(v);

@@ -121,6 +121,8 @@ vision::PointTrackerOptions MakePointTrackerOptions(const io::Scenario& config) 
   tracking.window_px = d.points_window_px;
   tracking.coarse_window_px = d.points_coarse_window_px;
   tracking.min_corner_strength = d.points_min_corner_strength;
+  tracking.camera = config.camera.model;
+  tracking.max_parallax_px = d.points_max_parallax_px;
   tracking.Validate();
   return tracking;
 }

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
@@ -47,6 +48,193 @@ double CornerStrength(const cv::Mat& image, const cv::Point2f& at) {
   xy /= n;
   yy /= n;
   return 0.5 * (xx + yy - std::sqrt((xx - yy) * (xx - yy) + 4.0 * xy * xy));
+}
+
+
+// A small deterministic generator for the parallax check's samples: the same frames give the
+// same tracks.
+class Draws {
+ public:
+  size_t Below(size_t n) {
+    state_ = state_ * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<size_t>(state_ >> 33) % n;
+  }
+
+ private:
+  uint64_t state_ = 0x9E3779B97F4A7C15ULL;
+};
+
+// The parallax check judges a frame only when at least this share of the tracks off the
+// plane agree on the epipole.
+constexpr double kMinAgreement = 0.8;
+
+// RANSAC's draws for a sample of `size` to be all inliers with probability 0.995 when a share
+// w of the data are, at most `most`.
+int DrawsNeeded(double w, int size, int most) {
+  const double clean = std::pow(w, size);
+  if (!(clean < 1.0)) return 0;
+  const double draws = std::ceil(std::log(0.005) / std::log(1.0 - clean));
+  return draws < static_cast<double>(most) ? static_cast<int>(draws) : most;
+}
+
+// The homography through four correspondences (h33 = 1); false when they are degenerate.
+bool HomographyOf4(const std::array<Eigen::Vector2d, 4>& x, const std::array<Eigen::Vector2d, 4>& y,
+                   Eigen::Matrix3d* H) {
+  Eigen::Matrix<double, 8, 8> A;
+  Eigen::Matrix<double, 8, 1> b;
+  for (int i = 0; i < 4; ++i) {
+    const double u = x[i].x(), v = x[i].y(), p = y[i].x(), q = y[i].y();
+    A.row(2 * i) << u, v, 1, 0, 0, 0, -u * p, -v * p;
+    A.row(2 * i + 1) << 0, 0, 0, u, v, 1, -u * q, -v * q;
+    b(2 * i) = p;
+    b(2 * i + 1) = q;
+  }
+  const Eigen::PartialPivLU<Eigen::Matrix<double, 8, 8>> lu(A);
+  if (!(std::abs(lu.determinant()) > 1e-18)) return false;
+  const Eigen::Matrix<double, 8, 1> h = lu.solve(b);
+  *H << h(0), h(1), h(2), h(3), h(4), h(5), h(6), h(7), 1.0;
+  return H->allFinite();
+}
+
+// The homography fitted to the correspondences `use` by least squares (the direct linear
+// transform on coordinates centred and scaled to unit spread).
+Eigen::Matrix3d FitHomography(const std::vector<Eigen::Vector2d>& x, const std::vector<Eigen::Vector2d>& y,
+                              const std::vector<size_t>& use) {
+  auto normaliser = [&use](const std::vector<Eigen::Vector2d>& p) {
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    for (size_t i : use) mean += p[i];
+    mean /= static_cast<double>(use.size());
+    double spread = 0.0;
+    for (size_t i : use) spread += (p[i] - mean).norm();
+    spread = std::max(spread / static_cast<double>(use.size()), 1e-12);
+    Eigen::Matrix3d T;
+    T << 1.0 / spread, 0, -mean.x() / spread, 0, 1.0 / spread, -mean.y() / spread, 0, 0, 1;
+    return T;
+  };
+  const Eigen::Matrix3d Tx = normaliser(x), Ty = normaliser(y);
+  Eigen::Matrix<double, 9, 9> AtA = Eigen::Matrix<double, 9, 9>::Zero();
+  for (size_t i : use) {
+    const Eigen::Vector3d u = Tx * x[i].homogeneous(), v = Ty * y[i].homogeneous();
+    Eigen::Matrix<double, 2, 9> a;
+    a << 0, 0, 0, -u.transpose(), v.y() * u.transpose(),  //
+        u.transpose(), 0, 0, 0, -v.x() * u.transpose();
+    AtA += a.transpose() * a;
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 9, 9>> eig(AtA);
+  const Eigen::Matrix<double, 9, 1> h = eig.eigenvectors().col(0);
+  Eigen::Matrix3d Hn;
+  Hn << h(0), h(1), h(2), h(3), h(4), h(5), h(6), h(7), h(8);
+  return Ty.inverse() * Hn * Tx;
+}
+
+// The parallax check (PointTrackerOptions::max_parallax_px). `before` and `after`: each
+// track's undistorted normalised coordinates in the previous and the new frame; `threshold`
+// in the same units. A rigid scene's point lies where the homography of a plane puts it plus
+// a parallax along the line through there from the epipole. Returns, per track, how far its
+// step leaves that line; 0 for the tracks the check cannot judge (too few tracks, no plane
+// or no epipole that most tracks agree on: then nothing is dropped).
+std::vector<double> ParallaxResidual(const std::vector<Eigen::Vector2d>& before,
+                                     const std::vector<Eigen::Vector2d>& after, double threshold) {
+  const size_t n = before.size();
+  std::vector<double> out(n, 0.0);
+  if (n < 12) return out;
+  Draws draws;
+  // The plane: RANSAC over four-point homographies, as many draws as an inlier share w
+  // needs to be drawn clean with probability 0.995 (at most kPlaneDraws).
+  constexpr int kPlaneDraws = 200;
+  std::vector<size_t> best_inliers, inliers;
+  int needed = kPlaneDraws;
+  for (int draw = 0; draw < needed; ++draw) {
+    std::array<size_t, 4> pick{};
+    for (size_t& p : pick) p = draws.Below(n);
+    if (pick[0] == pick[1] || pick[0] == pick[2] || pick[0] == pick[3] || pick[1] == pick[2] || pick[1] == pick[3] ||
+        pick[2] == pick[3]) {
+      continue;
+    }
+    std::array<Eigen::Vector2d, 4> x, y;
+    for (int k = 0; k < 4; ++k) {
+      x[k] = before[pick[k]];
+      y[k] = after[pick[k]];
+    }
+    Eigen::Matrix3d H;
+    if (!HomographyOf4(x, y, &H)) continue;
+    // Scored until it can no longer beat the best.
+    inliers.clear();
+    const double threshold2 = threshold * threshold;
+    for (size_t i = 0; i < n && inliers.size() + (n - i) > best_inliers.size(); ++i) {
+      const Eigen::Vector3d q = H * before[i].homogeneous();
+      if (!(q.z() > 0.0)) continue;
+      if ((after[i] - q.head<2>() / q.z()).squaredNorm() < threshold2) inliers.push_back(i);
+    }
+    if (inliers.size() > best_inliers.size()) {
+      best_inliers.swap(inliers);
+      needed = DrawsNeeded(static_cast<double>(best_inliers.size()) / static_cast<double>(n), 4, kPlaneDraws);
+    }
+  }
+  if (best_inliers.size() < 8) return out;
+  const Eigen::Matrix3d H = FitHomography(before, after, best_inliers);
+  if (!H.allFinite()) return out;
+  std::vector<Eigen::Vector2d> residual(n), predicted(n);
+  std::vector<size_t> off;  // off the plane: their parallax lines fix the epipole
+  for (size_t i = 0; i < n; ++i) {
+    predicted[i] = (H * before[i].homogeneous()).hnormalized();
+    residual[i] = after[i] - predicted[i];
+    if (residual[i].norm() > threshold) off.push_back(i);
+  }
+  if (off.empty()) return out;
+  // The component of track i's residual across the line towards the epipole e (homogeneous,
+  // possibly at infinity).
+  auto across = [&](const Eigen::Vector3d& e, size_t i) {
+    Eigen::Vector2d u(e.x() - e.z() * predicted[i].x(), e.y() - e.z() * predicted[i].y());
+    if (!(u.norm() > 1e-12)) return residual[i].norm();
+    u.normalize();
+    return std::abs(residual[i].x() * u.y() - residual[i].y() * u.x());
+  };
+  auto line = [&](size_t i) { return Eigen::Vector3d(predicted[i].homogeneous().cross(after[i].homogeneous())); };
+  Eigen::Vector3d best_e = Eigen::Vector3d::Zero();
+  size_t best = 0;
+  if (off.size() >= 6) {
+    constexpr int kEpipoleDraws = 100;
+    int needed_e = kEpipoleDraws;
+    for (int it = 0; it < needed_e; ++it) {
+      const size_t i = off[draws.Below(off.size())], j = off[draws.Below(off.size())];
+      if (i == j) continue;
+      Eigen::Vector3d e = line(i).cross(line(j));
+      if (!(e.norm() > 1e-15)) continue;
+      e.normalize();
+      size_t agree = 0;
+      for (size_t k : off) agree += across(e, k) < threshold;
+      if (agree > best) {
+        best = agree;
+        best_e = e;
+        needed_e = DrawsNeeded(static_cast<double>(best) / static_cast<double>(off.size()), 2, kEpipoleDraws);
+      }
+    }
+  }
+  if (best == 0) return out;
+  // The epipole refined: the point nearest (in least squares) to the agreeing parallax lines,
+  // each scaled to a unit normal.
+  Eigen::Matrix3d LtL = Eigen::Matrix3d::Zero();
+  for (size_t k : off) {
+    if (!(across(best_e, k) < threshold)) continue;
+    const Eigen::Vector3d l = line(k);
+    const double norm = l.head<2>().norm();
+    if (norm > 0.0) LtL += l * l.transpose() / (norm * norm);
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> refined(LtL);
+  const Eigen::Vector3d e = refined.eigenvectors().col(0);
+  size_t agree = 0;
+  for (size_t k : off) agree += across(e, k) < threshold;
+  if (agree >= best) {
+    best_e = e;
+    best = agree;
+  }
+  // A frame the plane and epipole do not explain (most tracks off the plane disagree: tracks
+  // noisier than the threshold, sliding along straight edges, a scene that is not rigid) is
+  // not judged.
+  if (static_cast<double>(best) < kMinAgreement * static_cast<double>(off.size())) return out;
+  for (size_t i : off) out[i] = across(best_e, i);
+  return out;
 }
 
 cv::Mat Wrap(const GrayImage& image) {
@@ -258,6 +446,7 @@ void PointTrackerOptions::Validate() const {
     fail("max_anchor_shift_px must be a positive number");
   }
   if (border_px < 0 || border_px > 1000) fail("border_px must be within 0..1000");
+  if (!(max_parallax_px >= 0.0) || !std::isfinite(max_parallax_px)) fail("max_parallax_px must be a number >= 0");
 }
 
 struct PointTracker::Impl {
@@ -270,6 +459,7 @@ struct PointTracker::Impl {
   std::vector<cv::Mat> previous, current;
   cv::Size size;
   std::vector<cv::Point2f> previous_points;  // the tracks in `previous`, by id below
+  std::vector<Eigen::Vector2d> previous_normalised;  // ... undistorted, normalised (with a camera)
   std::vector<int64_t> previous_ids;
   std::vector<Track> tracks;
   TrackerFrameStats stats;
@@ -335,6 +525,19 @@ struct PointTracker::Impl {
     for (const Track& t : tracks) {
       previous_points.emplace_back(static_cast<float>(t.pixel.x()), static_cast<float>(t.pixel.y()));
       previous_ids.push_back(t.id);
+    }
+    Normalise();
+  }
+
+  bool ParallaxCheck() const { return options.camera && options.max_parallax_px > 0.0; }
+
+  // previous_normalised from previous_points, for the parallax check.
+  void Normalise() {
+    previous_normalised.clear();
+    if (!ParallaxCheck()) return;
+    for (const cv::Point2f& p : previous_points) {
+      const Eigen::Vector3d ray = Unproject(*options.camera, Eigen::Vector2d(p.x, p.y));
+      previous_normalised.push_back(ray.head<2>());
     }
   }
 };
@@ -410,6 +613,7 @@ const std::vector<Track>& PointTracker::Anchor() {
   m.klt.SetFeatures(points, ids);
   m.previous_points = points;
   m.previous_ids.assign(ids.begin(), ids.end());
+  m.Normalise();
   m.stats.anchor_dropped = dropped;
   return m.tracks;
 }
@@ -448,10 +652,13 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
   // Where each survivor was in the previous frame (ids ascend there: they were added in order).
   m.forward.clear();
   std::vector<cv::Point2f> before;
+  std::vector<size_t> before_index;  // into previous_points
   before.reserve(points.size());
+  before_index.reserve(points.size());
   for (size_t k = 0; k < points.size(); ++k) {
     const auto it = std::lower_bound(m.previous_ids.begin(), m.previous_ids.end(), static_cast<int64_t>(ids[k]));
-    before.push_back(m.previous_points[static_cast<size_t>(it - m.previous_ids.begin())]);
+    before_index.push_back(static_cast<size_t>(it - m.previous_ids.begin()));
+    before.push_back(m.previous_points[before_index.back()]);
     m.forward.push_back(points[k]);
   }
   m.backward = before;  // the starting guess of the backward pass
@@ -488,6 +695,25 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
     if (!(cv::norm(m.check_before, m.check_after, cv::NORM_L1) / (kCheckSide * kCheckSide) <= m.options.max_patch_error)) {
       keep[k] = false;
       ++m.stats.forward_backward;
+    }
+  }
+  if (m.ParallaxCheck()) {
+    std::vector<Eigen::Vector2d> from, to;
+    std::vector<size_t> which;
+    for (size_t k = 0; k < points.size(); ++k) {
+      if (!keep[k]) continue;
+      const Eigen::Vector3d ray = Unproject(*m.options.camera, Eigen::Vector2d(points[k].x, points[k].y));
+      from.push_back(m.previous_normalised[before_index[k]]);
+      to.push_back(ray.head<2>());
+      which.push_back(k);
+    }
+    const double threshold = m.options.max_parallax_px / m.options.camera->fx;
+    const std::vector<double> across = ParallaxResidual(from, to, threshold);
+    for (size_t i = 0; i < which.size(); ++i) {
+      if (across[i] > threshold) {
+        keep[which[i]] = false;
+        ++m.stats.parallax;
+      }
     }
   }
   for (size_t k = points.size(); k-- > 0;) {

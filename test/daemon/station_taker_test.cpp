@@ -284,12 +284,16 @@ TEST_CASE("the targetless point tracker takes its options from the daemon sectio
   config.daemon.points_window_px = 13;
   config.daemon.points_coarse_window_px = 7;
   config.daemon.points_min_corner_strength = 8.5;
+  config.daemon.points_max_parallax_px = 0.6;
   const vision::PointTrackerOptions o = MakePointTrackerOptions(config);
   CHECK(o.max_tracks == 250);
   CHECK(o.min_tracks == 120);
   CHECK(o.window_px == 13);
   CHECK(o.coarse_window_px == 7);
   CHECK(o.min_corner_strength == 8.5);
+  CHECK(o.max_parallax_px == 0.6);
+  REQUIRE(o.camera.has_value());  // the parallax check undistorts through the configured camera
+  CHECK(o.camera->fx == config.camera.model.fx);
   config.daemon.points_min_corner_strength = -1.0;  // the scenario reader refuses it; so do the options
   CHECK_THROWS_WITH(MakePointTrackerOptions(config), Catch::Contains("min_corner_strength"));
 }

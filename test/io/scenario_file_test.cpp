@@ -300,17 +300,21 @@ TEST_CASE("the daemon's tracking keys are read, and their problems named", "[sce
 TEST_CASE("the point tracker's keys are read, and their problems named", "[scenario]") {
   const Scenario s = ParseScenario(std::string(kMinimal) +
                                        "daemon:\n  points_window_px: 15\n  points_coarse_window_px: 7\n"
-                                       "  points_min_corner_strength: 8.5\n",
+                                       "  points_min_corner_strength: 8.5\n  points_max_parallax_px: 0.6\n",
                                    "/cfg/s.yaml");
   CHECK(s.daemon.points_window_px == 15);
   CHECK(s.daemon.points_coarse_window_px == 7);
   CHECK(s.daemon.points_min_corner_strength == 8.5);
   CHECK(ParseScenario(kMinimal, "/cfg/s.yaml").daemon.points_min_corner_strength == 3.0);
+  CHECK(s.daemon.points_max_parallax_px == 0.6);
+  CHECK(ParseScenario(kMinimal, "/cfg/s.yaml").daemon.points_max_parallax_px == 0.3);
 
   const std::string p = Problems(std::string(kMinimal) +
-                                 "daemon:\n  points_window_px: 2\n  points_min_corner_strength: -1\n");
+                                 "daemon:\n  points_window_px: 2\n  points_min_corner_strength: -1\n"
+                                 "  points_max_parallax_px: -0.1\n");
   CHECK_THAT(p, Contains("/cfg/s.yaml:20: 'daemon.points_window_px' = 2 is outside"));
   CHECK_THAT(p, Contains("/cfg/s.yaml:21: 'daemon.points_min_corner_strength' = -1 is outside"));
+  CHECK_THAT(p, Contains("/cfg/s.yaml:22: 'daemon.points_max_parallax_px' = -0.1 is outside"));
 }
 
 TEST_CASE("the daemon's background CPU share and targetless station minimum are read and bounded",

@@ -10,6 +10,9 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "handeye/vision/renderer.h"
+#include "scene_fixtures.h"
+
 namespace handeye::vision {
 namespace {
 
@@ -205,6 +208,112 @@ TEST_CASE("no features are detected on a plain region's noise, however few the t
   CHECK(outside(plain.Process(frame)) > 20);
 }
 
+// Tracks through rendered frames of `scene` seen from `poses`: every step of a track carried
+// from one frame to the next against the truth (the point its last pixel's ray meets, where
+// it projects now; steps whose point is hidden are not counted).
+struct Steps {
+  int checked = 0;  // steps with a visible true endpoint
+  int off = 0;      // of them, more than 1 px from it
+  int dropped = 0;  // tracks the parallax check dropped
+};
+Steps TrackAgainstTruth(const Scene& scene, const CameraModel& camera, const std::vector<Eigen::Isometry3d>& poses,
+                        const std::vector<GrayImage>& frames, const PointTrackerOptions& options) {
+  PointTracker tracker(options);
+  Steps steps;
+  std::map<int64_t, Eigen::Vector2d> before;
+  for (size_t k = 0; k < frames.size(); ++k) {
+    std::map<int64_t, Eigen::Vector2d> now;
+    for (const Track& t : tracker.Process(frames[k])) {
+      now[t.id] = t.pixel;
+      const auto it = before.find(t.id);
+      if (it == before.end()) continue;
+      Eigen::Vector3d p_cam;
+      if (!test::RayCast(scene, poses[k - 1], Unproject(camera, it->second), &p_cam)) continue;
+      const Eigen::Vector3d p_now = poses[k] * poses[k - 1].inverse() * p_cam;
+      Eigen::Vector3d seen;
+      if (!(p_now.z() > 0.0) || !test::RayCast(scene, poses[k], p_now / p_now.z(), &seen) ||
+          (seen - p_now).norm() > 1e-4) {
+        continue;
+      }
+      ++steps.checked;
+      steps.off += (Project(camera, p_now) - t.pixel).norm() > 1.0;
+    }
+    steps.dropped += tracker.last_frame().parallax;
+    before.swap(now);
+  }
+  return steps;
+}
+
+// The camera swinging about a point 0.6 m ahead, about 1 degree a frame, and moving.
+std::vector<Eigen::Isometry3d> Swing(int frames) {
+  std::vector<Eigen::Isometry3d> poses;
+  for (int k = 0; k < frames; ++k) {
+    const double phase = 0.05 * k;
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = test::Tilt(0.3 * std::sin(phase), 0.45 * std::sin(0.7 * phase), 0.2 * std::sin(0.3 * phase));
+    T.translation() = Eigen::Vector3d(0.0, 0.0, 0.6 + 0.1 * std::sin(phase));
+    poses.push_back(T);
+  }
+  return poses;
+}
+
+TEST_CASE("the parallax check drops the tracks that slide along occluding edges, and keeps the rest",
+          "[point_tracker]") {
+  // A textured wall 0.4 m behind four textured boxes; the camera swings over them.
+  Scene scene;
+  TexturedQuad wall{Eigen::Isometry3d::Identity(), 2.4, 1.8, std::make_shared<vision::Texture>(MakeRandomTexture(512, 512, 1))};
+  wall.T_ref_quad.translation() = Eigen::Vector3d(-1.2, -0.9, 0.4);
+  scene.quads.push_back(wall);
+  const Eigen::Vector3d centres[] = {{-0.2, -0.1, 0.05}, {0.25, 0.05, 0.02}, {0.1, 0.25, -0.05}, {-0.15, 0.2, 0.1},
+                                     {0.05, -0.05, 0.0}, {0.3, -0.15, 0.05}};
+  for (int k = 0; k < 6; ++k) {
+    Eigen::Isometry3d T_ref_box = Eigen::Isometry3d::Identity();
+    T_ref_box.linear() = test::Tilt(0.9 - 0.3 * k, 0.2 + 0.25 * k, 0.3 * k);
+    T_ref_box.translation() = centres[k];
+    scene.AddBox(T_ref_box, Eigen::Vector3d(0.12, 0.10, 0.08), std::make_shared<vision::Texture>(MakeRandomTexture(256, 256, 10 + k)));
+  }
+  const CameraModel camera = test::DistortedCamera();
+  RenderOptions render;
+  render.supersampling = 2;
+  const Renderer renderer(camera, render);
+  const std::vector<Eigen::Isometry3d> poses = Swing(120);
+  std::vector<GrayImage> frames;
+  for (size_t k = 0; k < poses.size(); ++k) frames.push_back(renderer.Render(scene, poses[k], 100 + k));
+
+  PointTrackerOptions without;
+  without.max_parallax_px = 0.0;
+  PointTrackerOptions with;
+  with.camera = camera;
+  const Steps plain = TrackAgainstTruth(scene, camera, poses, frames, without);
+  const Steps checked = TrackAgainstTruth(scene, camera, poses, frames, with);
+  INFO("without the check: " << plain.off << " of " << plain.checked << " steps more than 1 px off; with it: "
+                             << checked.off << " of " << checked.checked << ", " << checked.dropped << " tracks dropped by it");
+  // The scene has such tracks (else the test could not fail), and the check removes most of
+  // them while the tracks it keeps stay nearly as many. Measured (2026-12-18): 41 of 27 828
+  // steps more than 1 px off without it, 5 of 28 621 with it (18 tracks dropped).
+  REQUIRE(plain.off >= 20);
+  CHECK(plain.dropped == 0);
+  CHECK(checked.off * 5 <= plain.off);
+  CHECK(checked.checked >= 0.95 * plain.checked);
+  // Without a camera the check is off whatever max_parallax_px says.
+  PointTrackerOptions no_camera;
+  const Steps off = TrackAgainstTruth(scene, camera, poses, frames, no_camera);
+  CHECK(off.off == plain.off);
+  CHECK(off.dropped == 0);
+
+  SECTION("a plane alone, every track on it: the check drops next to nothing") {
+    Scene plane;
+    plane.quads.push_back(wall);
+    std::vector<GrayImage> plane_frames;
+    for (size_t k = 0; k < poses.size(); ++k) plane_frames.push_back(renderer.Render(plane, poses[k], 200 + k));
+    const Steps flat = TrackAgainstTruth(plane, camera, poses, plane_frames, with);
+    INFO(flat.dropped << " dropped of " << flat.checked << " steps; " << flat.off << " more than 1 px off");
+    CHECK(flat.checked > 10000);
+    CHECK(flat.dropped * 1000 <= flat.checked);
+    CHECK(flat.off == 0);
+  }
+}
+
 TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracker]") {
   PointTrackerOptions o;
   o.min_tracks = o.max_tracks + 1;
@@ -215,6 +324,9 @@ TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracke
   o = {};
   o.min_corner_strength = -1.0;
   CHECK_THROWS_WITH(PointTracker(o), Catch::Contains("min_corner_strength"));
+  o = {};
+  o.max_parallax_px = std::nan("");
+  CHECK_THROWS_WITH(PointTracker(o), Catch::Contains("max_parallax_px"));
   PointTracker tracker;
   GrayImage bad{640, 480, std::vector<uint8_t>(100)};
   CHECK_THROWS_WITH(tracker.Process(bad), Catch::Contains("image 640x480 with 100 pixels"));

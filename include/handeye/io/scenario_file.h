@@ -177,6 +177,7 @@ struct DaemonSettings {
   int points_window_px = 11;        ///< side of the point tracker's Lucas-Kanade window
   int points_coarse_window_px = 9;  ///< ... on the pyramid levels above the full image
   double points_min_corner_strength = 3.0;  ///< a new feature's structure-tensor floor, (grey / px)^2
+  double points_max_parallax_px = 0.3;  ///< the point tracker's parallax check, pixels (0: off)
   double keyframe_rotation_deg = 4.0;    ///< a keyframe on the moving arm each time it turned this much ...
   double keyframe_translation_m = 0.03;  ///< ... or moved this much (both 0: none)
   int reconstruction_window = 10;   ///< newest keyframes the bundle adjustment moves per keyframe

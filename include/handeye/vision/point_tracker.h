@@ -2,10 +2,12 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
 
+#include "handeye/vision/camera_model.h"
 #include "handeye/vision/image.h"
 
 namespace handeye::vision {
@@ -40,6 +42,15 @@ struct PointTrackerOptions {
   /// Anchor: a track whose position re-tracked from the last keyframe differs from the
   /// frame-to-frame chain's by more than this is dropped, pixels.
   double max_anchor_shift_px = 3.0;
+  /// The camera, for the parallax check (which needs undistorted points); without it the
+  /// check is off.
+  std::optional<CameraModel> camera;
+  /// The parallax check: the tracks carried into a frame (their positions in both frames
+  /// undistorted) are fitted with the homography of a plane (RANSAC) and the epipole; each
+  /// track of a rigid scene lies where the homography puts it plus a parallax along the line
+  /// from the epipole, and one whose step leaves that line by more than this is dropped (a
+  /// point sliding along an occluding edge, a window on two surfaces), pixels. 0: off.
+  double max_parallax_px = 0.3;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
 };
@@ -55,6 +66,7 @@ struct TrackerFrameStats {
   int tracked = 0;             ///< tracks carried over from the previous frame
   int lost = 0;                ///< not found by KLT
   int forward_backward = 0;    ///< dropped by the forward-backward or the patch check
+  int parallax = 0;            ///< dropped by the parallax check
   int border = 0;              ///< dropped at the border
   int detected = 0;            ///< new tracks
   int anchor_dropped = 0;      ///< dropped by Anchor (the chain and the patch disagree)
@@ -64,7 +76,9 @@ struct TrackerFrameStats {
 /// Image-to-image point tracking for the targetless mode: ViSP's pyramidal KLT (vpKltOpencv)
 /// from frame to frame, a forward-backward check (each point tracked back into the previous
 /// frame with OpenCV's pyramidal Lucas-Kanade must land within max_forward_backward_px of
-/// where it started, and its patch match within max_patch_error), and when fewer than
+/// where it started, and its patch match within max_patch_error), with a camera the parallax
+/// check (max_parallax_px: each step must fit the rigid scene's plane-and-epipole geometry of
+/// the frame), and when fewer than
 /// min_tracks survive, good features detected away from the surviving tracks
 /// (min_distance_px), their quality relative to the strongest corner there and their
 /// strength above min_corner_strength, so that the tracks cover the textured image and their
