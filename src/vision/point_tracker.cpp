@@ -142,7 +142,31 @@ std::vector<double> ParallaxResidual(const std::vector<Eigen::Vector2d>& before,
   // The plane: RANSAC over four-point homographies, as many draws as an inlier share w
   // needs to be drawn clean with probability 0.995 (at most kPlaneDraws).
   constexpr int kPlaneDraws = 200;
-  std::vector<size_t> best_inliers, inliers;
+  // Each draw's homography is scored over every track, in single precision and without
+  // branches (the loop vectorises); the best one's inliers are listed once at the end.
+  std::vector<float> bx(n), by(n), ax(n), ay(n);
+  for (size_t i = 0; i < n; ++i) {
+    bx[i] = static_cast<float>(before[i].x());
+    by[i] = static_cast<float>(before[i].y());
+    ax[i] = static_cast<float>(after[i].x());
+    ay[i] = static_cast<float>(after[i].y());
+  }
+  const float threshold2 = static_cast<float>(threshold * threshold);
+  auto agreeing = [&](const Eigen::Matrix3d& H) {
+    const Eigen::Matrix3f h = H.cast<float>();
+    int count = 0;
+    for (size_t i = 0; i < n; ++i) {
+      const float qx = h(0, 0) * bx[i] + h(0, 1) * by[i] + h(0, 2);
+      const float qy = h(1, 0) * bx[i] + h(1, 1) * by[i] + h(1, 2);
+      const float qz = h(2, 0) * bx[i] + h(2, 1) * by[i] + h(2, 2);
+      const float dx = ax[i] * qz - qx, dy = ay[i] * qz - qy;
+      // |after - q / qz|^2 < t^2, multiplied through by qz^2 (qz > 0: in front)
+      count += (qz > 0.0f) & (dx * dx + dy * dy < threshold2 * qz * qz);
+    }
+    return count;
+  };
+  Eigen::Matrix3d best_H;
+  int best_count = 0;
   int needed = kPlaneDraws;
   for (int draw = 0; draw < needed; ++draw) {
     std::array<size_t, 4> pick{};
@@ -158,18 +182,18 @@ std::vector<double> ParallaxResidual(const std::vector<Eigen::Vector2d>& before,
     }
     Eigen::Matrix3d H;
     if (!HomographyOf4(x, y, &H)) continue;
-    // Scored until it can no longer beat the best.
-    inliers.clear();
-    const double threshold2 = threshold * threshold;
-    for (size_t i = 0; i < n && inliers.size() + (n - i) > best_inliers.size(); ++i) {
-      const Eigen::Vector3d q = H * before[i].homogeneous();
-      if (!(q.z() > 0.0)) continue;
-      if ((after[i] - q.head<2>() / q.z()).squaredNorm() < threshold2) inliers.push_back(i);
+    const int count = agreeing(H);
+    if (count > best_count) {
+      best_count = count;
+      best_H = H;
+      needed = DrawsNeeded(static_cast<double>(count) / static_cast<double>(n), 4, kPlaneDraws);
     }
-    if (inliers.size() > best_inliers.size()) {
-      best_inliers.swap(inliers);
-      needed = DrawsNeeded(static_cast<double>(best_inliers.size()) / static_cast<double>(n), 4, kPlaneDraws);
-    }
+  }
+  if (best_count < 8) return out;
+  std::vector<size_t> best_inliers;
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d q = best_H * before[i].homogeneous();
+    if (q.z() > 0.0 && (after[i] - q.head<2>() / q.z()).squaredNorm() < threshold * threshold) best_inliers.push_back(i);
   }
   if (best_inliers.size() < 8) return out;
   const Eigen::Matrix3d H = FitHomography(before, after, best_inliers);
