@@ -113,9 +113,10 @@ daemon:
   points_min_corner_strength: 3.0
   # The parallax check: each frame's tracked steps, undistorted, are fitted with a plane's
   # homography and the epipole; a step that leaves the line from the epipole by more than
-  # this (a point sliding along an occluding edge) is dropped, pixels. 0: off. A frame the
-  # plane and epipole do not explain (fewer than 80 % of the tracks off the plane agree) is
-  # not judged.
+  # this (a point sliding along an occluding edge) is dropped, pixels; 0: off. The threshold
+  # rises to 5 robust standard deviations of the frame's distances when the tracks are that
+  # noisy; a frame the plane and epipole do not explain (fewer than 80 % of the tracks off the
+  # plane agree) is not judged. It assumes a plane most tracks lie near (a table, a wall).
   points_max_parallax_px: 0.3
   keyframe_rotation_deg: 4.0
   keyframe_translation_m: 0.03

@@ -67,14 +67,17 @@ class Draws {
 // The parallax check judges a frame only when at least this share of the tracks off the
 // plane agree on the epipole.
 constexpr double kMinAgreement = 0.8;
+// ... and it drops a track only beyond this many robust standard deviations of the tracks'
+// distances from their lines (or the threshold, whichever is larger).
+constexpr double kNoiseMultiple = 5.0;
 
 // RANSAC's draws for a sample of `size` to be all inliers with probability 0.995 when a share
 // w of the data are, at most `most`.
 int DrawsNeeded(double w, int size, int most) {
   const double clean = std::pow(w, size);
   if (!(clean < 1.0)) return 0;
-  const double draws = std::ceil(std::log(0.005) / std::log(1.0 - clean));
-  return draws < static_cast<double>(most) ? static_cast<int>(draws) : most;
+  const double draws = std::ceil(std::log(0.005) / std::log1p(-clean));
+  return std::isfinite(draws) && draws < static_cast<double>(most) ? static_cast<int>(draws) : most;
 }
 
 // The homography through four correspondences (h33 = 1); false when they are degenerate.
@@ -132,10 +135,14 @@ Eigen::Matrix3d FitHomography(const std::vector<Eigen::Vector2d>& x, const std::
 // in the same units. A rigid scene's point lies where the homography of a plane puts it plus
 // a parallax along the line through there from the epipole. Returns, per track, how far its
 // step leaves that line; 0 for the tracks the check cannot judge (too few tracks, no plane
-// or no epipole that most tracks agree on: then nothing is dropped).
+// or no epipole that most tracks agree on: then nothing is dropped). *drop_threshold: the
+// distance above which a track is to be dropped (at least `threshold`, more when the tracks
+// are noisy).
 std::vector<double> ParallaxResidual(const std::vector<Eigen::Vector2d>& before,
-                                     const std::vector<Eigen::Vector2d>& after, double threshold) {
+                                     const std::vector<Eigen::Vector2d>& after, double threshold,
+                                     double* drop_threshold) {
   const size_t n = before.size();
+  *drop_threshold = threshold;
   std::vector<double> out(n, 0.0);
   if (n < 12) return out;
   Draws draws;
@@ -253,11 +260,18 @@ std::vector<double> ParallaxResidual(const std::vector<Eigen::Vector2d>& before,
     best_e = e;
     best = agree;
   }
+  // The tracks' own noise, from every track's distance across its line (most are good): the
+  // threshold rises to kNoiseMultiple times its robust standard deviation when that is
+  // larger, so that noisy tracks (a blurred or dark image) are not dropped for their noise.
+  std::vector<double> all(n);
+  for (size_t i = 0; i < n; ++i) all[i] = across(best_e, i);
+  std::vector<double> sorted = all;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<ptrdiff_t>(n / 2), sorted.end());
+  *drop_threshold = std::max(threshold, kNoiseMultiple * 1.4826 * sorted[n / 2]);
   // A frame the plane and epipole do not explain (most tracks off the plane disagree: tracks
-  // noisier than the threshold, sliding along straight edges, a scene that is not rigid) is
-  // not judged.
+  // sliding along straight edges, a scene that is not rigid) is not judged.
   if (static_cast<double>(best) < kMinAgreement * static_cast<double>(off.size())) return out;
-  for (size_t i : off) out[i] = across(best_e, i);
+  for (size_t i : off) out[i] = all[i];
   return out;
 }
 
@@ -471,6 +485,13 @@ void PointTrackerOptions::Validate() const {
   }
   if (border_px < 0 || border_px > 1000) fail("border_px must be within 0..1000");
   if (!(max_parallax_px >= 0.0) || !std::isfinite(max_parallax_px)) fail("max_parallax_px must be a number >= 0");
+  if (camera) {
+    try {
+      camera->Validate();
+    } catch (const std::invalid_argument& e) {
+      fail(std::string("camera: ") + e.what());
+    }
+  }
 }
 
 struct PointTracker::Impl {
@@ -731,10 +752,13 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
       to.push_back(ray.head<2>());
       which.push_back(k);
     }
+    // Normalised units: a pixel is about 1 / f there (the distortion changes it by a few
+    // per cent towards the corners).
     const double threshold = m.options.max_parallax_px / m.options.camera->fx;
-    const std::vector<double> across = ParallaxResidual(from, to, threshold);
+    double drop_threshold = threshold;
+    const std::vector<double> across = ParallaxResidual(from, to, threshold, &drop_threshold);
     for (size_t i = 0; i < which.size(); ++i) {
-      if (across[i] > threshold) {
+      if (across[i] > drop_threshold) {
         keep[which[i]] = false;
         ++m.stats.parallax;
       }

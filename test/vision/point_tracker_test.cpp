@@ -295,11 +295,29 @@ TEST_CASE("the parallax check drops the tracks that slide along occluding edges,
   CHECK(plain.dropped == 0);
   CHECK(checked.off * 5 <= plain.off);
   CHECK(checked.checked >= 0.95 * plain.checked);
+  CHECK(checked.dropped <= 3 * plain.off);  // it drops about as many as there were bad tracks
   // Without a camera the check is off whatever max_parallax_px says.
   PointTrackerOptions no_camera;
   const Steps off = TrackAgainstTruth(scene, camera, poses, frames, no_camera);
   CHECK(off.off == plain.off);
   CHECK(off.dropped == 0);
+
+  SECTION("a noisier image: the check does not drop the tracks for their noise") {
+    RenderOptions noisy = render;
+    noisy.noise_sigma = 12.0;
+    const Renderer noisy_renderer(camera, noisy);
+    std::vector<GrayImage> noisy_frames;
+    for (size_t k = 0; k < poses.size(); ++k) noisy_frames.push_back(noisy_renderer.Render(scene, poses[k], 300 + k));
+    const Steps loud = TrackAgainstTruth(scene, camera, poses, noisy_frames, without);
+    const Steps loud_checked = TrackAgainstTruth(scene, camera, poses, noisy_frames, with);
+    INFO("noise 12: without the check " << loud.off << " of " << loud.checked << " steps off; with it "
+                                         << loud_checked.off << " of " << loud_checked.checked << ", "
+                                         << loud_checked.dropped << " dropped");
+    // Measured (2026-12-18): 0 of 24 489 off without, 0 of 24 504 with it, 5 dropped.
+    CHECK(loud.checked > 10000);
+    CHECK(loud_checked.dropped * 1000 <= loud_checked.checked);
+    CHECK(loud_checked.off <= loud.off);
+  }
 
   SECTION("a plane alone, every track on it: the check drops next to nothing") {
     Scene plane;
@@ -327,6 +345,10 @@ TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracke
   o = {};
   o.max_parallax_px = std::nan("");
   CHECK_THROWS_WITH(PointTracker(o), Catch::Contains("max_parallax_px"));
+  o = {};
+  o.camera = CameraModel{};
+  o.camera->fx = -610.0;
+  CHECK_THROWS_WITH(PointTracker(o), Catch::Contains("point tracker: camera:"));
   PointTracker tracker;
   GrayImage bad{640, 480, std::vector<uint8_t>(100)};
   CHECK_THROWS_WITH(tracker.Process(bad), Catch::Contains("image 640x480 with 100 pixels"));

@@ -49,7 +49,12 @@ struct PointTrackerOptions {
   /// undistorted) are fitted with the homography of a plane (RANSAC) and the epipole; each
   /// track of a rigid scene lies where the homography puts it plus a parallax along the line
   /// from the epipole, and one whose step leaves that line by more than this is dropped (a
-  /// point sliding along an occluding edge, a window on two surfaces), pixels. 0: off.
+  /// point sliding along an occluding edge, a window on two surfaces), pixels (converted with
+  /// fx). The threshold rises to 5 robust standard deviations of the frame's distances when the
+  /// tracks are that noisy; a frame where fewer than 80 % of the tracks off the plane agree on
+  /// the epipole is not judged. It assumes a plane that most tracks lie near (a table, a
+  /// wall): in a scene of scattered depths the fitted homography is no plane's and good tracks
+  /// may be dropped. 0: off.
   double max_parallax_px = 0.3;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
