@@ -116,7 +116,8 @@ daemon:
   # this (a point sliding along an occluding edge) is dropped, pixels; 0: off. The threshold
   # rises to 5 robust standard deviations of the frame's distances when the tracks are that
   # noisy; a frame the plane and epipole do not explain (fewer than 80 % of the tracks off the
-  # plane agree) is not judged. It assumes a plane most tracks lie near (a table, a wall).
+  # plane agree) is not judged. It is exact with a plane most tracks lie near (a table, a
+  # wall); on scattered depths it drops a few good tracks with the bad.
   points_max_parallax_px: 0.3
   keyframe_rotation_deg: 4.0
   keyframe_translation_m: 0.03

@@ -332,6 +332,45 @@ TEST_CASE("the parallax check drops the tracks that slide along occluding edges,
   }
 }
 
+TEST_CASE("the parallax check works on scattered depths with no plane in the scene", "[point_tracker]") {
+  // Forty small textured cards at depths from 0.25 to 0.85 m before a plain background.
+  Scene scene;
+  uint64_t state = 7;
+  auto uniform = [&state](double lo, double hi) {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return lo + (hi - lo) * static_cast<double>(state >> 11) / 9007199254740992.0;
+  };
+  for (int k = 0; k < 40; ++k) {
+    TexturedQuad card{Eigen::Isometry3d::Identity(), 0.07, 0.07,
+                      std::make_shared<vision::Texture>(MakeRandomTexture(128, 128, 50 + static_cast<uint64_t>(k)))};
+    card.T_ref_quad.linear() = test::Tilt(uniform(-0.5, 0.5), uniform(-0.5, 0.5), uniform(-1.0, 1.0));
+    card.T_ref_quad.translation() = Eigen::Vector3d(uniform(-0.35, 0.3), uniform(-0.28, 0.22), uniform(-0.35, 0.25));
+    scene.quads.push_back(card);
+  }
+  const CameraModel camera = test::DistortedCamera();
+  RenderOptions render;
+  render.supersampling = 2;
+  const Renderer renderer(camera, render);
+  const std::vector<Eigen::Isometry3d> poses = Swing(120);
+  std::vector<GrayImage> frames;
+  for (size_t k = 0; k < poses.size(); ++k) frames.push_back(renderer.Render(scene, poses[k], 400 + k));
+  PointTrackerOptions without;
+  without.max_parallax_px = 0.0;
+  PointTrackerOptions with;
+  with.camera = camera;
+  const Steps plain = TrackAgainstTruth(scene, camera, poses, frames, without);
+  const Steps checked = TrackAgainstTruth(scene, camera, poses, frames, with);
+  INFO("without the check " << plain.off << " of " << plain.checked << " steps more than 1 px off; with it "
+                             << checked.off << " of " << checked.checked << ", " << checked.dropped << " dropped");
+  // The homography fitted to the tracks near its plane is then no plane's, and the parallax
+  // lines miss the epipole by more; measured (2026-12-18): 28 of 26 996 steps off without the
+  // check, 5 of 28 618 with it, 121 tracks dropped (0.4 % of the steps).
+  REQUIRE(plain.off >= 10);
+  CHECK(checked.off * 3 <= plain.off);
+  CHECK(checked.dropped * 100 <= checked.checked);
+  CHECK(checked.checked >= 0.95 * plain.checked);
+}
+
 TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracker]") {
   PointTrackerOptions o;
   o.min_tracks = o.max_tracks + 1;
