@@ -257,9 +257,34 @@ std::vector<Eigen::Isometry3d> Swing(int frames) {
   return poses;
 }
 
+// `scene` rendered along Swing(120) (the noise seeded from `seed`) and tracked three ways: without
+// the parallax check, with it, and with its threshold set but no camera.
+struct ThreeWays {
+  Steps plain, checked, no_camera;
+};
+ThreeWays TrackThreeWays(const Scene& scene, const RenderOptions& render, uint64_t seed) {
+  const CameraModel camera = test::DistortedCamera();
+  const Renderer renderer(camera, render);
+  const std::vector<Eigen::Isometry3d> poses = Swing(120);
+  std::vector<GrayImage> frames;
+  for (size_t k = 0; k < poses.size(); ++k) frames.push_back(renderer.Render(scene, poses[k], seed + k));
+  PointTrackerOptions without;
+  without.max_parallax_px = 0.0;
+  PointTrackerOptions with;
+  with.camera = camera;
+  return {TrackAgainstTruth(scene, camera, poses, frames, without), TrackAgainstTruth(scene, camera, poses, frames, with),
+          TrackAgainstTruth(scene, camera, poses, frames, PointTrackerOptions{})};
+}
+
+RenderOptions Supersampled() {
+  RenderOptions render;
+  render.supersampling = 2;
+  return render;
+}
+
 TEST_CASE("the parallax check drops the tracks that slide along occluding edges, and keeps the rest",
           "[point_tracker]") {
-  // A textured wall 0.4 m behind four textured boxes; the camera swings over them.
+  // A textured wall 0.4 m behind six textured boxes; the camera swings over them.
   Scene scene;
   TexturedQuad wall{Eigen::Isometry3d::Identity(), 2.4, 1.8, std::make_shared<vision::Texture>(MakeRandomTexture(512, 512, 1))};
   wall.T_ref_quad.translation() = Eigen::Vector3d(-1.2, -0.9, 0.4);
@@ -272,59 +297,42 @@ TEST_CASE("the parallax check drops the tracks that slide along occluding edges,
     T_ref_box.translation() = centres[k];
     scene.AddBox(T_ref_box, Eigen::Vector3d(0.12, 0.10, 0.08), std::make_shared<vision::Texture>(MakeRandomTexture(256, 256, 10 + k)));
   }
-  const CameraModel camera = test::DistortedCamera();
-  RenderOptions render;
-  render.supersampling = 2;
-  const Renderer renderer(camera, render);
-  const std::vector<Eigen::Isometry3d> poses = Swing(120);
-  std::vector<GrayImage> frames;
-  for (size_t k = 0; k < poses.size(); ++k) frames.push_back(renderer.Render(scene, poses[k], 100 + k));
 
-  PointTrackerOptions without;
-  without.max_parallax_px = 0.0;
-  PointTrackerOptions with;
-  with.camera = camera;
-  const Steps plain = TrackAgainstTruth(scene, camera, poses, frames, without);
-  const Steps checked = TrackAgainstTruth(scene, camera, poses, frames, with);
-  INFO("without the check: " << plain.off << " of " << plain.checked << " steps more than 1 px off; with it: "
-                             << checked.off << " of " << checked.checked << ", " << checked.dropped << " tracks dropped by it");
-  // The scene has such tracks (else the test could not fail), and the check removes most of
-  // them while the tracks it keeps stay nearly as many. Measured (2026-12-18): 41 of 27 828
-  // steps more than 1 px off without it, 5 of 28 621 with it (18 tracks dropped).
-  REQUIRE(plain.off >= 20);
-  CHECK(plain.dropped == 0);
-  CHECK(checked.off * 5 <= plain.off);
-  CHECK(checked.checked >= 0.95 * plain.checked);
-  CHECK(checked.dropped <= 3 * plain.off);  // it drops about as many as there were bad tracks
-  // Without a camera the check is off whatever max_parallax_px says.
-  PointTrackerOptions no_camera;
-  const Steps off = TrackAgainstTruth(scene, camera, poses, frames, no_camera);
-  CHECK(off.off == plain.off);
-  CHECK(off.dropped == 0);
+  SECTION("the boxes before the wall") {
+    const ThreeWays t = TrackThreeWays(scene, Supersampled(), 100);
+    INFO("without the check: " << t.plain.off << " of " << t.plain.checked << " steps more than 1 px off; with it: "
+                               << t.checked.off << " of " << t.checked.checked << ", " << t.checked.dropped
+                               << " tracks dropped by it");
+    // The scene has such tracks (else the test could not fail), and the check removes most of
+    // them while the tracks it keeps stay nearly as many. Measured (2026-12-18): 41 of 27 828
+    // steps more than 1 px off without it, 5 of 28 621 with it (18 tracks dropped).
+    REQUIRE(t.plain.off >= 20);
+    CHECK(t.plain.dropped == 0);
+    CHECK(t.checked.off * 5 <= t.plain.off);
+    CHECK(t.checked.checked >= 0.95 * t.plain.checked);
+    CHECK(t.checked.dropped <= 3 * t.plain.off);  // it drops about as many as there were bad tracks
+    // Without a camera the check is off whatever max_parallax_px says.
+    CHECK(t.no_camera.off == t.plain.off);
+    CHECK(t.no_camera.dropped == 0);
+  }
 
   SECTION("a noisier image: the check does not drop the tracks for their noise") {
-    RenderOptions noisy = render;
+    RenderOptions noisy = Supersampled();
     noisy.noise_sigma = 12.0;
-    const Renderer noisy_renderer(camera, noisy);
-    std::vector<GrayImage> noisy_frames;
-    for (size_t k = 0; k < poses.size(); ++k) noisy_frames.push_back(noisy_renderer.Render(scene, poses[k], 300 + k));
-    const Steps loud = TrackAgainstTruth(scene, camera, poses, noisy_frames, without);
-    const Steps loud_checked = TrackAgainstTruth(scene, camera, poses, noisy_frames, with);
-    INFO("noise 12: without the check " << loud.off << " of " << loud.checked << " steps off; with it "
-                                         << loud_checked.off << " of " << loud_checked.checked << ", "
-                                         << loud_checked.dropped << " dropped");
+    const ThreeWays t = TrackThreeWays(scene, noisy, 300);
+    INFO("noise 12: without the check " << t.plain.off << " of " << t.plain.checked << " steps off; with it "
+                                         << t.checked.off << " of " << t.checked.checked << ", " << t.checked.dropped
+                                         << " dropped");
     // Measured (2026-12-18): 0 of 24 489 off without, 0 of 24 504 with it, 5 dropped.
-    CHECK(loud.checked > 10000);
-    CHECK(loud_checked.dropped * 1000 <= loud_checked.checked);
-    CHECK(loud_checked.off <= loud.off);
+    CHECK(t.plain.checked > 10000);
+    CHECK(t.checked.dropped * 1000 <= t.checked.checked);
+    CHECK(t.checked.off <= t.plain.off);
   }
 
   SECTION("a plane alone, every track on it: the check drops next to nothing") {
     Scene plane;
     plane.quads.push_back(wall);
-    std::vector<GrayImage> plane_frames;
-    for (size_t k = 0; k < poses.size(); ++k) plane_frames.push_back(renderer.Render(plane, poses[k], 200 + k));
-    const Steps flat = TrackAgainstTruth(plane, camera, poses, plane_frames, with);
+    const Steps flat = TrackThreeWays(plane, Supersampled(), 200).checked;
     INFO(flat.dropped << " dropped of " << flat.checked << " steps; " << flat.off << " more than 1 px off");
     CHECK(flat.checked > 10000);
     CHECK(flat.dropped * 1000 <= flat.checked);
@@ -347,28 +355,16 @@ TEST_CASE("the parallax check works on scattered depths with no plane in the sce
     card.T_ref_quad.translation() = Eigen::Vector3d(uniform(-0.35, 0.3), uniform(-0.28, 0.22), uniform(-0.35, 0.25));
     scene.quads.push_back(card);
   }
-  const CameraModel camera = test::DistortedCamera();
-  RenderOptions render;
-  render.supersampling = 2;
-  const Renderer renderer(camera, render);
-  const std::vector<Eigen::Isometry3d> poses = Swing(120);
-  std::vector<GrayImage> frames;
-  for (size_t k = 0; k < poses.size(); ++k) frames.push_back(renderer.Render(scene, poses[k], 400 + k));
-  PointTrackerOptions without;
-  without.max_parallax_px = 0.0;
-  PointTrackerOptions with;
-  with.camera = camera;
-  const Steps plain = TrackAgainstTruth(scene, camera, poses, frames, without);
-  const Steps checked = TrackAgainstTruth(scene, camera, poses, frames, with);
-  INFO("without the check " << plain.off << " of " << plain.checked << " steps more than 1 px off; with it "
-                             << checked.off << " of " << checked.checked << ", " << checked.dropped << " dropped");
+  const ThreeWays t = TrackThreeWays(scene, Supersampled(), 400);
+  INFO("without the check " << t.plain.off << " of " << t.plain.checked << " steps more than 1 px off; with it "
+                             << t.checked.off << " of " << t.checked.checked << ", " << t.checked.dropped << " dropped");
   // The homography fitted to the tracks near its plane is then no plane's, and the parallax
   // lines miss the epipole by more; measured (2026-12-18): 28 of 26 996 steps off without the
   // check, 5 of 28 618 with it, 121 tracks dropped (0.4 % of the steps).
-  REQUIRE(plain.off >= 10);
-  CHECK(checked.off * 3 <= plain.off);
-  CHECK(checked.dropped * 100 <= checked.checked);
-  CHECK(checked.checked >= 0.95 * plain.checked);
+  REQUIRE(t.plain.off >= 10);
+  CHECK(t.checked.off * 3 <= t.plain.off);
+  CHECK(t.checked.dropped * 100 <= t.checked.checked);
+  CHECK(t.checked.checked >= 0.95 * t.plain.checked);
 }
 
 TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracker]") {
