@@ -50,7 +50,6 @@ double CornerStrength(const cv::Mat& image, const cv::Point2f& at) {
   return 0.5 * (xx + yy - std::sqrt((xx - yy) * (xx - yy) + 4.0 * xy * xy));
 }
 
-
 // A small deterministic generator for the parallax check's samples: the same frames give the
 // same tracks.
 class Draws {
@@ -80,7 +79,9 @@ int DrawsNeeded(double w, int size, int most) {
   return std::isfinite(draws) && draws < static_cast<double>(most) ? static_cast<int>(draws) : most;
 }
 
-// The homography through four correspondences (h33 = 1); false when they are degenerate.
+// The homography through four correspondences (h33 = 1); false when their system is singular.
+// A nearly degenerate sample (three points almost on a line) gives a homography that few
+// tracks agree with, which the RANSAC then passes over.
 bool HomographyOf4(const std::array<Eigen::Vector2d, 4>& x, const std::array<Eigen::Vector2d, 4>& y,
                    Eigen::Matrix3d* H) {
   Eigen::Matrix<double, 8, 8> A;
