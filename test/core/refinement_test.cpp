@@ -382,6 +382,14 @@ std::vector<Station> WithCameraErrors(std::vector<Station> truth, const Eigen::V
   return truth;
 }
 
+// Twelve stations of the protocol without noise: the tests add their own camera errors.
+SyntheticDataset TwelveExactStations(uint64_t seed) {
+  ProtocolOptions po;
+  po.noise_scale = 0.0;
+  po.stations = 12;
+  return MakeProtocolDataset(po, seed);
+}
+
 // Camera errors correlated across stations (a reconstruction's: every pose rests on the same
 // points): drawn from a joint covariance, correlation 0.7 between any two stations, over 300
 // trials on one set of exact stations. The sandwich over that covariance predicts the spread
@@ -389,10 +397,7 @@ std::vector<Station> WithCameraErrors(std::vector<Station> truth, const Eigen::V
 // and the misfit of the residuals against it is chi-square per degree of freedom: about 1,
 // and about 4 when the errors are twice what the covariance says.
 TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its spread", "[refinement]") {
-  ProtocolOptions po;
-  po.noise_scale = 0.0;
-  po.stations = 12;
-  const SyntheticDataset data = MakeProtocolDataset(po, 4242);
+  const SyntheticDataset data = TwelveExactStations(4242);
   const int n = static_cast<int>(data.stations.size());
   const double rot = 0.002, trans = 0.005, rho = 0.7;
   CameraPoseCovariance joint;
@@ -416,7 +421,7 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
   for (int t = 0; t < kTrials; ++t) {
     const Eigen::VectorXd e = DrawCorrelated(L, &state);
     const std::vector<Station> stations = WithCameraErrors(data.truth, e);
-    const RefinementResult with = RefineHandEye(stations, po.setup, data.X, {}, ro, {joint});
+    const RefinementResult with = RefineHandEye(stations, data.setup, data.X, {}, ro, {joint});
     REQUIRE(with.usable());
     REQUIRE(with.correlated_stations == n);
     const Vector6d d = RightError(with.X, data.X);
@@ -424,7 +429,7 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
     sandwich += with.covariance / kTrials;
     misfit += with.correlated_variance_factor / kTrials;
     const std::vector<Station> doubled = WithCameraErrors(data.truth, 2.0 * e);
-    misfit_doubled += RefineHandEye(doubled, po.setup, data.X, {}, ro, {joint}).correlated_variance_factor / kTrials;
+    misfit_doubled += RefineHandEye(doubled, data.setup, data.X, {}, ro, {joint}).correlated_variance_factor / kTrials;
   }
   // 60 degrees of freedom a trial: the mean of 300 has a standard error of 0.01.
   INFO("misfit " << misfit << ", with the errors doubled " << misfit_doubled);
@@ -439,7 +444,7 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
   // A joint covariance of the wrong size is refused.
   CameraPoseCovariance bad = joint;
   bad.utimes.pop_back();
-  CHECK_THROWS_AS(RefineHandEye(data.truth, po.setup, data.X, {}, ro, {bad}), std::invalid_argument);
+  CHECK_THROWS_AS(RefineHandEye(data.truth, data.setup, data.X, {}, ro, {bad}), std::invalid_argument);
 }
 
 // Camera errors that the stations share as a reconstruction's do (a structure error moves
@@ -453,10 +458,7 @@ TEST_CASE("Correlated camera errors: the sandwich covariance of X predicts its s
 // sandwich, 1.12 and 1.20).
 TEST_CASE("Shared camera errors: weighting by their joint covariance narrows X, and its covariance holds",
           "[refinement]") {
-  ProtocolOptions po;
-  po.noise_scale = 0.0;
-  po.stations = 12;
-  const SyntheticDataset data = MakeProtocolDataset(po, 4243);
+  const SyntheticDataset data = TwelveExactStations(4243);
   const int n = static_cast<int>(data.stations.size());
   const double rot = 0.002, trans = 0.005, own = 0.3;
   uint64_t state = 7;
@@ -475,8 +477,8 @@ TEST_CASE("Shared camera errors: weighting by their joint covariance narrows X, 
   for (int t = 0; t < kTrials; ++t) {
     const Eigen::VectorXd e = DrawCorrelated(L, &state);
     const std::vector<Station> stations = WithCameraErrors(data.truth, e);
-    const RefinementResult plain = RefineHandEye(stations, po.setup, data.X, {}, ro, {joint});
-    const RefinementResult weighted = RefineHandEye(stations, po.setup, data.X, {}, ro, {model});
+    const RefinementResult plain = RefineHandEye(stations, data.setup, data.X, {}, ro, {joint});
+    const RefinementResult weighted = RefineHandEye(stations, data.setup, data.X, {}, ro, {model});
     REQUIRE(plain.usable());
     REQUIRE(weighted.usable());
     REQUIRE(weighted.correlated_stations == n);
