@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <unordered_map>
@@ -27,6 +28,8 @@ constexpr int kCheckSide = 15;
 // Anchor: a patch aligned this few frames ago that cannot be aligned now marks a bad track
 // (dropped); after longer, the view may just have changed too much (the patch is retaken).
 constexpr int64_t kRecentAlignmentFrames = 15;
+// A track's step into the last frame when it was found there (Impl::Predict).
+constexpr float kUnknownStep = std::numeric_limits<float>::quiet_NaN();
 
 // The smaller eigenvalue of the structure tensor (the mean of g g^T, g the central-difference
 // gradient) over the kCheckSide x kCheckSide patch of `image` centred on `at`, (grey / px)^2.
@@ -287,42 +290,86 @@ cv::Mat Wrap(const GrayImage& image) {
 // derivatives, that PointTracker builds once per frame, in two passes: the levels above the
 // full image with a smaller window (they only bring a point within reach of the full image),
 // then the full image with ViSP's window from there. Everything else is ViSP's.
+//
+// With a prediction of where each point is (PointTracker's constant velocity), the coarse
+// pass starts there and runs on the first level above the full image only: a prediction off
+// by a pixel or two is within its reach, and the levels above cost as much per point as the
+// full image does. A point that the predicted pass loses, or finds far from the prediction,
+// is tracked again through the whole pyramid from where it was (a dropped frame, a jerk), and
+// so is one that PointTracker's checks reject (Retrack).
 class PyramidKlt : public vpKltOpencv {
  public:
-  void Track(const std::vector<cv::Mat>& previous, const std::vector<cv::Mat>& current, int coarse_window) {
+  // `guess`: per point, where to start on the full image (NaN: no prediction for it), or
+  // empty (none).
+  void Track(const std::vector<cv::Mat>& previous, const std::vector<cv::Mat>& current, int coarse_window,
+             const std::vector<cv::Point2f>& guess) {
     std::swap(m_points[1], m_points[0]);
-    const std::vector<cv::Point2f>& from = m_points[0];
-    std::vector<cv::Point2f>& to = m_points[1];
-    status_.assign(from.size(), 1);
-    if (m_pyrMaxLevel > 0 && previous.size() > 2 && current.size() > 2) {
-      // Levels 1 and up (every other entry: the pyramids carry their derivatives).
-      const std::vector<cv::Mat> previous_coarse(previous.begin() + 2, previous.end());
-      const std::vector<cv::Mat> current_coarse(current.begin() + 2, current.end());
-      half_.resize(from.size());
-      for (size_t i = 0; i < from.size(); ++i) half_[i] = 0.5f * from[i];
-      cv::calcOpticalFlowPyrLK(previous_coarse, current_coarse, half_, coarse_, status_, error_,
-                               cv::Size(coarse_window, coarse_window), m_pyrMaxLevel - 1, m_termcrit, 0,
-                               m_minEigThreshold);
-      to.resize(from.size());
-      for (size_t i = 0; i < from.size(); ++i) to[i] = 2.0f * coarse_[i];
+    retracked_ = 0;
+    const size_t n = m_points[0].size();
+    m_points[1].resize(n);
+    status_.assign(n, 0);
+    predicted_.assign(n, 0);
+    all_.resize(n);
+    for (size_t i = 0; i < n; ++i) all_[i] = i;
+    if (guess.size() == n) {
+      std::vector<size_t> known;
+      for (size_t i = 0; i < n; ++i) {
+        if (std::isnan(guess[i].x)) continue;
+        known.push_back(i);
+        m_points[1][i] = guess[i];
+      }
+      Pass(previous, current, coarse_window, known, true);
+      // A point found farther than kTrustedPx from its prediction is tracked again (the
+      // prediction was off: what it found may be a false match that the checks, which start
+      // the backward pass where the point was, would let pass); when many are, the prediction
+      // has broken down for the frame (the motion reversed, a frame was dropped) and every
+      // point is.
+      std::vector<size_t> again;
+      for (size_t i = 0; i < n; ++i) {
+        const cv::Point2f d = m_points[1][i] - guess[i];
+        predicted_[i] = status_[i] && d.x * d.x + d.y * d.y <= kTrustedPx * kTrustedPx;  // false for NaN
+        if (!predicted_[i]) again.push_back(i);
+      }
+      if (static_cast<double>(again.size()) > kBrokenShare * static_cast<double>(n)) {
+        again = all_;
+        predicted_.assign(n, 0);
+      }
+      for (size_t i : again) m_points[1][i] = m_points[0][i];
+      Pass(previous, current, coarse_window, again, false);
+      retracked_ = static_cast<int>(again.size());
     } else {
-      to = from;
+      Pass(previous, current, coarse_window, all_, false);
     }
-    cv::calcOpticalFlowPyrLK(previous, current, from, to, fine_status_, error_, cv::Size(m_winSize, m_winSize), 0,
-                             m_termcrit, cv::OPTFLOW_USE_INITIAL_FLOW, m_minEigThreshold);
-    for (size_t i = 0; i < status_.size(); ++i) status_[i] = status_[i] && fine_status_[i];
     size_t kept = 0;
-    for (size_t i = 0; i < status_.size(); ++i) {
+    for (size_t i = 0; i < n; ++i) {
       if (!status_[i]) continue;
       m_points[0][kept] = m_points[0][i];
       m_points[1][kept] = m_points[1][i];
       m_points_id[kept] = m_points_id[i];
+      predicted_[kept] = predicted_[i];
       ++kept;
     }
     m_points[0].resize(kept);
     m_points[1].resize(kept);
     m_points_id.resize(kept);
+    predicted_.resize(kept);
   }
+  // Tracks the points `which` (indices into features()) again through the whole pyramid from
+  // where they were; *found[k] tells whether which[k] was found (its position updated).
+  void Retrack(const std::vector<cv::Mat>& previous, const std::vector<cv::Mat>& current, int coarse_window,
+               const std::vector<size_t>& which, std::vector<bool>* found) {
+    status_.assign(m_points[1].size(), 0);
+    Pass(previous, current, coarse_window, which, false);
+    found->resize(which.size());
+    for (size_t k = 0; k < which.size(); ++k) {
+      (*found)[k] = status_[which[k]] != 0;
+      predicted_[which[k]] = 0;
+    }
+  }
+  // Per feature: whether the predicted pass found it.
+  const std::vector<uchar>& predicted() const { return predicted_; }
+  // How many points the last Track tracked again through the whole pyramid.
+  int retracked() const { return retracked_; }
   const std::vector<cv::Point2f>& features() const { return m_points[1]; }
   const std::vector<long>& feature_ids() const { return m_points_id; }
   // Replaces the features (positions and ids, as the next Track starts from them).
@@ -332,9 +379,53 @@ class PyramidKlt : public vpKltOpencv {
   }
 
  private:
-  std::vector<uchar> status_, fine_status_;
+  // Tracks the points `which` of m_points[0] into m_points[1] and sets their status_: the
+  // coarse pass from m_points[1] halved on the first level above the full image (predicted),
+  // or from where they were through every level; then the full image.
+  void Pass(const std::vector<cv::Mat>& previous, const std::vector<cv::Mat>& current, int coarse_window,
+            const std::vector<size_t>& which, bool predicted) {
+    if (which.empty()) return;
+    const size_t n = which.size();
+    from_.resize(n);
+    to_.resize(n);
+    for (size_t k = 0; k < n; ++k) from_[k] = m_points[0][which[k]];
+    pass_status_.assign(n, 1);
+    if (m_pyrMaxLevel > 0 && previous.size() > 2 && current.size() > 2) {
+      // Levels 1 and up (every other entry: the pyramids carry their derivatives).
+      const std::vector<cv::Mat> previous_coarse(previous.begin() + 2, previous.end());
+      const std::vector<cv::Mat> current_coarse(current.begin() + 2, current.end());
+      half_.resize(n);
+      coarse_.resize(n);
+      for (size_t k = 0; k < n; ++k) {
+        half_[k] = 0.5f * from_[k];
+        coarse_[k] = 0.5f * m_points[1][which[k]];
+      }
+      cv::calcOpticalFlowPyrLK(previous_coarse, current_coarse, half_, coarse_, pass_status_, error_,
+                               cv::Size(coarse_window, coarse_window), predicted ? 0 : m_pyrMaxLevel - 1, m_termcrit,
+                               predicted ? cv::OPTFLOW_USE_INITIAL_FLOW : 0, m_minEigThreshold);
+      for (size_t k = 0; k < n; ++k) to_[k] = 2.0f * coarse_[k];
+    } else if (predicted) {
+      for (size_t k = 0; k < n; ++k) to_[k] = m_points[1][which[k]];
+    } else {
+      to_ = from_;
+    }
+    cv::calcOpticalFlowPyrLK(previous, current, from_, to_, fine_status_, error_, cv::Size(m_winSize, m_winSize), 0,
+                             m_termcrit, cv::OPTFLOW_USE_INITIAL_FLOW, m_minEigThreshold);
+    for (size_t k = 0; k < n; ++k) {
+      status_[which[k]] = pass_status_[k] && fine_status_[k];
+      m_points[1][which[k]] = to_[k];
+    }
+  }
+
+  // See Track.
+  static constexpr float kTrustedPx = 2.0f;
+  static constexpr double kBrokenShare = 0.25;
+
+  std::vector<uchar> status_, pass_status_, fine_status_, predicted_;
+  int retracked_ = 0;
   std::vector<float> error_;
-  std::vector<cv::Point2f> half_, coarse_;
+  std::vector<size_t> all_;
+  std::vector<cv::Point2f> from_, to_, half_, coarse_;
 };
 
 // A track's patch in the image where it was found, and the affine warp that maps it into the
@@ -507,13 +598,20 @@ struct PointTracker::Impl {
   std::vector<cv::Point2f> previous_points;  // the tracks in `previous`, by id below
   std::vector<Eigen::Vector2d> previous_normalised;  // ... undistorted, normalised (with a camera)
   std::vector<int64_t> previous_ids;
+  // Each track's step into `previous` (NaN for a track found there), by id as above.
+  std::vector<cv::Point2f> previous_velocity;
   std::vector<Track> tracks;
   TrackerFrameStats stats;
   // Scratch, kept between frames.
   std::vector<cv::Point2f> forward, backward, fresh;
   std::vector<uchar> status;
   std::vector<float> error;
-  cv::Mat check_before, check_after;
+  cv::Mat check_before;
+  // The patch check's patches where the tracks arrived in `previous` (a row of kCheckSide^2
+  // floats each) and in the new frame; per track in `previous`, its row (-1: none, as after
+  // Anchor moved it), so that the next frame's check need not sample it again.
+  cv::Mat previous_check, current_check;
+  std::vector<int> previous_check_row;
   // Each track's patch where it was found, for Anchor; by id.
   std::unordered_map<int64_t, Patch> patches;
 
@@ -559,12 +657,24 @@ struct PointTracker::Impl {
     stats.detected = added;
   }
 
-  void Remember() {
+  // `check_rows`: for the first tracks, their rows of current_check (empty: none).
+  void Remember(const std::vector<int>& check_rows = {}) {
     std::swap(previous, current);
+    std::swap(previous_check, current_check);
+    previous_check_row = check_rows;
+    previous_check_row.resize(tracks.size(), -1);
     for (auto it = patches.begin(); it != patches.end();) {
       const bool alive = std::binary_search(tracks.begin(), tracks.end(), Track{it->first, {}},
                                             [](const Track& a, const Track& b) { return a.id < b.id; });
       it = alive ? std::next(it) : patches.erase(it);
+    }
+    previous_velocity.clear();
+    for (const Track& t : tracks) {
+      const auto it = std::lower_bound(previous_ids.begin(), previous_ids.end(), t.id);
+      const cv::Point2f at(static_cast<float>(t.pixel.x()), static_cast<float>(t.pixel.y()));
+      previous_velocity.push_back(it != previous_ids.end() && *it == t.id
+                                      ? at - previous_points[static_cast<size_t>(it - previous_ids.begin())]
+                                      : cv::Point2f(kUnknownStep, kUnknownStep));
     }
     previous_points.clear();
     previous_ids.clear();
@@ -573,6 +683,27 @@ struct PointTracker::Impl {
       previous_ids.push_back(t.id);
     }
     Normalise();
+  }
+
+  // Where each of ViSP's features is expected in the next frame: a constant velocity, its
+  // own step into the last frame; NaN for a track found there (its step is not known, and
+  // the others' would not do: the steps differ with depth), which is tracked through the
+  // whole pyramid. Empty when no track has a step.
+  std::vector<cv::Point2f> Predict() const {
+    const std::vector<cv::Point2f>& at = klt.features();
+    const std::vector<long>& ids = klt.feature_ids();
+    std::vector<cv::Point2f> guess(at.size());
+    bool any = false;
+    for (size_t k = 0; k < at.size(); ++k) {
+      const auto it = std::lower_bound(previous_ids.begin(), previous_ids.end(), static_cast<int64_t>(ids[k]));
+      const cv::Point2f step = it != previous_ids.end() && *it == ids[k]
+                                   ? previous_velocity[static_cast<size_t>(it - previous_ids.begin())]
+                                   : cv::Point2f(kUnknownStep, kUnknownStep);
+      guess[k] = at[k] + step;
+      any = any || !std::isnan(step.x);
+    }
+    if (!any) guess.clear();
+    return guess;
   }
 
   bool ParallaxCheck() const { return options.camera && options.max_parallax_px > 0.0; }
@@ -606,6 +737,7 @@ void PointTracker::Reset() {
   impl_->started = false;
   impl_->tracks.clear();
   impl_->patches.clear();
+  impl_->previous_velocity.clear();
 }
 
 const std::vector<Track>& PointTracker::Anchor() {
@@ -645,11 +777,16 @@ const std::vector<Track>& PointTracker::Anchor() {
       } else {
         t.pixel = at;
         it->second.aligned_frame = m.frames_seen;
+        m.previous_check_row[k] = -1;  // its patch check's patch is no longer where it is
       }
     }
+    m.previous_velocity[kept] = m.previous_velocity[k];
+    m.previous_check_row[kept] = m.previous_check_row[k];
     m.tracks[kept++] = t;
   }
   m.tracks.resize(kept);
+  m.previous_velocity.resize(kept);
+  m.previous_check_row.resize(kept);
   std::vector<cv::Point2f> points;
   std::vector<long> ids;
   for (const Track& t : m.tracks) {
@@ -691,12 +828,14 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
     m.Remember();
     return m.tracks;
   }
-  if (m.klt.getNbFeatures() > 0) m.klt.Track(m.previous, m.current, m.options.coarse_window_px);
-  const std::vector<cv::Point2f> points = m.klt.features();
+  if (m.klt.getNbFeatures() > 0) {
+    m.klt.Track(m.previous, m.current, m.options.coarse_window_px, m.Predict());
+    m.stats.retracked = m.klt.retracked();
+  }
+  std::vector<cv::Point2f> points = m.klt.features();
   const std::vector<long> ids = m.klt.feature_ids();
   m.stats.lost = static_cast<int>(m.previous_ids.size()) - static_cast<int>(points.size());
   // Where each survivor was in the previous frame (ids ascend there: they were added in order).
-  m.forward.clear();
   std::vector<cv::Point2f> before;
   std::vector<size_t> before_index;  // into previous_points
   before.reserve(points.size());
@@ -705,10 +844,20 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
     const auto it = std::lower_bound(m.previous_ids.begin(), m.previous_ids.end(), static_cast<int64_t>(ids[k]));
     before_index.push_back(static_cast<size_t>(it - m.previous_ids.begin()));
     before.push_back(m.previous_points[before_index.back()]);
-    m.forward.push_back(points[k]);
   }
-  m.backward = before;  // the starting guess of the backward pass
-  if (!m.forward.empty()) {
+  // Why each track is dropped, or kKept.
+  enum Verdict : uint8_t { kKept, kBorder, kForwardBackward };
+  std::vector<Verdict> verdict(points.size(), kKept);
+  const double b = m.options.border_px;
+  // The border, forward-backward and patch checks of the tracks `which`.
+  auto check = [&](const std::vector<size_t>& which) {
+    m.forward.clear();
+    m.backward.clear();
+    for (size_t k : which) {
+      m.forward.push_back(points[k]);
+      m.backward.push_back(before[k]);  // the starting guess of the backward pass
+    }
+    if (which.empty()) return;
     // Started where each point was, the backward pass only has to confirm it: a good track
     // comes back within a fraction of a pixel, which the full image alone resolves, so no
     // pyramid is built for it (a track that would need the pyramid to come back fails).
@@ -716,36 +865,70 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
                              kBackwardLevels,
                              cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 10, 0.01),
                              cv::OPTFLOW_USE_INITIAL_FLOW);
+    for (size_t i = 0; i < which.size(); ++i) {
+      const size_t k = which[i];
+      const cv::Point2f& p = points[k];
+      verdict[k] = kKept;
+      if (p.x < b || p.y < b || p.x > frame.cols - 1 - b || p.y > frame.rows - 1 - b) {
+        verdict[k] = kBorder;
+        continue;
+      }
+      const double dx = m.backward[i].x - before[k].x, dy = m.backward[i].y - before[k].y;
+      if (!m.status[i] || std::sqrt(dx * dx + dy * dy) > m.options.max_forward_backward_px) {
+        verdict[k] = kForwardBackward;
+        continue;
+      }
+      // The patch check: the mean absolute grey difference between the patch the track left
+      // and the one it arrived at.
+      const int row = m.previous_check_row[before_index[k]];
+      cv::Mat left;
+      if (row >= 0) {
+        left = m.previous_check.row(row).reshape(1, kCheckSide);
+      } else {
+        cv::getRectSubPix(m.previous[0], cv::Size(kCheckSide, kCheckSide), before[k], m.check_before, CV_32F);
+        left = m.check_before;
+      }
+      cv::Mat arrived = m.current_check.row(static_cast<int>(k)).reshape(1, kCheckSide);
+      cv::getRectSubPix(m.current[0], cv::Size(kCheckSide, kCheckSide), p, arrived, CV_32F);
+      if (!(cv::norm(left, arrived, cv::NORM_L1) / (kCheckSide * kCheckSide) <=
+            m.options.max_patch_error)) {
+        verdict[k] = kForwardBackward;
+      }
+    }
+  };
+  m.current_check.create(std::max<int>(1, static_cast<int>(points.size())), kCheckSide * kCheckSide, CV_32F);
+  std::vector<size_t> which(points.size());
+  for (size_t k = 0; k < points.size(); ++k) which[k] = k;
+  check(which);
+  // A predicted track the checks reject is tracked again through the whole pyramid (the
+  // prediction may have led it astray) and checked again.
+  which.clear();
+  for (size_t k = 0; k < points.size(); ++k) {
+    if (verdict[k] != kKept && m.klt.predicted()[k]) which.push_back(k);
   }
-  // Drop the failures from ViSP's tracker (from the back, so that indices stay valid).
+  m.stats.retracked += static_cast<int>(which.size());
+  if (!which.empty()) {
+    std::vector<bool> found;
+    m.klt.Retrack(m.previous, m.current, m.options.coarse_window_px, which, &found);
+    std::vector<size_t> found_which;
+    for (size_t i = 0; i < which.size(); ++i) {
+      if (found[i]) {
+        points[which[i]] = m.klt.features()[which[i]];
+        found_which.push_back(which[i]);
+      }
+    }
+    check(found_which);
+  }
   m.tracks.clear();
   std::vector<bool> keep(points.size(), true);
-  const double b = m.options.border_px;
   for (size_t k = 0; k < points.size(); ++k) {
-    const cv::Point2f& p = points[k];
-    if (p.x < b || p.y < b || p.x > frame.cols - 1 - b || p.y > frame.rows - 1 - b) {
-      keep[k] = false;
-      ++m.stats.border;
-      continue;
-    }
-    const double dx = m.backward[k].x - before[k].x, dy = m.backward[k].y - before[k].y;
-    if (!m.status[k] || std::sqrt(dx * dx + dy * dy) > m.options.max_forward_backward_px) {
-      keep[k] = false;
-      ++m.stats.forward_backward;
-      continue;
-    }
-    // The patch check: the mean absolute grey difference between the patch the track left
-    // and the one it arrived at.
-    cv::getRectSubPix(m.previous[0], cv::Size(kCheckSide, kCheckSide), before[k], m.check_before, CV_32F);
-    cv::getRectSubPix(m.current[0], cv::Size(kCheckSide, kCheckSide), p, m.check_after, CV_32F);
-    if (!(cv::norm(m.check_before, m.check_after, cv::NORM_L1) / (kCheckSide * kCheckSide) <= m.options.max_patch_error)) {
-      keep[k] = false;
-      ++m.stats.forward_backward;
-    }
+    keep[k] = verdict[k] == kKept;
+    m.stats.border += verdict[k] == kBorder;
+    m.stats.forward_backward += verdict[k] == kForwardBackward;
   }
   if (m.ParallaxCheck()) {
     std::vector<Eigen::Vector2d> from, to;
-    std::vector<size_t> which;
+    which.clear();
     for (size_t k = 0; k < points.size(); ++k) {
       if (!keep[k]) continue;
       const Eigen::Vector3d ray = Unproject(*m.options.camera, Eigen::Vector2d(points[k].x, points[k].y));
@@ -765,17 +948,26 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
       }
     }
   }
+  // Drop the failures from ViSP's tracker (from the back, so that indices stay valid).
   for (size_t k = points.size(); k-- > 0;) {
     if (!keep[k]) m.klt.suppressFeature(static_cast<int>(k));
   }
+  std::vector<int> check_rows;  // each survivor's patch in current_check
   for (size_t k = 0; k < points.size(); ++k) {
-    if (keep[k]) m.tracks.push_back({static_cast<int64_t>(ids[k]), Eigen::Vector2d(points[k].x, points[k].y)});
+    if (!keep[k]) continue;
+    m.tracks.push_back({static_cast<int64_t>(ids[k]), Eigen::Vector2d(points[k].x, points[k].y)});
+    check_rows.push_back(static_cast<int>(k));
   }
   m.stats.tracked = static_cast<int>(m.tracks.size());
   if (static_cast<int>(m.tracks.size()) < m.options.min_tracks) m.Detect(frame);
-  // Ids ascend in m.tracks (survivors in ViSP's order, then fresh ones), as Remember needs.
-  std::sort(m.tracks.begin(), m.tracks.end(), [](const Track& a, const Track& c) { return a.id < c.id; });
-  m.Remember();
+  // Ids ascend in m.tracks, as Remember needs: survivors in ViSP's order (which keeps the
+  // order the features were added in), then fresh ones.
+  auto by_id = [](const Track& a, const Track& c) { return a.id < c.id; };
+  if (!std::is_sorted(m.tracks.begin(), m.tracks.end(), by_id)) {
+    std::sort(m.tracks.begin(), m.tracks.end(), by_id);
+    check_rows.clear();
+  }
+  m.Remember(check_rows);
   return m.tracks;
 }
 

@@ -97,33 +97,79 @@ TEST_CASE("Anchor takes the tracks back to where their first view's patch lies: 
   CHECK(median(anchored_error) < 0.25 * median(plain_error));
 }
 
-TEST_CASE("tracked points follow the image's motion with their ids, within a tenth of a pixel",
-          "[point_tracker]") {
-  const cv::Mat texture = Texture(3);
-  PointTracker tracker;
-  const std::vector<Track> first = tracker.Process(View(texture, 0.0, 0.0));
-  REQUIRE(first.size() >= 250);
-  std::map<int64_t, Eigen::Vector2d> start;
-  for (const Track& t : first) start[t.id] = t.pixel;
-  // Ten frames, 1.3 px and 0.7 px a frame.
-  const Eigen::Vector2d step(1.3, 0.7);
-  int checked = 0, off = 0;
-  for (int k = 1; k <= 10; ++k) {
-    const std::vector<Track>& tracks = tracker.Process(View(texture, k * step.x(), k * step.y()));
-    for (const Track& t : tracks) {
-      const auto it = start.find(t.id);
-      if (it == start.end()) continue;  // detected later
+// A tracker started on a texture's unshifted view, and the shifted views tracked after it.
+class ShiftedViews {
+ public:
+  explicit ShiftedViews(int texture_seed) : texture_(Texture(texture_seed)) {
+    first_ = tracker_.Process(View(texture_, 0.0, 0.0));
+    for (const Track& t : first_) start_[t.id] = t.pixel;
+  }
+  // Tracks the view shifted by `shift`: counts the first view's tracks in it, and those more
+  // than 0.1 px from where the shift puts them.
+  void Follow(const Eigen::Vector2d& shift) {
+    for (const Track& t : tracker_.Process(View(texture_, shift.x(), shift.y()))) {
+      const auto it = start_.find(t.id);
+      if (it == start_.end()) continue;  // detected later
       ++checked;
-      off += (t.pixel - (it->second + k * step)).norm() > 0.1;
+      off += (t.pixel - (it->second + shift)).norm() > 0.1;
     }
   }
-  INFO(checked << " track positions checked, " << off << " off by more than 0.1 px");
-  CHECK(checked > 2000);
-  CHECK(off <= checked / 1000);
-  // The tracks that started are still there: ids survive.
-  int survivors = 0;
-  for (const Track& t : tracker.tracks()) survivors += start.count(t.id) > 0;
-  CHECK(survivors >= 0.9 * static_cast<double>(first.size()));
+  // How many of the first view's tracks are still there (their ids survive).
+  int Survivors() const {
+    int n = 0;
+    for (const Track& t : tracker_.tracks()) n += start_.count(t.id) > 0;
+    return n;
+  }
+  const std::vector<Track>& first() const { return first_; }
+  const PointTracker& tracker() const { return tracker_; }
+
+  int checked = 0, off = 0;
+
+ private:
+  cv::Mat texture_;
+  PointTracker tracker_;
+  std::vector<Track> first_;
+  std::map<int64_t, Eigen::Vector2d> start_;
+};
+
+TEST_CASE("tracked points follow the image's motion with their ids, within a tenth of a pixel",
+          "[point_tracker]") {
+  ShiftedViews views(3);
+  REQUIRE(views.first().size() >= 250);
+  // Ten frames, 1.3 px and 0.7 px a frame.
+  for (int k = 1; k <= 10; ++k) views.Follow(k * Eigen::Vector2d(1.3, 0.7));
+  INFO(views.checked << " track positions checked, " << views.off << " off by more than 0.1 px");
+  CHECK(views.checked > 2000);
+  CHECK(views.off <= views.checked / 1000);
+  CHECK(views.Survivors() >= 0.9 * static_cast<double>(views.first().size()));
+}
+
+TEST_CASE("a motion that breaks the constant-velocity prediction loses no track: they are tracked again",
+          "[point_tracker]") {
+  ShiftedViews views(4);
+  REQUIRE(views.first().size() >= 250);
+  // Steady at (3, 1) px a frame (the prediction learns it), then the motion reverses (-9 px),
+  // goes on at -6 px (a dropped frame), stops, and goes on steadily again: each step from the
+  // fifth to the ninth differs from the one before. Whole-pixel shifts, so that the views are
+  // not blurred by their interpolation.
+  const std::vector<double> xs = {3, 6, 9, 12, 15, 6, 0, 0, 3, 6, 9};
+  int retracked_after_steady = 0, retracked_at_breaks = 0;
+  for (size_t k = 0; k < xs.size(); ++k) {
+    views.Follow(Eigen::Vector2d(xs[k], xs[k] / 3.0));
+    const bool broken = k >= 5 && k <= 8;
+    (broken ? retracked_at_breaks : retracked_after_steady) += views.tracker().last_frame().retracked;
+  }
+  INFO(views.checked << " positions checked, " << views.off << " off by more than 0.1 px; re-tracked at the breaks "
+                     << retracked_at_breaks << ", elsewhere " << retracked_after_steady);
+  CHECK(views.checked > 2000);
+  CHECK(views.off <= views.checked / 1000);
+  // Each break puts the points 3 to 12 px from their prediction: they were tracked again
+  // through the whole pyramid, and survived; where the steps are steady, hardly any was.
+  // (Trusting whatever the predicted pass found, 7 tracks ended 18 to 31 px off at the
+  // reversal, past the forward-backward and patch checks.)
+  CHECK(retracked_at_breaks >= 3 * 250);
+  CHECK(retracked_after_steady <= 30);
+  CHECK(views.Survivors() >= 0.9 * static_cast<double>(views.first().size()));
 }
 
 TEST_CASE("a point whose patch changes is dropped by the forward-backward check, and new ones "
@@ -304,11 +350,13 @@ TEST_CASE("the parallax check drops the tracks that slide along occluding edges,
                                << t.checked.off << " of " << t.checked.checked << ", " << t.checked.dropped
                                << " tracks dropped by it");
     // The scene has such tracks (else the test could not fail), and the check removes most of
-    // them while the tracks it keeps stay nearly as many. Measured (2026-12-18): 41 of 27 828
-    // steps more than 1 px off without it, 5 of 28 621 with it (18 tracks dropped).
-    REQUIRE(t.plain.off >= 20);
+    // them while the tracks it keeps stay nearly as many. Measured (2026-12-18, with the
+    // constant-velocity prediction): 22 of 27 738 steps more than 1 px off without it, 5 of
+    // 28 594 with it (18 tracks dropped); from a standing start at every frame (before the
+    // prediction) 41 of 27 828 without it, 5 of 28 621 with it.
+    REQUIRE(t.plain.off >= 15);
     CHECK(t.plain.dropped == 0);
-    CHECK(t.checked.off * 5 <= t.plain.off);
+    CHECK(t.checked.off * 4 <= t.plain.off);
     CHECK(t.checked.checked >= 0.95 * t.plain.checked);
     CHECK(t.checked.dropped <= 3 * t.plain.off);  // it drops about as many as there were bad tracks
     // Without a camera the check is off whatever max_parallax_px says.

@@ -70,6 +70,10 @@ struct Track {
 struct TrackerFrameStats {
   int tracked = 0;             ///< tracks carried over from the previous frame
   int lost = 0;                ///< not found by KLT
+  /// Tracked again through the whole pyramid from where they were, because the
+  /// constant-velocity prediction led nowhere (not found from there) or astray (rejected by
+  /// the checks below): a dropped frame, a jerk. Counted whether found then or not.
+  int retracked = 0;
   int forward_backward = 0;    ///< dropped by the forward-backward or the patch check
   int parallax = 0;            ///< dropped by the parallax check
   int border = 0;              ///< dropped at the border
@@ -79,7 +83,11 @@ struct TrackerFrameStats {
 };
 
 /// Image-to-image point tracking for the targetless mode: ViSP's pyramidal KLT (vpKltOpencv)
-/// from frame to frame, a forward-backward check (each point tracked back into the previous
+/// from frame to frame (a track is started where its last step puts it, and goes through
+/// the pyramid's first level only; one found more than 2 px from there, or not found, or
+/// rejected by the checks, is tracked again through the whole pyramid from where it was, as
+/// is every track of a frame where a quarter of them are, and a track found in the last
+/// frame), a forward-backward check (each point tracked back into the previous
 /// frame with OpenCV's pyramidal Lucas-Kanade must land within max_forward_backward_px of
 /// where it started, and its patch match within max_patch_error), with a camera the parallax
 /// check (max_parallax_px: each step must fit the rigid scene's plane-and-epipole geometry of
