@@ -670,11 +670,10 @@ struct PointTracker::Impl {
     }
     previous_velocity.clear();
     for (const Track& t : tracks) {
-      const auto it = std::lower_bound(previous_ids.begin(), previous_ids.end(), t.id);
+      const ptrdiff_t i = PreviousIndex(t.id);
       const cv::Point2f at(static_cast<float>(t.pixel.x()), static_cast<float>(t.pixel.y()));
-      previous_velocity.push_back(it != previous_ids.end() && *it == t.id
-                                      ? at - previous_points[static_cast<size_t>(it - previous_ids.begin())]
-                                      : cv::Point2f(kUnknownStep, kUnknownStep));
+      previous_velocity.push_back(i >= 0 ? at - previous_points[static_cast<size_t>(i)]
+                                         : cv::Point2f(kUnknownStep, kUnknownStep));
     }
     previous_points.clear();
     previous_ids.clear();
@@ -695,15 +694,20 @@ struct PointTracker::Impl {
     std::vector<cv::Point2f> guess(at.size());
     bool any = false;
     for (size_t k = 0; k < at.size(); ++k) {
-      const auto it = std::lower_bound(previous_ids.begin(), previous_ids.end(), static_cast<int64_t>(ids[k]));
-      const cv::Point2f step = it != previous_ids.end() && *it == ids[k]
-                                   ? previous_velocity[static_cast<size_t>(it - previous_ids.begin())]
-                                   : cv::Point2f(kUnknownStep, kUnknownStep);
+      const ptrdiff_t i = PreviousIndex(ids[k]);
+      const cv::Point2f step =
+          i >= 0 ? previous_velocity[static_cast<size_t>(i)] : cv::Point2f(kUnknownStep, kUnknownStep);
       guess[k] = at[k] + step;
       any = any || !std::isnan(step.x);
     }
     if (!any) guess.clear();
     return guess;
+  }
+
+  // The index of track `id` in previous_ids, or -1.
+  ptrdiff_t PreviousIndex(int64_t id) const {
+    const auto it = std::lower_bound(previous_ids.begin(), previous_ids.end(), id);
+    return it != previous_ids.end() && *it == id ? it - previous_ids.begin() : -1;
   }
 
   bool ParallaxCheck() const { return options.camera && options.max_parallax_px > 0.0; }
