@@ -6,7 +6,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake ninja-build pkg-config
-  libeigen3-dev libopencv-dev libvisp-dev liblcm-dev liblcm-bin
+  libeigen3-dev libopencv-dev libvisp-dev liblcm-dev liblcm-bin libjpeg-dev
   catch2 libyaml-cpp-dev nlohmann-json3-dev libcli11-dev liburdfdom-dev
   python3 iproute2
   systemd  # systemd-analyze, for the test daemon/systemd_unit

@@ -180,6 +180,7 @@ void TrackedStations(io::LogReader& reader, const io::Scenario& config,
     } catch (const vision::ImageDecodeError& error) {
       // A frame lost in the middle of the stream: the tracks jump it (KLT's pyramid reaches
       // over one frame's motion at a station's pace).
+      ++out->images_corrupt;
       Warn(out, log_path + ": image at event " + std::to_string(e.index) + ": " + error.what());
       if (e.index == keyframe_events[next]) {  // a keyframe without an image: not posed
         ++next;
@@ -224,9 +225,10 @@ std::vector<StillDetection> DetectInStillPeriods(io::LogReader& reader, const st
       if (j < static_cast<long>(begin) || j >= static_cast<long>(end)) continue;
       const StampedImageEvent& e = images[static_cast<size_t>(j)];
       vision::GrayImage gray;
-      try {  // its message decoded in pass 1: only a file changing under us fails that here
+      try {  // its message decoded in pass 1, its pixels are decoded here
         gray = ReadImage(reader, e.index, &data);
       } catch (const vision::ImageDecodeError& error) {
+        ++out->images_corrupt;
         why = error.what();
         continue;
       }

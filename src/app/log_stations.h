@@ -55,6 +55,8 @@ struct LogStations {
   int64_t joint_states_rejected = 0;    ///< decoded but rejected by the kinematics
   int64_t images = 0;                   ///< decoded
   int64_t undecodable = 0;              ///< messages on the two channels that failed to decode
+  int64_t images_corrupt = 0;           ///< images whose pixels did not decode (a corrupt JPEG),
+                                        ///< of those the calibration looked at; each skipped
   int64_t still_images = 0;
   int64_t unknown_stillness = 0;        ///< images without joint states around them
   int64_t still_periods = 0;

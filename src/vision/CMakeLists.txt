@@ -1,6 +1,8 @@
 # ViSP's package file appends to CMAKE_CXX_FLAGS (-fopenmp, -fPIC): found here, in this
 # directory's scope, it cannot leak into the other modules.
 find_package(VISP 3.5 REQUIRED COMPONENTS visp_core visp_vision visp_detection visp_klt)
+# libjpeg directly for MJPEG frames: OpenCV's imdecode hides libjpeg's corrupt-data warnings.
+find_package(JPEG REQUIRED)
 
 # The data types other modules carry across their APIs (images, camera model, scene and render
 # options), header-only: io links these without pulling OpenCV or ViSP.
@@ -25,4 +27,4 @@ handeye_module(vision STATIC
           point_tracker.cpp reconstruction.cpp
   PUBLIC_LIBS handeye::vision_types handeye::core
   PRIVATE_LIBS opencv_core opencv_calib3d opencv_imgproc opencv_imgcodecs opencv_videoio opencv_video opencv_aruco
-               visp_core visp_vision visp_detection visp_klt)
+               visp_core visp_vision visp_detection visp_klt JPEG::JPEG)

@@ -1,8 +1,12 @@
 #include "handeye/vision/image_codec.h"
 
 #include <algorithm>
+#include <csetjmp>
+#include <cstdio>
 #include <vector>
 
+#include <jpeglib.h>
+#include <jerror.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -34,6 +38,75 @@ std::string FormatName(PixelFormat format) {
     fourcc += (c >= 32 && c < 127) ? c : '?';
   }
   return std::to_string(code) + " ('" + fourcc + "')";
+}
+
+// libjpeg reports an error by calling error_exit, which must not return: OnJpegError longjmps
+// back to DecodeJpeg with the message. Corrupt entropy data is only a warning to libjpeg (it
+// fills the rest of the image with grey and carries on); the warnings that mean pixels were lost
+// are errors here. The others (extraneous bytes after the last block, which some UVC cameras
+// send on every frame, an unknown JFIF revision, a bad ICC profile) leave the image whole.
+struct JpegErrors {
+  jpeg_error_mgr manager;  // first: libjpeg hands back a pointer to it
+  std::jmp_buf jump;
+  char message[JMSG_LENGTH_MAX];
+};
+
+[[noreturn]] void OnJpegError(j_common_ptr info) {
+  auto* errors = reinterpret_cast<JpegErrors*>(info->err);
+  info->err->format_message(info, errors->message);
+  std::longjmp(errors->jump, 1);
+}
+
+void OnJpegMessage(j_common_ptr info, int level) {
+  if (level >= 0) return;  // trace messages
+  switch (info->err->msg_code) {
+    case JWRN_ARITH_BAD_CODE:
+    case JWRN_BOGUS_PROGRESSION:
+    case JWRN_HIT_MARKER:
+    case JWRN_HUFF_BAD_CODE:
+    case JWRN_JPEG_EOF:
+    case JWRN_MUST_RESYNC:
+    case JWRN_NOT_SEQUENTIAL:
+      OnJpegError(info);
+    default:
+      return;
+  }
+}
+
+// Decodes the JPEG in data[0..size) to grey (the luma of a colour JPEG) straight into
+// pixels[0..width x height). Returns an empty string, or what is wrong: libjpeg's message, or the
+// JPEG's size when it is not width x height (found from the header, before any pixel is
+// decoded). Only trivially destructible objects live here, so the longjmp skips no destructor.
+std::string DecodeJpeg(const uint8_t* data, size_t size, int32_t width, int32_t height,
+                       uint8_t* pixels) {
+  jpeg_decompress_struct info;
+  JpegErrors errors;
+  info.err = jpeg_std_error(&errors.manager);
+  errors.manager.error_exit = OnJpegError;
+  errors.manager.emit_message = OnJpegMessage;
+  char problem[JMSG_LENGTH_MAX + 64] = "";
+  if (setjmp(errors.jump) == 0) {
+    jpeg_create_decompress(&info);
+    jpeg_mem_src(&info, data, static_cast<unsigned long>(size));
+    jpeg_read_header(&info, TRUE);
+    if (info.image_width != static_cast<JDIMENSION>(width) ||
+        info.image_height != static_cast<JDIMENSION>(height)) {
+      std::snprintf(problem, sizeof problem, "JPEG is %u x %u but width x height say %d x %d",
+                    info.image_width, info.image_height, width, height);
+    } else {
+      info.out_color_space = JCS_GRAYSCALE;
+      jpeg_start_decompress(&info);
+      while (info.output_scanline < info.output_height) {
+        JSAMPROW row = pixels + static_cast<size_t>(info.output_scanline) * width;
+        jpeg_read_scanlines(&info, &row, 1);
+      }
+      jpeg_finish_decompress(&info);
+    }
+  } else {
+    std::snprintf(problem, sizeof problem, "corrupt JPEG (%zu bytes): %s", size, errors.message);
+  }
+  jpeg_destroy_decompress(&info);
+  return problem;
 }
 
 }  // namespace
@@ -99,27 +172,10 @@ GrayImage Decode(const EncodedImage& encoded) {
   image.height = encoded.height;
   if (channels == 0) {
     if (encoded.data.empty()) throw ImageDecodeError(where + "empty JPEG data (size 0)");
-    cv::Mat grey;
-    try {
-      grey = cv::imdecode(encoded.data, cv::IMREAD_GRAYSCALE);
-    } catch (const cv::Exception& e) {
-      grey.release();
-    }
-    if (grey.empty()) {
-      throw ImageDecodeError(where + "corrupt JPEG (" + std::to_string(encoded.data.size()) +
-                             " bytes)");
-    }
-    if (grey.cols != encoded.width || grey.rows != encoded.height) {
-      throw ImageDecodeError(where + "JPEG is " + std::to_string(grey.cols) + " x " +
-                             std::to_string(grey.rows) + " but width x height say " +
-                             std::to_string(encoded.width) + " x " +
-                             std::to_string(encoded.height));
-    }
     image.pixels.resize(static_cast<size_t>(image.width) * image.height);
-    for (int y = 0; y < grey.rows; ++y) {
-      std::copy_n(grey.ptr<uint8_t>(y), grey.cols,
-                  image.pixels.begin() + static_cast<ptrdiff_t>(y) * image.width);
-    }
+    const std::string problem = DecodeJpeg(encoded.data.data(), encoded.data.size(),
+                                           encoded.width, encoded.height, image.pixels.data());
+    if (!problem.empty()) throw ImageDecodeError(where + problem);
     return image;
   }
   const int64_t row_bytes = static_cast<int64_t>(encoded.width) * channels;

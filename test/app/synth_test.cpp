@@ -648,22 +648,25 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
   TempDir dir("synth_calibrate_targetless_dark");
   const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml";
   REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  int corrupted = 0;
   {
     io::LogReader reader(dir.Path("out/synth.lcm"));
     io::LogWriter writer(dir.Path("dark.lcm"));
     io::LogEvent event;
     const int64_t t0 = reader.Info(0).utime;
-    int darkened = 0, corrupted = 0;
+    int darkened = 0;
     for (size_t i = 0; i < reader.size(); ++i) {
       event.utime = reader.Info(i).utime;
       event.channel = reader.Info(i).channel;
       reader.ReadData(i, &event.data);
       const double t = 1e-6 * static_cast<double>(event.utime - t0);
       if (event.channel == "CAMERA" && t > 3.0 && t < 3.2) {
-        // A few frames whose JPEG is garbage (a camera driver's glitch): named, skipped.
+        // A few frames whose JPEG is garbage (a camera driver's glitch): named, skipped. Cut
+        // to half its length (libjpeg itself only warns and fills the rest with grey), or to
+        // its first bytes.
         auto image = io::DecodeImage(event.data.data(), event.data.size());
         REQUIRE(image.ok());
-        image.value.data.resize(20);  // a JPEG cut short after its first bytes
+        image.value.data.resize(corrupted % 2 == 0 ? image.value.data.size() / 2 : 20);
         event.data = io::EncodeImage(image.value);
         ++corrupted;
       }
@@ -688,7 +691,8 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
   CHECK_THAT(r.output, Contains("targetless: 2 segment(s) of unknown scale"));
   CHECK_THAT(r.output, Contains("could not be posed: 0 structure points seen"));
   CHECK_THAT(r.output, !Contains("not used"));
-  CHECK_THAT(r.output, Contains("corrupt JPEG"));
+  CHECK_THAT(r.output, Contains("corrupt JPEG") && Contains("Premature end of JPEG file"));
+  CHECK_THAT(r.output, Contains(std::to_string(corrupted) + " with corrupt pixels"));
   const TruthError e = ErrorToTruth(dir, "cal.json");
   CHECK(e.cal.scales.size() == 2);
   CHECK(e.rotation_deg < 0.3);

@@ -13,7 +13,8 @@ add_executable(handeye_vision_tests
 )
 target_link_libraries(handeye_vision_tests PRIVATE handeye::vision handeye_test_support
                                                    handeye::warnings opencv_core opencv_calib3d
-                                                   opencv_imgproc opencv_video opencv_videoio opencv_aruco)
+                                                   opencv_imgproc opencv_imgcodecs opencv_video opencv_videoio
+                                                   opencv_aruco)
 # The PyPI OpenCV harness test runs only when scripts/bench_env.sh has made its venv; it is
 # looked up at run time (HANDEYE_BENCH_VENV, else <source>/build/bench-venv), never created.
 target_compile_definitions(handeye_vision_tests PRIVATE

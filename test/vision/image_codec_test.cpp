@@ -1,9 +1,13 @@
 #include "handeye/vision/image_codec.h"
 
+#include <algorithm>
 #include <cstdlib>
 #include <string>
+#include <vector>
 
 #include <catch2/catch.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "handeye/core/synthetic.h"
 #include "support/matchers.h"
@@ -76,6 +80,60 @@ TEST_CASE("MJPEG round trip within a few grey levels", "[image_codec]") {
   }
   CHECK(max_error <= kJpegMaxErrorGrey);
   CHECK(sum / static_cast<double>(image.pixels.size()) <= kJpegMeanErrorGrey);
+}
+
+// The offset of the first byte after the first two-byte marker `marker` (0xFF marker) in a JPEG.
+size_t AfterMarker(const std::vector<uint8_t>& jpeg, uint8_t marker) {
+  for (size_t k = 0; k + 1 < jpeg.size(); ++k) {
+    if (jpeg[k] == 0xFF && jpeg[k + 1] == marker) return k + 2;
+  }
+  FAIL("no marker 0xFF " << int(marker));
+  return 0;
+}
+
+TEST_CASE("A colour JPEG decodes to its luma", "[image_codec]") {
+  // What a UVC camera sends: YCbCr with subsampled chroma. Grey in all three channels, so the
+  // luma is the grey image itself.
+  const GrayImage image = TestImage(64, 48, 4);
+  const cv::Mat grey(image.height, image.width, CV_8UC1, const_cast<uint8_t*>(image.pixels.data()));
+  cv::Mat colour;
+  cv::merge(std::vector<cv::Mat>{grey, grey, grey}, colour);
+  EncodedImage encoded;
+  encoded.width = image.width;
+  encoded.height = image.height;
+  encoded.format = PixelFormat::kMjpeg;
+  REQUIRE(cv::imencode(".jpg", colour, encoded.data, {cv::IMWRITE_JPEG_QUALITY, 95}));
+  const GrayImage decoded = Decode(encoded);
+  REQUIRE(decoded.pixels.size() == image.pixels.size());
+  int max_error = 0;
+  for (size_t k = 0; k < image.pixels.size(); ++k) {
+    max_error = std::max(max_error, std::abs(int(decoded.pixels[k]) - int(image.pixels[k])));
+  }
+  CHECK(max_error <= kJpegMaxErrorGrey);
+}
+
+TEST_CASE("A JPEG that lost pixel data is corrupt; one that only has padding is not",
+          "[image_codec]") {
+  const EncodedImage good = Encode(TestImage(64, 48, 6), PixelFormat::kMjpeg, 42, 95);
+  const size_t scan = AfterMarker(good.data, 0xDA);  // start of scan
+  // The entropy-coded data ends early: libjpeg itself only warns and fills the rest with grey.
+  EncodedImage cut = good;
+  cut.data.resize(scan + (good.data.size() - scan) / 2);
+  CHECK_THROWS_WITH(Decode(cut),
+                    Catch::Contains("utime 42") && Catch::Contains("corrupt JPEG") &&
+                        Catch::Contains("Premature end of JPEG file"));
+  // A marker inside the data segment, as a burst of bad bytes makes.
+  EncodedImage hit = good;
+  const size_t middle = scan + (good.data.size() - scan) / 2;
+  hit.data[middle] = 0xFF;
+  hit.data[middle + 1] = 0xD0;
+  CHECK_THROWS_WITH(Decode(hit), Catch::Contains("corrupt JPEG") &&
+                                     Catch::Contains("premature end of data segment"));
+  // Padding before the end-of-image marker: libjpeg warns of extraneous bytes, every pixel is
+  // there, and the image is the one without the padding.
+  EncodedImage padded = good;
+  padded.data.insert(padded.data.end() - 2, {0x00, 0x00, 0x00});
+  CHECK(Decode(padded).pixels == Decode(good).pixels);
 }
 
 TEST_CASE("Malformed images give ImageDecodeError naming the problem", "[image_codec]") {
