@@ -38,6 +38,9 @@ constexpr double kPnpThresholdFactor = 2.0;
 // A reduced camera system with its scale fixed whose reciprocal condition number is below
 // this has more than the scale undetermined: PoseCovariance gives none.
 constexpr double kMinReciprocalCondition = 1e-10;
+// An observation of a point at less than this fraction of its largest depth in the segment's
+// keyframes is not used (Collect).
+constexpr double kMinDepthRatio = 1e-3;
 
 // A keyframe's tracks as undistorted normalised coordinates (the unit-z plane), by track id.
 using Observations = std::unordered_map<int64_t, Eigen::Vector2d>;
@@ -474,9 +477,11 @@ struct IncrementalReconstruction::Impl {
       candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
     }
     std::vector<Obs> mine;
+    std::vector<double> depths;
     for (const int64_t id : candidates) {
       const Eigen::Vector3d& p = seg.points.at(id);
       mine.clear();
+      depths.clear();
       bool seen = false;
       for (int c = cams - 1; c >= 0; --c) {
         const int kf = seg.keyframes[static_cast<size_t>(c)];
@@ -487,9 +492,21 @@ struct IncrementalReconstruction::Impl {
         }
         seen = true;
         const Eigen::Isometry3d& T = poses_.at(kf);
-        if (!(Depth(T, p) > 0.0) || (ProjectNormalised(T, p) - o->second).norm() > InlierNormalised()) continue;
+        const double depth = Depth(T, p);
+        if (!(depth > 0.0) || (ProjectNormalised(T, p) - o->second).norm() > InlierNormalised()) continue;
         mine.push_back({c, static_cast<int>(a.points.size()), o->second});
+        depths.push_back(depth);
       }
+      // No real point is a thousand times nearer one keyframe than another (the arm moves the
+      // camera centimetres): such an observation is a false point that a keyframe's centre
+      // came close to, and its Jacobian (1 / depth) would swamp the adjustment and its
+      // covariance.
+      const double deepest = depths.empty() ? 0.0 : *std::max_element(depths.begin(), depths.end());
+      size_t kept = 0;
+      for (size_t k = 0; k < mine.size(); ++k) {
+        if (depths[k] >= kMinDepthRatio * deepest) mine[kept++] = mine[k];
+      }
+      mine.resize(kept);
       if (mine.size() < 2) continue;
       a.point_ids.push_back(id);
       a.points.push_back(p);

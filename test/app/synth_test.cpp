@@ -583,6 +583,33 @@ TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate cl
   CHECK_THAT(no_target.output, Contains(textured));
 }
 
+// The chessboard routine's seed 10 with its points tracked: among the tracks near the focus of
+// expansion (the arm moves the camera towards the board) one was triangulated 1e-4 units in
+// front of a later keyframe's centre. Its Jacobian there (1 / depth) swamped the reduced camera
+// system of the reconstruction's covariance: rounding made it indefinite, the segment had no
+// covariance, and the status fell to partial ("the correlated errors of 81 of the 81 stations
+// ... are not in the predicted sigma") with the result 0.067 deg and 0.87 mm off. The
+// reconstruction does not use an observation at less than 1e-3 of its point's largest depth.
+TEST_CASE("calibrate --log targetless: a point just in front of a keyframe's centre leaves the result full",
+          "[synth][calibrate][targetless]") {
+  TempDir dir("synth_calibrate_near_point");
+  std::string text = test::Slurp(std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_chessboard.yaml");
+  const std::string seed = "\nseed: 7\n";
+  REQUIRE(text.find(seed) != std::string::npos);
+  text.replace(text.find(seed), seed.size(), "\nseed: 10\n");
+  const std::string scenario = dir.Write("seed10.yaml", text);
+  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+                                    " --mode targetless --output " + dir.Path("cal.json"));
+  INFO(r.output);
+  CHECK(r.exit_code == 0);  // full
+  CHECK_THAT(r.output, Contains("status:      full"));
+  const TruthError e = ErrorToTruth(dir, "cal.json");
+  CHECK(e.rotation_deg < 0.3);
+  CHECK(e.translation_m < 0.003);
+  CheckPredictedSigma(e);
+}
+
 // A small target's corners: the AprilTag board's 4 tags give 16, fewer than the
 // reconstruction's usual 40 to start and 20 to pose a keyframe; matched by index, all of them
 // start and pose it. Measured (2026-12-17): full, 0.018 deg and 0.17 mm off (1-sigma 0.053 deg
