@@ -321,16 +321,21 @@ class PyramidKlt : public vpKltOpencv {
       Pass(previous, current, coarse_window, known, true);
       // A point found farther than kTrustedPx from its prediction is tracked again (the
       // prediction was off: what it found may be a false match that the checks, which start
-      // the backward pass where the point was, would let pass); when many are, the prediction
-      // has broken down for the frame (the motion reversed, a frame was dropped) and every
-      // point is.
+      // the backward pass where the point was, would let pass), and so is a new one (no
+      // prediction); when many of the predicted points are off, the prediction has broken
+      // down for the frame (the motion reversed, a frame was dropped) and every point is.
+      // New points do not count there: after a detection a third of the points are new, and
+      // counting them sent every point of the next frame through the whole pyramid.
       std::vector<size_t> again;
+      size_t broken = 0;
       for (size_t i = 0; i < n; ++i) {
         const cv::Point2f d = m_points[1][i] - guess[i];
         predicted_[i] = status_[i] && d.x * d.x + d.y * d.y <= kTrustedPx * kTrustedPx;  // false for NaN
-        if (!predicted_[i]) again.push_back(i);
+        if (predicted_[i]) continue;
+        again.push_back(i);
+        broken += !std::isnan(guess[i].x);
       }
-      if (static_cast<double>(again.size()) > kBrokenShare * static_cast<double>(n)) {
+      if (static_cast<double>(broken) > kBrokenShare * static_cast<double>(known.size())) {
         again = all_;
         predicted_.assign(n, 0);
       }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -170,6 +171,51 @@ TEST_CASE("a motion that breaks the constant-velocity prediction loses no track:
   CHECK(retracked_at_breaks >= 3 * 250);
   CHECK(retracked_after_steady <= 30);
   CHECK(views.Survivors() >= 0.9 * static_cast<double>(views.first().size()));
+}
+
+// After a detection a third or more of the tracks are new: they have no step to predict
+// from and go through the whole pyramid, but they do not mark the frame's prediction as broken,
+// so the predicted tracks stay on their short path (counting the new ones sent every track of
+// such a frame through the whole pyramid: the tracking benchmark's p99 frames).
+TEST_CASE("the frame after a detection tracks only its new tracks through the whole pyramid", "[point_tracker]") {
+  const cv::Mat texture = Texture(5), other = Texture(99);
+  // The view shifted by x, its left half (an occluding object that came in) `other` shifted by
+  // x_other when given.
+  auto view = [&](double x, std::optional<double> x_other) {
+    GrayImage g = View(texture, x, 0.0);
+    if (!x_other) return g;
+    const GrayImage o = View(other, *x_other, 0.0);
+    for (int y = 0; y < 480; ++y) {
+      for (int c = 0; c < 320; ++c) g.pixels[static_cast<size_t>(y * 640 + c)] = o.pixels[static_cast<size_t>(y * 640 + c)];
+    }
+    return g;
+  };
+  PointTracker tracker{PointTrackerOptions{}};
+  for (int k = 0; k < 3; ++k) tracker.Process(view(k, std::nullopt));  // 1 px a frame, learnt
+  // The left half's tracks lost, new ones found there.
+  const std::vector<Track> before = tracker.Process(view(3, 0.0));
+  const int detected = tracker.last_frame().detected;
+  INFO("detected " << detected << " of " << before.size());
+  REQUIRE(detected >= static_cast<int>(before.size()) / 3);
+  std::map<int64_t, Eigen::Vector2d> start;
+  for (const Track& t : before) start[t.id] = t.pixel;
+  const std::vector<Track>& tracks = tracker.Process(view(4, 1.0));  // both halves on by 1 px
+  const TrackerFrameStats& stats = tracker.last_frame();
+  INFO("re-tracked " << stats.retracked);
+  CHECK(stats.retracked >= detected * 9 / 10);
+  CHECK(stats.retracked <= detected + 10);
+  int off = 0, carried = 0;
+  for (const Track& t : tracks) {
+    const auto it = start.find(t.id);
+    if (it == start.end()) continue;
+    ++carried;
+    // The seam between the halves stays at x = 320 while both textures move: a window across
+    // it sees no rigid motion.
+    if (std::abs(it->second.x() - 320.0) < 15.0) continue;
+    off += (t.pixel - (it->second + Eigen::Vector2d(1.0, 0.0))).norm() > 0.1;
+  }
+  CHECK(carried >= 0.85 * static_cast<double>(before.size()));
+  CHECK(off == 0);
 }
 
 TEST_CASE("a point whose patch changes is dropped by the forward-backward check, and new ones "
