@@ -382,7 +382,8 @@ void StationTaker::HandleTargetlessFrame(PendingFrame* frame, std::vector<Keyfra
   last_found_ = !tracks.empty();
   if (tracks.empty()) {
     ++counters_.tracking_lost;
-    last_not_found_ = "no point tracked";
+    last_not_found_ = points_->last_frame().held ? "no point tracked (a frame that lost most tracks at once, held)"
+                                                 : "no point tracked";
   } else {
     ++counters_.frames_tracked;
   }

@@ -30,6 +30,11 @@ constexpr int kCheckSide = 15;
 constexpr int64_t kRecentAlignmentFrames = 15;
 // A track's step into the last frame when it was found there (Impl::Predict).
 constexpr float kUnknownStep = std::numeric_limits<float>::quiet_NaN();
+// A frame in which at least this share of at least kMinHeldTracks tracks is lost or dropped at
+// once is held (Process), at most kMaxHeldFrames in a row.
+constexpr double kHoldLostShare = 0.8;
+constexpr size_t kMinHeldTracks = 40;
+constexpr int kMaxHeldFrames = 2;
 
 // The smaller eigenvalue of the structure tensor (the mean of g g^T, g the central-difference
 // gradient) over the kCheckSide x kCheckSide patch of `image` centred on `at`, (grey / px)^2.
@@ -607,6 +612,9 @@ struct PointTracker::Impl {
   std::vector<cv::Point2f> previous_velocity;
   std::vector<Track> tracks;
   TrackerFrameStats stats;
+  int held = 0;  // frames held in a row (Process): their tracks are `none`
+  int intervals = 1;  // frame intervals from `previous` to the frame being processed
+  const std::vector<Track> none;
   // Scratch, kept between frames.
   std::vector<cv::Point2f> forward, backward, fresh;
   std::vector<uchar> status;
@@ -677,7 +685,7 @@ struct PointTracker::Impl {
     for (const Track& t : tracks) {
       const ptrdiff_t i = PreviousIndex(t.id);
       const cv::Point2f at(static_cast<float>(t.pixel.x()), static_cast<float>(t.pixel.y()));
-      previous_velocity.push_back(i >= 0 ? at - previous_points[static_cast<size_t>(i)]
+      previous_velocity.push_back(i >= 0 ? (at - previous_points[static_cast<size_t>(i)]) / intervals
                                          : cv::Point2f(kUnknownStep, kUnknownStep));
     }
     previous_points.clear();
@@ -690,7 +698,7 @@ struct PointTracker::Impl {
   }
 
   // Where each of ViSP's features is expected in the next frame: a constant velocity, its
-  // own step into the last frame; NaN for a track found there (its step is not known, and
+  // own step into the last frame (per frame interval: held frames in between count); NaN for a track found there (its step is not known, and
   // the others' would not do: the steps differ with depth), which is tracked through the
   // whole pyramid. Empty when no track has a step.
   std::vector<cv::Point2f> Predict() const {
@@ -702,7 +710,7 @@ struct PointTracker::Impl {
       const ptrdiff_t i = PreviousIndex(ids[k]);
       const cv::Point2f step =
           i >= 0 ? previous_velocity[static_cast<size_t>(i)] : cv::Point2f(kUnknownStep, kUnknownStep);
-      guess[k] = at[k] + step;
+      guess[k] = at[k] + step * intervals;
       any = any || !std::isnan(step.x);
     }
     if (!any) guess.clear();
@@ -744,6 +752,7 @@ PointTracker::~PointTracker() = default;
 
 void PointTracker::Reset() {
   impl_->started = false;
+  impl_->held = 0;
   impl_->tracks.clear();
   impl_->patches.clear();
   impl_->previous_velocity.clear();
@@ -751,6 +760,7 @@ void PointTracker::Reset() {
 
 const std::vector<Track>& PointTracker::Anchor() {
   Impl& m = *impl_;
+  if (m.held > 0) return m.none;
   if (!m.started) return m.tracks;
   // After Process the frame's pyramid is `previous`: its full image, with the border.
   const cv::Mat& image = m.previous[0];
@@ -810,7 +820,7 @@ const std::vector<Track>& PointTracker::Anchor() {
   return m.tracks;
 }
 
-const std::vector<Track>& PointTracker::tracks() const { return impl_->tracks; }
+const std::vector<Track>& PointTracker::tracks() const { return impl_->held > 0 ? impl_->none : impl_->tracks; }
 const TrackerFrameStats& PointTracker::last_frame() const { return impl_->stats; }
 
 const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
@@ -825,6 +835,7 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
   }
   const cv::Mat frame = Wrap(image);
   if (m.started && frame.size() != m.size) Reset();
+  m.intervals = m.held + 1;
   const int w = m.options.window_px;
   cv::buildOpticalFlowPyramid(frame, m.current, cv::Size(w, w), m.options.pyramid_levels, true);
   if (!m.started) {
@@ -957,6 +968,21 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
       }
     }
   }
+  // A frame that loses most of the tracks at once (a corrupt frame that still decoded, a
+  // flash) is held: nothing of it is kept, it gives no tracks, and the next frame is tracked
+  // from the last one that was kept, as after a dropped frame. At most kMaxHeldFrames in a
+  // row: a view that stays changed (an occluder, an exposure step, the scene gone) loses its
+  // tracks then, as it would without the hold, two frames later.
+  const size_t carried = m.previous_ids.size();
+  const auto kept_now = static_cast<size_t>(std::count(keep.begin(), keep.end(), true));
+  if (carried >= kMinHeldTracks && m.held < kMaxHeldFrames &&
+      static_cast<double>(kept_now) <= (1.0 - kHoldLostShare) * static_cast<double>(carried)) {
+    ++m.held;
+    m.stats.held = true;
+    m.klt.SetFeatures(m.previous_points, std::vector<long>(m.previous_ids.begin(), m.previous_ids.end()));
+    return m.none;
+  }
+  m.held = 0;
   // Drop the failures from ViSP's tracker (from the back, so that indices stay valid).
   for (size_t k = points.size(); k-- > 0;) {
     if (!keep[k]) m.klt.suppressFeature(static_cast<int>(k));

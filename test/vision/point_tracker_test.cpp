@@ -115,6 +115,8 @@ class ShiftedViews {
       off += (t.pixel - (it->second + shift)).norm() > 0.1;
     }
   }
+  // Tracks an image that is not a view of the texture.
+  void Show(const GrayImage& image) { tracker_.Process(image); }
   // How many of the first view's tracks are still there (their ids survive).
   int Survivors() const {
     int n = 0;
@@ -171,6 +173,38 @@ TEST_CASE("a motion that breaks the constant-velocity prediction loses no track:
   CHECK(retracked_at_breaks >= 3 * 250);
   CHECK(retracked_after_steady <= 30);
   CHECK(views.Survivors() >= 0.9 * static_cast<double>(views.first().size()));
+}
+
+// A frame that decodes to garbage (a corrupt JPEG whose damage libjpeg cannot see, a flash)
+// loses every track at once: it is held, gives no tracks, and the next frame goes on from the
+// one before it, as after a dropped frame. A view that stays changed loses its tracks after
+// two held frames.
+TEST_CASE("a frame that loses most tracks at once is held, and the tracks go on after it", "[point_tracker]") {
+  ShiftedViews views(6);
+  const double first = static_cast<double>(views.first().size());
+  REQUIRE(first >= 250);
+  const Eigen::Vector2d step(2.0, 1.0);  // whole pixels: views not blurred by interpolation
+  for (int k = 1; k <= 3; ++k) views.Follow(k * step);
+  const GrayImage garbage = View(Texture(77), 0.0, 0.0);
+  views.Show(garbage);
+  CHECK(views.tracker().last_frame().held);
+  CHECK(views.tracker().tracks().empty());
+  views.Follow(5 * step);  // the 4th view is the garbage's place
+  // The prediction spans the held frame: two steps, and hardly a track needs the pyramid.
+  CHECK(views.tracker().last_frame().retracked <= 30);
+  for (int k = 6; k <= 9; ++k) views.Follow(k * step);
+  INFO(views.checked << " positions checked, " << views.off << " off by more than 0.1 px");
+  CHECK_FALSE(views.tracker().last_frame().held);
+  CHECK(views.checked > 2000);
+  CHECK(views.off <= views.checked / 1000);
+  CHECK(views.Survivors() >= 0.9 * first);
+  for (int k = 0; k < 2; ++k) {
+    views.Show(garbage);
+    CHECK(views.tracker().last_frame().held);
+  }
+  views.Show(garbage);
+  CHECK_FALSE(views.tracker().last_frame().held);
+  CHECK(views.Survivors() <= 0.1 * first);
 }
 
 // After a detection a third or more of the tracks are new: they have no step to predict

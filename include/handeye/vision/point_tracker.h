@@ -80,14 +80,19 @@ struct TrackerFrameStats {
   int detected = 0;            ///< new tracks
   int anchor_dropped = 0;      ///< dropped by Anchor (the chain and the patch disagree)
   int anchor_retaken = 0;      ///< Anchor could not align the patch: taken afresh
+  /// The frame lost or dropped 80 % or more of at least 40 tracks at once (a corrupt frame
+  /// that decoded, a flash) and was held: it gives no tracks (Process, tracks() and Anchor()
+  /// are empty), and the next frame is tracked from the last one kept. At most two frames in
+  /// a row are held; the counts above say what this frame did.
+  bool held = false;
 };
 
 /// Image-to-image point tracking for the targetless mode: ViSP's pyramidal KLT (vpKltOpencv)
 /// from frame to frame (a track is started where its last step puts it, and goes through
 /// the pyramid's first level only; one found more than 2 px from there, or not found, or
 /// rejected by the checks, is tracked again through the whole pyramid from where it was, as
-/// is every track of a frame where a quarter of them are, and a track found in the last
-/// frame), a forward-backward check (each point tracked back into the previous
+/// is a track found in the last frame, and every track of a frame where a quarter of the
+/// predicted ones are), a forward-backward check (each point tracked back into the previous
 /// frame with OpenCV's pyramidal Lucas-Kanade must land within max_forward_backward_px of
 /// where it started, and its patch match within max_patch_error), with a camera the parallax
 /// check (max_parallax_px: each step must fit the rigid scene's plane-and-epipole geometry of
@@ -106,7 +111,8 @@ class PointTracker {
   PointTracker& operator=(const PointTracker&) = delete;
 
   /// Tracks into `image` (the first image, or one of another size than the last, starts
-  /// afresh with detection only). Returns the tracks in it.
+  /// afresh with detection only). Returns the tracks in it: none when the frame is held
+  /// (TrackerFrameStats::held).
   const std::vector<Track>& Process(const GrayImage& image);
   /// The image of the last Process is a keyframe: each track's patch, as it was where the
   /// track was found, is aligned with this image by an affine warp (inverse-compositional
