@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <csetjmp>
 #include <cstdio>
+#include <new>
 #include <vector>
 
 #include <jpeglib.h>
@@ -40,11 +41,18 @@ std::string FormatName(PixelFormat format) {
   return std::to_string(code) + " ('" + fourcc + "')";
 }
 
+// Bytes between the last block and the end-of-image marker that are padding, not lost data.
+constexpr int kMaxPaddingBytes = 8;
+
 // libjpeg reports an error by calling error_exit, which must not return: OnJpegError longjmps
 // back to DecodeJpeg with the message. Corrupt entropy data is only a warning to libjpeg (it
 // fills the rest of the image with grey and carries on); the warnings that mean pixels were lost
-// are errors here. The others (extraneous bytes after the last block, which some UVC cameras
-// send on every frame, an unknown JFIF revision, a bad ICC profile) leave the image whole.
+// are errors here, and so are extraneous bytes before any marker but the end of image, or more
+// than kMaxPaddingBytes of them (a burst of bad bytes can throw the Huffman decoder out of step
+// so that it ends the scan early: the rest of the data is then "extraneous"). The others leave
+// the image whole: a few bytes of padding before the end of image (some UVC cameras send them
+// on every frame), zero Ss/Se/Ah/Al in a baseline scan header (some cameras write that in every
+// frame; libjpeg ignores the fields), an unknown JFIF revision, a bad ICC profile.
 struct JpegErrors {
   jpeg_error_mgr manager;  // first: libjpeg hands back a pointer to it
   std::jmp_buf jump;
@@ -66,19 +74,22 @@ void OnJpegMessage(j_common_ptr info, int level) {
     case JWRN_HUFF_BAD_CODE:
     case JWRN_JPEG_EOF:
     case JWRN_MUST_RESYNC:
-    case JWRN_NOT_SEQUENTIAL:
       OnJpegError(info);
+    case JWRN_EXTRANEOUS_DATA:
+      if (info->err->msg_parm.i[1] != 0xD9 || info->err->msg_parm.i[0] > kMaxPaddingBytes) OnJpegError(info);
+      return;
     default:
       return;
   }
 }
 
-// Decodes the JPEG in data[0..size) to grey (the luma of a colour JPEG) straight into
-// pixels[0..width x height). Returns an empty string, or what is wrong: libjpeg's message, or the
-// JPEG's size when it is not width x height (found from the header, before any pixel is
-// decoded). Only trivially destructible objects live here, so the longjmp skips no destructor.
+// Decodes the JPEG in data[0..size) to grey (the luma of a colour JPEG) into *pixels, sized to
+// width x height once the header agrees with them. Returns an empty string, or what is wrong:
+// libjpeg's message, the JPEG's size when it is not width x height (found from the header,
+// before anything is allocated), or an allocation that failed. Only trivially destructible
+// objects live here, so the longjmp skips no destructor.
 std::string DecodeJpeg(const uint8_t* data, size_t size, int32_t width, int32_t height,
-                       uint8_t* pixels) {
+                       std::vector<uint8_t>* pixels) {
   jpeg_decompress_struct info;
   JpegErrors errors;
   info.err = jpeg_std_error(&errors.manager);
@@ -94,13 +105,22 @@ std::string DecodeJpeg(const uint8_t* data, size_t size, int32_t width, int32_t 
       std::snprintf(problem, sizeof problem, "JPEG is %u x %u but width x height say %d x %d",
                     info.image_width, info.image_height, width, height);
     } else {
-      info.out_color_space = JCS_GRAYSCALE;
-      jpeg_start_decompress(&info);
-      while (info.output_scanline < info.output_height) {
-        JSAMPROW row = pixels + static_cast<size_t>(info.output_scanline) * width;
-        jpeg_read_scanlines(&info, &row, 1);
+      bool allocated = true;
+      try {
+        pixels->resize(static_cast<size_t>(width) * static_cast<size_t>(height));
+      } catch (const std::bad_alloc&) {
+        allocated = false;
+        std::snprintf(problem, sizeof problem, "cannot allocate %d x %d pixels", width, height);
       }
-      jpeg_finish_decompress(&info);
+      if (allocated) {
+        info.out_color_space = JCS_GRAYSCALE;
+        jpeg_start_decompress(&info);
+        while (info.output_scanline < info.output_height) {
+          JSAMPROW row = pixels->data() + static_cast<size_t>(info.output_scanline) * static_cast<size_t>(width);
+          jpeg_read_scanlines(&info, &row, 1);
+        }
+        jpeg_finish_decompress(&info);
+      }
     }
   } else {
     std::snprintf(problem, sizeof problem, "corrupt JPEG (%zu bytes): %s", size, errors.message);
@@ -172,9 +192,8 @@ GrayImage Decode(const EncodedImage& encoded) {
   image.height = encoded.height;
   if (channels == 0) {
     if (encoded.data.empty()) throw ImageDecodeError(where + "empty JPEG data (size 0)");
-    image.pixels.resize(static_cast<size_t>(image.width) * image.height);
     const std::string problem = DecodeJpeg(encoded.data.data(), encoded.data.size(),
-                                           encoded.width, encoded.height, image.pixels.data());
+                                           encoded.width, encoded.height, &image.pixels);
     if (!problem.empty()) throw ImageDecodeError(where + problem);
     return image;
   }

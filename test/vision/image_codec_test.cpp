@@ -130,10 +130,32 @@ TEST_CASE("A JPEG that lost pixel data is corrupt; one that only has padding is 
   CHECK_THROWS_WITH(Decode(hit), Catch::Contains("corrupt JPEG") &&
                                      Catch::Contains("premature end of data segment"));
   // Padding before the end-of-image marker: libjpeg warns of extraneous bytes, every pixel is
-  // there, and the image is the one without the padding.
+  // there, and the image is the one without the padding. More than a few such bytes are data
+  // the decoder did not reach.
   EncodedImage padded = good;
   padded.data.insert(padded.data.end() - 2, {0x00, 0x00, 0x00});
   CHECK(Decode(padded).pixels == Decode(good).pixels);
+  padded.data.insert(padded.data.end() - 2, size_t{30}, uint8_t{0x55});
+  CHECK_THROWS_WITH(Decode(padded), Catch::Contains("corrupt JPEG") && Catch::Contains("extraneous bytes"));
+  // Bad bytes in the middle of the data (no marker among them): the Huffman decoder loses step
+  // and meets the end of the data early, or ends the scan early and leaves data over, or
+  // neither (garbage that decodes: the tracker's checks and its held frames see to those).
+  // Measured: 10 of these 20 bursts caught (16 if a single byte left over were refused, which
+  // would refuse every frame of a camera that pads).
+  int caught = 0;
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    EncodedImage burst = good;
+    uint64_t state = seed;
+    for (size_t k = 0; k < 24; ++k) {
+      burst.data[middle - 12 + k] = static_cast<uint8_t>(core::Uniform01(&state) * 255.0);  // never 0xFF
+    }
+    try {
+      Decode(burst);
+    } catch (const ImageDecodeError&) {
+      ++caught;
+    }
+  }
+  CHECK(caught >= 10);
 }
 
 TEST_CASE("Malformed images give ImageDecodeError naming the problem", "[image_codec]") {
