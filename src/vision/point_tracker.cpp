@@ -698,9 +698,10 @@ struct PointTracker::Impl {
   }
 
   // Where each of ViSP's features is expected in the next frame: a constant velocity, its
-  // own step into the last frame (per frame interval: held frames in between count); NaN for a track found there (its step is not known, and
-  // the others' would not do: the steps differ with depth), which is tracked through the
-  // whole pyramid. Empty when no track has a step.
+  // own step into the last frame (per frame interval: held frames in between count); NaN for
+  // a track found there (its step is not known, and the others' would not do: the steps
+  // differ with depth), which is tracked through the whole pyramid. Empty when no track has a
+  // step.
   std::vector<cv::Point2f> Predict() const {
     const std::vector<cv::Point2f>& at = klt.features();
     const std::vector<long>& ids = klt.feature_ids();
