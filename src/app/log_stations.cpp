@@ -189,20 +189,18 @@ void TrackedStations(io::LogReader& reader, const io::Scenario& config,
       continue;
     }
     tracker.Process(gray);
-    if (e.index == keyframe_events[next] && tracker.last_frame().held) {
+    if (e.index != keyframe_events[next]) continue;
+    ++next;
+    if (tracker.last_frame().held) {
       // Most tracks lost at once in this image (garbage that decoded, a flash): it gives none,
       // and an empty keyframe would break the reconstruction into a new segment.
       Warn(out, log_path + ": keyframe image at event " + std::to_string(e.index) +
                     " not used: it lost most tracks at once (held by the tracker)");
-      ++next;
       ++out->target_not_found;
       continue;
     }
-    if (e.index == keyframe_events[next]) {
-      keyframes.push_back(tracker.Anchor());
-      keyframe_utimes.push_back(e.robot_utime);
-      ++next;
-    }
+    keyframes.push_back(tracker.Anchor());
+    keyframe_utimes.push_back(e.robot_utime);
   }
   ReconstructKeyframes(config, keyframes, keyframe_utimes, {}, buffer, log_path, out);
 }
