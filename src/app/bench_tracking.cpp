@@ -19,6 +19,8 @@
 #include <opencv2/video/tracking.hpp>
 
 #include "bench_render.h"
+#include "handeye/io/scenario_file.h"
+#include "handeye/vision/image_codec.h"
 #include "handeye/vision/point_tracker.h"
 #include "handeye/vision/renderer.h"
 
@@ -111,6 +113,8 @@ std::string AccuracyRow(const std::string& what, const Accuracy& a) {
 
 // A keyframe every this many frames for the drift measurement (Anchor).
 constexpr int kKeyframeEvery = 5;
+// The frames' stamps: 30 frames a second.
+constexpr int64_t kFramePeriodUs = 33'333;
 
 // Each track's distance from the truth at keyframes, measured from the pixel where it was
 // first seen, by age (frames since then).
@@ -165,6 +169,13 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
     poses.push_back(BenchCameraPose(board, k));
     frames.push_back(renderer.Render(scene, poses.back(), options.seed * 1000 + static_cast<uint64_t>(k)));
   }
+  // The frames as a camera sending MJPEG gives them (at the quality handeye synth writes), for
+  // the decoding's cost beside the tracking's.
+  std::vector<vision::EncodedImage> jpegs;
+  for (int k = 0; k < options.frames; ++k) {
+    jpegs.push_back(vision::Encode(frames[static_cast<size_t>(k)], vision::PixelFormat::kMjpeg, k * kFramePeriodUs,
+                                   io::CameraStreamConfig{}.jpeg_quality));
+  }
   auto wrap = [](const vision::GrayImage& g) {
     return cv::Mat(g.height, g.width, CV_8UC1, const_cast<uint8_t*>(g.pixels.data()));
   };
@@ -181,6 +192,7 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
   std::vector<cv::Point2f> points, next;
   std::vector<uchar> status;
   std::vector<float> error;
+  std::vector<double> decode_ms, jpeg_kb;
   std::vector<double> ours_ms, ours_detect_ms;
   Accuracy ours_accuracy;
   int64_t dropped_checks = 0, dropped_parallax = 0, carried = 0;
@@ -226,13 +238,21 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
     }
 
     idle();
+    const double decode_start = ThreadCpuMs();
+    const vision::GrayImage decoded = vision::Decode(jpegs[static_cast<size_t>(k)]);
+    decode_ms.push_back(ThreadCpuMs() - decode_start);
+    jpeg_kb.push_back(1e-3 * static_cast<double>(jpegs[static_cast<size_t>(k)].data.size()));
+    if (decoded.pixels.size() != frames[static_cast<size_t>(k)].pixels.size()) {
+      throw std::runtime_error("tracking bench: frame " + std::to_string(k) + " decoded to another size");
+    }
+    idle();
     const double start = ThreadCpuMs();
-    const std::vector<vision::Track>& tracks = tracker.Process(frames[static_cast<size_t>(k)]);
+    const std::vector<vision::Track>& tracks = tracker.Process(frames[static_cast<size_t>(k)], k * kFramePeriodUs);
     const double ms = ThreadCpuMs() - start;
     if (k > 0) (tracker.last_frame().detected > 0 ? ours_detect_ms : ours_ms).push_back(ms);
     dropped_checks += tracker.last_frame().forward_backward;
     dropped_parallax += tracker.last_frame().parallax;
-    anchored.Process(frames[static_cast<size_t>(k)]);
+    anchored.Process(frames[static_cast<size_t>(k)], k * kFramePeriodUs);
     if (k % kKeyframeEvery == 0) {
       const double anchor_start = ThreadCpuMs();
       const std::vector<vision::Track>& kept = anchored.Anchor();
@@ -273,7 +293,11 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
                 std::to_string(ours.window_px) + "x" + std::to_string(ours.window_px) +
                 "; forward-backward, patch and parallax checks), frames without detection",
             ours_ms)
-     << Row("ours, frames with new features detected", ours_detect_ms) << Row("ours, every frame", ours_all);
+     << Row("ours, frames with new features detected", ours_detect_ms) << Row("ours, every frame", ours_all)
+     << Row("decoding the frame from MJPEG (libjpeg, quality " + std::to_string(io::CameraStreamConfig{}.jpeg_quality) +
+                ", " + std::to_string(std::lround(Quantile(jpeg_kb, 0.5))) +
+                " kB median): what a camera's MJPEG costs before the tracking",
+            decode_ms);
   const double ratio = Quantile(ours_ms, 0.5) / Quantile(cv_track_ms, 0.5);
   os << "\nours / OpenCV's defaults, median of the frames without detection: " << ratio << "x (target <= 0.65x)\n\n"
      << "| endpoint error of carried tracks vs the truth | tracks | median px | p99 px | off by > 1 px |\n|---|---|---|---|---|\n"

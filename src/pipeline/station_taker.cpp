@@ -376,7 +376,7 @@ void StationTaker::HandleTargetlessFrame(PendingFrame* frame, std::vector<Keyfra
   // Every frame is tracked, judged or not, so that the tracks run through the moves.
   vision::GrayImage gray;
   if (!DecodeFrame(*frame, &gray)) return;
-  const std::vector<vision::Track>& tracks = points_->Process(gray);
+  const std::vector<vision::Track>& tracks = points_->Process(gray, frame->image.utime);
   counters_.tracks_detected += points_->last_frame().detected;
   last_track_count_ = static_cast<int>(tracks.size());
   last_found_ = !tracks.empty();

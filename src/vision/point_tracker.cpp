@@ -28,8 +28,12 @@ constexpr int kCheckSide = 15;
 // Anchor: a patch aligned this few frames ago that cannot be aligned now marks a bad track
 // (dropped); after longer, the view may just have changed too much (the patch is retaken).
 constexpr int64_t kRecentAlignmentFrames = 15;
-// A track's step into the last frame when it was found there (Impl::Predict).
-constexpr float kUnknownStep = std::numeric_limits<float>::quiet_NaN();
+// A track's velocity into the last frame when it was found there (Impl::Predict).
+constexpr float kUnknownVelocity = std::numeric_limits<float>::quiet_NaN();
+// The constant-velocity prediction spans at most this many times the interval its velocities
+// were measured over (Impl::Predict): three frames dropped in a row, or two held and one
+// dropped. Beyond, the stream paused and the motion may have changed: no prediction.
+constexpr double kMaxPredictionSpan = 4.0;
 // A frame in which at least this share of at least kMinHeldTracks tracks is lost or dropped at
 // once is held (Process), at most kMaxHeldFrames in a row.
 constexpr double kHoldLostShare = 0.8;
@@ -608,12 +612,15 @@ struct PointTracker::Impl {
   std::vector<cv::Point2f> previous_points;  // the tracks in `previous`, by id below
   std::vector<Eigen::Vector2d> previous_normalised;  // ... undistorted, normalised (with a camera)
   std::vector<int64_t> previous_ids;
-  // Each track's step into `previous` (NaN for a track found there), by id as above.
+  // Each track's velocity into `previous`, pixels per second (NaN for a track found there), by
+  // id as above, measured over velocity_span_us.
   std::vector<cv::Point2f> previous_velocity;
+  int64_t velocity_span_us = 0;
+  int64_t previous_utime = 0;  // the stamp of `previous` (the last frame kept)
+  int64_t frame_utime = 0;     // the stamp of the frame being processed, or of the last one
   std::vector<Track> tracks;
   TrackerFrameStats stats;
   int held = 0;  // frames held in a row (Process): their tracks are `none`
-  int intervals = 1;  // frame intervals from `previous` to the frame being processed
   const std::vector<Track> none;
   // Scratch, kept between frames.
   std::vector<cv::Point2f> forward, backward, fresh;
@@ -682,12 +689,15 @@ struct PointTracker::Impl {
       it = alive ? std::next(it) : patches.erase(it);
     }
     previous_velocity.clear();
+    velocity_span_us = frame_utime - previous_utime;
+    const auto per_second = static_cast<float>(1e6 / static_cast<double>(std::max<int64_t>(1, velocity_span_us)));
     for (const Track& t : tracks) {
       const ptrdiff_t i = PreviousIndex(t.id);
       const cv::Point2f at(static_cast<float>(t.pixel.x()), static_cast<float>(t.pixel.y()));
-      previous_velocity.push_back(i >= 0 ? (at - previous_points[static_cast<size_t>(i)]) / intervals
-                                         : cv::Point2f(kUnknownStep, kUnknownStep));
+      previous_velocity.push_back(i >= 0 ? (at - previous_points[static_cast<size_t>(i)]) * per_second
+                                         : cv::Point2f(kUnknownVelocity, kUnknownVelocity));
     }
+    previous_utime = frame_utime;
     previous_points.clear();
     previous_ids.clear();
     for (const Track& t : tracks) {
@@ -697,22 +707,26 @@ struct PointTracker::Impl {
     Normalise();
   }
 
-  // Where each of ViSP's features is expected in the next frame: a constant velocity, its
-  // own step into the last frame (per frame interval: held frames in between count); NaN for
-  // a track found there (its step is not known, and the others' would not do: the steps
-  // differ with depth), which is tracked through the whole pyramid. Empty when no track has a
-  // step.
+  // Where each of ViSP's features is expected in the frame being processed: a constant
+  // velocity, its own into the last frame kept, over the time between the stamps (a dropped
+  // or held frame in between counts); NaN for a track found there (its velocity is not known,
+  // and the others' would not do: they differ with depth), which is tracked through the whole
+  // pyramid. Empty when no track has a velocity, or when the time since the last frame kept is
+  // more than kMaxPredictionSpan times the velocities' span.
   std::vector<cv::Point2f> Predict() const {
     const std::vector<cv::Point2f>& at = klt.features();
     const std::vector<long>& ids = klt.feature_ids();
+    const int64_t span_us = frame_utime - previous_utime;
+    if (static_cast<double>(span_us) > kMaxPredictionSpan * static_cast<double>(velocity_span_us)) return {};
+    const auto seconds = static_cast<float>(1e-6 * static_cast<double>(span_us));
     std::vector<cv::Point2f> guess(at.size());
     bool any = false;
     for (size_t k = 0; k < at.size(); ++k) {
       const ptrdiff_t i = PreviousIndex(ids[k]);
-      const cv::Point2f step =
-          i >= 0 ? previous_velocity[static_cast<size_t>(i)] : cv::Point2f(kUnknownStep, kUnknownStep);
-      guess[k] = at[k] + step * intervals;
-      any = any || !std::isnan(step.x);
+      const cv::Point2f velocity =
+          i >= 0 ? previous_velocity[static_cast<size_t>(i)] : cv::Point2f(kUnknownVelocity, kUnknownVelocity);
+      guess[k] = at[k] + velocity * seconds;
+      any = any || !std::isnan(velocity.x);
     }
     if (!any) guess.clear();
     return guess;
@@ -824,19 +838,23 @@ const std::vector<Track>& PointTracker::Anchor() {
 const std::vector<Track>& PointTracker::tracks() const { return impl_->held > 0 ? impl_->none : impl_->tracks; }
 const TrackerFrameStats& PointTracker::last_frame() const { return impl_->stats; }
 
-const std::vector<Track>& PointTracker::Process(const GrayImage& image) {
+const std::vector<Track>& PointTracker::Process(const GrayImage& image, int64_t utime) {
   Impl& m = *impl_;
-  m.stats = TrackerFrameStats{};
-  ++m.frames_seen;
   if (image.width <= 0 || image.height <= 0 ||
       image.pixels.size() != static_cast<size_t>(image.width) * static_cast<size_t>(image.height)) {
     throw std::invalid_argument("PointTracker::Process: image " + std::to_string(image.width) + "x" +
                                 std::to_string(image.height) + " with " +
                                 std::to_string(image.pixels.size()) + " pixels");
   }
+  if (m.started && utime <= m.frame_utime) {
+    throw std::invalid_argument("PointTracker::Process: image stamp " + std::to_string(utime) +
+                                " us is not after the last image's, " + std::to_string(m.frame_utime) + " us");
+  }
+  m.stats = TrackerFrameStats{};
+  ++m.frames_seen;
+  m.frame_utime = utime;
   const cv::Mat frame = Wrap(image);
   if (m.started && frame.size() != m.size) Reset();
-  m.intervals = m.held + 1;
   const int w = m.options.window_px;
   cv::buildOpticalFlowPyramid(frame, m.current, cv::Size(w, w), m.options.pyramid_levels, true);
   if (!m.started) {

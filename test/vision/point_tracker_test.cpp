@@ -17,6 +17,9 @@
 namespace handeye::vision {
 namespace {
 
+// The frames' stamps: 30 frames a second.
+constexpr int64_t kFramePeriodUs = 33'333;
+
 // A 640x480 texture (blurred noise, contrast stretched), seeded.
 cv::Mat Texture(int seed) {
   cv::Mat noise(480 + 200, 640 + 200, CV_32FC1);
@@ -67,15 +70,15 @@ TEST_CASE("Anchor takes the tracks back to where their first view's patch lies: 
   // its patch turns and grows); a keyframe every 5 frames.
   PointTracker plain, anchored;
   std::map<int64_t, Eigen::Vector2d> start;
-  for (const Track& t : plain.Process(Turned(texture, {}))) start[t.id] = t.pixel;
-  anchored.Process(Turned(texture, {}));
+  for (const Track& t : plain.Process(Turned(texture, {}), 0)) start[t.id] = t.pixel;
+  anchored.Process(Turned(texture, {}), 0);
   anchored.Anchor();
   std::vector<double> plain_error, anchored_error;
   for (int k = 1; k <= 40; ++k) {
     const Similarity s{k * 0.5 * M_PI / 180.0, std::pow(1.005, k)};
     const GrayImage view = Turned(texture, s);
-    const std::vector<Track>& p = plain.Process(view);
-    anchored.Process(view);
+    const std::vector<Track>& p = plain.Process(view, k * kFramePeriodUs);
+    anchored.Process(view, k * kFramePeriodUs);
     if (k % 5 != 0) continue;
     const std::vector<Track>& a = anchored.Anchor();
     // Both trackers detect the same features in the first view: the same ids.
@@ -102,13 +105,13 @@ TEST_CASE("Anchor takes the tracks back to where their first view's patch lies: 
 class ShiftedViews {
  public:
   explicit ShiftedViews(int texture_seed) : texture_(Texture(texture_seed)) {
-    first_ = tracker_.Process(View(texture_, 0.0, 0.0));
+    first_ = tracker_.Process(View(texture_, 0.0, 0.0), 0);
     for (const Track& t : first_) start_[t.id] = t.pixel;
   }
-  // Tracks the view shifted by `shift`: counts the first view's tracks in it, and those more
-  // than 0.1 px from where the shift puts them.
+  // Tracks the view shifted by `shift`, a frame after the last one: counts the first view's
+  // tracks in it, and those more than 0.1 px from where the shift puts them.
   void Follow(const Eigen::Vector2d& shift) {
-    for (const Track& t : tracker_.Process(View(texture_, shift.x(), shift.y()))) {
+    for (const Track& t : tracker_.Process(View(texture_, shift.x(), shift.y()), Next())) {
       const auto it = start_.find(t.id);
       if (it == start_.end()) continue;  // detected later
       ++checked;
@@ -116,7 +119,9 @@ class ShiftedViews {
     }
   }
   // Tracks an image that is not a view of the texture.
-  void Show(const GrayImage& image) { tracker_.Process(image); }
+  void Show(const GrayImage& image) { tracker_.Process(image, Next()); }
+  // A frame the camera dropped: the next one is stamped two frame periods after the last.
+  void Drop() { Next(); }
   // How many of the first view's tracks are still there (their ids survive).
   int Survivors() const {
     int n = 0;
@@ -129,8 +134,11 @@ class ShiftedViews {
   int checked = 0, off = 0;
 
  private:
+  int64_t Next() { return ++frame_ * kFramePeriodUs; }
+
   cv::Mat texture_;
   PointTracker tracker_;
+  int64_t frame_ = 0;
   std::vector<Track> first_;
   std::map<int64_t, Eigen::Vector2d> start_;
 };
@@ -152,7 +160,7 @@ TEST_CASE("a motion that breaks the constant-velocity prediction loses no track:
   ShiftedViews views(4);
   REQUIRE(views.first().size() >= 250);
   // Steady at (3, 1) px a frame (the prediction learns it), then the motion reverses (-9 px),
-  // goes on at -6 px (a dropped frame), stops, and goes on steadily again: each step from the
+  // goes on at -6 px, stops, and goes on steadily again: each step from the
   // fifth to the ninth differs from the one before. Whole-pixel shifts, so that the views are
   // not blurred by their interpolation.
   const std::vector<double> xs = {3, 6, 9, 12, 15, 6, 0, 0, 3, 6, 9};
@@ -207,6 +215,32 @@ TEST_CASE("a frame that loses most tracks at once is held, and the tracks go on 
   CHECK(views.Survivors() <= 0.1 * first);
 }
 
+// A frame the camera dropped shows as a gap in the stamps: the prediction spans it, so the
+// tracks after it stay on their short path through the pyramid. Stamped as if no frame were
+// missing, the double step breaks the prediction and every track goes through the whole
+// pyramid again (as a jerk of the arm does).
+TEST_CASE("a dropped frame, a gap in the stamps, is predicted across", "[point_tracker]") {
+  const Eigen::Vector2d step(2.0, 1.0);  // whole pixels: views not blurred by interpolation
+  int retracked[2] = {0, 0};             // stamped with the gap, without
+  for (const bool gap : {true, false}) {
+    ShiftedViews views(7);
+    REQUIRE(views.first().size() >= 250);
+    for (int k = 1; k <= 3; ++k) views.Follow(k * step);
+    if (gap) views.Drop();
+    views.Follow(5 * step);  // the 4th view was dropped
+    retracked[gap ? 0 : 1] = views.tracker().last_frame().retracked;
+    for (int k = 6; k <= 8; ++k) views.Follow(k * step);
+    INFO("gap " << gap << ": " << views.checked << " positions checked, " << views.off << " off by more than 0.1 px");
+    CHECK(views.checked > 1500);
+    CHECK(views.off <= views.checked / 1000);
+    CHECK(views.Survivors() >= 0.9 * static_cast<double>(views.first().size()));
+  }
+  INFO("re-tracked after the dropped frame: " << retracked[0] << " with the gap in the stamps, " << retracked[1]
+                                               << " without");
+  CHECK(retracked[0] <= 30);
+  CHECK(retracked[1] >= 200);
+}
+
 // After a detection a third or more of the tracks are new: they have no step to predict
 // from and go through the whole pyramid, but they do not mark the frame's prediction as broken,
 // so the predicted tracks stay on their short path (counting the new ones sent every track of
@@ -225,15 +259,15 @@ TEST_CASE("the frame after a detection tracks only its new tracks through the wh
     return g;
   };
   PointTracker tracker{PointTrackerOptions{}};
-  for (int k = 0; k < 3; ++k) tracker.Process(view(k, std::nullopt));  // 1 px a frame, learnt
+  for (int k = 0; k < 3; ++k) tracker.Process(view(k, std::nullopt), k * kFramePeriodUs);  // 1 px a frame, learnt
   // The left half's tracks lost, new ones found there.
-  const std::vector<Track> before = tracker.Process(view(3, 0.0));
+  const std::vector<Track> before = tracker.Process(view(3, 0.0), 3 * kFramePeriodUs);
   const int detected = tracker.last_frame().detected;
   INFO("detected " << detected << " of " << before.size());
   REQUIRE(detected >= static_cast<int>(before.size()) / 3);
   std::map<int64_t, Eigen::Vector2d> start;
   for (const Track& t : before) start[t.id] = t.pixel;
-  const std::vector<Track>& tracks = tracker.Process(view(4, 1.0));  // both halves on by 1 px
+  const std::vector<Track>& tracks = tracker.Process(view(4, 1.0), 4 * kFramePeriodUs);  // both halves on by 1 px
   const TrackerFrameStats& stats = tracker.last_frame();
   INFO("re-tracked " << stats.retracked);
   CHECK(stats.retracked >= detected * 9 / 10);
@@ -258,7 +292,7 @@ TEST_CASE("a point whose patch changes is dropped by the forward-backward check,
   const cv::Mat texture = Texture(5);
   PointTrackerOptions options;
   PointTracker tracker(options);
-  const std::vector<Track> first = tracker.Process(View(texture, 0.0, 0.0));
+  const std::vector<Track> first = tracker.Process(View(texture, 0.0, 0.0), 0);
   // The next frame: the same view with its left half replaced by another texture (an
   // occluding object): no point there can be followed honestly.
   GrayImage next = View(texture, 0.5, 0.0);
@@ -268,7 +302,7 @@ TEST_CASE("a point whose patch changes is dropped by the forward-backward check,
   }
   std::map<int64_t, Eigen::Vector2d> start;
   for (const Track& t : first) start[t.id] = t.pixel;
-  const std::vector<Track>& tracks = tracker.Process(next);
+  const std::vector<Track>& tracks = tracker.Process(next, kFramePeriodUs);
   const TrackerFrameStats& stats = tracker.last_frame();
   INFO("tracked " << stats.tracked << ", lost " << stats.lost << ", forward-backward " << stats.forward_backward
                   << ", detected " << stats.detected);
@@ -321,8 +355,8 @@ TEST_CASE("no features are detected on a plain region's noise, however few the t
   };
   // The second frame detects again (fewer than min_tracks), with the board's corners covered.
   PointTracker tracker;
-  tracker.Process(frame);
-  const std::vector<Track> tracks = tracker.Process(frame);
+  tracker.Process(frame, 0);
+  const std::vector<Track> tracks = tracker.Process(frame, kFramePeriodUs);
   INFO(tracks.size() << " tracks");
   CHECK(tracks.size() >= 12);
   CHECK(outside(tracks) == 0);
@@ -330,8 +364,8 @@ TEST_CASE("no features are detected on a plain region's noise, however few the t
   PointTrackerOptions no_floor;
   no_floor.min_corner_strength = 0.0;
   PointTracker plain(no_floor);
-  plain.Process(frame);
-  CHECK(outside(plain.Process(frame)) > 20);
+  plain.Process(frame, 0);
+  CHECK(outside(plain.Process(frame, kFramePeriodUs)) > 20);
 }
 
 // Tracks through rendered frames of `scene` seen from `poses`: every step of a track carried
@@ -349,7 +383,7 @@ Steps TrackAgainstTruth(const Scene& scene, const CameraModel& camera, const std
   std::map<int64_t, Eigen::Vector2d> before;
   for (size_t k = 0; k < frames.size(); ++k) {
     std::map<int64_t, Eigen::Vector2d> now;
-    for (const Track& t : tracker.Process(frames[k])) {
+    for (const Track& t : tracker.Process(frames[k], static_cast<int64_t>(k) * kFramePeriodUs)) {
       now[t.id] = t.pixel;
       const auto it = before.find(t.id);
       if (it == before.end()) continue;
@@ -514,10 +548,27 @@ TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracke
   CHECK_THROWS_WITH(PointTracker(o), Catch::Contains("point tracker: camera:"));
   PointTracker tracker;
   GrayImage bad{640, 480, std::vector<uint8_t>(100)};
-  CHECK_THROWS_WITH(tracker.Process(bad), Catch::Contains("image 640x480 with 100 pixels"));
+  CHECK_THROWS_WITH(tracker.Process(bad, 0), Catch::Contains("image 640x480 with 100 pixels"));
   // A flat image: nothing to track, no crash; then a textured one starts the tracks.
-  CHECK(tracker.Process(GrayImage{640, 480, std::vector<uint8_t>(640 * 480, 128)}).empty());
-  CHECK(tracker.Process(View(Texture(1), 0, 0)).size() > 100);
+  CHECK(tracker.Process(GrayImage{640, 480, std::vector<uint8_t>(640 * 480, 128)}, 0).empty());
+  const cv::Mat texture = Texture(1);
+  const size_t started = tracker.Process(View(texture, 0, 0), kFramePeriodUs).size();
+  CHECK(started > 100);
+  // Time going backwards, or standing still: refused, and the tracks are as they were.
+  tracker.Process(View(texture, 1, 0), 2 * kFramePeriodUs);
+  const std::vector<Track> kept = tracker.tracks();
+  for (const int64_t stamp : {2 * kFramePeriodUs, kFramePeriodUs}) {
+    CHECK_THROWS_WITH(tracker.Process(View(texture, 2, 0), stamp),
+                      Catch::Contains("image stamp " + std::to_string(stamp) + " us is not after the last image's, " +
+                                      std::to_string(2 * kFramePeriodUs) + " us"));
+  }
+  REQUIRE(tracker.tracks().size() == kept.size());
+  for (size_t k = 0; k < kept.size(); ++k) CHECK(tracker.tracks()[k].pixel == kept[k].pixel);
+  // The stream goes on; after Reset any stamp starts afresh.
+  CHECK(tracker.Process(View(texture, 2, 0), 3 * kFramePeriodUs).size() >= kept.size() * 9 / 10);
+  CHECK(tracker.last_frame().retracked <= 10);
+  tracker.Reset();
+  CHECK(tracker.Process(View(texture, 2, 0), 0).size() > 100);
 }
 
 }  // namespace

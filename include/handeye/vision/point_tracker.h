@@ -88,7 +88,7 @@ struct TrackerFrameStats {
 };
 
 /// Image-to-image point tracking for the targetless mode: ViSP's pyramidal KLT (vpKltOpencv)
-/// from frame to frame (a track is started where its last step puts it, and goes through
+/// from frame to frame (a track is started where its last velocity puts it, and goes through
 /// the pyramid's first level only; one found more than 2 px from there, or not found, or
 /// rejected by the checks, is tracked again through the whole pyramid from where it was, as
 /// is a track found in the last frame, and every track of a frame where a quarter of the
@@ -110,10 +110,14 @@ class PointTracker {
   PointTracker(const PointTracker&) = delete;
   PointTracker& operator=(const PointTracker&) = delete;
 
-  /// Tracks into `image` (the first image, or one of another size than the last, starts
-  /// afresh with detection only). Returns the tracks in it: none when the frame is held
-  /// (TrackerFrameStats::held).
-  const std::vector<Track>& Process(const GrayImage& image);
+  /// Tracks into `image`, stamped `utime` (microseconds, on the clock of every image given;
+  /// the first image, or one of another size than the last, starts afresh with detection
+  /// only). The prediction's velocities are per second, so a dropped frame (a gap in the
+  /// stamps) or a held one is predicted across, for gaps of up to 4 times the last frame
+  /// interval. Returns the tracks in it: none when the frame is held
+  /// (TrackerFrameStats::held). Throws std::invalid_argument, the tracker unchanged, for an
+  /// image whose size disagrees with its pixels or whose stamp is not after the last image's.
+  const std::vector<Track>& Process(const GrayImage& image, int64_t utime);
   /// The image of the last Process is a keyframe: each track's patch, as it was where the
   /// track was found, is aligned with this image by an affine warp (inverse-compositional
   /// Lucas-Kanade, brightness and contrast normalised), starting where the frame-to-frame
@@ -127,7 +131,8 @@ class PointTracker {
   /// patch taken afresh; near the border, where the warped patch leaves the image, the
   /// chain's position stands. Returns the tracks.
   const std::vector<Track>& Anchor();
-  /// Forgets every track (a dark frame, a cut in the stream); the next image starts afresh.
+  /// Forgets every track (a dark frame, a cut in the stream); the next image starts afresh,
+  /// whatever its stamp.
   void Reset();
 
   const std::vector<Track>& tracks() const;
