@@ -188,7 +188,7 @@ void TrackedStations(io::LogReader& reader, const io::Scenario& config,
       }
       continue;
     }
-    tracker.Process(gray);
+    tracker.Process(gray, e.robot_utime);
     if (e.index != keyframe_events[next]) continue;
     ++next;
     if (tracker.last_frame().held) {
@@ -328,8 +328,17 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
       warn(log_path + ": image at byte " + std::to_string(info.offset) + ": " + image.message);
       continue;
     }
+    const int64_t robot_utime = image.value.utime + options.time_offset_us;
+    if (!images.empty() && robot_utime <= images.back().robot_utime) {
+      // Time going backwards (a camera clock reset, a log merged from two): the still periods
+      // and the tracking need the images in time order, as the daemon takes them.
+      ++out.images_out_of_order;
+      warn(log_path + ": image at byte " + std::to_string(info.offset) + ": stamp " +
+           std::to_string(image.value.utime) + " us is not after the previous image's; skipped");
+      continue;
+    }
     ++out.images;
-    images.push_back({i, image.value.utime + options.time_offset_us, Stillness::kUnknown});
+    images.push_back({i, robot_utime, Stillness::kUnknown});
   }
 
   // Pass 2: stillness of every image, from the joints around it.

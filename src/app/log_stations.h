@@ -55,6 +55,7 @@ struct LogStations {
   int64_t joint_states_rejected = 0;    ///< decoded but rejected by the kinematics
   int64_t images = 0;                   ///< decoded
   int64_t undecodable = 0;              ///< messages on the two channels that failed to decode
+  int64_t images_out_of_order = 0;      ///< decoded, but stamped not after the image before; skipped
   int64_t images_corrupt = 0;           ///< images whose pixels did not decode (a corrupt JPEG),
                                         ///< of those the calibration looked at; each skipped
   int64_t still_images = 0;

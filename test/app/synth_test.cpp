@@ -805,7 +805,31 @@ TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[s
   TempDir dir("synth_damaged");
   const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 8, 5.0));
   REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  std::string bytes = test::Slurp(dir.Path("out/synth.lcm"));
+  // Three images stamped a second back in time (a camera clock that jumped): refused, each
+  // named, as the daemon refuses them.
+  int restamped = 0;
+  {
+    io::LogReader reader(dir.Path("out/synth.lcm"));
+    io::LogWriter writer(dir.Path("restamped.lcm"));
+    io::LogEvent event;
+    int images = 0;
+    for (size_t i = 0; i < reader.size(); ++i) {
+      event.utime = reader.Info(i).utime;
+      event.channel = reader.Info(i).channel;
+      reader.ReadData(i, &event.data);
+      if (event.channel == "CAMERA" && ++images % 10 == 0 && restamped < 3) {
+        auto image = io::DecodeImage(event.data.data(), event.data.size());
+        REQUIRE(image.ok());
+        image.value.utime -= 1'000'000;
+        event.data = io::EncodeImage(image.value);
+        ++restamped;
+      }
+      writer.Write(event.utime, event.channel, event.data.data(), event.data.size());
+    }
+    writer.Close();
+    REQUIRE(restamped == 3);
+  }
+  std::string bytes = test::Slurp(dir.Path("restamped.lcm"));
   // Garbage in the middle (between events or inside one: the reader resynchronises) and the
   // last event cut short, as a logger killed mid-write leaves it.
   bytes.insert(bytes.size() / 2, std::string(1000, '\x5a'));
@@ -820,6 +844,8 @@ TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[s
   // Each defect named once, with the log and where: "LOG: truncated event at byte N (...)".
   CHECK_THAT(r.output, Contains("warning: " + damaged + ": truncated event at byte "));
   CHECK_THAT(r.output, Contains("warning: " + damaged + ": garbage at byte "));
+  CHECK_THAT(r.output, Contains("us is not after the previous image's; skipped"));
+  CHECK_THAT(r.output, Contains("3 out of order"));
   CHECK_THAT(r.output, Contains("status:      full"));
   SECTION("a log that is not a log") {
     const test::RunResult g = Handeye("calibrate --log " + dir.Write("junk.lcm", std::string(5000, 'x')) +
