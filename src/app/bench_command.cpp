@@ -50,6 +50,7 @@ struct BenchArgs {
   /// `--tracking`: time and check the targetless point tracking instead (bench_tracking.h).
   bool tracking = false;
   int pace_ms = 0;  ///< with --tracking (TrackingBenchOptions::pace_ms)
+  int drop_every = 0;  ///< with --tracking (TrackingBenchOptions::drop_every)
   RenderBenchOptions render_options;
   /// Internal: `--visp-worker IN OUT` runs one ViSP worker process (see VispWorkers).
   std::vector<std::string> visp_worker;
@@ -178,6 +179,7 @@ int RunTrackingBenchCommand(const BenchArgs& args) {
   options.seed = args.seed;
   options.frames = args.quick ? 60 : args.render_options.frames;
   options.pace_ms = args.pace_ms;
+  options.drop_every = args.drop_every;
   try {
     options.Validate();
   } catch (const std::invalid_argument& e) {
@@ -308,6 +310,10 @@ int RunHandeyeBench(int argc, char** argv) {
   bench->add_option("--pace-ms", args->pace_ms,
                     "With --tracking: sleep this long before each timed call (33: a 30 fps camera's "
                     "period), so that each starts on an idle core as it does live")
+      ->capture_default_str();
+  bench->add_option("--drop-every", args->drop_every,
+                    "With --tracking: drop every Nth frame (neither tracker sees it, the stamps show "
+                    "the gap), as a camera drops frames; 0: none")
       ->capture_default_str();
   bench->add_option("--supersampling", args->render_options.supersampling,
                     "With --render: sub-samples per pixel and axis")

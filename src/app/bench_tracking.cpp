@@ -149,6 +149,9 @@ std::string DriftRow(const std::string& what, const Drift& d) {
 void TrackingBenchOptions::Validate() const {
   if (frames < 2) throw std::invalid_argument("--frames " + std::to_string(frames) + " < 2");
   if (pace_ms < 0 || pace_ms > 1000) throw std::invalid_argument("--pace-ms " + std::to_string(pace_ms) + " outside 0..1000");
+  if (drop_every < 0 || drop_every == 1) {
+    throw std::invalid_argument("--drop-every " + std::to_string(drop_every) + ": 0 (none) or at least 2");
+  }
 }
 
 std::string RunTrackingBench(const TrackingBenchOptions& options) {
@@ -207,18 +210,24 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
   auto idle = [&options] {
     if (options.pace_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(options.pace_ms));
   };
+  int last = -1;  // the last frame tracked
+  int64_t dropped_frames = 0;
   for (int k = 0; k < options.frames; ++k) {
+    if (k > 0 && options.drop_every > 0 && k % options.drop_every == 0) {  // the camera dropped it
+      ++dropped_frames;
+      continue;
+    }
     const cv::Mat frame = wrap(frames[static_cast<size_t>(k)]);
-    if (k > 0 && !points.empty()) {
+    if (last >= 0 && !points.empty()) {
       idle();
       const double start = ThreadCpuMs();
-      cv::calcOpticalFlowPyrLK(wrap(frames[static_cast<size_t>(k - 1)]), frame, points, next, status, error);
+      cv::calcOpticalFlowPyrLK(wrap(frames[static_cast<size_t>(last)]), frame, points, next, status, error);
       cv_track_ms.push_back(ThreadCpuMs() - start);
       std::vector<cv::Point2f> kept;
       for (size_t i = 0; i < points.size(); ++i) {
         if (!status[i]) continue;
         const std::optional<Eigen::Vector2d> truth =
-            TrueEndpoint(scene, camera, poses[static_cast<size_t>(k - 1)], poses[static_cast<size_t>(k)],
+            TrueEndpoint(scene, camera, poses[static_cast<size_t>(last)], poses[static_cast<size_t>(k)],
                          Eigen::Vector2d(points[i].x, points[i].y));
         if (truth) cv_accuracy.Add((*truth - Eigen::Vector2d(next[i].x, next[i].y)).norm());
         if (next[i].x >= 0 && next[i].y >= 0 && next[i].x < static_cast<float>(frame.cols) &&
@@ -267,9 +276,10 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
       if (it == before.end()) continue;
       ++carried;
       const std::optional<Eigen::Vector2d> truth =
-          TrueEndpoint(scene, camera, poses[static_cast<size_t>(k - 1)], poses[static_cast<size_t>(k)], it->second);
+          TrueEndpoint(scene, camera, poses[static_cast<size_t>(last)], poses[static_cast<size_t>(k)], it->second);
       if (truth) ours_accuracy.Add((*truth - t.pixel).norm());
     }
+    last = k;
     before.swap(now);
   }
   cv::setNumThreads(threads);
@@ -285,6 +295,9 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
      << "); " << ours.max_tracks << " tracks at most, new features below " << ours.min_tracks
      << "; one thread (OpenCV's own threads off), CPU time of the thread"
      << (options.pace_ms > 0 ? ", each timed call after " + std::to_string(options.pace_ms) + " ms asleep" : std::string())
+     << (options.drop_every > 0 ? "; every " + std::to_string(options.drop_every) + "th frame dropped (" +
+                                      std::to_string(dropped_frames) + " frames, a gap in the stamps)"
+                                : std::string())
      << ".\n\n"
      << "| per frame | frames | median ms | p99 ms | max ms |\n|---|---|---|---|---|\n"
      << Row("OpenCV calcOpticalFlowPyrLK at its defaults (21x21, 3 levels, 30 iterations), forward only", cv_track_ms)

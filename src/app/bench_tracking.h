@@ -16,6 +16,9 @@ struct TrackingBenchOptions {
   /// Milliseconds the thread sleeps before each timed call (a live camera's frame period: 33
   /// at 30 fps), so that each starts on an idle core, as it does live; 0: back to back.
   int pace_ms = 0;
+  /// Every this many frames one is dropped (neither tracker sees it; the stamps show the gap),
+  /// as a camera drops frames; 0: none.
+  int drop_every = 0;
   /// Throws std::invalid_argument naming the field.
   void Validate() const;
 };
