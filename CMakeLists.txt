@@ -80,6 +80,8 @@ if(HANDEYE_BUILD_TESTS)
 endif()
 
 install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
+# The README links into docs/: installed beside it, so that the links resolve there too.
+install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs)
 # Robots and example scenarios, for `handeye synth` on an installed system.
 install(DIRECTORY config/ DESTINATION ${CMAKE_INSTALL_DATADIR}/handeyed/config)
 
