@@ -33,6 +33,11 @@ add_library(handeye::warnings ALIAS handeye_warnings)
 # __FILE__ (in the check macros' messages) relative to the source tree, so that no binary names
 # the directory it was built in. Every target that links the warnings gets it.
 target_compile_options(handeye_warnings INTERFACE "-ffile-prefix-map=${PROJECT_SOURCE_DIR}/=")
+# Nearly every file includes Eigen (through the core headers) and these standard headers:
+# parsed once per target instead of once per file, which saves a sixth of a build from scratch
+# (CI's, on two cores). Only headers that core itself may include: no file gains a dependency
+# the module graph forbids.
+target_precompile_headers(handeye_warnings INTERFACE <Eigen/Core> <Eigen/Geometry> <string> <vector>)
 
 # handeye_module(<name> [STATIC] SOURCES ... [PUBLIC_LIBS ...] [PRIVATE_LIBS ...]): the library of
 # one module (docs/architecture.md, "Module graph"), target handeye_<name> with alias

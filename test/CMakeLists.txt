@@ -1,6 +1,9 @@
 add_library(handeye_test_support INTERFACE)
 target_include_directories(handeye_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(handeye_test_support INTERFACE handeye::core Catch2::Catch2WithMain)
+# Every test file includes Catch: parsed once per test executable instead of once per file
+# (with the headers every target precompiles, handeye_warnings).
+target_precompile_headers(handeye_test_support INTERFACE <catch2/catch.hpp>)
 
 add_subdirectory(core)
 add_subdirectory(vision)
