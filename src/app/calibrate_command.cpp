@@ -216,7 +216,11 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args, const 
             << " log defects), " << found.still_periods << " still periods ("
             << found.unknown_stillness << " images without joint states around them), "
             << found.stations.size() << " stations ("
-            << (targetless ? "keyframes not posed: " : "target not found in ") << found.target_not_found << ")\n";
+            << (targetless ? "keyframes not posed: " : "target not found in ") << found.target_not_found
+            << (found.keyframes_moved > 0
+                    ? ", " + std::to_string(found.keyframes_moved) + " taken from the next image after an unusable one"
+                    : std::string())
+            << ")\n";
   if (targetless) {
     std::cerr << "handeye calibrate: targetless: " << found.segments << " segment(s) of unknown scale";
     for (size_t k = 0; k < found.segment_reasons.size(); ++k) {

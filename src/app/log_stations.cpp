@@ -172,36 +172,47 @@ void TrackedStations(io::LogReader& reader, const io::Scenario& config,
   std::vector<int64_t> keyframe_utimes;
   std::vector<uint8_t> data;
   size_t next = 0;
+  // A keyframe whose image could not be used (corrupt, or held by the tracker) waits for the
+  // next usable image with a pose, before the next keyframe, as the daemon takes the next frame.
+  bool waiting = false;
   for (const StampedImageEvent& e : stream) {
-    if (next == keyframe_events.size()) break;
+    const bool keyframe = next < keyframe_events.size() && e.index == keyframe_events[next];
+    if (!keyframe && !waiting && next == keyframe_events.size()) break;
+    if (keyframe) {
+      ++next;
+      if (waiting) ++out->target_not_found;  // no usable image before the next keyframe
+      waiting = false;
+    }
     vision::GrayImage gray;
     try {
       gray = ReadImage(reader, e.index, &data);
     } catch (const vision::ImageDecodeError& error) {
-      // A frame lost in the middle of the stream: the tracks jump it (KLT's pyramid reaches
-      // over one frame's motion at a station's pace).
+      // A frame lost in the middle of the stream: the tracker's prediction spans the gap in
+      // the stamps.
       ++out->images_corrupt;
-      Warn(out, log_path + ": image at event " + std::to_string(e.index) + ": " + error.what());
-      if (e.index == keyframe_events[next]) {  // a keyframe without an image: not posed
-        ++next;
-        ++out->target_not_found;
-      }
+      Warn(out, log_path + ": image at event " + std::to_string(e.index) + ": " + error.what() +
+                    (keyframe ? " (a keyframe's: the next usable image takes its place)" : ""));
+      waiting = waiting || keyframe;
       continue;
     }
     tracker.Process(gray, e.robot_utime);
-    if (e.index != keyframe_events[next]) continue;
-    ++next;
+    if (!keyframe && !(waiting && buffer.PoseAt(e.robot_utime).status == robot::PoseStatus::kOk)) continue;
     if (tracker.last_frame().held) {
       // Most tracks lost at once in this image (garbage that decoded, a flash): it gives none,
       // and an empty keyframe would break the reconstruction into a new segment.
-      Warn(out, log_path + ": keyframe image at event " + std::to_string(e.index) +
-                    " not used: it lost most tracks at once (held by the tracker)");
-      ++out->target_not_found;
+      if (keyframe) {
+        Warn(out, log_path + ": keyframe image at event " + std::to_string(e.index) +
+                      " not used: it lost most tracks at once (held by the tracker); the next usable image takes its place");
+      }
+      waiting = true;
       continue;
     }
     keyframes.push_back(tracker.Anchor());
     keyframe_utimes.push_back(e.robot_utime);
+    out->keyframes_moved += !keyframe;
+    waiting = false;
   }
+  if (waiting) ++out->target_not_found;
   ReconstructKeyframes(config, keyframes, keyframe_utimes, {}, buffer, log_path, out);
 }
 

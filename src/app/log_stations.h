@@ -63,6 +63,9 @@ struct LogStations {
   int64_t still_periods = 0;
   int64_t target_not_found = 0;         ///< still periods without a usable detection (targetless:
                                         ///< keyframes the reconstruction could not pose)
+  /// Targetless: keyframes whose image was corrupt or held by the tracker, taken from the next
+  /// usable image instead.
+  int64_t keyframes_moved = 0;
   /// Targetless: the reconstruction's segments (each a new unknown scale) and why each began,
   /// and the tracks: per keyframe how many, and of the tracks at one keyframe how many reach
   /// the next (the median over keyframe pairs, percent).

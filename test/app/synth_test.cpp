@@ -665,8 +665,8 @@ TEST_CASE("calibrate --log targetless from five stations with the points tracked
 }
 
 // Tracking lost halfway: two seconds of black frames in the middle of the targetless routine
-// (a lamp switched off, a lens cap), and before them a few frames whose JPEG is cut short (a
-// driver's glitch: each named and skipped). The keyframes there see nothing, the reconstruction
+// (a lamp switched off, a lens cap), and before them every other frame for a second with its
+// JPEG cut short (a driver's glitch: each named and skipped). The keyframes in the dark see nothing, the reconstruction
 // cannot go on, and a second segment with its own scale and world frame starts after the
 // dark. Both segments are calibrated together, each with its scale and reference frame, and
 // the result still meets the bounds.
@@ -681,16 +681,17 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
     io::LogWriter writer(dir.Path("dark.lcm"));
     io::LogEvent event;
     const int64_t t0 = reader.Info(0).utime;
-    int darkened = 0;
+    int darkened = 0, camera_frames = 0;
     for (size_t i = 0; i < reader.size(); ++i) {
       event.utime = reader.Info(i).utime;
       event.channel = reader.Info(i).channel;
       reader.ReadData(i, &event.data);
       const double t = 1e-6 * static_cast<double>(event.utime - t0);
-      if (event.channel == "CAMERA" && t > 3.0 && t < 3.2) {
-        // A few frames whose JPEG is garbage (a camera driver's glitch): named, skipped. Cut
-        // to half its length (libjpeg itself only warns and fills the rest with grey), or to
-        // its first bytes.
+      if (event.channel == "CAMERA" && t > 3.0 && t < 4.0 && ++camera_frames % 2 == 0) {
+        // Every other frame for a second has a JPEG that is garbage (a camera driver's
+        // glitch): named, skipped, the tracks predicted across the gaps, and a keyframe that
+        // falls on one taken from the next frame instead. Cut to half its length (libjpeg
+        // itself only warns and fills the rest with grey), or to its first bytes.
         auto image = io::DecodeImage(event.data.data(), event.data.size());
         REQUIRE(image.ok());
         image.value.data.resize(corrupted % 2 == 0 ? image.value.data.size() / 2 : 20);
@@ -720,6 +721,7 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
   CHECK_THAT(r.output, !Contains("not used"));
   CHECK_THAT(r.output, Contains("corrupt JPEG") && Contains("Premature end of JPEG file"));
   CHECK_THAT(r.output, Contains(std::to_string(corrupted) + " with corrupt pixels"));
+  CHECK_THAT(r.output, Contains("taken from the next image after an unusable one)"));
   const TruthError e = ErrorToTruth(dir, "cal.json");
   CHECK(e.cal.scales.size() == 2);
   CHECK(e.rotation_deg < 0.3);
