@@ -30,9 +30,9 @@ constexpr int kCheckSide = 15;
 constexpr int64_t kRecentAlignmentFrames = 15;
 // A track's velocity into the last frame when it was found there (Impl::Predict).
 constexpr float kUnknownVelocity = std::numeric_limits<float>::quiet_NaN();
-// The constant-velocity prediction spans at most this many times the interval its velocities
-// were measured over (Impl::Predict): three frames dropped in a row, or two held and one
-// dropped. Beyond, the stream paused and the motion may have changed: no prediction.
+// The constant-velocity prediction spans at most this many times the shortest frame interval
+// seen (Impl::Predict): three frames dropped in a row, or two held and one dropped. Beyond,
+// the stream paused and the motion may have changed: no prediction.
 constexpr double kMaxPredictionSpan = 4.0;
 // A frame in which at least this share of at least kMinHeldTracks tracks is lost or dropped at
 // once is held (Process), at most kMaxHeldFrames in a row.
@@ -616,7 +616,8 @@ struct PointTracker::Impl {
   // id as above, measured over velocity_span_us.
   std::vector<cv::Point2f> previous_velocity;
   int64_t velocity_span_us = 0;
-  int64_t previous_utime = 0;  // the stamp of `previous` (the last frame kept)
+  int64_t shortest_span_us = 0;  // between two frames kept, since the start; 0: none yet
+  int64_t previous_utime = 0;    // the stamp of `previous` (the last frame kept)
   int64_t frame_utime = 0;     // the stamp of the frame being processed, or of the last one
   std::vector<Track> tracks;
   TrackerFrameStats stats;
@@ -690,6 +691,9 @@ struct PointTracker::Impl {
     }
     previous_velocity.clear();
     velocity_span_us = frame_utime - previous_utime;
+    if (velocity_span_us > 0 && (shortest_span_us == 0 || velocity_span_us < shortest_span_us)) {
+      shortest_span_us = velocity_span_us;
+    }
     const auto per_second = static_cast<float>(1e6 / static_cast<double>(std::max<int64_t>(1, velocity_span_us)));
     for (const Track& t : tracks) {
       const ptrdiff_t i = PreviousIndex(t.id);
@@ -712,12 +716,14 @@ struct PointTracker::Impl {
   // or held frame in between counts); NaN for a track found there (its velocity is not known,
   // and the others' would not do: they differ with depth), which is tracked through the whole
   // pyramid. Empty when no track has a velocity, or when the time since the last frame kept is
-  // more than kMaxPredictionSpan times the velocities' span.
+  // more than kMaxPredictionSpan times the shortest frame interval seen.
   std::vector<cv::Point2f> Predict() const {
     const std::vector<cv::Point2f>& at = klt.features();
     const std::vector<long>& ids = klt.feature_ids();
     const int64_t span_us = frame_utime - previous_utime;
-    if (static_cast<double>(span_us) > kMaxPredictionSpan * static_cast<double>(velocity_span_us)) return {};
+    if (shortest_span_us == 0 || static_cast<double>(span_us) > kMaxPredictionSpan * static_cast<double>(shortest_span_us)) {
+      return {};
+    }
     const auto seconds = static_cast<float>(1e-6 * static_cast<double>(span_us));
     std::vector<cv::Point2f> guess(at.size());
     bool any = false;
@@ -863,6 +869,8 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image, int64_t 
     m.tracks.clear();
     m.started = true;
     m.size = frame.size();
+    m.previous_utime = utime;  // no frame before this one: no step, no interval
+    m.shortest_span_us = 0;
     m.Detect(frame);
     m.Remember();
     return m.tracks;
@@ -958,6 +966,7 @@ const std::vector<Track>& PointTracker::Process(const GrayImage& image, int64_t 
     }
     check(found_which);
   }
+  m.stats.predicted = static_cast<int>(std::count(m.klt.predicted().begin(), m.klt.predicted().end(), 1));
   m.tracks.clear();
   std::vector<bool> keep(points.size(), true);
   for (size_t k = 0; k < points.size(); ++k) {

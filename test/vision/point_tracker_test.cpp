@@ -218,27 +218,43 @@ TEST_CASE("a frame that loses most tracks at once is held, and the tracks go on 
 // A frame the camera dropped shows as a gap in the stamps: the prediction spans it, so the
 // tracks after it stay on their short path through the pyramid. Stamped as if no frame were
 // missing, the double step breaks the prediction and every track goes through the whole
-// pyramid again (as a jerk of the arm does).
+// pyramid again (as a jerk of the arm does); so does a gap of more than 4 frame intervals (the
+// stream paused: the motion may have changed).
 TEST_CASE("a dropped frame, a gap in the stamps, is predicted across", "[point_tracker]") {
   const Eigen::Vector2d step(2.0, 1.0);  // whole pixels: views not blurred by interpolation
-  int retracked[2] = {0, 0};             // stamped with the gap, without
-  for (const bool gap : {true, false}) {
+  struct Case {
+    int dropped;      // frames the camera dropped
+    bool gap_shown;   // in the stamps
+    int retracked = 0, predicted = 0;
+  };
+  std::vector<Case> cases = {{1, true}, {1, false}, {5, true}};
+  for (Case& c : cases) {
     ShiftedViews views(7);
     REQUIRE(views.first().size() >= 250);
     for (int k = 1; k <= 3; ++k) views.Follow(k * step);
-    if (gap) views.Drop();
-    views.Follow(5 * step);  // the 4th view was dropped
-    retracked[gap ? 0 : 1] = views.tracker().last_frame().retracked;
-    for (int k = 6; k <= 8; ++k) views.Follow(k * step);
-    INFO("gap " << gap << ": " << views.checked << " positions checked, " << views.off << " off by more than 0.1 px");
+    if (c.gap_shown) {
+      for (int d = 0; d < c.dropped; ++d) views.Drop();
+    }
+    int k = 4 + c.dropped;  // the views in between were dropped
+    views.Follow(k * step);
+    c.retracked = views.tracker().last_frame().retracked;
+    c.predicted = views.tracker().last_frame().predicted;
+    for (int more = 0; more < 3; ++more) views.Follow(++k * step);
+    INFO(c.dropped << " dropped, gap " << (c.gap_shown ? "shown" : "hidden") << ": " << views.checked
+                   << " positions checked, " << views.off << " off by more than 0.1 px");
     CHECK(views.checked > 1500);
     CHECK(views.off <= views.checked / 1000);
     CHECK(views.Survivors() >= 0.9 * static_cast<double>(views.first().size()));
   }
-  INFO("re-tracked after the dropped frame: " << retracked[0] << " with the gap in the stamps, " << retracked[1]
-                                               << " without");
-  CHECK(retracked[0] <= 30);
-  CHECK(retracked[1] >= 200);
+  INFO("re-tracked and predicted after the gap: " << cases[0].retracked << ", " << cases[0].predicted
+                                                 << " with one frame dropped; " << cases[1].retracked << ", "
+                                                 << cases[1].predicted << " with it hidden from the stamps; "
+                                                 << cases[2].retracked << ", " << cases[2].predicted << " with five dropped");
+  CHECK(cases[0].retracked <= 30);
+  CHECK(cases[0].predicted >= 220);
+  CHECK(cases[1].retracked >= 200);
+  CHECK(cases[1].predicted <= 30);
+  CHECK(cases[2].predicted == 0);  // no prediction over the long gap: the whole pyramid
 }
 
 // After a detection a third or more of the tracks are new: they have no step to predict
@@ -557,6 +573,7 @@ TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracke
   // Time going backwards, or standing still: refused, and the tracks are as they were.
   tracker.Process(View(texture, 1, 0), 2 * kFramePeriodUs);
   const std::vector<Track> kept = tracker.tracks();
+  const TrackerFrameStats stats = tracker.last_frame();
   for (const int64_t stamp : {2 * kFramePeriodUs, kFramePeriodUs}) {
     CHECK_THROWS_WITH(tracker.Process(View(texture, 2, 0), stamp),
                       Catch::Contains("image stamp " + std::to_string(stamp) + " us is not after the last image's, " +
@@ -564,6 +581,9 @@ TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracke
   }
   REQUIRE(tracker.tracks().size() == kept.size());
   for (size_t k = 0; k < kept.size(); ++k) CHECK(tracker.tracks()[k].pixel == kept[k].pixel);
+  CHECK(tracker.last_frame().tracked == stats.tracked);
+  CHECK(tracker.last_frame().retracked == stats.retracked);
+  CHECK(tracker.last_frame().detected == stats.detected);
   // The stream goes on; after Reset any stamp starts afresh.
   CHECK(tracker.Process(View(texture, 2, 0), 3 * kFramePeriodUs).size() >= kept.size() * 9 / 10);
   CHECK(tracker.last_frame().retracked <= 10);

@@ -74,6 +74,9 @@ struct TrackerFrameStats {
   /// constant-velocity prediction led nowhere (not found from there) or astray (rejected by
   /// the checks below): a dropped frame, a jerk. Counted whether found then or not.
   int retracked = 0;
+  /// Found on the short path from where their velocity put them (the constant-velocity
+  /// prediction held), whatever the checks said of them then.
+  int predicted = 0;
   int forward_backward = 0;    ///< dropped by the forward-backward or the patch check
   int parallax = 0;            ///< dropped by the parallax check
   int border = 0;              ///< dropped at the border
@@ -113,8 +116,8 @@ class PointTracker {
   /// Tracks into `image`, stamped `utime` (microseconds, on the clock of every image given;
   /// the first image, or one of another size than the last, starts afresh with detection
   /// only). The prediction's velocities are per second, so a dropped frame (a gap in the
-  /// stamps) or a held one is predicted across, for gaps of up to 4 times the last frame
-  /// interval. Returns the tracks in it: none when the frame is held
+  /// stamps) or a held one is predicted across, for gaps of up to 4 times the shortest frame
+  /// interval seen. Returns the tracks in it: none when the frame is held
   /// (TrackerFrameStats::held). Throws std::invalid_argument, the tracker unchanged, for an
   /// image whose size disagrees with its pixels or whose stamp is not after the last image's.
   const std::vector<Track>& Process(const GrayImage& image, int64_t utime);
