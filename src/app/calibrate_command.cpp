@@ -211,7 +211,7 @@ std::vector<core::Station> StationsFromLogFile(const CalibrateArgs& args, const 
   std::cerr << "handeye calibrate: " << args.log << ": " << found.joint_states << " joint states ("
             << found.joint_states_rejected << " rejected), " << found.images << " images ("
             << found.undecodable << " messages undecodable, " << found.images_out_of_order
-            << " out of order, " << found.images_corrupt
+            << " more skipped for their stamps, " << found.images_corrupt
             << " with corrupt pixels, " << found.log_defects
             << " log defects), " << found.still_periods << " still periods ("
             << found.unknown_stillness << " images without joint states around them), "

@@ -180,7 +180,11 @@ void TrackedStations(io::LogReader& reader, const io::Scenario& config,
     if (!keyframe && !waiting && next == keyframe_events.size()) break;
     if (keyframe) {
       ++next;
-      if (waiting) ++out->target_not_found;  // no usable image before the next keyframe
+      if (waiting) {
+        ++out->target_not_found;
+        Warn(out, log_path + ": a keyframe is lost: no usable image with a pose between its own and the next "
+                             "keyframe's, at event " + std::to_string(e.index));
+      }
       waiting = false;
     }
     vision::GrayImage gray;
@@ -212,7 +216,10 @@ void TrackedStations(io::LogReader& reader, const io::Scenario& config,
     out->keyframes_moved += !keyframe;
     waiting = false;
   }
-  if (waiting) ++out->target_not_found;
+  if (waiting) {
+    ++out->target_not_found;
+    Warn(out, log_path + ": the last keyframe is lost: no usable image with a pose after it");
+  }
   ReconstructKeyframes(config, keyframes, keyframe_utimes, {}, buffer, log_path, out);
 }
 
@@ -340,6 +347,16 @@ LogStations StationsFromLog(const std::string& log_path, const io::Scenario& con
       continue;
     }
     const int64_t robot_utime = image.value.utime + options.time_offset_us;
+    // A stamp far ahead of the log's clock (a corrupted or misconfigured clock) would make every
+    // true image after it look like time going backwards: refused first, as the daemon does.
+    const int64_t ahead_us = robot_utime - info.utime;
+    if (static_cast<double>(ahead_us) > config.daemon.max_stamp_ahead_s * 1e6) {
+      ++out.images_out_of_order;
+      warn(log_path + ": image at byte " + std::to_string(info.offset) + ": stamp " +
+           std::to_string(image.value.utime) + " us is " + std::to_string(ahead_us / 1000) +
+           " ms ahead of the log's clock (at most daemon.max_stamp_ahead_s); skipped");
+      continue;
+    }
     if (!images.empty() && robot_utime <= images.back().robot_utime) {
       // Time going backwards (a camera clock reset, a log merged from two): the still periods
       // and the tracking need the images in time order, as the daemon takes them.

@@ -53,9 +53,11 @@ struct LogStations {
   std::vector<core::CameraPoseCovariance> covariances;
   int64_t joint_states = 0;             ///< decoded and accepted
   int64_t joint_states_rejected = 0;    ///< decoded but rejected by the kinematics
-  int64_t images = 0;                   ///< decoded
+  int64_t images = 0;                   ///< decoded and in time order (the images used)
   int64_t undecodable = 0;              ///< messages on the two channels that failed to decode
-  int64_t images_out_of_order = 0;      ///< decoded, but stamped not after the image before; skipped
+  /// Decoded but skipped: stamped not after the image before, or more than
+  /// daemon.max_stamp_ahead_s ahead of the log's clock.
+  int64_t images_out_of_order = 0;
   int64_t images_corrupt = 0;           ///< images whose pixels did not decode (a corrupt JPEG),
                                         ///< of those the calibration looked at; each skipped
   int64_t still_images = 0;

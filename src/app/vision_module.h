@@ -29,7 +29,7 @@ inline constexpr const char* kVisionModuleFile = "handeye-vision.so";
 inline constexpr const char* kVisionModuleEntry = "handeye_vision_module";
 
 /// Bumped whenever VisionModuleApi changes.
-inline constexpr uint32_t kVisionModuleAbi = 2;
+inline constexpr uint32_t kVisionModuleAbi = 3;
 
 /// What the module provides: plain C++ functions over the project's structs. The module and the
 /// executable are built together (the version string must match), so C++ types cross safely;

@@ -807,8 +807,9 @@ TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[s
   TempDir dir("synth_damaged");
   const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 8, 5.0));
   REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  // Three images stamped a second back in time (a camera clock that jumped): refused, each
-  // named, as the daemon refuses them.
+  // Three images stamped a second back in time (a camera clock that jumped) and one an hour
+  // ahead (a corrupted stamp, which would make every image after it look out of order):
+  // refused, each named, as the daemon refuses them.
   int restamped = 0;
   {
     io::LogReader reader(dir.Path("out/synth.lcm"));
@@ -819,17 +820,17 @@ TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[s
       event.utime = reader.Info(i).utime;
       event.channel = reader.Info(i).channel;
       reader.ReadData(i, &event.data);
-      if (event.channel == "CAMERA" && ++images % 10 == 0 && restamped < 3) {
+      if (event.channel == "CAMERA" && ++images % 10 == 0 && restamped < 4) {
         auto image = io::DecodeImage(event.data.data(), event.data.size());
         REQUIRE(image.ok());
-        image.value.utime -= 1'000'000;
+        image.value.utime += restamped == 1 ? 3'600'000'000 : -1'000'000;
         event.data = io::EncodeImage(image.value);
         ++restamped;
       }
       writer.Write(event.utime, event.channel, event.data.data(), event.data.size());
     }
     writer.Close();
-    REQUIRE(restamped == 3);
+    REQUIRE(restamped == 4);
   }
   std::string bytes = test::Slurp(dir.Path("restamped.lcm"));
   // Garbage in the middle (between events or inside one: the reader resynchronises) and the
@@ -847,7 +848,8 @@ TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[s
   CHECK_THAT(r.output, Contains("warning: " + damaged + ": truncated event at byte "));
   CHECK_THAT(r.output, Contains("warning: " + damaged + ": garbage at byte "));
   CHECK_THAT(r.output, Contains("us is not after the previous image's; skipped"));
-  CHECK_THAT(r.output, Contains("3 out of order"));
+  CHECK_THAT(r.output, Contains("ms ahead of the log's clock (at most daemon.max_stamp_ahead_s); skipped"));
+  CHECK_THAT(r.output, Contains("4 more skipped for their stamps"));
   CHECK_THAT(r.output, Contains("status:      full"));
   SECTION("a log that is not a log") {
     const test::RunResult g = Handeye("calibrate --log " + dir.Write("junk.lcm", std::string(5000, 'x')) +
