@@ -212,6 +212,7 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
   };
   int last = -1;  // the last frame tracked
   int64_t dropped_frames = 0;
+  int tracked_frames = 0;  // a keyframe every kKeyframeEvery of them, whichever are dropped
   for (int k = 0; k < options.frames; ++k) {
     if (k > 0 && options.drop_every > 0 && k % options.drop_every == 0) {  // the camera dropped it
       ++dropped_frames;
@@ -262,7 +263,7 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
     dropped_checks += tracker.last_frame().forward_backward;
     dropped_parallax += tracker.last_frame().parallax;
     anchored.Process(frames[static_cast<size_t>(k)], k * kFramePeriodUs);
-    if (k % kKeyframeEvery == 0) {
+    if (tracked_frames++ % kKeyframeEvery == 0) {
       const double anchor_start = ThreadCpuMs();
       const std::vector<vision::Track>& kept = anchored.Anchor();
       if (k > 0) anchor_ms.push_back(ThreadCpuMs() - anchor_start);
@@ -295,7 +296,7 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
      << "); " << ours.max_tracks << " tracks at most, new features below " << ours.min_tracks
      << "; one thread (OpenCV's own threads off), CPU time of the thread"
      << (options.pace_ms > 0 ? ", each timed call after " + std::to_string(options.pace_ms) + " ms asleep" : std::string())
-     << (options.drop_every > 0 ? "; every " + std::to_string(options.drop_every) + "th frame dropped (" +
+     << (options.drop_every > 0 ? "; one frame in " + std::to_string(options.drop_every) + " dropped (" +
                                       std::to_string(dropped_frames) + " frames, a gap in the stamps)"
                                 : std::string())
      << ".\n\n"
