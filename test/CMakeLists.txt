@@ -5,6 +5,23 @@ target_link_libraries(handeye_test_support INTERFACE handeye::core Catch2::Catch
 # (with the headers every target precompiles, handeye_warnings).
 target_precompile_headers(handeye_test_support INTERFACE <catch2/catch.hpp>)
 
+# Each header the SDK installs compiles on its own, without the precompiled headers (which put
+# Eigen, <string> and <vector> in front of every file of the project's own targets and would
+# hide a missing include from the build, not from an SDK user).
+file(GLOB HANDEYE_SDK_HEADERS ${PROJECT_SOURCE_DIR}/include/handeye/core/*.h
+     ${PROJECT_SOURCE_DIR}/include/handeye/robot/*.h ${PROJECT_SOURCE_DIR}/include/handeye/io/*.h)
+set(header_check_sources)
+foreach(header IN LISTS HANDEYE_SDK_HEADERS HANDEYE_VISION_TYPES_HEADERS)
+  file(RELATIVE_PATH name ${PROJECT_SOURCE_DIR}/include ${header})
+  string(MAKE_C_IDENTIFIER ${name} id)
+  set(source ${CMAKE_CURRENT_BINARY_DIR}/header_check/${id}.cpp)
+  file(CONFIGURE OUTPUT ${source} CONTENT "#include \"${name}\"\n")
+  list(APPEND header_check_sources ${source})
+endforeach()
+add_library(handeye_header_check OBJECT ${header_check_sources})
+target_link_libraries(handeye_header_check PRIVATE handeye::core handeye::robot handeye::io handeye::vision_types)
+set_target_properties(handeye_header_check PROPERTIES DISABLE_PRECOMPILE_HEADERS ON)
+
 add_subdirectory(core)
 add_subdirectory(vision)
 add_subdirectory(robot)
