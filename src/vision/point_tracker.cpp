@@ -613,12 +613,11 @@ struct PointTracker::Impl {
   std::vector<Eigen::Vector2d> previous_normalised;  // ... undistorted, normalised (with a camera)
   std::vector<int64_t> previous_ids;
   // Each track's velocity into `previous`, pixels per second (NaN for a track found there), by
-  // id as above, measured over velocity_span_us.
+  // id as above.
   std::vector<cv::Point2f> previous_velocity;
-  int64_t velocity_span_us = 0;
   int64_t shortest_span_us = 0;  // between two frames kept, since the start; 0: none yet
   int64_t previous_utime = 0;    // the stamp of `previous` (the last frame kept)
-  int64_t frame_utime = 0;     // the stamp of the frame being processed, or of the last one
+  int64_t frame_utime = 0;       // the stamp of the frame being processed, or of the last one
   std::vector<Track> tracks;
   TrackerFrameStats stats;
   int held = 0;  // frames held in a row (Process): their tracks are `none`
@@ -690,11 +689,9 @@ struct PointTracker::Impl {
       it = alive ? std::next(it) : patches.erase(it);
     }
     previous_velocity.clear();
-    velocity_span_us = frame_utime - previous_utime;
-    if (velocity_span_us > 0 && (shortest_span_us == 0 || velocity_span_us < shortest_span_us)) {
-      shortest_span_us = velocity_span_us;
-    }
-    const auto per_second = static_cast<float>(1e6 / static_cast<double>(std::max<int64_t>(1, velocity_span_us)));
+    const int64_t span_us = frame_utime - previous_utime;  // 0 on the first frame
+    if (span_us > 0 && (shortest_span_us == 0 || span_us < shortest_span_us)) shortest_span_us = span_us;
+    const auto per_second = static_cast<float>(1e6 / static_cast<double>(std::max<int64_t>(1, span_us)));
     for (const Track& t : tracks) {
       const ptrdiff_t i = PreviousIndex(t.id);
       const cv::Point2f at(static_cast<float>(t.pixel.x()), static_cast<float>(t.pixel.y()));
