@@ -22,6 +22,16 @@ add_library(handeye_header_check OBJECT ${header_check_sources})
 target_link_libraries(handeye_header_check PRIVATE handeye::core handeye::robot handeye::io handeye::vision_types)
 set_target_properties(handeye_header_check PROPERTIES DISABLE_PRECOMPILE_HEADERS ON)
 
+# The logs `handeye synth` renders for the app and daemon tests (test/support/synth_log.h): one
+# per scenario text, shared by the test processes of a run, emptied before it and removed after.
+set(HANDEYE_TEST_LOG_CACHE ${CMAKE_CURRENT_BINARY_DIR}/synth-logs)
+set(HANDEYE_SYNTH_LOG_TEST_PROPERTIES ENVIRONMENT HANDEYE_TEST_LOG_CACHE=${HANDEYE_TEST_LOG_CACHE}
+                                      FIXTURES_REQUIRED synth_log_cache)
+add_test(NAME synth_log_cache/empty COMMAND ${CMAKE_COMMAND} -E rm -rf ${HANDEYE_TEST_LOG_CACHE})
+add_test(NAME synth_log_cache/remove COMMAND ${CMAKE_COMMAND} -E rm -rf ${HANDEYE_TEST_LOG_CACHE})
+set_tests_properties(synth_log_cache/empty PROPERTIES FIXTURES_SETUP synth_log_cache)
+set_tests_properties(synth_log_cache/remove PROPERTIES FIXTURES_CLEANUP synth_log_cache)
+
 add_subdirectory(core)
 add_subdirectory(vision)
 add_subdirectory(robot)

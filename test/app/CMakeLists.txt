@@ -7,7 +7,8 @@ target_compile_definitions(handeye_app_tests PRIVATE HANDEYE_BINARY="$<TARGET_FI
                                                    HANDEYE_VERSION="${PROJECT_VERSION}"
                                                    HANDEYE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(handeye_app_tests handeye handeye_vision_module)
-catch_discover_tests(handeye_app_tests TEST_PREFIX "app/")
+catch_discover_tests(handeye_app_tests TEST_PREFIX "app/"
+                     PROPERTIES ${HANDEYE_SYNTH_LOG_TEST_PROPERTIES})
 
 # handeye-bench, when built: a short renderer timing as a smoke test.
 if(HANDEYE_BUILD_BENCHMARKS)

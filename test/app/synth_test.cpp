@@ -24,6 +24,7 @@
 #include "handeye/vision/image_codec.h"
 #include "handeye/vision/scene.h"
 #include "support/run_handeye.h"
+#include "support/synth_log.h"
 #include "support/temp_dir.h"
 
 namespace handeye::app {
@@ -166,9 +167,9 @@ TEST_CASE("synth writes a decodable log with the expected counts, order and trut
 TEST_CASE("rendered chessboard corners are where the true pose projects them", "[synth]") {
   TempDir dir("synth_corners");
   const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 6, 5.0));
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  const LogContent log = ReadLog(dir.Path("out/synth.lcm"));
-  const Json truth = Json::parse(test::Slurp(dir.Path("out/truth.json")));
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
+  const LogContent log = ReadLog(synth.log);
+  const Json truth = Json::parse(test::Slurp(synth.truth));
   const Json& frames = truth.at("synth").at("frames");
   vision::CameraModel camera;
   camera.fx = camera.fy = 610.0;
@@ -290,8 +291,8 @@ TEST_CASE("eye-to-hand presets give their Table 1 case too", "[synth][calibrate]
 TEST_CASE("a --setup that contradicts the configuration is refused", "[synth][calibrate]") {
   TempDir dir("synth_setup");
   const std::string scenario = dir.Write("s.yaml", Scenario("general", 3, 4.0));
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
+  const test::RunResult r = Handeye("calibrate --log " + synth.log + " --config " +
                                     scenario + " --setup eye-to-hand");
   CHECK(r.exit_code == 2);
   CHECK_THAT(r.output, Contains("--setup eye-to-hand contradicts"));
@@ -353,8 +354,8 @@ TEST_CASE("a malformed scenario is named with key and line, nothing is written",
   CHECK_FALSE(std::filesystem::exists(dir.Path("out/synth.lcm")));
 }
 
-// The calibration dir/`file` and its errors against dir/out/truth.json (what `handeye synth`
-// wrote): rotation in degrees, translation in metres.
+// The calibration dir/`file` and its errors against the truth `handeye synth` wrote for the
+// log: rotation in degrees, translation in metres.
 struct TruthError {
   io::CalibrationReport truth, cal;
   double rotation_deg = 0.0;
@@ -372,9 +373,9 @@ void CheckPredictedSigma(const TruthError& e) {
   CHECK(e.translation_m < 3.0 * translation_m);
 }
 
-TruthError ErrorToTruth(const TempDir& dir, const std::string& file) {
+TruthError ErrorToTruth(const test::SynthLog& synth, const TempDir& dir, const std::string& file) {
   TruthError e;
-  e.truth = io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+  e.truth = io::ParseCalibrationJson(test::Slurp(synth.truth), "truth");
   e.cal = io::ParseCalibrationJson(test::Slurp(dir.Path(file)), file);
   e.rotation_deg = core::RotationAngle(e.truth.X.linear().transpose() * e.cal.X.linear()) * 180.0 / M_PI;
   e.translation_m = (e.truth.X.translation() - e.cal.X.translation()).norm();
@@ -384,16 +385,16 @@ TruthError ErrorToTruth(const TempDir& dir, const std::string& file) {
 TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]") {
   TempDir dir("synth_calibrate");
   const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 8, 5.0));
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
   const test::RunResult r =
-      Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+      Handeye("calibrate --log " + synth.log + " --config " + scenario +
               " --time-offset -0.003 --output " + dir.Path("cal.json") + " --truth " +
-              dir.Path("out/truth.json"));
+              synth.truth);
   INFO(r.output);
   REQUIRE(r.exit_code == 0);
   CHECK_THAT(r.output, Contains("9 stations"));
   const io::CalibrationReport truth =
-      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+      io::ParseCalibrationJson(test::Slurp(synth.truth), "truth");
   const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
   CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI <
         kLogCalibRotTolDeg);
@@ -411,7 +412,7 @@ TEST_CASE("calibrate --log recovers X from a synthetic log", "[synth][calibrate]
     config.erase(at, end == std::string::npos ? std::string::npos : end - at);
   }
   REQUIRE(config.find("hand_eye:") == std::string::npos);
-  const test::RunResult c = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+  const test::RunResult c = Handeye("calibrate --log " + synth.log + " --config " +
                                     dir.Write("config.yaml", config) +
                                     " --time-offset -0.003 --output " + dir.Path("cal2.json"));
   INFO(c.output);
@@ -432,16 +433,16 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_targetless");
   const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml";
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
   const test::RunResult r =
-      Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
-              " --output " + dir.Path("cal.json") + " --truth " + dir.Path("out/truth.json") +
+      Handeye("calibrate --log " + synth.log + " --config " + scenario +
+              " --output " + dir.Path("cal.json") + " --truth " + synth.truth +
               " --save-stations " + dir.Path("stations"));
   INFO(r.output);
   REQUIRE(r.exit_code == 0);  // full
   CHECK_THAT(r.output, Contains("targetless: 1 segment(s) of unknown scale: segment 0 from first keyframes"));
   CHECK_THAT(r.output, Contains("status:      full (method refined)"));
-  const TruthError e = ErrorToTruth(dir, "cal.json");
+  const TruthError e = ErrorToTruth(synth, dir, "cal.json");
   const io::CalibrationReport& cal = e.cal;
   CHECK(e.rotation_deg < 0.05);
   CHECK(e.translation_m < 0.0005);
@@ -468,7 +469,7 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
                                         " --scale unknown --output " + dir.Path("again.json"));
   INFO(again.output);
   CHECK(again.exit_code == 0);  // full: pose files do not say the poses were reconstructed
-  const TruthError e2 = ErrorToTruth(dir, "again.json");
+  const TruthError e2 = ErrorToTruth(synth, dir, "again.json");
   CHECK(e2.rotation_deg < 0.3);
   CHECK(e2.translation_m < 0.003);
   // Intrinsics 2 % wrong in focal length (the paper claims tolerance to rough intrinsics):
@@ -480,20 +481,20 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
     REQUIRE(rough.find(key) != std::string::npos);
     rough.replace(rough.find(key), key.size(), key.substr(0, 4) + "622.2");
   }
-  const test::RunResult f = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+  const test::RunResult f = Handeye("calibrate --log " + synth.log + " --config " +
                                     dir.Write("rough.yaml", rough) + " --output " + dir.Path("rough.json"));
   INFO(f.output);
   REQUIRE(f.exit_code == 3);
   CHECK_THAT(f.output, Contains("the reconstruction does not fit the robot's motions"));
-  const TruthError off = ErrorToTruth(dir, "rough.json");
+  const TruthError off = ErrorToTruth(synth, dir, "rough.json");
   CHECK(off.rotation_deg < 0.3);
   CHECK(off.translation_m < 0.015);
   // --mode target on a scene without a target is refused with the configuration named.
-  const test::RunResult t = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+  const test::RunResult t = Handeye("calibrate --log " + synth.log + " --config " +
                                     scenario + " --mode target");
   CHECK(t.exit_code == 2);
   CHECK_THAT(t.output, Contains(scenario));
-  const test::RunResult bad = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+  const test::RunResult bad = Handeye("calibrate --log " + synth.log + " --config " +
                                       scenario + " --mode sfm");
   CHECK(bad.exit_code == 2);
   CHECK_THAT(bad.output, Contains("--mode must be auto, target or targetless, got 'sfm'"));
@@ -502,7 +503,7 @@ TEST_CASE("calibrate --log without a target tracks points, reconstructs up to sc
   const size_t at = text.find("setup: eye-in-hand");
   REQUIRE(at != std::string::npos);
   text.replace(at, 18, "setup: eye-to-hand");
-  const test::RunResult eth = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+  const test::RunResult eth = Handeye("calibrate --log " + synth.log + " --config " +
                                       dir.Write("eye_to_hand.yaml", text));
   CHECK(eth.exit_code == 2);
   CHECK_THAT(eth.output, Contains("eye-in-hand only"));
@@ -524,8 +525,8 @@ TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate cl
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_experiment1");
   const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_chessboard.yaml";
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  const std::string log = " --log " + dir.Path("out/synth.lcm") + " --config " + scenario;
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
+  const std::string log = " --log " + synth.log + " --config " + scenario;
   const test::RunResult target = Handeye("calibrate" + log + " --mode target --output " + dir.Path("target.json"));
   INFO(target.output);
   REQUIRE(target.exit_code == 0);
@@ -537,8 +538,8 @@ TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate cl
   CHECK_THAT(corners.output, Contains("16 stations (keyframes not posed: 0)"));
   CHECK_THAT(corners.output, Contains("targetless: 1 segment(s) of unknown scale"));
   CHECK_THAT(corners.output, Contains("tracks at the keyframes: 54 54 54"));
-  const TruthError t = ErrorToTruth(dir, "target.json");
-  const TruthError c = ErrorToTruth(dir, "corners.json");
+  const TruthError t = ErrorToTruth(synth, dir, "target.json");
+  const TruthError c = ErrorToTruth(synth, dir, "corners.json");
   CheckPredictedSigma(t);
   CheckPredictedSigma(c);
   CHECK(c.rotation_deg < 0.3);
@@ -577,7 +578,7 @@ TEST_CASE("Experiment 1: the chessboard's corners without its model calibrate cl
   CHECK(bad.exit_code == 2);
   CHECK_THAT(bad.output, Contains("--points must be tracked or target-corners, got 'sift'"));
   const std::string textured = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml";
-  const test::RunResult no_target = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + textured +
+  const test::RunResult no_target = Handeye("calibrate --log " + synth.log + " --config " + textured +
                                             " --mode targetless --points target-corners");
   CHECK(no_target.exit_code == 2);
   CHECK_THAT(no_target.output, Contains(textured));
@@ -598,13 +599,13 @@ TEST_CASE("calibrate --log targetless: a point just in front of a keyframe's cen
   REQUIRE(text.find(seed) != std::string::npos);
   text.replace(text.find(seed), seed.size(), "\nseed: 10\n");
   const std::string scenario = dir.Write("seed10.yaml", text);
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
+  const test::RunResult r = Handeye("calibrate --log " + synth.log + " --config " + scenario +
                                     " --mode targetless --output " + dir.Path("cal.json"));
   INFO(r.output);
   CHECK(r.exit_code == 0);  // full
   CHECK_THAT(r.output, Contains("status:      full"));
-  const TruthError e = ErrorToTruth(dir, "cal.json");
+  const TruthError e = ErrorToTruth(synth, dir, "cal.json");
   CHECK(e.rotation_deg < 0.3);
   CHECK(e.translation_m < 0.003);
   CheckPredictedSigma(e);
@@ -617,14 +618,14 @@ TEST_CASE("calibrate --log targetless: a point just in front of a keyframe's cen
 TEST_CASE("targetless from an AprilTag board's 16 corners", "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_apriltag_corners");
   const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_apriltag.yaml";
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
+  const test::RunResult r = Handeye("calibrate --log " + synth.log + " --config " + scenario +
                                     " --mode targetless --points target-corners --output " + dir.Path("cal.json"));
   INFO(r.output);
   REQUIRE(r.exit_code == 0);
   CHECK_THAT(r.output, Contains("tracks at the keyframes: 16 16 16"));
   CHECK_THAT(r.output, Contains("(keyframes not posed: 0)"));
-  const TruthError e = ErrorToTruth(dir, "cal.json");
+  const TruthError e = ErrorToTruth(synth, dir, "cal.json");
   CheckPredictedSigma(e);
   CHECK(e.rotation_deg < 0.3);
   CHECK(e.translation_m < 0.003);
@@ -643,20 +644,20 @@ TEST_CASE("calibrate --log targetless from five stations with the points tracked
     text.replace(text.find(from), from.size(), to);
   }
   const std::string scenario = dir.Write("few.yaml", text);
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
+  const test::RunResult r = Handeye("calibrate --log " + synth.log + " --config " + scenario +
                                     " --output " + dir.Path("cal.json"));
   INFO(r.output);
   REQUIRE(r.exit_code == 0);
   CHECK_THAT(r.output, Contains("6 still periods"));
   CHECK_THAT(r.output, Contains("targetless: 1 segment(s)"));
-  const TruthError e = ErrorToTruth(dir, "cal.json");
+  const TruthError e = ErrorToTruth(synth, dir, "cal.json");
   CHECK(e.rotation_deg < 0.3);
   CHECK(e.translation_m < 0.003);
   CheckPredictedSigma(e);
   // Both moving-keyframe thresholds 0: keyframes at the still periods only, as the daemon
   // takes them (a station where the last keyframe was is skipped).
-  const test::RunResult still = Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " +
+  const test::RunResult still = Handeye("calibrate --log " + synth.log + " --config " +
                                         dir.Write("still.yaml", text + "daemon:\n  keyframe_rotation_deg: 0\n"
                                                                        "  keyframe_translation_m: 0\n") +
                                         " --output " + dir.Path("still.json"));
@@ -674,10 +675,10 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_targetless_dark");
   const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml";
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
   int corrupted = 0;
   {
-    io::LogReader reader(dir.Path("out/synth.lcm"));
+    io::LogReader reader(synth.log);
     io::LogWriter writer(dir.Path("dark.lcm"));
     io::LogEvent event;
     const int64_t t0 = reader.Info(0).utime;
@@ -722,7 +723,7 @@ TEST_CASE("calibrate --log targetless survives a run of dark frames with a secon
   CHECK_THAT(r.output, Contains("corrupt JPEG") && Contains("Premature end of JPEG file"));
   CHECK_THAT(r.output, Contains(std::to_string(corrupted) + " with corrupt pixels"));
   CHECK_THAT(r.output, Contains("taken from the next image after an unusable one)"));
-  const TruthError e = ErrorToTruth(dir, "cal.json");
+  const TruthError e = ErrorToTruth(synth, dir, "cal.json");
   CHECK(e.cal.scales.size() == 2);
   CHECK(e.rotation_deg < 0.3);
   CHECK(e.translation_m < 0.003);
@@ -738,14 +739,14 @@ TEST_CASE("calibrate --log targetless on pure translations gives the rotation an
           "[synth][calibrate][targetless]") {
   TempDir dir("synth_calibrate_targetless_translation");
   const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_pure_translation.yaml";
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
   const test::RunResult r =
-      Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+      Handeye("calibrate --log " + synth.log + " --config " + scenario +
               " --mode targetless --output " + dir.Path("cal.json"));
   INFO(r.output);
   REQUIRE(r.exit_code == 3);
   CHECK_THAT(r.output, Contains("pure-translation: pure translations: rotation only"));
-  const TruthError e = ErrorToTruth(dir, "cal.json");
+  const TruthError e = ErrorToTruth(synth, dir, "cal.json");
   const io::CalibrationReport& cal = e.cal;
   CHECK(e.rotation_deg < 0.6);
   CHECK(cal.observability.translation == core::TranslationObservability::kNone);
@@ -758,14 +759,14 @@ TEST_CASE("calibrate --log targetless on pure translations gives the rotation an
 TEST_CASE("calibrate --log recovers X with an AprilTag board as the target", "[synth][calibrate]") {
   TempDir dir("synth_calibrate_apriltag");
   const std::string scenario = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_apriltag.yaml";
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
   const test::RunResult r =
-      Handeye("calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
+      Handeye("calibrate --log " + synth.log + " --config " + scenario +
               " --output " + dir.Path("cal.json"));
   INFO(r.output);
   REQUIRE(r.exit_code == 0);
   const io::CalibrationReport truth =
-      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+      io::ParseCalibrationJson(test::Slurp(synth.truth), "truth");
   const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
   CHECK(core::RotationAngle(truth.X.linear().transpose() * cal.X.linear()) * 180.0 / M_PI <
         kLogCalibRotTolDeg);
@@ -780,14 +781,14 @@ TEST_CASE("calibrate --log applies the time offset with the right sign", "[synth
   std::string text = Scenario("calibration_routine", 8, 10.0);
   text.replace(text.find("clock_offset_us: 3000"), 21, "clock_offset_us: 300000");
   const std::string scenario = dir.Write("s.yaml", text);
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  const std::string inputs = "calibrate --log " + dir.Path("out/synth.lcm") + " --config " + scenario +
-                             " --output " + dir.Path("cal.json") + " --truth " + dir.Path("out/truth.json");
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
+  const std::string inputs = "calibrate --log " + synth.log + " --config " + scenario +
+                             " --output " + dir.Path("cal.json") + " --truth " + synth.truth;
   const test::RunResult right = Handeye(inputs + " --time-offset -0.3");
   INFO(right.output);
   REQUIRE(right.exit_code == 0);
   const io::CalibrationReport truth =
-      io::ParseCalibrationJson(test::Slurp(dir.Path("out/truth.json")), "truth");
+      io::ParseCalibrationJson(test::Slurp(synth.truth), "truth");
   const io::CalibrationReport cal = io::ParseCalibrationJson(test::Slurp(dir.Path("cal.json")), "cal");
   CHECK((truth.X.translation() - cal.X.translation()).norm() < kLogCalibTransTolM);
   std::filesystem::remove(dir.Path("cal.json"));
@@ -806,13 +807,13 @@ TEST_CASE("calibrate --log applies the time offset with the right sign", "[synth
 TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[synth][calibrate]") {
   TempDir dir("synth_damaged");
   const std::string scenario = dir.Write("s.yaml", Scenario("calibration_routine", 8, 5.0));
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
   // Three images stamped a second back in time (a camera clock that jumped) and one an hour
   // ahead (a corrupted stamp, which would make every image after it look out of order):
   // refused, each named, as the daemon refuses them.
   int restamped = 0;
   {
-    io::LogReader reader(dir.Path("out/synth.lcm"));
+    io::LogReader reader(synth.log);
     io::LogWriter writer(dir.Path("restamped.lcm"));
     io::LogEvent event;
     int images = 0;
@@ -839,7 +840,7 @@ TEST_CASE("calibrate --log survives a damaged log and says what it skipped", "[s
   bytes.resize(bytes.size() - 100);
   const std::string damaged = dir.Write("damaged.lcm", bytes);
   const test::RunResult r = Handeye("calibrate --log " + damaged + " --config " + scenario +
-                                    " --time-offset -0.003 --truth " + dir.Path("out/truth.json"));
+                                    " --time-offset -0.003 --truth " + synth.truth);
   INFO(r.output);
   CHECK(r.exit_code == 0);
   CHECK_THAT(r.output, Contains("log defects"));
@@ -870,8 +871,8 @@ TEST_CASE("calibrate --log on the Table 1 presets says what is not observable", 
                                 Table1Case{"pure_rotation", 0, "motions:     pure-rotation"});
   TempDir dir("synth_table1");
   const std::string scenario = dir.Write("s.yaml", Scenario(c.preset, 5, 5.0));
-  REQUIRE(Handeye("synth " + scenario + " --out " + dir.Path("out")).exit_code == 0);
-  const test::RunResult r = Handeye("calibrate --log " + dir.Path("out/synth.lcm") +
+  const test::SynthLog synth = test::SharedSynthLog(scenario);
+  const test::RunResult r = Handeye("calibrate --log " + synth.log +
                                     " --config " + scenario + " --time-offset -0.003");
   INFO(r.output);
   CHECK(r.exit_code == c.exit_code);

@@ -35,7 +35,7 @@
 #include "support/matchers.h"
 #include "support/network.h"
 #include "support/run_handeye.h"
-#include "daemon/synth_fixture.h"
+#include "support/synth_log.h"
 #include "support/temp_dir.h"
 #include "support/video_file.h"
 #include "handeye/vision/image_codec.h"

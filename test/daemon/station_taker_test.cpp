@@ -15,8 +15,8 @@
 #include "handeye/io/scenario_file.h"
 #include "handeye/vision/image_codec.h"
 #include "handeye/vision/renderer.h"
-#include "daemon/synth_fixture.h"
 #include "support/matchers.h"
+#include "support/synth_log.h"
 #include "vision/scene_fixtures.h"
 
 namespace handeye::pipeline {
