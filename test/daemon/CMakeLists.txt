@@ -6,8 +6,14 @@ target_compile_definitions(handeye_daemon_tests PRIVATE
   HANDEYE_BINARY="$<TARGET_FILE:handeye>" HANDEYED_BINARY="$<TARGET_FILE:handeyed>"
   HANDEYE_VERSION="${PROJECT_VERSION}" HANDEYE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(handeye_daemon_tests handeye handeye_vision_module handeyed)
-catch_discover_tests(handeye_daemon_tests TEST_PREFIX "daemon/"
+catch_discover_tests(handeye_daemon_tests TEST_PREFIX "daemon/" TEST_SPEC "~[nees]~[.]"
                      PROPERTIES ${HANDEYE_SYNTH_LOG_TEST_PROPERTIES})
+# The longest test (20 seeded logs rendered and replayed, about 80 s): registered on its own
+# with a cost, so that ctest -j starts it first instead of last beside an idle core.
+add_test(NAME daemon/covariance_over_seeded_runs
+         COMMAND handeye_daemon_tests "[nees]")
+set_tests_properties(daemon/covariance_over_seeded_runs
+                     PROPERTIES COST 1000 ${HANDEYE_SYNTH_LOG_TEST_PROPERTIES})
 add_test(NAME daemon/systemd_unit
          COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/systemd_unit_test.sh
                  ${PROJECT_SOURCE_DIR}/config/handeyed.service $<TARGET_FILE:handeyed>)
