@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <ctime>
 #include <cmath>
 #include <fstream>
 #include <memory>
@@ -14,6 +13,7 @@
 #include "handeye/core/synthetic.h"
 #include "handeye/vision/renderer.h"
 #include "handeye/vision/scene.h"
+#include "handeye/vision/tracking_yardstick.h"
 
 namespace handeye::app {
 namespace {
@@ -22,14 +22,6 @@ using Clock = std::chrono::steady_clock;
 
 double MsSince(Clock::time_point start) {
   return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
-}
-
-// CPU time of the calling thread, ms: what a frame costs one core, whatever else the machine
-// runs at the same time (the wall-clock figures include waiting for a core).
-double ThreadCpuMs() {
-  timespec t{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
 }
 
 }  // namespace
@@ -147,9 +139,9 @@ RenderBenchResult RunRenderBench(const RenderBenchOptions& options) {
   for (int k = 0; k < options.warmup_frames + options.frames; ++k) {
     const Eigen::Isometry3d T_cam_ref = BenchCameraPose(board, k);
     const auto start = Clock::now();
-    const double cpu_start = ThreadCpuMs();
+    const double cpu_start = vision::ThreadCpuMs();
     const vision::GrayImage image = renderer.Render(scene, T_cam_ref, options.seed + k);
-    const double cpu_ms = ThreadCpuMs() - cpu_start;
+    const double cpu_ms = vision::ThreadCpuMs() - cpu_start;
     const double ms = MsSince(start);
     if (k < options.warmup_frames) continue;
     times.push_back(ms);

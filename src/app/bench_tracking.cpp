@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <ctime>
 #include <iomanip>
 #include <limits>
 #include <map>
@@ -23,16 +22,10 @@
 #include "handeye/vision/image_codec.h"
 #include "handeye/vision/point_tracker.h"
 #include "handeye/vision/renderer.h"
+#include "handeye/vision/tracking_yardstick.h"
 
 namespace handeye::app {
 namespace {
-
-// CPU time of the calling thread, ms.
-double ThreadCpuMs() {
-  timespec t{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
-}
 
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
@@ -221,9 +214,9 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
     const cv::Mat frame = wrap(frames[static_cast<size_t>(k)]);
     if (last >= 0 && !points.empty()) {
       idle();
-      const double start = ThreadCpuMs();
+      const double start = vision::ThreadCpuMs();
       cv::calcOpticalFlowPyrLK(wrap(frames[static_cast<size_t>(last)]), frame, points, next, status, error);
-      cv_track_ms.push_back(ThreadCpuMs() - start);
+      cv_track_ms.push_back(vision::ThreadCpuMs() - start);
       std::vector<cv::Point2f> kept;
       for (size_t i = 0; i < points.size(); ++i) {
         if (!status[i]) continue;
@@ -248,25 +241,25 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
     }
 
     idle();
-    const double decode_start = ThreadCpuMs();
+    const double decode_start = vision::ThreadCpuMs();
     const vision::GrayImage decoded = vision::Decode(jpegs[static_cast<size_t>(k)]);
-    decode_ms.push_back(ThreadCpuMs() - decode_start);
+    decode_ms.push_back(vision::ThreadCpuMs() - decode_start);
     jpeg_kb.push_back(1e-3 * static_cast<double>(jpegs[static_cast<size_t>(k)].data.size()));
     if (decoded.pixels.size() != frames[static_cast<size_t>(k)].pixels.size()) {
       throw std::runtime_error("tracking bench: frame " + std::to_string(k) + " decoded to another size");
     }
     idle();
-    const double start = ThreadCpuMs();
+    const double start = vision::ThreadCpuMs();
     const std::vector<vision::Track>& tracks = tracker.Process(frames[static_cast<size_t>(k)], k * kFramePeriodUs);
-    const double ms = ThreadCpuMs() - start;
+    const double ms = vision::ThreadCpuMs() - start;
     if (k > 0) (tracker.last_frame().detected > 0 ? ours_detect_ms : ours_ms).push_back(ms);
     dropped_checks += tracker.last_frame().forward_backward;
     dropped_parallax += tracker.last_frame().parallax;
     anchored.Process(frames[static_cast<size_t>(k)], k * kFramePeriodUs);
     if (tracked_frames++ % kKeyframeEvery == 0) {
-      const double anchor_start = ThreadCpuMs();
+      const double anchor_start = vision::ThreadCpuMs();
       const std::vector<vision::Track>& kept = anchored.Anchor();
-      if (k > 0) anchor_ms.push_back(ThreadCpuMs() - anchor_start);
+      if (k > 0) anchor_ms.push_back(vision::ThreadCpuMs() - anchor_start);
       anchored_drift.Add(scene, camera, poses, k, kept);
       plain_drift.Add(scene, camera, poses, k, tracks);
     }
@@ -284,6 +277,9 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
     before.swap(now);
   }
   cv::setNumThreads(threads);
+  // The machine's speed: OpenCV's defaults again on the same frames, back to back, as the
+  // reference figures were measured, whatever the pace of the run above.
+  const double yardstick_ms = vision::OpenCvTrackingMs(frames, ours);
   std::vector<double> ours_all = ours_ms;
   ours_all.insert(ours_all.end(), ours_detect_ms.begin(), ours_detect_ms.end());
 
@@ -313,7 +309,13 @@ std::string RunTrackingBench(const TrackingBenchOptions& options) {
                 " kB median): what a camera's MJPEG costs before the tracking",
             decode_ms);
   const double ratio = Quantile(ours_ms, 0.5) / Quantile(cv_track_ms, 0.5);
-  os << "\nours / OpenCV's defaults, median of the frames without detection: " << ratio << "x (target <= 0.65x)\n\n"
+  const double to_reference = vision::kReferenceOpenCvTrackingMs / yardstick_ms;
+  os << "\nours / OpenCV's defaults, median of the frames without detection: " << ratio << "x (target <= 0.65x)\n"
+     << "yardstick: OpenCV's defaults on the same frames back to back, after the run: " << yardstick_ms
+     << " ms median; the reference figures' machine took " << vision::kReferenceOpenCvTrackingMs
+     << " ms. At its speed (times " << vision::kReferenceOpenCvTrackingMs << " / " << yardstick_ms
+     << "), ours without detection: median " << to_reference * Quantile(ours_ms, 0.5) << " ms (target about 2), p99 "
+     << to_reference * Quantile(ours_ms, 0.99) << " ms (<= 3)\n\n"
      << "| endpoint error of carried tracks vs the truth | tracks | median px | p99 px | off by > 1 px |\n|---|---|---|---|---|\n"
      << AccuracyRow("OpenCV defaults, forward only", cv_accuracy) << AccuracyRow("ours, kept tracks", ours_accuracy)
      << "\nours: " << carried << " tracks carried from frame to frame, " << dropped_checks

@@ -10,7 +10,10 @@
 // and the figure is the refinement's own cost. With --track-target every image is decoded and
 // its target tracked (pipeline::StationPolicy::track_target), so the image rows are the
 // per-frame cost of tracking, decoding included. Resident memory is sampled every simulated
-// minute. Output: a table on stdout. Not installed; built with -DHANDEYE_BUILD_BENCHMARKS=ON.
+// minute. Targetless, the machine's speed is measured before and after the run with
+// vision::OpenCvTrackingMs on the log's images, and the front end's figures are also printed
+// scaled to the machine the targets were set on. Output: a table on stdout. Not installed;
+// built with -DHANDEYE_BUILD_BENCHMARKS=ON.
 
 #include <algorithm>
 #include <chrono>
@@ -38,8 +41,10 @@
 #include "handeye/io/lcm_log.h"
 #include "handeye/io/lcm_messages.h"
 #include "handeye/io/scenario_file.h"
+#include "handeye/pipeline/station_taker.h"
 #include "handeye/vision/corner_tracker.h"
 #include "handeye/vision/image_codec.h"
+#include "handeye/vision/tracking_yardstick.h"
 
 namespace handeye::daemon {
 namespace {
@@ -265,6 +270,36 @@ void BenchTracking(const io::Scenario& config, const std::vector<Event>& events,
   Row("full detection while not tracking", detect_us);
 }
 
+constexpr int kYardstickFrames = 150;
+
+// The vision::OpenCvTrackingMs yardstick on the log's first kYardstickFrames camera images,
+// back to back and with `pace` asleep before each frame.
+struct Yardstick {
+  double back_to_back_ms = 0.0;
+  double paced_ms = 0.0;
+};
+
+Yardstick OpenCvDefaults(const io::Scenario& config, const std::vector<Event>& events,
+                         std::chrono::microseconds pace) {
+  std::vector<vision::GrayImage> images;
+  for (const Event& e : events) {
+    if (static_cast<int>(images.size()) == kYardstickFrames) break;
+    if (e.channel != config.camera.channel) continue;
+    const io::DecodeResult<vision::EncodedImage> image = io::DecodeImage(e.data.data(), e.data.size());
+    if (!image.ok()) continue;
+    try {
+      images.push_back(vision::Decode(image.value));
+    } catch (const std::exception&) {
+      continue;  // a corrupt frame: not part of the yardstick
+    }
+  }
+  const vision::PointTrackerOptions corners = pipeline::MakePointTrackerOptions(config);
+  Yardstick y;
+  y.back_to_back_ms = vision::OpenCvTrackingMs(images, corners);
+  if (pace.count() > 0) y.paced_ms = vision::OpenCvTrackingMs(images, corners, pace);
+  return y;
+}
+
 int Run(const std::string& config_path, const std::string& log_path, double hours,
         const std::string& state_dir, bool track_target, RefinementMode mode, double speed) {
   io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
@@ -297,6 +332,11 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
       return c.frames_tracked + c.tracking_lost + c.frames_undecodable;
     };
   }
+  // Targetless: the yardstick before and after the run, to bracket the machine's speed.
+  const std::chrono::microseconds frame_pace(
+      speed > 0.0 ? static_cast<int64_t>(1e6 / (config.camera.frame_rate_hz * speed)) : 0);
+  Yardstick before;
+  if (daemon.targetless()) before = OpenCvDefaults(config, events, frame_pace);
   const double rss_start = ResidentMb();
   daemon.Start();
   const double cpu_start = CpuSeconds();
@@ -314,6 +354,7 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
   }
   daemon.Stop();
   const double wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  const double cpu_end = CpuSeconds();
   const double simulated_s = static_cast<double>(laps) * static_cast<double>(lap_us) * 1e-6;
 
   std::printf("handeyed-bench: %s, %d laps of %.1f s (%.2f h of robot time), %zu events per lap, "
@@ -321,8 +362,8 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
               log_path.c_str(), laps, static_cast<double>(lap_us) * 1e-6, simulated_s / 3600.0,
               events.size(), mode == RefinementMode::kWorker ? "on the worker thread" : "inline",
               speed > 0.0 ? ("played at " + std::to_string(speed) + "x real time").c_str() : "as fast as possible");
-  std::printf("CPU: %.1f %% of one core over the run (every thread, the log's replay included)\n",
-              100.0 * (CpuSeconds() - cpu_start) / wall_s);
+  const double cpu_percent = 100.0 * (cpu_end - cpu_start) / wall_s;
+  std::printf("CPU: %.1f %% of one core over the run (every thread, the log's replay included)\n", cpu_percent);
   if (config.daemon.track_target) {
     const pipeline::StationTakerCounters& t = daemon.taker().counters();
     std::printf("tracking on: %lld of %lld images tracked, %lld lost, %lld with the target moving, "
@@ -352,6 +393,21 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
                 static_cast<long long>(t.keyframes), static_cast<long long>(t.stations),
                 static_cast<long long>(t.frames_tracked), static_cast<long long>(t.tracking_lost),
                 static_cast<long long>(t.tracks_detected));
+    const Yardstick after = OpenCvDefaults(config, events, frame_pace);
+    const double yardstick_ms = 0.5 * (before.back_to_back_ms + after.back_to_back_ms);
+    const double to_reference = vision::kReferenceOpenCvTrackingMs / yardstick_ms;
+    std::printf("\nyardstick: OpenCV's calcOpticalFlowPyrLK at its defaults on the point tracker's corners in "
+                "the log's first %d images, one thread, median: %.2f ms before the run and %.2f ms after, "
+                "back to back",
+                kYardstickFrames, before.back_to_back_ms, after.back_to_back_ms);
+    if (frame_pace.count() > 0) {
+      std::printf("; %.2f and %.2f ms with a frame period asleep before each", before.paced_ms, after.paced_ms);
+    }
+    std::printf(". The reference figures' machine took %.1f ms back to back.\n", vision::kReferenceOpenCvTrackingMs);
+    std::printf("at that machine's speed (this run's figures times %.1f / %.2f): the front end's thread CPU "
+                "median %.2f ms (target <= 3), p99 %.2f ms (<= 10); CPU %.1f %% of one core (<= 25)\n",
+                vision::kReferenceOpenCvTrackingMs, yardstick_ms, to_reference * bus.frame_cpu_us.Quantile(0.5) / 1e3,
+                to_reference * bus.frame_cpu_us.Quantile(0.99) / 1e3, to_reference * cpu_percent);
   }
   std::printf("\nresident memory: %.1f MB before start (the log in memory included)", rss_start);
   if (!rss.empty()) {

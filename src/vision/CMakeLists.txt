@@ -24,7 +24,7 @@ set_target_properties(handeye_vision_types PROPERTIES EXPORT_NAME vision_types)
 handeye_module(vision STATIC
   SOURCES peer_solvers.cpp camera_model.cpp scene.cpp renderer.cpp image_codec.cpp
           target_detector.cpp apriltag_detector.cpp pnp.cpp corner_tracker.cpp video_source.cpp
-          point_tracker.cpp reconstruction.cpp
+          point_tracker.cpp reconstruction.cpp tracking_yardstick.cpp
   PUBLIC_LIBS handeye::vision_types handeye::core
   PRIVATE_LIBS opencv_core opencv_calib3d opencv_imgproc opencv_imgcodecs opencv_videoio opencv_video opencv_aruco
                visp_core visp_vision visp_detection visp_klt JPEG::JPEG)

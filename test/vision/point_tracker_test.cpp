@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "handeye/vision/renderer.h"
+#include "handeye/vision/tracking_yardstick.h"
 #include "scene_fixtures.h"
 
 namespace handeye::vision {
@@ -589,6 +590,19 @@ TEST_CASE("the point tracker refuses bad options and bad images", "[point_tracke
   CHECK(tracker.last_frame().retracked <= 10);
   tracker.Reset();
   CHECK(tracker.Process(View(texture, 2, 0), 0).size() > 100);
+}
+
+TEST_CASE("the tracking yardstick times OpenCV's defaults on the frames given, and refuses what it cannot time",
+          "[point_tracker]") {
+  const cv::Mat texture = Texture(12);
+  std::vector<GrayImage> frames;
+  for (int k = 0; k < 6; ++k) frames.push_back(View(texture, 0.7 * k, -0.4 * k));
+  const double ms = OpenCvTrackingMs(frames, PointTrackerOptions{});
+  CHECK(std::isfinite(ms));
+  CHECK(ms > 0.0);
+  CHECK_THROWS_WITH(OpenCvTrackingMs({frames.front()}, PointTrackerOptions{}), Catch::Contains("fewer than two frames"));
+  const std::vector<GrayImage> flat(3, GrayImage{640, 480, std::vector<uint8_t>(640 * 480, 128)});
+  CHECK_THROWS_WITH(OpenCvTrackingMs(flat, PointTrackerOptions{}), Catch::Contains("no features to track"));
 }
 
 }  // namespace
