@@ -130,6 +130,11 @@ void Daemon::LoadState() {
     if (state.setup != config_.setup) {
       throw std::invalid_argument(path + ": the state is for another setup than the configuration");
     }
+    if (state.metric == targetless()) {
+      throw std::invalid_argument(path + (state.metric ? ": the state's camera poses are metric (the target mode)"
+                                                       : ": the state's camera poses are up to scale (the targetless mode)") +
+                                  ", the configuration is the " + (targetless() ? "targetless" : "target") + " mode");
+    }
     counters_.estimates_published = state.estimates_published;
     estimator_.Restore(state.stations);
     log_->Info("restored " + std::to_string(state.stations.size()) + " stations from " + path);
@@ -495,6 +500,7 @@ void Daemon::Tick() {
 void Daemon::Save() {
   io::DaemonState state;
   state.setup = config_.setup;
+  state.metric = !targetless();
   state.stations = estimator_.stations();
   state.estimates_published = counters_.estimates_published;
   const pipeline::EstimatorUpdate& u = estimator_.refined();

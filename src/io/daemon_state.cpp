@@ -14,7 +14,8 @@ namespace {
 using Json = nlohmann::ordered_json;
 
 constexpr const char* kFormat = "handeyed-state";
-constexpr int kVersion = 1;
+constexpr int kVersion = 2;
+constexpr int kVersionWithoutScale = 1;  // read as metric
 
 std::string Fnv1a64Hex(const std::string& text) {
   uint64_t h = 14695981039346656037ULL;
@@ -60,6 +61,7 @@ Json Body(const DaemonState& state) {
   body["format"] = kFormat;
   body["version"] = kVersion;
   body["setup"] = state.setup == core::Setup::kEyeInHand ? "eye-in-hand" : "eye-to-hand";
+  body["scale"] = state.metric ? "metric" : "unknown";
   body["estimates_published"] = state.estimates_published;
   Json stations = Json::array();
   for (const core::Station& s : state.stations) {
@@ -103,9 +105,10 @@ DaemonState ParseDaemonState(const std::string& text, const std::string& origin)
   }
   if (!j.is_object()) Refuse(origin, "not a JSON object");
   if (!j.contains("format") || j["format"] != kFormat) Refuse(origin, "not a handeyed state file");
-  if (!j.contains("version") || !j["version"].is_number_integer() || j["version"] != kVersion) {
-    Refuse(origin, "unsupported state version (this handeyed reads version " +
-                       std::to_string(kVersion) + ")");
+  if (!j.contains("version") || !j["version"].is_number_integer() ||
+      (j["version"] != kVersion && j["version"] != kVersionWithoutScale)) {
+    Refuse(origin, "unsupported state version (this handeyed reads versions " +
+                       std::to_string(kVersionWithoutScale) + " and " + std::to_string(kVersion) + ")");
   }
   if (!j.contains("checksum") || !j["checksum"].is_string()) Refuse(origin, "no checksum");
   const std::string checksum = j["checksum"].get<std::string>();
@@ -122,6 +125,14 @@ DaemonState ParseDaemonState(const std::string& text, const std::string& origin)
     state.setup = core::Setup::kEyeToHand;
   } else {
     Refuse(origin, "unknown setup '" + setup + "'");
+  }
+  if (body["version"] == kVersion) {
+    if (!body.contains("scale") || !body["scale"].is_string()) Refuse(origin, "no scale");
+    const std::string scale = body["scale"].get<std::string>();
+    if (scale != "metric" && scale != "unknown") {
+      Refuse(origin, "scale must be metric or unknown, got '" + scale + "'");
+    }
+    state.metric = scale == "metric";
   }
   if (!body.contains("estimates_published") || !body["estimates_published"].is_number_integer()) {
     Refuse(origin, "no estimates_published");

@@ -423,12 +423,17 @@ TEST_CASE("a corrupted or foreign state file is moved aside and the daemon start
   const ReplayRun good = Replay(synth.scenario, synth.log, dir.Path("state"), dir.Path("a.lcm"));
   const std::string state = dir.Path("state/state.json");
   const std::string text = Slurp(state);
-  const std::string damaged = GENERATE(as<std::string>{}, "garbage", "flip", "truncate", "foreign");
+  const std::string damaged = GENERATE(as<std::string>{}, "garbage", "flip", "truncate", "foreign", "up to scale");
   std::string bad = text;
   if (damaged == "garbage") bad = "\x01\x02 not json";
   if (damaged == "flip") bad[bad.size() / 2] = bad[bad.size() / 2] == '1' ? '2' : '1';
   if (damaged == "truncate") bad = text.substr(0, text.size() / 3);
   if (damaged == "foreign") bad = "{\"format\": \"something-else\", \"version\": 1}";
+  if (damaged == "up to scale") {  // a sound state of the targetless mode, not to be mixed with a target's
+    io::DaemonState targetless = io::ParseDaemonState(text, state);
+    targetless.metric = false;
+    bad = io::DaemonStateToJson(targetless);
+  }
   test::TempDir fresh("handeyed_corrupt_fresh");
   std::filesystem::create_directories(fresh.Path("state"));
   fresh.Write("state/state.json", bad);
@@ -441,6 +446,10 @@ TEST_CASE("a corrupted or foreign state file is moved aside and the daemon start
   CHECK(Slurp(fresh.Path("state/state.json.corrupt")) == bad);
   CHECK(r.log_text.find("state file unusable") != std::string::npos);
   CHECK(r.log_text.find("moved to") != std::string::npos);
+  if (damaged == "up to scale") {
+    CHECK(r.log_text.find("the state's camera poses are up to scale (the targetless mode), the configuration is "
+                          "the target mode") != std::string::npos);
+  }
   // The good state of the first run parses back to its stations.
   CHECK(io::ParseDaemonState(text, state).stations.size() == good.stations.size());
 }

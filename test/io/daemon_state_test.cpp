@@ -1,11 +1,15 @@
 // The daemon's state file: the stations' camera covariance shapes survive a restart exactly,
-// and a damaged one is refused with the station named.
+// a damaged one is refused with the station named, and the file says whether its camera poses
+// are metric.
 
 #include <cmath>
+#include <cstdio>
+#include <functional>
 #include <limits>
 #include <string>
 
 #include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
 
 #include "handeye/core/lie.h"
 #include "handeye/io/daemon_state.h"
@@ -55,6 +59,45 @@ TEST_CASE("a camera covariance that is not finite or not symmetric is refused, n
     CHECK_THAT(e.what(), Contains("state.json"));
     CHECK_THAT(e.what(), Contains("stations[1]: camera_covariance is not 36 finite numbers"));
   }
+}
+
+// The text of `state` rewritten by `edit` with its checksum made right again (FNV-1a 64 of the
+// other members' compact text, as the format says), as another writer of the format would.
+std::string Rewritten(const DaemonState& state, const std::function<void(nlohmann::ordered_json*)>& edit) {
+  nlohmann::ordered_json j = nlohmann::ordered_json::parse(DaemonStateToJson(state));
+  j.erase("checksum");
+  edit(&j);
+  uint64_t h = 14695981039346656037ULL;
+  for (const unsigned char c : j.dump()) h = (h ^ c) * 1099511628211ULL;
+  char hex[17];
+  std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(h));
+  j["checksum"] = hex;
+  return j.dump(1);
+}
+
+TEST_CASE("the state says whether its camera poses are metric; a version 1 state, which did not, reads as metric",
+          "[daemon_state]") {
+  DaemonState state = TwoStations();
+  CHECK(ParseDaemonState(DaemonStateToJson(state), "state.json").metric);
+  state.metric = false;
+  CHECK_FALSE(ParseDaemonState(DaemonStateToJson(state), "state.json").metric);
+  CHECK(DaemonStateToJson(state).find("\"scale\": \"unknown\"") != std::string::npos);
+  // Version 1, written before the targetless mode: no scale, metric.
+  const std::string v1 = Rewritten(state, [](nlohmann::ordered_json* j) {
+    (*j)["version"] = 1;
+    j->erase("scale");
+  });
+  const DaemonState old = ParseDaemonState(v1, "v1.json");
+  CHECK(old.metric);
+  CHECK(old.stations.size() == 2);
+  // Version 2 without the scale, or with another word for it: refused, naming the file.
+  const std::string none = Rewritten(state, [](nlohmann::ordered_json* j) { j->erase("scale"); });
+  CHECK_THROWS_WITH(ParseDaemonState(none, "none.json"), Contains("none.json") && Contains("no scale"));
+  const std::string other = Rewritten(state, [](nlohmann::ordered_json* j) { (*j)["scale"] = "metres"; });
+  CHECK_THROWS_WITH(ParseDaemonState(other, "other.json"),
+                    Contains("scale must be metric or unknown, got 'metres'"));
+  const std::string future = Rewritten(state, [](nlohmann::ordered_json* j) { (*j)["version"] = 3; });
+  CHECK_THROWS_WITH(ParseDaemonState(future, "future.json"), Contains("reads versions 1 and 2"));
 }
 
 }  // namespace
