@@ -20,6 +20,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iostream>
@@ -30,6 +31,7 @@
 #include <vector>
 
 #include <sys/resource.h>
+#include <stdlib.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -430,13 +432,15 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
 
 int main(int argc, char** argv) {
   CLI::App app{"handeyed-bench: the daemon's per-message cost, replay speed and memory"};
-  std::string config, log, state_dir = "/tmp/handeyed-bench-state";
+  std::string config, log, state_dir;
   double hours = 1.0;
   bool track_target = false;
   app.add_option("--config", config, "daemon configuration (a scenario file)")->required()->check(CLI::ExistingFile);
   app.add_option("--log", log, "recorded log to play lap after lap")->required()->check(CLI::ExistingFile);
   app.add_option("--hours", hours, "robot time to simulate")->capture_default_str()->check(CLI::Range(1e-4, 100.0));
-  app.add_option("--state-dir", state_dir, "state directory")->capture_default_str();
+  app.add_option("--state-dir", state_dir,
+                 "state directory, resumed from if it holds a state (default: a fresh temporary one, "
+                 "removed at the end, so that every run starts from no stations)");
   app.add_flag("--track-target", track_target,
                "track the target in every image (daemon.track_target), whatever the configuration says");
   double speed = 0.0;
@@ -452,6 +456,22 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"worker", "inline"}));
   CLI11_PARSE(app, argc, argv);
+  std::string fresh;  // the default state directory, removed at the end
+  if (state_dir.empty()) {
+    std::string pattern = (std::filesystem::temp_directory_path() / "handeyed-bench.XXXXXX").string();
+    if (::mkdtemp(pattern.data()) == nullptr) {
+      std::cerr << "handeyed-bench: cannot create a temporary state directory from " << pattern << "\n";
+      return 2;
+    }
+    state_dir = fresh = pattern;
+  }
+  struct RemoveFresh {
+    const std::string& dir;
+    ~RemoveFresh() {
+      std::error_code ec;
+      if (!dir.empty()) std::filesystem::remove_all(dir, ec);
+    }
+  } remove_fresh{fresh};
   try {
     return handeye::daemon::Run(config, log, hours, state_dir, track_target,
                                 refinement == "worker" ? handeye::daemon::RefinementMode::kWorker
