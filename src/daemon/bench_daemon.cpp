@@ -274,15 +274,8 @@ void BenchTracking(const io::Scenario& config, const std::vector<Event>& events,
 
 constexpr int kYardstickFrames = 150;
 
-// The vision::OpenCvTrackingMs yardstick on the log's first kYardstickFrames camera images,
-// back to back and with `pace` asleep before each frame.
-struct Yardstick {
-  double back_to_back_ms = 0.0;
-  double paced_ms = 0.0;
-};
-
-Yardstick OpenCvDefaults(const io::Scenario& config, const std::vector<Event>& events,
-                         std::chrono::microseconds pace) {
+// The vision::OpenCvTrackingMs yardstick on the log's first kYardstickFrames camera images.
+double OpenCvDefaults(const io::Scenario& config, const std::vector<Event>& events) {
   std::vector<vision::GrayImage> images;
   for (const Event& e : events) {
     if (static_cast<int>(images.size()) == kYardstickFrames) break;
@@ -295,11 +288,7 @@ Yardstick OpenCvDefaults(const io::Scenario& config, const std::vector<Event>& e
       continue;  // a corrupt frame: not part of the yardstick
     }
   }
-  const vision::PointTrackerOptions corners = pipeline::MakePointTrackerOptions(config);
-  Yardstick y;
-  y.back_to_back_ms = vision::OpenCvTrackingMs(images, corners);
-  if (pace.count() > 0) y.paced_ms = vision::OpenCvTrackingMs(images, corners, pace);
-  return y;
+  return vision::OpenCvTrackingMs(images, pipeline::MakePointTrackerOptions(config));
 }
 
 int Run(const std::string& config_path, const std::string& log_path, double hours,
@@ -334,12 +323,9 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
       return c.frames_tracked + c.tracking_lost + c.frames_undecodable;
     };
   }
-  // Targetless: the yardstick before and after the run, to bracket the machine's speed.
-  const std::chrono::microseconds frame_pace(
-      speed > 0.0 ? static_cast<int64_t>(1e6 / (config.camera.frame_rate_hz * speed)) : 0);
-  Yardstick before;
-  if (daemon.targetless()) before = OpenCvDefaults(config, events, frame_pace);
   const double rss_start = ResidentMb();
+  // Targetless: the yardstick before and after the run, to bracket the machine's speed.
+  const double yardstick_before_ms = daemon.targetless() ? OpenCvDefaults(config, events) : 0.0;
   daemon.Start();
   const double cpu_start = CpuSeconds();
   const Clock::time_point start = Clock::now();
@@ -395,21 +381,19 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
                 static_cast<long long>(t.keyframes), static_cast<long long>(t.stations),
                 static_cast<long long>(t.frames_tracked), static_cast<long long>(t.tracking_lost),
                 static_cast<long long>(t.tracks_detected));
-    const Yardstick after = OpenCvDefaults(config, events, frame_pace);
-    const double yardstick_ms = 0.5 * (before.back_to_back_ms + after.back_to_back_ms);
-    const double to_reference = vision::kReferenceOpenCvTrackingMs / yardstick_ms;
+    const double yardstick_after_ms = OpenCvDefaults(config, events);
+    const double yardstick_ms = 0.5 * (yardstick_before_ms + yardstick_after_ms);
     std::printf("\nyardstick: OpenCV's calcOpticalFlowPyrLK at its defaults on the point tracker's corners in "
-                "the log's first %d images, one thread, median: %.2f ms before the run and %.2f ms after, "
-                "back to back",
-                kYardstickFrames, before.back_to_back_ms, after.back_to_back_ms);
-    if (frame_pace.count() > 0) {
-      std::printf("; %.2f and %.2f ms with a frame period asleep before each", before.paced_ms, after.paced_ms);
+                "the log's first %d images, one thread, back to back, median: %.2f ms before the run and %.2f ms "
+                "after. The reference figures' machine took %.1f ms.\n",
+                kYardstickFrames, yardstick_before_ms, yardstick_after_ms, vision::kReferenceOpenCvTrackingMs);
+    if (speed == 1.0) {  // the targets are for real time
+      const double to_reference = vision::kReferenceOpenCvTrackingMs / yardstick_ms;
+      std::printf("at that machine's speed (this run's figures times %.1f / %.2f): the front end's thread CPU "
+                  "median %.2f ms (target <= 3), p99 %.2f ms (<= 10); CPU %.1f %% of one core (<= 25)\n",
+                  vision::kReferenceOpenCvTrackingMs, yardstick_ms, to_reference * bus.frame_cpu_us.Quantile(0.5) / 1e3,
+                  to_reference * bus.frame_cpu_us.Quantile(0.99) / 1e3, to_reference * cpu_percent);
     }
-    std::printf(". The reference figures' machine took %.1f ms back to back.\n", vision::kReferenceOpenCvTrackingMs);
-    std::printf("at that machine's speed (this run's figures times %.1f / %.2f): the front end's thread CPU "
-                "median %.2f ms (target <= 3), p99 %.2f ms (<= 10); CPU %.1f %% of one core (<= 25)\n",
-                vision::kReferenceOpenCvTrackingMs, yardstick_ms, to_reference * bus.frame_cpu_us.Quantile(0.5) / 1e3,
-                to_reference * bus.frame_cpu_us.Quantile(0.99) / 1e3, to_reference * cpu_percent);
   }
   std::printf("\nresident memory: %.1f MB before start (the log in memory included)", rss_start);
   if (!rss.empty()) {

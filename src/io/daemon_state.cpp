@@ -15,7 +15,6 @@ using Json = nlohmann::ordered_json;
 
 constexpr const char* kFormat = "handeyed-state";
 constexpr int kVersion = 2;
-constexpr int kVersionWithoutScale = 1;  // read as metric
 
 std::string Fnv1a64Hex(const std::string& text) {
   uint64_t h = 14695981039346656037ULL;
@@ -105,10 +104,9 @@ DaemonState ParseDaemonState(const std::string& text, const std::string& origin)
   }
   if (!j.is_object()) Refuse(origin, "not a JSON object");
   if (!j.contains("format") || j["format"] != kFormat) Refuse(origin, "not a handeyed state file");
-  if (!j.contains("version") || !j["version"].is_number_integer() ||
-      (j["version"] != kVersion && j["version"] != kVersionWithoutScale)) {
-    Refuse(origin, "unsupported state version (this handeyed reads versions " +
-                       std::to_string(kVersionWithoutScale) + " and " + std::to_string(kVersion) + ")");
+  if (!j.contains("version") || !j["version"].is_number_integer() || j["version"] != kVersion) {
+    Refuse(origin, "unsupported state version (this handeyed reads version " +
+                       std::to_string(kVersion) + ")");
   }
   if (!j.contains("checksum") || !j["checksum"].is_string()) Refuse(origin, "no checksum");
   const std::string checksum = j["checksum"].get<std::string>();
@@ -126,14 +124,12 @@ DaemonState ParseDaemonState(const std::string& text, const std::string& origin)
   } else {
     Refuse(origin, "unknown setup '" + setup + "'");
   }
-  if (body["version"] == kVersion) {
-    if (!body.contains("scale") || !body["scale"].is_string()) Refuse(origin, "no scale");
-    const std::string scale = body["scale"].get<std::string>();
-    if (scale != "metric" && scale != "unknown") {
-      Refuse(origin, "scale must be metric or unknown, got '" + scale + "'");
-    }
-    state.metric = scale == "metric";
+  if (!body.contains("scale") || !body["scale"].is_string()) Refuse(origin, "no scale");
+  const std::string scale = body["scale"].get<std::string>();
+  if (scale != "metric" && scale != "unknown") {
+    Refuse(origin, "scale must be metric or unknown, got '" + scale + "'");
   }
+  state.metric = scale == "metric";
   if (!body.contains("estimates_published") || !body["estimates_published"].is_number_integer()) {
     Refuse(origin, "no estimates_published");
   }

@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <stdexcept>
-#include <thread>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -25,11 +24,13 @@ double ThreadCpuMs() {
   return 1e3 * static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_nsec);
 }
 
-double OpenCvTrackingMs(const std::vector<GrayImage>& frames, const PointTrackerOptions& corners,
-                        std::chrono::microseconds sleep) {
+double OpenCvTrackingMs(const std::vector<GrayImage>& frames, const PointTrackerOptions& corners) {
   if (frames.size() < 2) throw std::invalid_argument("OpenCvTrackingMs: fewer than two frames");
-  const int threads = cv::getNumThreads();
-  cv::setNumThreads(0);
+  struct OneThread {  // OpenCV's own threads off while timing, restored however this returns
+    int threads = cv::getNumThreads();
+    OneThread() { cv::setNumThreads(0); }
+    ~OneThread() { cv::setNumThreads(threads); }
+  } one_thread;
   std::vector<double> ms;
   std::vector<cv::Point2f> points, next, fresh;
   std::vector<uchar> status;
@@ -37,7 +38,6 @@ double OpenCvTrackingMs(const std::vector<GrayImage>& frames, const PointTracker
   for (size_t k = 0; k < frames.size(); ++k) {
     const cv::Mat frame = Wrap(frames[k]);
     if (k > 0 && !points.empty()) {
-      if (sleep.count() > 0) std::this_thread::sleep_for(sleep);
       const double start = ThreadCpuMs();
       cv::calcOpticalFlowPyrLK(Wrap(frames[k - 1]), frame, points, next, status, error);
       ms.push_back(ThreadCpuMs() - start);
@@ -58,7 +58,6 @@ double OpenCvTrackingMs(const std::vector<GrayImage>& frames, const PointTracker
       points.insert(points.end(), fresh.begin(), fresh.end());
     }
   }
-  cv::setNumThreads(threads);
   if (ms.empty()) throw std::invalid_argument("OpenCvTrackingMs: no features to track in the frames");
   std::nth_element(ms.begin(), ms.begin() + static_cast<std::ptrdiff_t>(ms.size() / 2), ms.end());
   return ms[ms.size() / 2];

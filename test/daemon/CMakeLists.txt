@@ -9,9 +9,11 @@ add_dependencies(handeye_daemon_tests handeye handeye_vision_module handeyed)
 catch_discover_tests(handeye_daemon_tests TEST_PREFIX "daemon/" TEST_SPEC "~[nees]~[.]"
                      PROPERTIES ${HANDEYE_SYNTH_LOG_TEST_PROPERTIES})
 # The longest test (20 seeded logs rendered and replayed, about 80 s): registered on its own
-# with a cost, so that ctest -j starts it first instead of last beside an idle core.
+# with a cost, so that ctest -j in a fresh build directory (no recorded costs yet, as in CI)
+# starts it first instead of last beside an idle core. --warn NoTests: fails if the tag
+# matches nothing.
 add_test(NAME daemon/covariance_over_seeded_runs
-         COMMAND handeye_daemon_tests "[nees]")
+         COMMAND handeye_daemon_tests "[nees]" --warn NoTests)
 set_tests_properties(daemon/covariance_over_seeded_runs
                      PROPERTIES COST 1000 ${HANDEYE_SYNTH_LOG_TEST_PROPERTIES})
 add_test(NAME daemon/systemd_unit

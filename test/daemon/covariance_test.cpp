@@ -37,7 +37,7 @@ TEST_CASE("over seeded runs the published covariance holds the truth", "[daemon]
     const size_t at = text.find("\nseed: ");
     REQUIRE(at != std::string::npos);
     text.replace(at + 1, text.find('\n', at + 1) - at - 1, "seed: " + std::to_string(100 + seed));
-    const SynthLog synth = SharedSynthLog(dir.Write("scenario.yaml", text));
+    const SynthLog synth = Synthesise(dir, dir.Write("scenario.yaml", text));  // no other test reads it
     const RunResult r = Run(HANDEYED_BINARY, "--config " + synth.scenario + " --replay " +
                                                  synth.log + " --state-dir " + dir.Path("state"));
     INFO(r.output);

@@ -121,7 +121,7 @@ ReplayRun Replay(const std::string& config_path, const std::string& log, const s
   return r;
 }
 
-// Replays the shipped scenario `name` (synthesised once per process); *synth is its log.
+// Replays the shipped scenario `name` (synthesised once per ctest run); *synth is its log.
 ReplayRun ReplayScenario(const std::string& name, const test::SynthLog** synth) {
   *synth = &test::ScenarioLog(name);
   TempDir dir("handeyed_" + name);
@@ -452,6 +452,27 @@ TEST_CASE("a corrupted or foreign state file is moved aside and the daemon start
   }
   // The good state of the first run parses back to its stations.
   CHECK(io::ParseDaemonState(text, state).stations.size() == good.stations.size());
+}
+
+TEST_CASE("a targetless daemon keeps its state up to scale and moves a metric one aside", "[daemon][targetless]") {
+  const test::SynthLog& synth = ShortChessboardLog();
+  TempDir dir("handeyed_state_scale");
+  const ReplayRun good = Replay(synth.scenario, synth.log, dir.Path("metric"), dir.Path("a.lcm"));
+  REQUIRE(!good.stations.empty());
+  CHECK_THAT(Slurp(dir.Path("metric/state.json")), Catch::Contains("\"scale\": \"metric\""));
+  // Only the start-up: an empty log, the shipped targetless configuration, the target's state.
+  io::LogWriter(dir.Path("empty.lcm")).Close();
+  const std::string targetless = std::string(HANDEYE_SOURCE_DIR) + "/config/scenarios/ur5e_targetless.yaml";
+  const ReplayRun r = Replay(targetless, dir.Path("empty.lcm"), dir.Path("metric"), dir.Path("b.lcm"));
+  INFO(r.log_text);
+  CHECK(r.stations.empty());
+  CHECK_THAT(r.log_text, Catch::Contains("the state's camera poses are metric (the target mode), the configuration "
+                                         "is the targetless mode"));
+  CHECK(std::filesystem::exists(dir.Path("metric/state.json.corrupt")));
+  // What it saved on stopping is its own kind, and it starts on it again.
+  CHECK_THAT(Slurp(dir.Path("metric/state.json")), Catch::Contains("\"scale\": \"unknown\""));
+  const ReplayRun again = Replay(targetless, dir.Path("empty.lcm"), dir.Path("metric"), dir.Path("c.lcm"));
+  CHECK_THAT(again.log_text, Catch::Contains("restored 0 stations"));
 }
 
 TEST_CASE("bad input on every channel is counted by kind and never enters the estimate",

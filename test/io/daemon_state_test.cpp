@@ -75,29 +75,25 @@ std::string Rewritten(const DaemonState& state, const std::function<void(nlohman
   return j.dump(1);
 }
 
-TEST_CASE("the state says whether its camera poses are metric; a version 1 state, which did not, reads as metric",
+TEST_CASE("the state says whether its camera poses are metric; a state that does not is refused",
           "[daemon_state]") {
   DaemonState state = TwoStations();
   CHECK(ParseDaemonState(DaemonStateToJson(state), "state.json").metric);
   state.metric = false;
   CHECK_FALSE(ParseDaemonState(DaemonStateToJson(state), "state.json").metric);
   CHECK(DaemonStateToJson(state).find("\"scale\": \"unknown\"") != std::string::npos);
-  // Version 1, written before the targetless mode: no scale, metric.
+  // Version 1 had no scale, and both modes wrote it: it cannot say which its poses are.
   const std::string v1 = Rewritten(state, [](nlohmann::ordered_json* j) {
     (*j)["version"] = 1;
     j->erase("scale");
   });
-  const DaemonState old = ParseDaemonState(v1, "v1.json");
-  CHECK(old.metric);
-  CHECK(old.stations.size() == 2);
-  // Version 2 without the scale, or with another word for it: refused, naming the file.
+  CHECK_THROWS_WITH(ParseDaemonState(v1, "v1.json"), Contains("v1.json") && Contains("reads version 2"));
+  // Without the scale, or with another word for it: refused, naming the file.
   const std::string none = Rewritten(state, [](nlohmann::ordered_json* j) { j->erase("scale"); });
   CHECK_THROWS_WITH(ParseDaemonState(none, "none.json"), Contains("none.json") && Contains("no scale"));
   const std::string other = Rewritten(state, [](nlohmann::ordered_json* j) { (*j)["scale"] = "metres"; });
   CHECK_THROWS_WITH(ParseDaemonState(other, "other.json"),
                     Contains("scale must be metric or unknown, got 'metres'"));
-  const std::string future = Rewritten(state, [](nlohmann::ordered_json* j) { (*j)["version"] = 3; });
-  CHECK_THROWS_WITH(ParseDaemonState(future, "future.json"), Contains("reads versions 1 and 2"));
 }
 
 }  // namespace

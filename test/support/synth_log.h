@@ -1,6 +1,7 @@
 #pragma once
 
 #include <fcntl.h>
+#include <stdlib.h>
 #include <sys/file.h>
 #include <unistd.h>
 
@@ -47,11 +48,35 @@ struct SynthLog {
   Eigen::Isometry3d X = Eigen::Isometry3d::Identity();  ///< the true hand-eye transform
 };
 
+// `handeye synth scenario --out out`, which must succeed.
+inline void RunSynth(const std::string& scenario, const std::string& out) {
+  const RunResult r = Run(HANDEYE_BINARY, "synth " + scenario + " --out " + out);
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+}
+
+// The log and truth `handeye synth scenario` wrote into `dir`.
+inline SynthLog ReadSynthLog(const std::string& scenario, const std::filesystem::path& dir) {
+  SynthLog s;
+  s.scenario = scenario;
+  s.log = (dir / "synth.lcm").string();
+  s.truth = (dir / "truth.json").string();
+  s.X = io::ParseCalibrationJson(Slurp(s.truth), s.truth).X;
+  return s;
+}
+
+/// The log of the scenario file `scenario` rendered into `dir`, for one test alone.
+inline SynthLog Synthesise(const TempDir& dir, const std::string& scenario) {
+  RunSynth(scenario, dir.Path("out"));
+  return ReadSynthLog(scenario, dir.Path("out"));
+}
+
 /// The log of the scenario file `scenario`, synthesised the first time its text is asked for.
 /// Under ctest, HANDEYE_TEST_LOG_CACHE names a directory that ctest empties at the start of each
 /// run (the fixture synth_log_cache): the test processes share it, so that a scenario is
 /// rendered once per run however many tests read its log. Without it, once per test process.
-/// Tests only read the files; a log to damage is copied first.
+/// Tests only read the files; a log to damage is copied first. The key is the scenario's
+/// text: files it names by a relative path are not part of it.
 inline SynthLog SharedSynthLog(const std::string& scenario) {
   static const TempDir own("handeye_synth");  // without the shared directory
   const std::string text = Slurp(scenario);
@@ -63,26 +88,23 @@ inline SynthLog SharedSynthLog(const std::string& scenario) {
   std::snprintf(key, sizeof(key), "%016zx", std::hash<std::string>{}(text));
   const std::filesystem::path dir = root / key;
   // The first process to ask renders the log while the others wait on the lock; the log's
-  // directory appears whole (renamed into place), so its existence says it is complete.
-  const int lock = ::open((root / (std::string(key) + ".lock")).c_str(), O_CREAT | O_RDWR | O_CLOEXEC, 0644);
-  REQUIRE(lock >= 0);
-  REQUIRE(::flock(lock, LOCK_EX) == 0);
-  RunResult r{0, ""};
+  // directory appears whole (renamed into place from a directory of its own), so its existence
+  // says it is complete.
+  struct Lock {
+    int fd;
+    ~Lock() {
+      if (fd >= 0) ::close(fd);  // releases the flock, also when a REQUIRE throws
+    }
+  } lock{::open((root / (std::string(key) + ".lock")).c_str(), O_CREAT | O_RDWR | O_CLOEXEC, 0644)};
+  REQUIRE(lock.fd >= 0);
+  REQUIRE(::flock(lock.fd, LOCK_EX) == 0);
   if (!std::filesystem::exists(dir)) {
-    const std::filesystem::path partial = root / (std::string(key) + ".partial");
-    std::filesystem::remove_all(partial);
-    r = Run(HANDEYE_BINARY, "synth " + scenario + " --out " + partial.string());
-    if (r.exit_code == 0) std::filesystem::rename(partial, dir);
+    std::string partial = (root / (std::string(key) + ".partial.XXXXXX")).string();
+    REQUIRE(::mkdtemp(partial.data()) != nullptr);
+    RunSynth(scenario, partial);
+    std::filesystem::rename(partial, dir);
   }
-  ::close(lock);
-  INFO(r.output);
-  REQUIRE(r.exit_code == 0);
-  SynthLog s;
-  s.scenario = scenario;
-  s.log = (dir / "synth.lcm").string();
-  s.truth = (dir / "truth.json").string();
-  s.X = io::ParseCalibrationJson(Slurp(s.truth), s.truth).X;
-  return s;
+  return ReadSynthLog(scenario, dir);
 }
 
 inline const SynthLog& ShortChessboardLog() {

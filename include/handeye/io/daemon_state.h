@@ -28,8 +28,8 @@ struct DaemonState {
 /// of the other members; doubles with enough digits to read back exactly.
 std::string DaemonStateToJson(const DaemonState& state);
 
-/// Parses the text DaemonStateToJson writes (and version 1's, which had no "scale": written
-/// before the targetless mode, read as metric); checks format, version, checksum, that every
+/// Parses the text DaemonStateToJson writes; checks format, version (version 1 files, which did
+/// not say their scale, are refused: both modes wrote them), checksum, that every
 /// pose is a finite rigid transform and every camera covariance 36 finite numbers of a
 /// symmetric matrix. Throws InputError naming `origin` and what is wrong.
 DaemonState ParseDaemonState(const std::string& text, const std::string& origin);

@@ -1,6 +1,5 @@
 #pragma once
 
-#include <chrono>
 #include <vector>
 
 #include "handeye/vision/image.h"
@@ -20,11 +19,9 @@ double ThreadCpuMs();
 /// read against targets set on another machine: OpenCV's calcOpticalFlowPyrLK at its defaults
 /// (21x21 window, 3 levels, 30 iterations), forward only, from each of `frames` to the next,
 /// on `corners`' features (goodFeaturesToTrack with its max_tracks, quality and
-/// min_distance_px, topped up below min_tracks), on one thread, with `sleep` asleep before
-/// each call (0: back to back; a frame period: the cold caches of a live frame rate). Returns
-/// the median thread CPU time per frame, milliseconds. Throws std::invalid_argument when fewer
+/// min_distance_px, topped up below min_tracks), on one thread, back to back. Returns the
+/// median thread CPU time per frame, milliseconds. Throws std::invalid_argument when fewer
 /// than two frames or no features are given.
-double OpenCvTrackingMs(const std::vector<GrayImage>& frames, const PointTrackerOptions& corners,
-                        std::chrono::microseconds sleep = std::chrono::microseconds(0));
+double OpenCvTrackingMs(const std::vector<GrayImage>& frames, const PointTrackerOptions& corners);
 
 }  // namespace handeye::vision
