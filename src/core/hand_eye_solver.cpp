@@ -7,6 +7,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <Eigen/QR>
 
 #include "table1.h"
 
@@ -15,12 +16,26 @@ namespace handeye::core {
 namespace {
 
 using Matrix9x3d = Eigen::Matrix<double, 9, 3>;
-// Bounded dynamic sizes: every solver matrix fits 12 unknowns plus a scale per segment, so
+// Bounded dynamic sizes: every solver matrix fits the largest system, the single-axis one with
+// three unknowns per segment and two for t (the joint one has 12 plus one per segment), so
 // solves never touch the heap.
-constexpr int kMaxDim = 12 + kMaxSegments;
+constexpr int kMaxDim = 3 * kMaxSegments + 2;
 using MatB = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDim, kMaxDim>;
 using VecB = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDim, 1>;
 using TBasis = Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, 3>;
+
+// Compile time: GCC's front end slows down much faster than linearly with the number of
+// distinct Eigen instantiations in a file (each adds type variants of double, which it searches
+// linearly). So the decompositions here run on MatB, which for these sizes does the same
+// arithmetic as the fixed sizes: every solution, covariance and classification came out bit for
+// bit the same over 7168 synthetic cases (all motion families, 1 to 16 segments) when the fixed
+// sizes were replaced. Only SelfAdjointEigenSolver<Matrix3d> stays, its 3x3 case being special.
+
+// A x = b for symmetric A, by LDLT.
+template <typename Rhs>
+Rhs SolveSymmetric(const MatB& A, const Rhs& b) {
+  return Eigen::LDLT<MatB>(A).solve(b);
+}
 
 // The translation blocks a solve reads: their total in metric mode (one scale, fixed at 1),
 // each segment with its own scale otherwise.
@@ -216,8 +231,8 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
     const Vector9d r = VecC(R);
     return r.dot(acc.RotationBlock() * r);
   };
-  const Eigen::Matrix3d R_plus = Eigen::Quaterniond::FromTwoVectors(n_B, n_A).toRotationMatrix();
-  const Eigen::Matrix3d R_minus = Eigen::Quaterniond::FromTwoVectors(-n_B, n_A).toRotationMatrix();
+  const Eigen::Matrix3d R_plus = RotationBetween(n_B, n_A);
+  const Eigen::Matrix3d R_minus = RotationBetween(-n_B, n_A);
   const Eigen::Matrix3d R_0 = rotation_cost(R_plus) <= rotation_cost(R_minus) ? R_plus : R_minus;
   // vec_c(R_psi R_0) = (R_0^T (x) I3) vec_c(R_psi).
   Matrix9d L = Matrix9d::Zero();
@@ -233,14 +248,14 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
   // lambda (1, c, s)], then t(2).
   const int K = known_scale ? 0 : blocks.size();
   const int n = known_scale ? 4 : 3 * K + 2;
-  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(n, n);
-  Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
+  MatB H = MatB::Zero(n, n);
+  VecB g = VecB::Zero(n);
   double c0 = 0.0;  // the cost at q = 0
   for (int k = 0; k < blocks.size(); ++k) {
     const SegmentBlocks seg = blocks.at(k);
     const Matrix13d& N = seg.N_X;
     // z = G q + z0 with z = [vecR-part; t; 1].
-    Eigen::Matrix<double, 13, Eigen::Dynamic> G = Eigen::Matrix<double, 13, Eigen::Dynamic>::Zero(13, n);
+    MatB G = MatB::Zero(13, n);
     Eigen::Matrix<double, 13, 1> z0 = Eigen::Matrix<double, 13, 1>::Zero();
     z0(12) = 1.0;
     if (known_scale) {
@@ -265,15 +280,18 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
     const double ridge = 1e-9 * H.diagonal().maxCoeff();
     for (int k = 0; k < K; ++k) H(3 * k, 3 * k) += ridge;
   }
-  Eigen::VectorXd d = H.diagonal().cwiseMax(0.0).cwiseSqrt();
-  if (!(d.minCoeff() > 1e-9 * d.maxCoeff())) return false;
-  const Eigen::MatrixXd Hs = d.cwiseInverse().asDiagonal() * H * d.cwiseInverse().asDiagonal();
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Hs);
+  const VecB d = H.diagonal().cwiseMax(0.0).cwiseSqrt();
+  for (int i = 0; i < n; ++i) {  // as in FitTranslation (d.minCoeff() here: a false warning)
+    if (!(d(i) > 1e-9 * d.maxCoeff())) return false;
+  }
+  const MatB Hs = d.cwiseInverse().asDiagonal() * H * d.cwiseInverse().asDiagonal();
+  Eigen::SelfAdjointEigenSolver<MatB> es(Hs);
   if (es.info() != Eigen::Success || !(es.eigenvalues()(0) > 1e-10 * es.eigenvalues()(n - 1))) {
     return false;
   }
-  const Eigen::VectorXd q = -(d.cwiseInverse().asDiagonal() *
-                              Hs.ldlt().solve(d.cwiseInverse().asDiagonal() * g));
+  const Eigen::LDLT<MatB> Hs_ldlt(Hs);
+  const VecB gs = d.cwiseInverse().asDiagonal() * g;
+  const VecB q = -(d.cwiseInverse().asDiagonal() * Hs_ldlt.solve(gs));
   double c = 0.0;
   double s = 0.0;
   if (known_scale) {
@@ -291,15 +309,15 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
   // times J H^-1 J^T, J the gradient of psi in q, inflated for the reuse of stations.
   const double cost = std::max(0.0, c0 + g.dot(q));  // minimum of q'Hq + 2 g'q + c0
   const double dof = std::max(1.0, 3.0 * acc.Weight() - n);
-  Eigen::VectorXd J = Eigen::VectorXd::Zero(n);
+  VecB J = VecB::Zero(n);
   const double r2 = c * c + s * s;
   for (int k = 0; k < (known_scale ? 1 : K); ++k) {
     const int ic = known_scale ? 0 : 3 * k + 1;
     J(ic) = -s / r2;
     J(ic + 1) = c / r2;
   }
-  const Eigen::VectorXd Js = d.cwiseInverse().asDiagonal() * J;
-  const double psi_var = StationReuseFactor(acc.Weight()) * cost / dof * Js.dot(Hs.ldlt().solve(Js));
+  const VecB Js = d.cwiseInverse().asDiagonal() * J;
+  const double psi_var = StationReuseFactor(acc.Weight()) * cost / dof * Js.dot(Hs_ldlt.solve(Js));
   if (!(psi_var <= max_psi_std_rad * max_psi_std_rad)) return false;
   if (!known_scale) {
     // Unknown scale: the rows are homogeneous in (lambda R_X, t) but for the hand translations,
@@ -309,7 +327,7 @@ bool SingleAxisRotation(const KroneckerAccumulator& acc, const BlockView& blocks
     // also be above the round-off of the normal equations (relative 1e-9 of the cost at 0).
     const Eigen::Matrix2d H_tt = H.block<2, 2>(3 * K, 3 * K);
     const Eigen::Vector2d g_t = g.segment<2>(3 * K);
-    const double cost_without_camera = c0 - g_t.dot(H_tt.ldlt().solve(g_t));
+    const double cost_without_camera = c0 - g_t.dot(SolveSymmetric(H_tt, g_t));
     const double reduction = cost_without_camera - cost;
     if (!(reduction > 1e-9 * c0)) return false;
     const double f = (reduction / (3.0 * K)) / std::max(cost / dof, 1e-300);
@@ -383,7 +401,8 @@ void RefineJointOnSO3(const KroneckerAccumulator& acc, const SegmentBlocks& tota
   Eigen::Matrix3d R = *R_X;
   // t minimising the quadratic given R.
   auto best_t = [&H](const Vector9d& r) -> Eigen::Vector3d {
-    return -H.block<3, 3>(9, 9).ldlt().solve(H.block<3, 9>(9, 0) * r + H.block<3, 1>(9, 12));
+    const Eigen::Vector3d rhs = H.block<3, 9>(9, 0) * r + H.block<3, 1>(9, 12);
+    return -SolveSymmetric(H.block<3, 3>(9, 9), rhs);
   };
   for (int iteration = 0; iteration < 3; ++iteration) {
     Eigen::Matrix<double, 13, 1> z;
@@ -393,8 +412,10 @@ void RefineJointOnSO3(const KroneckerAccumulator& acc, const SegmentBlocks& tota
     for (int b = 0; b < 3; ++b) IkronR.block<3, 3>(3 * b, 3 * b) = R;
     E.block<9, 3>(0, 0) = IkronR * G;
     E.block<3, 3>(9, 3).setIdentity();
-    const Matrix6d A = E.transpose() * H * E;
-    const Vector6d step = -A.ldlt().solve(E.transpose() * H * z);
+    const Eigen::Matrix<double, 6, 13> EtH = E.transpose() * H;
+    const Matrix6d A = EtH * E;
+    const Vector6d rhs = EtH * z;
+    const Vector6d step = -SolveSymmetric(A, rhs);
     if (!step.allFinite()) return;
     R = R * ExpSO3(step.head<3>());
     if (step.head<3>().norm() < 1e-9) break;
@@ -479,7 +500,8 @@ struct MotionSpectra {
 MotionSpectra ComputeSpectra(const KroneckerAccumulator& acc, const SegmentBlocks& total) {
   const double W = acc.Weight();
   MotionSpectra spectra;
-  Eigen::SelfAdjointEigenSolver<Matrix9d> rot_es(acc.RotationBlock() / W);
+  const MatB rotation = acc.RotationBlock() / W;
+  Eigen::SelfAdjointEigenSolver<MatB> rot_es(rotation);
   spectra.rotation = rot_es.eigenvalues().cwiseMax(0.0);
   spectra.null_vector = rot_es.eigenvectors().col(0);
   const Eigen::Matrix3d G_A = total.N_X.block<3, 3>(9, 9) / W;
@@ -858,8 +880,12 @@ MatB ObservableBasis(const Observability& obs, const Eigen::Matrix3d& R_X, int n
       u.tail<3>() = free.block<3, 1>(0, c).normalized();
       unobservable->push_back(u);
     }
-    Eigen::JacobiSVD<MatB> svd(free, Eigen::ComputeFullU);
-    basis = svd.matrixU().rightCols(nv - n_free);
+    // The trailing columns of Q in a QR of `free` span its orthogonal complement (as the
+    // trailing columns of U in its SVD do: JacobiSVD gets them from this very QR, of `free`
+    // scaled to unit max norm, bit for bit).
+    const MatB scaled = free / free.cwiseAbs().maxCoeff();
+    const MatB Q = Eigen::ColPivHouseholderQR<MatB>(scaled).householderQ();
+    basis = Q.rightCols(nv - n_free);
   }
   MatB T = MatB::Zero(np, 3 + basis.cols());
   T.topLeftCorner<3, 3>().setIdentity();
@@ -1055,7 +1081,7 @@ HandEyeSolution SolveHandEyeWarm(const KroneckerAccumulator& acc, const SolverOp
     // one factorisation. The shift keeps the factorisation regular when the data are exact.
     Matrix9d Q = acc.RotationBlock() / W;
     Q.diagonal().array() += 1e-14 * Q.trace();
-    const Eigen::LLT<Matrix9d> llt(Q);
+    const Eigen::LLT<MatB> llt(Q);
     Vector9d v = llt.solve(VecC(R_X));
     v = llt.solve(v / v.norm());
     const Eigen::Matrix3d V = UnvecC(v);

@@ -69,6 +69,12 @@ Eigen::Matrix3d ProjectToSO3(const Eigen::Matrix3d& M) {
   return U * V.transpose();
 }
 
+// Here rather than at its use in hand_eye_solver.cpp: it instantiates a JacobiSVD of its own,
+// which costs that file's compile far more than this one's.
+Eigen::Matrix3d RotationBetween(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return Eigen::Quaterniond::FromTwoVectors(a, b).toRotationMatrix();
+}
+
 Eigen::Matrix3d RightJacobianSO3(const Eigen::Vector3d& w) {
   const double theta2 = w.squaredNorm();
   const Eigen::Matrix3d W = Hat(w);

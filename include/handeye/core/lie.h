@@ -24,6 +24,11 @@ double RotationAngle(const Eigen::Matrix3d& R);
 /// vector flipped when det(U V^T) < 0). Precondition: M finite.
 Eigen::Matrix3d ProjectToSO3(const Eigen::Matrix3d& M);
 
+/// The rotation taking the direction of a to that of b by the smallest angle (Eigen's
+/// Quaternion::FromTwoVectors; about an axis orthogonal to both when they are opposite).
+/// Precondition: a, b nonzero.
+Eigen::Matrix3d RotationBetween(const Eigen::Vector3d& a, const Eigen::Vector3d& b);
+
 /// Right Jacobian of SO(3): ExpSO3(w + dw) ~= ExpSO3(w) ExpSO3(Jr(w) dw).
 Eigen::Matrix3d RightJacobianSO3(const Eigen::Vector3d& w);
 
