@@ -12,7 +12,9 @@
 // per-frame cost of tracking, decoding included. Resident memory is sampled every simulated
 // minute. Targetless, the machine's speed is measured before and after the run with
 // vision::OpenCvTrackingMs on the log's images, and the front end's figures are also printed
-// scaled to the machine the targets were set on. Output: a table on stdout. Not installed;
+// scaled to the machine the targets were set on. With --images raw-grey every image is
+// rewritten as raw grey before the run, so that the front end's figures leave out the JPEG
+// decompression an MJPEG camera costs. Output: a table on stdout. Not installed;
 // built with -DHANDEYE_BUILD_BENCHMARKS=ON.
 
 #include <algorithm>
@@ -52,13 +54,6 @@ namespace handeye::daemon {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-// CPU time of the calling thread, microseconds.
-double ThreadCpuUs() {
-  timespec t{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return 1e6 * static_cast<double>(t.tv_sec) + 1e-3 * static_cast<double>(t.tv_nsec);
-}
 
 struct Event {
   std::string channel;
@@ -150,12 +145,12 @@ class LoopBus final : public io::Bus {
     const int64_t estimates_before = estimates_;
     const int64_t judged_before = frames_judged ? frames_judged() : 0;
     const Clock::time_point start = Clock::now();
-    const double cpu_start = ThreadCpuUs();
+    const double cpu_start = 1e3 * vision::ThreadCpuMs();
     for (const auto& [regex, handler] : subscriptions_) {
       if (regex == e.channel) Dispatch(handler, io::BusMessage{e.channel, buffer_.data(), buffer_.size(), now_});
     }
     const double us = std::chrono::duration<double, std::micro>(Clock::now() - start).count();
-    const double cpu_us = ThreadCpuUs() - cpu_start;
+    const double cpu_us = 1e3 * vision::ThreadCpuMs() - cpu_start;
     if (frames_judged) {
       // The frames the message let the taker judge (and so track): its time shared among them.
       const int64_t judged = frames_judged() - judged_before;
@@ -291,8 +286,31 @@ double OpenCvDefaults(const io::Scenario& config, const std::vector<Event>& even
   return vision::OpenCvTrackingMs(images, pipeline::MakePointTrackerOptions(config));
 }
 
+// Rewrites every camera image of `events` as raw grey (a Mono8 camera's format: nothing to
+// decompress), keeping its stamp. Returns the median size of the images before, kB. An image
+// that cannot be decoded stays as it was, for the daemon to refuse.
+double ToRawGrey(const io::Scenario& config, std::vector<Event>* events) {
+  std::vector<double> kb;
+  for (Event& e : *events) {
+    if (e.channel != config.camera.channel) continue;
+    const io::DecodeResult<vision::EncodedImage> image = io::DecodeImage(e.data.data(), e.data.size());
+    if (!image.ok()) continue;
+    kb.push_back(1e-3 * static_cast<double>(image.value.data.size()));
+    try {
+      e.data = io::EncodeImage(
+          vision::Encode(vision::Decode(image.value), vision::PixelFormat::kGray, image.value.utime));
+    } catch (const std::exception&) {
+      continue;
+    }
+  }
+  if (kb.empty()) return 0.0;
+  std::nth_element(kb.begin(), kb.begin() + static_cast<ptrdiff_t>(kb.size() / 2), kb.end());
+  return kb[kb.size() / 2];
+}
+
 int Run(const std::string& config_path, const std::string& log_path, double hours,
-        const std::string& state_dir, bool track_target, RefinementMode mode, double speed) {
+        const std::string& state_dir, bool track_target, RefinementMode mode, double speed,
+        bool raw_grey) {
   io::Scenario config = io::ReadScenarioFile(config_path, io::ScenarioUse::kConfiguration);
   if (track_target) config.daemon.track_target = true;
   std::vector<Event> events;
@@ -307,6 +325,7 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
     }
   }
   if (events.size() < 2) throw io::InputError({{log_path, 0, "needs at least two events"}});
+  const double logged_kb = raw_grey ? ToRawGrey(config, &events) : 0.0;
   // A lap is the log's length plus the mean event spacing, so that laps do not overlap.
   const int64_t span = events.back().utime - events.front().utime;
   const int64_t lap_us = span + span / static_cast<int64_t>(events.size() - 1);
@@ -351,6 +370,13 @@ int Run(const std::string& config_path, const std::string& log_path, double hour
               events.size(), mode == RefinementMode::kWorker ? "on the worker thread" : "inline",
               speed > 0.0 ? ("played at " + std::to_string(speed) + "x real time").c_str() : "as fast as possible");
   const double cpu_percent = 100.0 * (cpu_end - cpu_start) / wall_s;
+  if (raw_grey) {
+    std::printf("images: raw grey, rewritten from the log's (median %.0f kB) before the run: the front end "
+                "without decompression, as from a Mono8 camera\n",
+                logged_kb);
+  } else {
+    std::printf("images: as logged\n");
+  }
   std::printf("CPU: %.1f %% of one core over the run (every thread, the log's replay included)\n", cpu_percent);
   if (config.daemon.track_target) {
     const pipeline::StationTakerCounters& t = daemon.taker().counters();
@@ -427,6 +453,13 @@ int main(int argc, char** argv) {
                  "removed at the end, so that every run starts from no stations)");
   app.add_flag("--track-target", track_target,
                "track the target in every image (daemon.track_target), whatever the configuration says");
+  std::string images = "as-logged";
+  app.add_option("--images", images,
+                 "as-logged: the log's images as they are (the shipped logs: MJPEG); raw-grey: "
+                 "every image rewritten as raw grey before the run, the front end's cost without "
+                 "decompression (a Mono8 camera)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"as-logged", "raw-grey"}));
   double speed = 0.0;
   app.add_option("--speed", speed,
                  "play at this multiple of real time (1: as live, the worker threads between "
@@ -460,7 +493,7 @@ int main(int argc, char** argv) {
     return handeye::daemon::Run(config, log, hours, state_dir, track_target,
                                 refinement == "worker" ? handeye::daemon::RefinementMode::kWorker
                                                        : handeye::daemon::RefinementMode::kInline,
-                                speed);
+                                speed, images == "raw-grey");
   } catch (const std::exception& e) {
     std::cerr << "handeyed-bench: " << e.what() << "\n";
     return 2;
