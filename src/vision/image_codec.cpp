@@ -104,6 +104,11 @@ std::string DecodeJpeg(const uint8_t* data, size_t size, int32_t width, int32_t 
         info.image_height != static_cast<JDIMENSION>(height)) {
       std::snprintf(problem, sizeof problem, "JPEG is %u x %u but width x height say %d x %d",
                     info.image_width, info.image_height, width, height);
+    } else if (info.jpeg_color_space == JCS_CMYK || info.jpeg_color_space == JCS_YCCK) {
+      // libjpeg converts these to CMYK only; no camera sends them. Not corrupt: unsupported.
+      std::snprintf(problem, sizeof problem,
+                    "unsupported JPEG colour space %s (%d components): grey, YCbCr and RGB JPEGs are decoded",
+                    info.jpeg_color_space == JCS_CMYK ? "CMYK" : "YCCK", info.num_components);
     } else {
       bool allocated = true;
       try {

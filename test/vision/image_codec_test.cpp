@@ -158,6 +158,23 @@ TEST_CASE("A JPEG that lost pixel data is corrupt; one that only has padding is 
   CHECK(caught >= 10);
 }
 
+// A JPEG of four components (CMYK to libjpeg) is not corrupt but unsupported, and says so. Made
+// from a grey one by declaring three more components in its frame header; the header is all
+// the decoder reads before it refuses the image.
+TEST_CASE("A CMYK JPEG is refused as unsupported, not as corrupt", "[image_codec]") {
+  EncodedImage cmyk = Encode(TestImage(16, 16, 2), PixelFormat::kMjpeg, 7, 95);
+  const size_t sof = AfterMarker(cmyk.data, 0xC0);  // baseline frame header: length, P, Y, X, Nf
+  REQUIRE(cmyk.data[sof + 7] == 1);
+  cmyk.data[sof + 1] = static_cast<uint8_t>(cmyk.data[sof + 1] + 9);  // 3 more components, 3 bytes each
+  cmyk.data[sof + 7] = 4;
+  const std::vector<uint8_t> more = {2, 0x11, 0, 3, 0x11, 0, 4, 0x11, 0};
+  cmyk.data.insert(cmyk.data.begin() + static_cast<ptrdiff_t>(sof + 11), more.begin(), more.end());
+  CHECK_THROWS_AS(Decode(cmyk), ImageDecodeError);
+  CHECK_THROWS_WITH(Decode(cmyk), Catch::Contains("utime 7") &&
+                                      Catch::Contains("unsupported JPEG colour space CMYK (4 components)") &&
+                                      !Catch::Contains("corrupt"));
+}
+
 TEST_CASE("Malformed images give ImageDecodeError naming the problem", "[image_codec]") {
   const EncodedImage good = Encode(TestImage(8, 4, 1), PixelFormat::kGray, 0);
   auto expect = [](const EncodedImage& e, const std::string& text) {

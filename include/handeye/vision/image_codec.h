@@ -27,8 +27,8 @@ EncodedImage Encode(const GrayImage& image, PixelFormat format, int64_t utime,
 /// Decodes to grey (RGB / BGR with OpenCV's weights 0.299 R + 0.587 G + 0.114 B). Every size
 /// check is made before the data is touched. Throws ImageDecodeError for: width or height not
 /// positive or too large, row_stride smaller than a row, data size not height x row_stride, an
-/// unknown pixel format, an empty or corrupt JPEG, or a JPEG whose size differs from
-/// width x height.
+/// unknown pixel format, an empty or corrupt JPEG, a JPEG whose size differs from
+/// width x height, or a CMYK or YCCK JPEG (unsupported; MJPEG cameras send YCbCr or grey).
 GrayImage Decode(const EncodedImage& encoded);
 
 }  // namespace handeye::vision
