@@ -39,7 +39,7 @@ constexpr double kPnpThresholdFactor = 2.0;
 // this has more than the scale undetermined: PoseCovariance gives none.
 constexpr double kMinReciprocalCondition = 1e-10;
 // An observation of a point at less than this fraction of its largest depth in the segment's
-// keyframes is not used (Collect).
+// keyframes is not used (Collect), and a point triangulated so is not taken (Good).
 constexpr double kMinDepthRatio = 1e-3;
 
 // A keyframe's tracks as undistorted normalised coordinates (the unit-z plane), by track id.
@@ -357,16 +357,22 @@ struct IncrementalReconstruction::Impl {
     return true;
   }
 
-  // In front of every camera and within the inlier threshold in each.
+  // In front of every camera, within the inlier threshold in each, and at no less than
+  // kMinDepthRatio of its largest depth in any (the rule Collect applies to observations).
   bool Good(const Eigen::Vector3d& p, const std::vector<int>& kfs, int64_t id) const {
+    double nearest = std::numeric_limits<double>::infinity();
+    double deepest = 0.0;
     for (int kf : kfs) {
       const Eigen::Isometry3d& T = poses_.at(kf);
-      if (!(Depth(T, p) > 0.0)) return false;
+      const double depth = Depth(T, p);
+      if (!(depth > 0.0)) return false;
+      nearest = std::min(nearest, depth);
+      deepest = std::max(deepest, depth);
       const auto it = ObsOf(kf).find(id);
       if (it == ObsOf(kf).end()) continue;
       if ((ProjectNormalised(T, p) - it->second).norm() > InlierNormalised()) return false;
     }
-    return true;
+    return nearest >= kMinDepthRatio * deepest;
   }
 
   // PnP with RANSAC on the segment's points keyframe j sees, refined on the inliers; then the

@@ -203,6 +203,47 @@ TEST_CASE("the joint pose covariance holds when each track drifts on its own", "
   CHECK(model / observed < 0.65);
 }
 
+// The camera moving towards the scene brings a later keyframe's centre close to a point that an
+// earlier keyframe sees: triangulated from the two, it is thousands of times nearer one than the
+// other. Such a point is a false one (the arm moves the camera centimetres, no real point is
+// that near it) and is not taken into the structure, as the bundle adjustment would not use
+// that observation of it either.
+TEST_CASE("a new point far nearer one keyframe than the other is not taken into the structure",
+          "[reconstruction]") {
+  const CameraModel camera = Camera();
+  World w = MakeWorld(3, 300, 5);
+  auto pose = [](const Eigen::Vector3d& centre, const Eigen::Vector3d& rotation) {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = core::ExpSO3(rotation);
+    T.translation() = -T.linear() * centre;
+    return T;
+  };
+  w.T_cam_world = {Eigen::Isometry3d::Identity(), pose({0.05, 0.0, 0.0}, {0.0, 0.02, 0.0}),
+                   pose({0.02, 0.01, 0.2}, {0.01, 0.0, 0.0})};
+  const std::vector<std::vector<Track>> tracks = Observe(w, camera, 0.0, 6);
+  const Reconstruction plain = ReconstructKeyframes(tracks, camera);
+  REQUIRE(plain.segments == 1);
+  // 0.1 mm in front of the last keyframe's centre; first tracked in the second keyframe.
+  const Eigen::Vector3d near = w.T_cam_world[2].inverse() * Eigen::Vector3d(1e-5, -1e-5, 1e-4);
+  REQUIRE((w.T_cam_world[2] * near).z() < 1e-3 * (w.T_cam_world[1] * near).z());
+  std::vector<std::vector<Track>> with_near = tracks;
+  for (int k : {1, 2}) {
+    const Eigen::Vector2d px = Project(camera, w.T_cam_world[static_cast<size_t>(k)] * near);
+    REQUIRE(px.x() > 0.0);
+    REQUIRE(px.y() > 0.0);
+    REQUIRE(px.x() < camera.width - 1);
+    REQUIRE(px.y() < camera.height - 1);
+    with_near[static_cast<size_t>(k)].push_back({300, px});
+  }
+  const Reconstruction r = ReconstructKeyframes(with_near, camera);
+  REQUIRE(r.segments == 1);
+  for (const KeyframePose& k : r.keyframes) {
+    INFO(k.message);
+    CHECK(k.posed);
+  }
+  CHECK(r.points == plain.points);
+}
+
 TEST_CASE("two keyframes from one place do not start a segment", "[reconstruction]") {
   const CameraModel camera = Camera();
   World w = MakeWorld(8, 300, 7);
